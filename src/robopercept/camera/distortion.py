@@ -1,0 +1,96 @@
+"""Brown–Conrady lens distortion ``(k1, k2, p1, p2, k3)`` on normalised image coordinates.
+
+Pure vectorised functions (OpenCV's model and coefficient order); :class:`PinholeCamera` wraps them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["distort", "max_valid_radius2", "undistort"]
+
+#: points per block: temporaries stay in cache (about 2.5x faster than whole-array numpy)
+CHUNK = 16384
+
+
+def distort(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Apply distortion to normalised coordinates ``x, y (N,)`` -> distorted ``xd, yd (N,)``."""
+    if x.ndim == 1 and len(x) > CHUNK:
+        xd, yd = np.empty_like(x), np.empty_like(y)
+        for s in range(0, len(x), CHUNK):
+            xd[s : s + CHUNK], yd[s : s + CHUNK] = _distort(x[s : s + CHUNK], y[s : s + CHUNK], dist)
+        return xd, yd
+    return _distort(x, y, dist)
+
+
+def _distort(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy2 = 2.0 * x * y
+    xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
+    return xd, yd
+
+
+def max_valid_radius2(dist: np.ndarray) -> float:
+    """Largest squared normalised radius up to which radial distortion is monotonic (inf if always).
+
+    Beyond it, ``r (1 + k1 r² + k2 r⁴ + k3 r⁶)`` folds back and far-off points land inside the
+    image: projections there are marked invalid.
+    """
+    k1, k2, _, _, k3 = dist
+    # d/dr [r + k1 r³ + k2 r⁵ + k3 r⁷] = 1 + 3 k1 s + 5 k2 s² + 7 k3 s³ with s = r²
+    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0]) if (k1 or k2 or k3) else np.array([])
+    real = roots[np.abs(roots.imag) < 1e-12].real
+    pos = real[real > 0]
+    return float(pos.min()) if pos.size else float("inf")
+
+
+def undistort(
+    xd: np.ndarray, yd: np.ndarray, dist: np.ndarray, tol: float = 1e-14, max_iter: int = 20
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Invert :func:`distort` by Newton's method with the analytic 2x2 Jacobian.
+
+    Returns undistorted ``x, y (N,)`` and ``converged (N,)`` (finite, residual below
+    ``sqrt(tol)`` and inside the monotonic radius). Quadratic convergence: 3-5 iterations reach
+    1e-12 for typical lenses. Works in cache-sized blocks.
+    """
+    xd = np.ascontiguousarray(xd, dtype=np.float64).ravel()
+    yd = np.ascontiguousarray(yd, dtype=np.float64).ravel()
+    x = xd.copy()
+    y = yd.copy()
+    if not np.any(dist):
+        return x, y, np.ones(x.shape, dtype=bool)
+    ok = np.empty(x.shape, dtype=bool)
+    r2max = max_valid_radius2(dist)
+    with np.errstate(all="ignore"):
+        for s in range(0, len(x), CHUNK):
+            e = s + CHUNK
+            ok[s:e] = _newton_block(x[s:e], y[s:e], xd[s:e], yd[s:e], dist, tol, max_iter, r2max)
+    return x, y, ok
+
+
+def _newton_block(
+    x: np.ndarray, y: np.ndarray, xd: np.ndarray, yd: np.ndarray, dist: np.ndarray, tol: float, max_iter: int, r2max: float
+) -> np.ndarray:
+    """Newton iterations in place on views ``x, y``; returns the converged mask."""
+    k1, k2, p1, p2, k3 = dist
+    for _ in range(max_iter):
+        r2 = x * x + y * y
+        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xy = x * y
+        ex = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x) - xd
+        ey = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy - yd
+        j11 = radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x
+        j22 = radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x
+        j12 = 2.0 * xy * dr + 2.0 * p1 * x + 2.0 * p2 * y
+        det = j11 * j22 - j12 * j12
+        x -= (j22 * ex - j12 * ey) / det
+        y -= (j11 * ey - j12 * ex) / det
+        if not float(np.max(ex * ex + ey * ey, initial=0.0)) >= tol:  # also stops on NaN
+            break
+    exd, eyd = distort(x, y, dist)
+    err2 = (exd - xd) ** 2 + (eyd - yd) ** 2
+    return np.isfinite(err2) & (err2 < np.sqrt(tol)) & (x * x + y * y <= r2max)

@@ -1,0 +1,247 @@
+"""Pinhole camera with Brown–Conrady distortion (OpenCV's model and conventions).
+
+Pixel coordinates are ``uv`` = (column, row) with the centre of the top-left pixel at (0, 0);
+camera-frame points are in the OpenCV optical frame (x right, y down, z forward), in m.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from robopercept.camera.distortion import distort, max_valid_radius2, undistort
+from robopercept.core.errors import InvalidInputError
+from robopercept.core.validate import as_array, as_points, check_image
+
+__all__ = ["PinholeCamera"]
+
+
+def _check_size(size: object) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in size)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"size: expected (width, height) in px, got {size!r}") from None
+    if w <= 0 or h <= 0:
+        raise InvalidInputError(f"size: expected positive (width, height), got {size!r}")
+    return w, h
+
+
+def _check_dist(dist: object) -> np.ndarray:
+    d = as_array(np.ravel(np.asarray(dist, dtype=np.float64)), "dist")
+    if len(d) in (4, 5):
+        return np.concatenate([d, np.zeros(5 - len(d))])
+    if len(d) in (8, 12, 14) and not np.any(d[5:]):
+        return d[:5].copy()
+    raise InvalidInputError(
+        f"dist: expected (k1, k2, p1, p2[, k3]), got {len(d)} coefficients {d.tolist()}; "
+        "the rational/thin-prism/tilted models (k4..) are not supported by PinholeCamera"
+    )
+
+
+class PinholeCamera:
+    """Calibrated pinhole camera ``K (3, 3)``, ``dist = (k1, k2, p1, p2, k3)``, ``size = (w, h)`` px.
+
+    Methods are vectorised over ``(N, ...)`` rows. ``project`` returns a validity mask that is
+    False behind the camera (z <= 0), outside the image, or beyond the radius where the
+    distortion polynomial stops being monotonic (where a far-off point would wrongly fold back
+    into the image).
+    """
+
+    def __init__(self, K: ArrayLike, dist: ArrayLike = (0.0, 0.0, 0.0, 0.0, 0.0), size: ArrayLike = (640, 480), name: str = "camera") -> None:
+        K = as_array(K, "K", shape=(3, 3))
+        if K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise InvalidInputError(f"K: expected positive focal lengths fx, fy, got fx={K[0, 0]}, fy={K[1, 1]}")
+        if abs(K[0, 1]) > 1e-12 or np.any(np.abs(K[2] - [0.0, 0.0, 1.0]) > 1e-12) or abs(K[1, 0]) > 1e-12:
+            raise InvalidInputError(f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
+        self._K = K.copy()
+        self._dist = _check_dist(dist)
+        self._size = _check_size(size)
+        self.name = str(name)
+        self._r2max = max_valid_radius2(self._dist)
+        self._remap_cache: dict[Any, tuple[np.ndarray, np.ndarray, PinholeCamera]] = {}
+
+    # properties -----------------------------------------------------------------------------
+    @property
+    def K(self) -> np.ndarray:
+        return self._K.copy()
+
+    @property
+    def dist(self) -> np.ndarray:
+        """``(k1, k2, p1, p2, k3)``."""
+        return self._dist.copy()
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` px."""
+        return self._size
+
+    @property
+    def fx(self) -> float:
+        return float(self._K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self._K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self._K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self._K[1, 2])
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(np.any(self._dist))
+
+    def fov(self) -> tuple[float, float]:
+        """Horizontal and vertical field of view in rad (from the undistorted image edges)."""
+        w, h = self._size
+        edge = np.array([[-0.5, self.cy], [w - 0.5, self.cy], [self.cx, -0.5], [self.cx, h - 0.5]])
+        n = self.normalize(edge)
+        return float(np.arctan(-n[0, 0]) + np.arctan(n[1, 0])), float(np.arctan(-n[2, 1]) + np.arctan(n[3, 1]))
+
+    # projection -----------------------------------------------------------------------------
+    def in_image(self, uv: np.ndarray) -> np.ndarray:
+        """``(N,)`` mask of pixels inside the image area ``[-0.5, w - 0.5) x [-0.5, h - 0.5)``."""
+        w, h = self._size
+        return (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
+
+    def project(self, points_cam: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-frame points ``(N, 3)`` m -> ``uv (N, 2)`` px and ``valid (N,)``.
+
+        ``uv`` is NaN for points with z <= 0.
+        """
+        p = as_points(points_cam, "points_cam", 3)
+        z = p[:, 2]
+        front = z > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(front, p[:, 0] / z, np.nan)
+            y = np.where(front, p[:, 1] / z, np.nan)
+        uv = self._to_pixels(*distort(x, y, self._dist))
+        with np.errstate(invalid="ignore"):
+            valid = front & (x * x + y * y <= self._r2max) & self.in_image(uv)
+        return uv, valid
+
+    def _to_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        uv = np.empty((len(x), 2))
+        uv[:, 0] = self._K[0, 0] * x + self._K[0, 2]
+        uv[:, 1] = self._K[1, 1] * y + self._K[1, 2]
+        return uv
+
+    def normalize(self, uv: ArrayLike, return_valid: bool = False) -> Any:
+        """Pixels ``uv (N, 2)`` -> undistorted normalised coordinates ``(N, 2)`` (z = 1 plane)."""
+        uv = as_points(uv, "uv", 2)
+        xd = (uv[:, 0] - self._K[0, 2]) / self._K[0, 0]
+        yd = (uv[:, 1] - self._K[1, 2]) / self._K[1, 1]
+        x, y, ok = undistort(xd, yd, self._dist)
+        xy = np.stack([x, y], axis=1)
+        return (xy, ok) if return_valid else xy
+
+    def undistort_points(self, uv: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Distorted pixels ``uv (N, 2)`` -> ideal (distortion-free) pixels in the same ``K`` and a
+        ``valid (N,)`` mask (False where the inverse did not converge or left the monotonic region).
+
+        Same quantity as ``cv2.undistortPoints(uv, K, dist, P=K)``, solved by Newton's method to
+        1e-12 instead of OpenCV's fixed five iterations.
+        """
+        xy, ok = self.normalize(uv, return_valid=True)
+        return self._to_pixels(xy[:, 0], xy[:, 1]), ok
+
+    def unproject(self, uv: ArrayLike, depth: ArrayLike) -> np.ndarray:
+        """Pixels ``uv (N, 2)`` and depth along the optical axis ``z`` m (scalar or ``(N,)``)
+        -> camera-frame points ``(N, 3)``."""
+        xy = self.normalize(uv)
+        d = as_array(depth, "depth")
+        if d.ndim > 1 or (d.ndim == 1 and len(d) != len(xy)):
+            raise InvalidInputError(f"depth: expected a scalar or shape ({len(xy)},), got {d.shape}")
+        d = np.broadcast_to(d, (len(xy),))
+        return np.stack([xy[:, 0] * d, xy[:, 1] * d, d.astype(np.float64)], axis=1)
+
+    def bearing(self, uv: ArrayLike) -> np.ndarray:
+        """Pixels ``uv (N, 2)`` -> unit rays ``(N, 3)`` in the camera optical frame."""
+        xy = self.normalize(uv)
+        r = np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
+        return r / np.linalg.norm(r, axis=1, keepdims=True)
+
+    # images ---------------------------------------------------------------------------------
+    def undistorted_camera(self, alpha: float | None = None) -> PinholeCamera:
+        """Distortion-free camera of an undistorted image: same ``K`` (``alpha=None``), or OpenCV's
+        optimal new matrix (``alpha=0`` only valid pixels, ``1`` all source pixels kept)."""
+        import cv2
+
+        if alpha is None or not self.has_distortion:
+            K = self._K
+        else:
+            K, _ = cv2.getOptimalNewCameraMatrix(self._K, self._dist, self._size, float(alpha), self._size)
+            K[0, 1] = 0.0
+        return PinholeCamera(K, np.zeros(5), self._size, name=self.name + "_undistorted")
+
+    def undistort_image(self, image: np.ndarray, alpha: float | None = None, interpolation: int | None = None) -> np.ndarray:
+        """Remove distortion from an image of this camera (the remap tables are cached)."""
+        import cv2
+
+        check_image(image, "image")
+        if (image.shape[1], image.shape[0]) != self._size:
+            raise InvalidInputError(f"image: expected {self._size[0]}x{self._size[1]} px for this camera, got {image.shape[1]}x{image.shape[0]}")
+        key = alpha
+        if key not in self._remap_cache:
+            new = self.undistorted_camera(alpha)
+            m1, m2 = cv2.initUndistortRectifyMap(self._K, self._dist, None, new.K, self._size, cv2.CV_16SC2)
+            self._remap_cache[key] = (m1, m2, new)
+        m1, m2, _ = self._remap_cache[key]
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR if interpolation is None else interpolation)
+
+    def scaled(self, factor: float) -> PinholeCamera:
+        """The same camera for an image resized by ``factor`` (pixel-centre convention kept)."""
+        f = float(factor)
+        K = self._K.copy()
+        K[0, 0] *= f
+        K[1, 1] *= f
+        K[0, 2] = (K[0, 2] + 0.5) * f - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * f - 0.5
+        return PinholeCamera(K, self._dist, (round(self._size[0] * f), round(self._size[1] * f)), self.name)
+
+    # persistence ----------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """ROS ``camera_info`` layout (plumb_bob)."""
+        w, h = self._size
+        P = np.zeros((3, 4))
+        P[:, :3] = self._K
+        return {
+            "image_width": w,
+            "image_height": h,
+            "camera_name": self.name,
+            "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in self._K.ravel()]},
+            "distortion_model": "plumb_bob",
+            "distortion_coefficients": {"rows": 1, "cols": 5, "data": [float(v) for v in self._dist]},
+            "rectification_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in np.eye(3).ravel()]},
+            "projection_matrix": {"rows": 3, "cols": 4, "data": [float(v) for v in P.ravel()]},
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write a ROS ``camera_info`` YAML file atomically (readable by ROS and :meth:`load`)."""
+        from robopercept.camera.yaml_io import save_camera
+
+        save_camera(self, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PinholeCamera:
+        """Read a ROS ``camera_info`` YAML or an OpenCV ``FileStorage`` calibration YAML."""
+        from robopercept.camera.yaml_io import load_camera
+
+        return load_camera(path)
+
+    def allclose(self, other: PinholeCamera, atol: float = 1e-9) -> bool:
+        return self._size == other._size and bool(np.allclose(self._K, other._K, atol=atol) and np.allclose(self._dist, other._dist, atol=atol))
+
+    def __repr__(self) -> str:
+        k1, k2, p1, p2, k3 = self._dist
+        return (
+            f"PinholeCamera(fx={self.fx:.3f}, fy={self.fy:.3f}, cx={self.cx:.3f}, cy={self.cy:.3f}, "
+            f"dist=({k1:.4g}, {k2:.4g}, {p1:.4g}, {p2:.4g}, {k3:.4g}), size={self._size})"
+        )

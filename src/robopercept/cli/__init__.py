@@ -1,0 +1,1 @@
+"""The ``robopercept`` command-line interface."""

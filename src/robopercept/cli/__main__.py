@@ -1,0 +1,5 @@
+import sys
+
+from robopercept.cli.main import main
+
+sys.exit(main())

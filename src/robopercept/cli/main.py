@@ -1,0 +1,144 @@
+"""The ``robopercept`` command. Thin wrappers over :mod:`robopercept.pipelines`.
+
+User errors (bad input, unusable data) print one line and exit with status 2; ``--debug`` shows
+the traceback instead.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from robopercept.core.errors import RoboperceptError
+
+__all__ = ["cli", "main"]
+
+_DEBUG_ENV = "ROBOPERCEPT_DEBUG"
+
+
+def _echo_done(out: Path, report: Path, quiet: bool) -> None:
+    if not quiet:
+        click.echo(f"wrote {out}/")
+    click.echo(f"report: {report}")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="robopercept")
+@click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")
+def cli(debug: bool) -> None:
+    """robopercept: robot perception with one API and measured accuracy.
+
+    Every command runs on an embedded default input when given none, writes its outputs to --out
+    (metrics.json, PNG plots, report.html and the data files) and takes --seed and --quiet.
+    """
+    if debug:
+        os.environ[_DEBUG_ENV] = "1"
+
+
+@cli.command()
+def info() -> None:
+    """Version, platform and which optional extras are importable."""
+    import platform
+
+    import cv2
+    import numpy as np
+
+    import robopercept
+    from robopercept.core.extras import EXTRAS, available
+
+    click.echo(f"robopercept {robopercept.__version__}")
+    click.echo(f"python {platform.python_version()} on {platform.system()} {platform.machine()}")
+    click.echo(f"numpy {np.__version__}, opencv {cv2.__version__}")
+    missing_cv = [m for m in ("HOGDescriptor", "bgsegm", "omnidir", "ximgproc") if not hasattr(cv2, m)]
+    click.echo("opencv contrib modules: " + ("ok" if not missing_cv else f"MISSING {', '.join(missing_cv)} (is opencv-python installed over opencv-contrib?)"))
+    click.echo("extras:")
+    for extra, mods in EXTRAS.items():
+        have = [m for m in mods if available(m)]
+        state = "installed" if len(have) == len(mods) else ("partial: " + ", ".join(have) if have else "not installed")
+        click.echo(f"  [{extra}] {', '.join(mods)}: {state}")
+
+
+def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tuple[int, int]:
+    from robopercept.calib import parse_board
+
+    try:
+        return parse_board(value)
+    except RoboperceptError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+@cli.command()
+@click.argument("images", nargs=-1, type=click.Path(path_type=Path))
+@click.option("--board", default="9x6", show_default=True, callback=_parse_board, help="Inner corners COLSxROWS.")
+@click.option("--square", default=0.025, show_default=True, type=float, help="Square size in m.")
+@click.option("--views", default=20, show_default=True, type=int, help="Rendered views when no IMAGES are given.")
+@click.option("--out", default="out/calibrate", show_default=True, type=click.Path(path_type=Path), help="Output directory.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the rendered default input.")
+@click.option("--quiet", is_flag=True, help="No progress bar, only the report path.")
+def calibrate(images: tuple[Path, ...], board: tuple[int, int], square: float, views: int, out: Path, seed: int, quiet: bool) -> None:
+    """Calibrate a camera from chessboard IMAGES (files or directories).
+
+    Without IMAGES, renders VIEWS synthetic boards with known truth and reports the errors.
+    Writes camera.yaml (ROS camera_info), metrics.json, plots and report.html to --out.
+    """
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.calibration import run_calibration
+
+    with progress_bar(quiet) as update:
+        run = run_calibration(list(images) or None, out, board, square, seed, views, None if update is None else (lambda i, n: update("detecting boards", i, n)))
+    r = run.result
+    if not quiet:
+        click.echo(f"RMS {r.rms_px:.3f} px, fx {r.camera.fx:.2f}, fy {r.camera.fy:.2f}, cx {r.camera.cx:.2f}, cy {r.camera.cy:.2f}; "
+                   f"{len(r.used)} views used, {len(r.rejected)} rejected")
+        for name, reason in r.rejected:
+            click.echo(f"  rejected {name}: {reason}")
+        if not r.ok:
+            click.echo(f"warning: {r.reason}", err=True)
+    _echo_done(out, run.files["report"], quiet)
+
+
+@cli.command()
+@click.option("--out", default="out/demo", show_default=True, type=click.Path(path_type=Path), help="Output directory.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--quiet", is_flag=True)
+def demo(out: Path, seed: int, quiet: bool) -> None:
+    """Run every pipeline on embedded data and write one combined report."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.demo import run_demo
+
+    with progress_bar(quiet) as update:
+        run = run_demo(out, seed, update)
+    if not quiet:
+        for k, v in run.metrics.items():
+            if k.endswith(("rms_px", "err_pct", "err_px")):
+                click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, run.report_path, quiet)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, mapping robopercept errors to one line and exit status 2."""
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args or os.environ.get(_DEBUG_ENV) == "1"
+    try:
+        cli.main(args=args, prog_name="robopercept", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        return int(exc.exit_code)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 1
+    except RoboperceptError as exc:
+        if debug:
+            raise
+        click.echo(f"error: {exc}", err=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""Errors, validation, seeded RNG and atomic output: no domain types."""
+
+from robopercept.core.atomic import atomic_open, atomic_write_bytes, atomic_write_json, atomic_write_text
+from robopercept.core.errors import (
+    CalibrationError,
+    DatasetFormatError,
+    InvalidInputError,
+    MissingExtraError,
+    ModelFileError,
+    RoboperceptError,
+    SensorError,
+    ShapeError,
+)
+from robopercept.core.extras import require
+from robopercept.core.rng import make_rng
+
+__all__ = [
+    "CalibrationError",
+    "DatasetFormatError",
+    "InvalidInputError",
+    "MissingExtraError",
+    "ModelFileError",
+    "RoboperceptError",
+    "SensorError",
+    "ShapeError",
+    "atomic_open",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "make_rng",
+    "require",
+]

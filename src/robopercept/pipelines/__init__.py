@@ -1,0 +1,1 @@
+"""End-to-end pipelines composed from the stages; the CLI is a thin wrapper over these."""

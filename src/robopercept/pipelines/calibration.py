@@ -1,0 +1,175 @@
+"""Calibration pipeline: chessboard images (or rendered boards) -> camera.yaml, metrics, plots, report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robopercept.calib import CalibrationResult, calibrate_chessboard, parse_board, render_board_views, resolve_images
+from robopercept.calib.synthetic import SyntheticBoardViews
+from robopercept.camera import save_camera
+from robopercept.pipelines._common import check_outputs_not_inputs, run_meta, write_metrics
+from robopercept.viz import Report, new_figure, save_figure
+
+__all__ = ["CalibrationRun", "run_calibration"]
+
+OUTPUT_FILES = ("camera.yaml", "metrics.json", "reprojection_errors.png", "coverage.png", "undistorted.png", "report.html")
+
+
+@dataclass
+class CalibrationRun:
+    result: CalibrationResult
+    metrics: dict[str, float]
+    report: Report
+    out: Path
+    truth: SyntheticBoardViews | None = None
+    files: dict[str, Path] = field(default_factory=dict)
+
+
+def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[str, float]:
+    c, t = res.camera, truth.camera
+    m = {
+        "fx_err_pct": 100.0 * abs(c.fx - t.fx) / t.fx,
+        "fy_err_pct": 100.0 * abs(c.fy - t.fy) / t.fy,
+        "cx_err_px": abs(c.cx - t.cx),
+        "cy_err_px": abs(c.cy - t.cy),
+    }
+    errs = [np.linalg.norm(d.corners - tc, axis=1) for d, tc in zip(res.detections, truth.corners, strict=True) if d.found]
+    if errs:
+        e = np.concatenate(errs)
+        m["corner_err_rms_px"] = float(np.sqrt(np.mean(e * e)))
+    # reprojection of a dense grid through both models: how far apart the two lenses are
+    w, h = t.size
+    uu, vv = np.meshgrid(np.linspace(0, w - 1, 33), np.linspace(0, h - 1, 25))
+    rays = t.unproject(np.stack([uu.ravel(), vv.ravel()], 1), 1.0)
+    a, _ = t.project(rays)
+    b, _ = c.project(rays)
+    m["model_err_max_px"] = float(np.max(np.linalg.norm(a - b, axis=1)))
+    return m
+
+
+def _residual_figure(res: CalibrationResult) -> bytes:
+    fig, (ax1, ax2) = new_figure(1, 2, size=(10.5, 4.0))
+    names = [Path(n).name for n in res.used]
+    ax1.bar(range(len(names)), res.per_view_rms_px, color="#4477aa")
+    ax1.axhline(res.rms_px, color="k", ls="--", lw=1, label=f"overall RMS {res.rms_px:.3f} px")
+    ax1.set_xticks(range(len(names)), names, rotation=70, fontsize=7)
+    ax1.set_ylabel("RMS reprojection error [px]")
+    ax1.set_title("Per-view error")
+    ax1.legend()
+    r = np.concatenate(res.residuals())
+    ax2.scatter(r[:, 0], r[:, 1], s=3, alpha=0.5, color="#cc6677")
+    lim = max(0.5, float(np.abs(r).max()) * 1.1)
+    ax2.set_xlim(-lim, lim)
+    ax2.set_ylim(-lim, lim)
+    ax2.set_aspect("equal")
+    ax2.axhline(0, color="k", lw=0.5)
+    ax2.axvline(0, color="k", lw=0.5)
+    ax2.set_xlabel("residual u [px]")
+    ax2.set_ylabel("residual v [px]")
+    ax2.set_title("Corner residuals (all views)")
+    return save_figure(fig)
+
+
+def _coverage_figure(res: CalibrationResult) -> bytes:
+    fig, ax = new_figure(size=(6.4, 5.0))
+    w, h = res.camera.size
+    for uv in res.image_points:
+        ax.plot(uv[:, 0], uv[:, 1], ".", ms=2)
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_aspect("equal")
+    ax.set_title(f"Corner coverage ({100 * res.coverage():.0f} % of 8x6 cells)")
+    ax.set_xlabel("u [px]")
+    ax.set_ylabel("v [px]")
+    return save_figure(fig)
+
+
+def _undistort_figure(res: CalibrationResult, image: np.ndarray) -> bytes:
+    import cv2
+
+    und = res.camera.undistort_image(image)
+    fig, (a, b) = new_figure(1, 2, size=(10.5, 4.0))
+    for ax, im, title in ((a, image, "input"), (b, und, "undistorted")):
+        ax.imshow(im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2RGB), cmap="gray", vmin=0, vmax=255)
+        ax.set_title(title)
+        ax.axis("off")
+    return save_figure(fig)
+
+
+def run_calibration(
+    inputs: Sequence[str | Path] | None,
+    out: str | Path,
+    board: tuple[int, int] | str = (9, 6),
+    square: float = 0.025,
+    seed: int = 0,
+    n_views: int = 20,
+    progress: Callable[[int, int], None] | None = None,
+) -> CalibrationRun:
+    """Calibrate from ``inputs`` (files/directories) or, when None, from ``n_views`` rendered boards."""
+    import cv2
+
+    out = Path(out)
+    board = parse_board(board)
+    truth = None
+    if inputs:
+        paths = resolve_images(inputs)
+        check_outputs_not_inputs([out / f for f in OUTPUT_FILES], paths)
+        res = calibrate_chessboard([str(p) for p in paths], board, square, progress=progress)
+        first = cv2.imread(res.used[0], cv2.IMREAD_UNCHANGED)
+        source = [str(p) for p in paths]
+    else:
+        truth = render_board_views(n_views, board=board, square=square, seed=seed)
+        res = calibrate_chessboard(truth.images, board, square, names=truth.names, progress=progress)
+        first = truth.images[truth.names.index(res.used[0])]
+        source = f"rendered: {n_views} synthetic views, seed {seed}"
+
+    metrics = res.metrics()
+    if truth is not None:
+        metrics.update(_truth_metrics(res, truth))
+    meta = run_meta(
+        "calibrate",
+        inputs=source,
+        board=f"{board[0]}x{board[1]}",
+        square_m=square,
+        seed=seed,
+        ok=res.ok,
+        reason=res.reason,
+        views_used=res.used,
+        views_rejected=[{"image": n, "reason": r} for n, r in res.rejected],
+    )
+    files = {"camera": save_camera(res.camera, out / "camera.yaml"), "metrics": write_metrics(out / "metrics.json", metrics, meta)}
+    figs = {
+        "reprojection_errors.png": (_residual_figure(res), "Per-view RMS and corner residuals"),
+        "coverage.png": (_coverage_figure(res), "Where the used corners fall in the image"),
+        "undistorted.png": (_undistort_figure(res, first), f"{Path(res.used[0]).name} before and after undistortion"),
+    }
+    from robopercept.core.atomic import atomic_write_bytes
+
+    for name, (png, _) in figs.items():
+        files[name] = atomic_write_bytes(out / name, png)
+
+    report = Report("robopercept calibrate", meta={"board": meta["board"], "square": f"{square} m", "version": meta["robopercept_version"]})
+    s = report.section("Camera calibration")
+    s.status(res.ok, "Calibration OK" if res.ok else f"Calibration questionable: {res.reason}")
+    s.text(f"Input: {source if isinstance(source, str) else f'{len(source)} image(s)'}. "
+           f"{len(res.used)} view(s) used, {len(res.rejected)} rejected.")
+    intr = [["fx", res.camera.fx, res.std["fx"]], ["fy", res.camera.fy, res.std["fy"]], ["cx", res.camera.cx, res.std["cx"]], ["cy", res.camera.cy, res.std["cy"]]]
+    intr += [[k, float(v), res.std[k]] for k, v in zip(("k1", "k2", "p1", "p2", "k3"), res.camera.dist, strict=True)]
+    if truth is not None:
+        tv = [truth.camera.fx, truth.camera.fy, truth.camera.cx, truth.camera.cy, *truth.camera.dist]
+        intr = [[*row, float(t)] for row, t in zip(intr, tv, strict=True)]
+        s.table(intr, ["parameter", "estimate", "std (OpenCV)", "truth"])
+    else:
+        s.table(intr, ["parameter", "estimate", "std (OpenCV)"])
+    s.table({k: v for k, v in metrics.items() if not k.startswith("std_") and k not in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")})
+    if res.rejected:
+        s.table([[Path(n).name, r] for n, r in res.rejected], ["rejected image", "reason"])
+    for png, cap in figs.values():
+        s.figure(png, cap)
+    files["report"] = report.write(out / "report.html")
+    return CalibrationRun(res, metrics, report, out, truth, files)

@@ -1,0 +1,38 @@
+"""``robopercept demo``: every pipeline that exists, on embedded data, into one combined report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from robopercept.pipelines._common import run_meta, write_metrics
+from robopercept.pipelines.calibration import run_calibration
+from robopercept.viz import Report
+
+__all__ = ["DemoRun", "run_demo"]
+
+
+@dataclass
+class DemoRun:
+    out: Path
+    report_path: Path
+    metrics: dict[str, float]
+
+
+def run_demo(out: str | Path, seed: int = 0, progress: Callable[[str, int, int], None] | None = None) -> DemoRun:
+    """Run each pipeline into ``out/<pipeline>/`` and write ``out/report.html`` and ``out/metrics.json``."""
+    out = Path(out)
+    report = Report("robopercept demo", meta={"seed": seed})
+    metrics: dict[str, float] = {}
+
+    def stage(name: str) -> Callable[[int, int], None] | None:
+        return None if progress is None else (lambda i, n: progress(name, i, n))
+
+    cal = run_calibration(None, out / "calibration", seed=seed, progress=stage("calibration"))
+    report.extend(cal.report)
+    metrics.update({f"calibration_{k}": v for k, v in cal.metrics.items()})
+
+    write_metrics(out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration"]))
+    path = report.write(out / "report.html")
+    return DemoRun(out, path, metrics)

@@ -1,0 +1,33 @@
+"""Figure helpers on matplotlib's Agg backend (imported lazily, no display needed)."""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import Any
+
+from robopercept.core.atomic import atomic_write_bytes
+
+__all__ = ["new_figure", "save_figure"]
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6.4, 4.0)) -> tuple[Any, Any]:
+    """``(fig, axes)`` on a non-interactive Agg canvas (independent of pyplot's global state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols)
+    return fig, axes
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str] | None = None) -> bytes:
+    """Render ``fig`` to PNG bytes and, if ``path`` is given, write them atomically."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    data = buf.getvalue()
+    if path is not None:
+        atomic_write_bytes(Path(path), data)
+    return data
