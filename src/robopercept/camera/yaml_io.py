@@ -106,11 +106,12 @@ def load_camera(path: str | os.PathLike[str]) -> PinholeCamera:
     except (OSError, UnicodeDecodeError) as exc:
         raise DatasetFormatError(f"cannot read as text ({exc})", p) from None
     offset = 0
-    if text.startswith("%YAML:"):  # OpenCV's directive is not valid YAML 1.1
+    # OpenCV 3/4 write "%YAML:1.0" (not valid YAML), OpenCV 5 "%YAML 1.2" (PyYAML knows 1.1):
+    # drop the directive, the document itself parses as YAML 1.1
+    if text.startswith("%YAML"):
         first_nl = text.find("\n")
         text = text[first_nl + 1 :] if first_nl >= 0 else ""
         offset = 1
-    text = text.lstrip("-\n") if text.startswith("---") else text
     try:
         d = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
     except yaml.MarkedYAMLError as exc:

@@ -1,0 +1,6 @@
+"""Contract checks that every implementation of a protocol must pass (used by our tests, and
+usable by plug-in authors in theirs)."""
+
+from robopercept.testing.camera_contract import check_camera_model
+
+__all__ = ["check_camera_model"]

@@ -1,0 +1,141 @@
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from robopercept.calib import (
+    board_object_points,
+    calibrate_chessboard,
+    calibrate_from_points,
+    detect_board,
+    parse_board,
+    render_board,
+    render_board_views,
+)
+from robopercept.core.errors import CalibrationError, InvalidInputError
+from tests.conftest import need_dataset
+
+
+@pytest.fixture(scope="module")
+def views():
+    return render_board_views(20, seed=0)
+
+
+def test_real_opencv_left_images():
+    d = need_dataset("opencv_chessboard")
+    res = calibrate_chessboard(d, (9, 6))  # square = 1 unit, as in OpenCV's sample
+    assert len(res.used) == 13 and not res.rejected
+    assert res.rms_px < 0.45
+    assert abs(res.camera.fx - 536) / 536 < 0.01
+    assert abs(res.camera.fy - 536) / 536 < 0.01
+    assert abs(res.camera.cx - 342.37) < 3 and abs(res.camera.cy - 235.54) < 3
+    assert res.ok, res.reason
+    assert all(s > 0 for s in res.std.values())
+
+
+def test_rendered_views_recover_truth(views):
+    res = calibrate_chessboard(views.images, (9, 6), 0.025, names=views.names)
+    t = views.camera
+    assert res.rms_px < 0.35
+    assert abs(res.camera.fx - t.fx) / t.fx < 0.003
+    assert abs(res.camera.fy - t.fy) / t.fy < 0.003
+    assert abs(res.camera.cx - t.cx) < 2 and abs(res.camera.cy - t.cy) < 2
+    # board poses are metric (square given in m)
+    for T, Tt in zip(res.camera_T_board, views.camera_T_board, strict=True):
+        assert np.linalg.norm(T.translation - Tt.translation) < 0.005
+    # detected corners are within a fraction of a pixel of the truth
+    e = np.concatenate([np.linalg.norm(d.corners - c, axis=1) for d, c in zip(res.detections, views.corners, strict=True)])
+    assert np.sqrt(np.mean(e**2)) < 0.15
+
+
+def test_corner_noise_0p2_px(views):
+    rng = np.random.default_rng(5)
+    noisy = [c + rng.normal(0, 0.2, c.shape) for c in views.corners]
+    res = calibrate_from_points(board_object_points((9, 6), 0.025), noisy, views.camera.size)
+    t = views.camera
+    assert res.rms_px < 0.35
+    assert abs(res.camera.fx - t.fx) / t.fx < 0.003 and abs(res.camera.fy - t.fy) / t.fy < 0.003
+    assert abs(res.camera.cx - t.cx) < 2 and abs(res.camera.cy - t.cy) < 2
+
+
+def test_outlier_view_is_rejected(views):
+    corners = [c.copy() for c in views.corners]
+    rng = np.random.default_rng(0)
+    corners = [c + rng.normal(0, 0.1, c.shape) for c in corners]
+    corners[3] += rng.normal(0, 4.0, corners[3].shape)  # a view with mismatched corners
+    res = calibrate_from_points(board_object_points((9, 6), 0.025), corners, views.camera.size)
+    assert [n for n, _ in res.rejected] == ["view[3]"]
+    assert "outlier" in res.rejected[0][1]
+    assert abs(res.camera.fx - views.camera.fx) / views.camera.fx < 0.003
+
+
+def test_blurry_view_rejected(views):
+    T = views.camera_T_board[0]
+    sharp = detect_board(views.images[0], (9, 6))
+    blurry = detect_board(render_board(views.camera, T, (9, 6), 0.025, blur_sigma=4.0), (9, 6))
+    assert sharp.found and sharp.sharpness_px < 3
+    assert not blurry.found and "too blurry" in blurry.reason
+
+
+def test_bad_inputs(tmp_path, views):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "notes.txt").write_text("x")
+    with pytest.raises(InvalidInputError, match=r"empty: directory contains no images"):
+        calibrate_chessboard(empty)
+    with pytest.raises(InvalidInputError, match="no such file"):
+        calibrate_chessboard(tmp_path / "nope")
+
+    noboard = tmp_path / "noboard"
+    noboard.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(noboard / f"grey{i}.png"), np.full((480, 640), 120, np.uint8))
+    with pytest.raises(CalibrationError, match=r"only 0 usable view.*grey0\.png: board 9x6 not found"):
+        calibrate_chessboard(noboard)
+
+    two = tmp_path / "two"
+    two.mkdir()
+    for i in range(2):
+        cv2.imwrite(str(two / f"v{i}.png"), views.images[i])
+    with pytest.raises(CalibrationError, match="only 2 usable view.*need at least 3"):
+        calibrate_chessboard(two)
+
+    fake = tmp_path / "fake.png"
+    fake.write_text("this is not a png")
+    tiny = tmp_path / "tiny.png"
+    cv2.imwrite(str(tiny), np.zeros((1, 1), np.uint8))
+    with pytest.raises(CalibrationError, match=r"fake\.png: not a readable image.*tiny\.png: image is 1x1 px, too small"):
+        calibrate_chessboard([fake, tiny, two / "v0.png"])
+
+    with pytest.raises(CalibrationError, match=r"is --board right.*image\[0\]: board 7x5 not found"):
+        calibrate_chessboard(views.images[:4], (7, 5))
+    with pytest.raises(InvalidInputError, match="at least 3x3"):
+        parse_board("2x6")
+    with pytest.raises(InvalidInputError, match="COLSxROWS"):
+        parse_board("9by6")
+    with pytest.raises(InvalidInputError, match="square"):
+        calibrate_chessboard(views.images, (9, 6), square=-1)
+
+
+def test_mixed_sizes_and_unreadable_are_listed(tmp_path, views):
+    d = tmp_path / "mix"
+    d.mkdir()
+    for i in range(4):
+        cv2.imwrite(str(d / f"v{i}.png"), views.images[i])
+    cv2.imwrite(str(d / "small.png"), cv2.resize(views.images[5], (320, 240)))
+    (d / "broken.jpg").write_bytes(b"\xff\xd8garbage")
+    res = calibrate_chessboard(d, (9, 6), 0.025)
+    reasons = dict((p.split("/")[-1], r) for p, r in res.rejected)
+    assert reasons["broken.jpg"] == "not a readable image"
+    assert "differs from the other views" in reasons["small.png"]
+    assert len(res.used) == 4
+
+
+def test_inputs_not_modified(tmp_path):
+    d = need_dataset("opencv_chessboard")
+    local = tmp_path / "in"
+    shutil.copytree(d, local)
+    before = {p.name: p.read_bytes() for p in local.iterdir()}
+    calibrate_chessboard(local, (9, 6))
+    assert {p.name: p.read_bytes() for p in local.iterdir()} == before
