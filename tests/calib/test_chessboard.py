@@ -3,6 +3,7 @@ import shutil
 import cv2
 import numpy as np
 import pytest
+from tests.conftest import need_dataset
 
 from robopercept.calib import (
     board_object_points,
@@ -14,7 +15,6 @@ from robopercept.calib import (
     render_board_views,
 )
 from robopercept.core.errors import CalibrationError, InvalidInputError
-from tests.conftest import need_dataset
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,12 @@ def test_rendered_views_recover_truth(views):
     for T, Tt in zip(res.camera_T_board, views.camera_T_board, strict=True):
         assert np.linalg.norm(T.translation - Tt.translation) < 0.005
     # detected corners are within a fraction of a pixel of the truth
-    e = np.concatenate([np.linalg.norm(d.corners - c, axis=1) for d, c in zip(res.detections, views.corners, strict=True)])
+    e = np.concatenate(
+        [
+            np.linalg.norm(d.corners - c, axis=1)
+            for d, c in zip(res.detections, views.corners, strict=True)
+        ]
+    )
     assert np.sqrt(np.mean(e**2)) < 0.15
 
 
@@ -91,24 +96,31 @@ def test_bad_inputs(tmp_path, views):
     noboard.mkdir()
     for i in range(3):
         cv2.imwrite(str(noboard / f"grey{i}.png"), np.full((480, 640), 120, np.uint8))
-    with pytest.raises(CalibrationError, match=r"only 0 usable view.*grey0\.png: board 9x6 not found"):
+    with pytest.raises(
+        CalibrationError, match=r"only 0 usable view.*grey0\.png: board 9x6 not found"
+    ):
         calibrate_chessboard(noboard)
 
     two = tmp_path / "two"
     two.mkdir()
     for i in range(2):
         cv2.imwrite(str(two / f"v{i}.png"), views.images[i])
-    with pytest.raises(CalibrationError, match="only 2 usable view.*need at least 3"):
+    with pytest.raises(CalibrationError, match=r"only 2 usable view.*need at least 3"):
         calibrate_chessboard(two)
 
     fake = tmp_path / "fake.png"
     fake.write_text("this is not a png")
     tiny = tmp_path / "tiny.png"
     cv2.imwrite(str(tiny), np.zeros((1, 1), np.uint8))
-    with pytest.raises(CalibrationError, match=r"fake\.png: not a readable image.*tiny\.png: image is 1x1 px, too small"):
+    with pytest.raises(
+        CalibrationError,
+        match=r"fake\.png: not a readable image.*tiny\.png: image is 1x1 px, too small",
+    ):
         calibrate_chessboard([fake, tiny, two / "v0.png"])
 
-    with pytest.raises(CalibrationError, match=r"is --board right.*image\[0\]: board 7x5 not found"):
+    with pytest.raises(
+        CalibrationError, match=r"is --board right.*image\[0\]: board 7x5 not found"
+    ):
         calibrate_chessboard(views.images[:4], (7, 5))
     with pytest.raises(InvalidInputError, match="at least 3x3"):
         parse_board("2x6")

@@ -9,8 +9,16 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.testing import check_camera_model
 
 # the OpenCV sample camera (strong barrel distortion) and a mild one
-REAL = PinholeCamera([[536.07, 0, 342.37], [0, 536.02, 235.54], [0, 0, 1]], [-0.2651, -0.0467, 0.0018, -0.0003, 0.2523], (640, 480))
-MILD = PinholeCamera([[800.0, 0, 640.0], [0, 790.0, 360.0], [0, 0, 1]], [0.05, -0.02, 0.001, 0.0005, 0.0], (1280, 720))
+REAL = PinholeCamera(
+    [[536.07, 0, 342.37], [0, 536.02, 235.54], [0, 0, 1]],
+    [-0.2651, -0.0467, 0.0018, -0.0003, 0.2523],
+    (640, 480),
+)
+MILD = PinholeCamera(
+    [[800.0, 0, 640.0], [0, 790.0, 360.0], [0, 0, 1]],
+    [0.05, -0.02, 0.001, 0.0005, 0.0],
+    (1280, 720),
+)
 IDEAL = PinholeCamera([[500.0, 0, 320.0], [0, 500.0, 240.0], [0, 0, 1]], np.zeros(5), (640, 480))
 CRIT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-15)
 
@@ -37,7 +45,9 @@ def test_undistort_points_matches_opencv(cam):
     w, h = cam.size
     uv = np.stack([rng.uniform(0, w - 1, 100_000), rng.uniform(0, h - 1, 100_000)], 1)
     ours, ok = cam.undistort_points(uv)
-    ref = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, cam.dist, R=None, P=cam.K, criteria=CRIT).reshape(-1, 2)
+    ref = cv2.undistortPoints(
+        uv.reshape(-1, 1, 2), cam.K, cam.dist, R=None, P=cam.K, criteria=CRIT
+    ).reshape(-1, 2)
     assert ok.all()
     assert np.abs(ours - ref).max() < 1e-6
     # and it is the exact inverse of the distortion model
@@ -75,7 +85,7 @@ def test_bearing_and_fov():
     rays = IDEAL.bearing([[320, 240], [820, 240]])
     np.testing.assert_allclose(rays[0], [0, 0, 1])
     np.testing.assert_allclose(rays[1], np.array([1, 0, 1]) / np.sqrt(2))
-    hfov, vfov = IDEAL.fov()
+    hfov, _vfov = IDEAL.fov()
     assert hfov == pytest.approx(2 * np.arctan(320 / 500), abs=0.01)
 
 
@@ -86,7 +96,7 @@ def test_undistort_image_straightens_lines():
     x = np.linspace(-0.6, 0.6, 2000)
     uv, ok = cam.project(np.stack([x, np.full_like(x, 0.25), np.ones_like(x)], 1))
     for u, v in uv[ok]:
-        img[int(round(v)), int(round(u))] = 0
+        img[round(v), round(u)] = 0
     und = cam.undistort_image(img)
     rows, cols = np.nonzero(und < 128)
     fit = np.polyfit(cols, rows, 1)
@@ -99,7 +109,9 @@ def test_undistort_image_straightens_lines():
 def test_scaled():
     half = MILD.scaled(0.5)
     p = _points(MILD, 100)
-    np.testing.assert_allclose((MILD.project(p)[0] + 0.5) * 0.5 - 0.5, half.project(p)[0], atol=1e-9)
+    np.testing.assert_allclose(
+        (MILD.project(p)[0] + 0.5) * 0.5 - 0.5, half.project(p)[0], atol=1e-9
+    )
 
 
 def test_bad_input():

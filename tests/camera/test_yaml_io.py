@@ -1,12 +1,16 @@
 import cv2
-import numpy as np
 import pytest
 import yaml
 
 from robopercept.camera import PinholeCamera, load_camera
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
 
-CAM = PinholeCamera([[536.07, 0, 342.37], [0, 536.02, 235.54], [0, 0, 1]], [-0.2651, -0.0467, 0.0018, -0.0003, 0.2523], (640, 480), name="left")
+CAM = PinholeCamera(
+    [[536.07, 0, 342.37], [0, 536.02, 235.54], [0, 0, 1]],
+    [-0.2651, -0.0467, 0.0018, -0.0003, 0.2523],
+    (640, 480),
+    name="left",
+)
 
 
 def test_round_trip_ros(tmp_path):
@@ -58,16 +62,20 @@ def test_malformed_files(tmp_path):
     with pytest.raises(DatasetFormatError, match="no camera matrix"):
         load_camera(nok)
     fish = tmp_path / "fish.yaml"
-    fish.write_text("image_width: 640\nimage_height: 480\ndistortion_model: equidistant\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1,0,0,0,1]}\n")
+    fish.write_text(
+        "image_width: 640\nimage_height: 480\ndistortion_model: equidistant\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1,0,0,0,1]}\n"
+    )
     with pytest.raises(DatasetFormatError, match="equidistant"):
         load_camera(fish)
     wrong = tmp_path / "wrong.yaml"
-    wrong.write_text("image_width: 640\nimage_height: 480\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1]}\n")
+    wrong.write_text(
+        "image_width: 640\nimage_height: 480\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1]}\n"
+    )
     with pytest.raises(DatasetFormatError, match="rows x cols"):
         load_camera(wrong)
     with pytest.raises(InvalidInputError, match="not found"):
         load_camera(tmp_path / "missing.yaml")
     binf = tmp_path / "img.yaml"
     binf.write_bytes(bytes([0xFF, 0xD8, 0xFF, 0x00]))
-    with pytest.raises(DatasetFormatError, match="img.yaml"):
+    with pytest.raises(DatasetFormatError, match=r"img\.yaml"):
         load_camera(binf)

@@ -3,7 +3,12 @@ import pytest
 
 from robopercept import errors
 from robopercept.core import atomic_write_json, atomic_write_text, make_rng, require
-from robopercept.core.errors import DatasetFormatError, InvalidInputError, MissingExtraError, ShapeError
+from robopercept.core.errors import (
+    DatasetFormatError,
+    InvalidInputError,
+    MissingExtraError,
+    ShapeError,
+)
 
 
 def test_hierarchy():
@@ -48,5 +53,7 @@ def test_shape_error_message():
 
     with pytest.raises(ShapeError, match=r"uv: expected shape \(\*, 2\), got \(3, 3\)"):
         as_points(np.zeros((3, 3)), "uv", 2)
-    with pytest.raises(InvalidInputError, match=r"expected finite values, got .*nan.* at index \(1, 0\)"):
+    with pytest.raises(
+        InvalidInputError, match=r"expected finite values, got .*nan.* at index \(1, 0\)"
+    ):
         as_points([[0, 0], [np.nan, 1]], "uv", 2)

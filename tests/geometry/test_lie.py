@@ -9,7 +9,9 @@ from robopercept.geometry import SE2, SE3, SO3, angle_diff, circular_mean, wrap_
 coord = st.floats(-50, 50, allow_nan=False)
 angle = st.floats(-np.pi + 1e-6, np.pi - 1e-6)
 se2 = st.builds(SE2, coord, coord, st.floats(-10, 10))
-rotvec = st.lists(st.floats(-1.8, 1.8), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) < np.pi - 1e-3)
+rotvec = st.lists(st.floats(-1.8, 1.8), min_size=3, max_size=3).filter(
+    lambda v: np.linalg.norm(v) < np.pi - 1e-3
+)
 so3 = rotvec.map(SO3.exp)
 se3 = st.builds(lambda r, t: SE3(r, t), so3, st.lists(coord, min_size=3, max_size=3))
 

@@ -19,8 +19,13 @@ from robopercept.types import (
 
 def _dets(n, offset=0.0):
     xy = np.arange(n, dtype=float)[:, None] + offset
-    return Detections(np.hstack([xy, xy, xy + 2, xy + 3]), score=np.linspace(0.1, 0.9, n), class_id=np.arange(n) % 2,
-                      polygon=[np.zeros((4, 2)) + i for i in range(n)], data={"area_m2": np.arange(n) * 1.5})
+    return Detections(
+        np.hstack([xy, xy, xy + 2, xy + 3]),
+        score=np.linspace(0.1, 0.9, n),
+        class_id=np.arange(n) % 2,
+        polygon=[np.zeros((4, 2)) + i for i in range(n)],
+        data={"area_m2": np.arange(n) * 1.5},
+    )
 
 
 def test_detections_indexing_and_concat():
@@ -82,10 +87,12 @@ def test_gaussian_and_particles():
     p = ParticleSet(np.arange(8.0).reshape(4, 2), [0.0, 0.0, np.log(2.0), -np.inf])
     np.testing.assert_allclose(p.weights, [0.25, 0.25, 0.5, 0.0])
     assert p.ess == pytest.approx(1 / (0.0625 * 2 + 0.25))
-    np.testing.assert_allclose(p.mean(), [0.25 * 0 + 0.25 * 2 + 0.5 * 4, 0.25 * 1 + 0.25 * 3 + 0.5 * 5])
+    np.testing.assert_allclose(
+        p.mean(), [0.25 * 0 + 0.25 * 2 + 0.5 * 4, 0.25 * 1 + 0.25 * 3 + 0.5 * 5]
+    )
     dead = ParticleSet(np.zeros((3, 2)), np.full(3, -np.inf))
     assert dead.degenerate and np.allclose(dead.weights, 1 / 3)
-    with pytest.raises(InvalidInputError, match="NaN|nan"):
+    with pytest.raises(InvalidInputError, match=r"NaN|nan"):
         ParticleSet(np.zeros((2, 2)), [0.0, np.nan])
     assert len(p[p.weights > 0.1]) == 3
 

@@ -9,7 +9,13 @@ from robopercept.calib.chessboard import (
     parse_board,
     resolve_images,
 )
-from robopercept.calib.synthetic import SyntheticBoardViews, board_object_points, default_camera, render_board, render_board_views
+from robopercept.calib.synthetic import (
+    SyntheticBoardViews,
+    board_object_points,
+    default_camera,
+    render_board,
+    render_board_views,
+)
 
 __all__ = [
     "BoardDetection",

@@ -35,7 +35,19 @@ __all__ = [
     "resolve_images",
 ]
 
-IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pbm", ".webp", ".jp2")
+IMAGE_EXTENSIONS = (
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".bmp",
+    ".tif",
+    ".tiff",
+    ".pgm",
+    ".ppm",
+    ".pbm",
+    ".webp",
+    ".jp2",
+)
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 
@@ -46,12 +58,16 @@ def parse_board(board: object) -> tuple[int, int]:
         try:
             cols, rows = (int(p) for p in parts)
         except ValueError:
-            raise InvalidInputError(f"board: expected COLSxROWS inner corners such as '9x6', got {board!r}") from None
+            raise InvalidInputError(
+                f"board: expected COLSxROWS inner corners such as '9x6', got {board!r}"
+            ) from None
     else:
         try:
             cols, rows = (int(v) for v in board)  # type: ignore[union-attr]
         except (TypeError, ValueError):
-            raise InvalidInputError(f"board: expected (cols, rows) inner corners, got {board!r}") from None
+            raise InvalidInputError(
+                f"board: expected (cols, rows) inner corners, got {board!r}"
+            ) from None
     if cols < 3 or rows < 3:
         raise InvalidInputError(f"board: expected at least 3x3 inner corners, got {cols}x{rows}")
     return cols, rows
@@ -63,9 +79,13 @@ def resolve_images(inputs: Iterable[str | os.PathLike[str]]) -> list[Path]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS)
+            found = sorted(
+                f for f in p.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
+            )
             if not found:
-                raise InvalidInputError(f"{p}: directory contains no images (looked for {', '.join(IMAGE_EXTENSIONS)})")
+                raise InvalidInputError(
+                    f"{p}: directory contains no images (looked for {', '.join(IMAGE_EXTENSIONS)})"
+                )
             out.extend(found)
         elif p.exists():
             out.append(p)
@@ -110,11 +130,16 @@ def _subpix_window(corners: np.ndarray, board: tuple[int, int]) -> int:
     so the window cannot reach a neighbouring corner on small or steeply tilted boards."""
     cols, rows = board
     g = corners.reshape(rows, cols, 2)
-    d = min(np.linalg.norm(np.diff(g, axis=0), axis=2).min(), np.linalg.norm(np.diff(g, axis=1), axis=2).min())
+    d = min(
+        np.linalg.norm(np.diff(g, axis=0), axis=2).min(),
+        np.linalg.norm(np.diff(g, axis=1), axis=2).min(),
+    )
     return int(np.clip(np.floor(0.4 * d), 2, 11))
 
 
-def detect_board(image: Any, board: tuple[int, int], name: str = "image", max_blur_px: float = 5.0) -> BoardDetection:
+def detect_board(
+    image: Any, board: tuple[int, int], name: str = "image", max_blur_px: float = 5.0
+) -> BoardDetection:
     """Find the inner corners of a ``board = (cols, rows)`` chessboard in one image (path or array)."""
     import cv2
 
@@ -125,7 +150,9 @@ def detect_board(image: Any, board: tuple[int, int], name: str = "image", max_bl
     size = (w, h)
     cols, rows = board
     if min(w, h) < 4 * (min(cols, rows) + 1) or max(w, h) < 4 * (max(cols, rows) + 1):
-        return BoardDetection(name, size, reason=f"image is {w}x{h} px, too small for a {cols}x{rows} board")
+        return BoardDetection(
+            name, size, reason=f"image is {w}x{h} px, too small for a {cols}x{rows} board"
+        )
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
     ok, corners = cv2.findChessboardCorners(gray, board, flags=flags)
     method = "classic"
@@ -135,12 +162,18 @@ def detect_board(image: Any, board: tuple[int, int], name: str = "image", max_bl
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
         corners = cv2.cornerSubPix(gray, c.reshape(-1, 1, 2), (win, win), (-1, -1), crit)
     else:
-        ok, corners = cv2.findChessboardCornersSB(gray, board, flags=cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
+        ok, corners = cv2.findChessboardCornersSB(
+            gray, board, flags=cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY
+        )
         method = "sector"
     if not ok:
         return BoardDetection(name, size, reason=f"board {cols}x{rows} not found")
     corners = corners.reshape(-1, 2).astype(np.float64)
-    sharp = float(cv2.estimateChessboardSharpness(gray, board, corners.astype(np.float32).reshape(-1, 1, 2))[0][0])
+    sharp = float(
+        cv2.estimateChessboardSharpness(gray, board, corners.astype(np.float32).reshape(-1, 1, 2))[
+            0
+        ][0]
+    )
     det = BoardDetection(name, size, corners, sharp, method)
     if sharp > max_blur_px:
         det.reason = f"too blurry (edge width {sharp:.1f} px > {max_blur_px:g} px)"
@@ -186,7 +219,13 @@ class CalibrationResult:
     def metrics(self) -> dict[str, float]:
         """Flat metrics for ``metrics.json``."""
         c = self.camera
-        m: dict[str, float] = {"rms_px": self.rms_px, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy}
+        m: dict[str, float] = {
+            "rms_px": self.rms_px,
+            "fx": c.fx,
+            "fy": c.fy,
+            "cx": c.cx,
+            "cy": c.cy,
+        }
         m.update({k: float(v) for k, v in zip(("k1", "k2", "p1", "p2", "k3"), c.dist, strict=True)})
         m.update({f"std_{k}": v for k, v in self.std.items()})
         m["views_used"] = len(self.used)
@@ -231,12 +270,16 @@ def calibrate_from_points(
     rejected: list[tuple[str, str]] = []
     keep = list(range(len(imgs)))
     for attempt in range(2):
-        O = [obj.astype(np.float32)] * len(keep)
-        I = [imgs[i].astype(np.float32).reshape(-1, 1, 2) for i in keep]
+        obj_pts = [obj.astype(np.float32)] * len(keep)
+        img_pts = [imgs[i].astype(np.float32).reshape(-1, 1, 2) for i in keep]
         try:
-            rms, K, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(O, I, tuple(image_size), None, None, flags=flags)
+            rms, K, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(
+                obj_pts, img_pts, tuple(image_size), None, None, flags=flags
+            )
         except cv2.error as exc:
-            raise CalibrationError(f"OpenCV calibration failed: {str(exc).strip().splitlines()[-1]}") from None
+            raise CalibrationError(
+                f"OpenCV calibration failed: {str(exc).strip().splitlines()[-1]}"
+            ) from None
         per_view = per_view.ravel()
         if not reject_outliers or attempt == 1:
             break
@@ -246,7 +289,12 @@ def calibrate_from_points(
         if not bad or len(keep) - len(bad) < min_views:
             break
         for k in bad:
-            rejected.append((names[keep[k]], f"reprojection outlier ({per_view[k]:.2f} px RMS vs median {med:.2f} px)"))
+            rejected.append(
+                (
+                    names[keep[k]],
+                    f"reprojection outlier ({per_view[k]:.2f} px RMS vs median {med:.2f} px)",
+                )
+            )
         keep = [i for k, i in enumerate(keep) if k not in bad]
     cam = PinholeCamera(K, dist.ravel()[:5], image_size)
     std = {k: float(v) for k, v in zip(INTRINSIC_NAMES, std_int.ravel()[:9], strict=True)}
@@ -263,10 +311,14 @@ def calibrate_from_points(
     )
     problems = []
     if rms > max_rms_px:
-        problems.append(f"RMS reprojection error {rms:.2f} px > {max_rms_px:g} px (check the board size and the corner detections)")
+        problems.append(
+            f"RMS reprojection error {rms:.2f} px > {max_rms_px:g} px (check the board size and the corner detections)"
+        )
     rel = max(std["fx"] / cam.fx, std["fy"] / cam.fy)
     if not np.isfinite(rel) or rel > 0.02:
-        problems.append(f"focal length poorly constrained (std {100 * rel:.1f} % of f): add views with more tilt and coverage")
+        problems.append(
+            f"focal length poorly constrained (std {100 * rel:.1f} % of f): add views with more tilt and coverage"
+        )
     if problems:
         result.ok, result.reason = False, "; ".join(problems)
     return result
@@ -309,7 +361,10 @@ def calibrate_chessboard(
 
     dets: list[BoardDetection] = [None] * len(items)  # type: ignore[list-item]
     with ThreadPoolExecutor(max_workers=workers or min(4, os.cpu_count() or 1)) as pool:
-        futures = [pool.submit(detect_board, it, board, n, max_blur_px) for it, n in zip(items, names, strict=True)]
+        futures = [
+            pool.submit(detect_board, it, board, n, max_blur_px)
+            for it, n in zip(items, names, strict=True)
+        ]
         for i, fut in enumerate(futures):
             dets[i] = fut.result()
             if progress is not None:
@@ -324,8 +379,14 @@ def calibrate_chessboard(
     rejected = [(d.name, d.reason) for d in dets if not d.found]
     if len(good) < min_views:
         listing = "; ".join(f"{n}: {r}" for n, r in rejected) or "none rejected"
-        hint = " (is --board right? it counts inner corners)" if any("not found" in r for _, r in rejected) else ""
-        raise CalibrationError(f"only {len(good)} usable view(s) of {len(dets)}, need at least {min_views}{hint}: {listing}")
+        hint = (
+            " (is --board right? it counts inner corners)"
+            if any("not found" in r for _, r in rejected)
+            else ""
+        )
+        raise CalibrationError(
+            f"only {len(good)} usable view(s) of {len(dets)}, need at least {min_views}{hint}: {listing}"
+        )
     result = calibrate_from_points(
         board_object_points(board, square),
         [d.corners for d in good],  # type: ignore[misc]

@@ -17,7 +17,14 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.geometry import SE3, SO3
 
-__all__ = ["SyntheticBoardViews", "board_object_points", "default_camera", "render_board", "render_board_views", "sample_board_pose"]
+__all__ = [
+    "SyntheticBoardViews",
+    "board_object_points",
+    "default_camera",
+    "render_board",
+    "render_board_views",
+    "sample_board_pose",
+]
 
 
 def default_camera() -> PinholeCamera:
@@ -49,13 +56,27 @@ class SyntheticBoardViews:
         return [f"synthetic_{i:02d}.png" for i in range(len(self.images))]
 
 
-def sample_board_pose(camera: PinholeCamera, board: tuple[int, int], square: float, rng: np.random.Generator, max_tilt_deg: float = 40.0, margin_px: float = 12.0) -> SE3:
+def sample_board_pose(
+    camera: PinholeCamera,
+    board: tuple[int, int],
+    square: float,
+    rng: np.random.Generator,
+    max_tilt_deg: float = 40.0,
+    margin_px: float = 12.0,
+) -> SE3:
     """A random ``camera_T_board`` with the whole board (and its white border) inside the image."""
     cols, rows = board
     w, h = camera.size
     obj = board_object_points(board, square)
     centre = np.array([(cols - 1) * square / 2, (rows - 1) * square / 2, 0.0])
-    border = np.array([[-square, -square, 0], [cols * square, -square, 0], [cols * square, rows * square, 0], [-square, rows * square, 0]])
+    border = np.array(
+        [
+            [-square, -square, 0],
+            [cols * square, -square, 0],
+            [cols * square, rows * square, 0],
+            [-square, rows * square, 0],
+        ]
+    )
     width_m = (cols + 1) * square
     for _ in range(500):
         frac = rng.uniform(0.35, 0.75)
@@ -66,9 +87,16 @@ def sample_board_pose(camera: PinholeCamera, board: tuple[int, int], square: flo
         ray = camera.unproject(uv_c, z)[0]
         T = SE3(R, ray - R.act(centre))
         uv, valid = camera.project(T.act(np.concatenate([obj, border])))
-        if valid.all() and np.all(uv >= margin_px) and np.all(uv[:, 0] < w - margin_px) and np.all(uv[:, 1] < h - margin_px):
+        if (
+            valid.all()
+            and np.all(uv >= margin_px)
+            and np.all(uv[:, 0] < w - margin_px)
+            and np.all(uv[:, 1] < h - margin_px)
+        ):
             return T
-    raise InvalidInputError(f"board {cols}x{rows} with square {square} m does not fit in a {w}x{h} image")
+    raise InvalidInputError(
+        f"board {cols}x{rows} with square {square} m does not fit in a {w}x{h} image"
+    )
 
 
 @lru_cache(maxsize=4)
@@ -117,7 +145,13 @@ def render_board(
     ix = np.floor(bx / square).astype(np.int64) + 1
     iy = np.floor(by / square).astype(np.int64) + 1
     on_squares = hit & (ix >= 0) & (ix <= cols) & (iy >= 0) & (iy <= rows)
-    on_paper = hit & (bx > -1.8 * square) & (bx < (cols + 0.8) * square) & (by > -1.8 * square) & (by < (rows + 0.8) * square)
+    on_paper = (
+        hit
+        & (bx > -1.8 * square)
+        & (bx < (cols + 0.8) * square)
+        & (by > -1.8 * square)
+        & (by < (rows + 0.8) * square)
+    )
     hh, ww = xy.shape[:2]
     yy, xx = np.mgrid[0:hh, 0:ww]
     background = 95.0 + 25.0 * np.sin(xx / (37.0 * supersample)) * np.cos(yy / (23.0 * supersample))
@@ -125,7 +159,9 @@ def render_board(
     img = np.where(on_squares & ((ix + iy) % 2 == 0), 38.0, img)
     lighting = 0.85 + 0.25 * (xx / ww) * (1.0 - 0.5 * yy / hh)
     img = img * lighting
-    img = img.reshape(hh // supersample, supersample, ww // supersample, supersample).mean(axis=(1, 3))
+    img = img.reshape(hh // supersample, supersample, ww // supersample, supersample).mean(
+        axis=(1, 3)
+    )
     if blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
     if noise_std > 0:

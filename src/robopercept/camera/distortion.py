@@ -18,7 +18,9 @@ def distort(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray,
     if x.ndim == 1 and len(x) > CHUNK:
         xd, yd = np.empty_like(x), np.empty_like(y)
         for s in range(0, len(x), CHUNK):
-            xd[s : s + CHUNK], yd[s : s + CHUNK] = _distort(x[s : s + CHUNK], y[s : s + CHUNK], dist)
+            xd[s : s + CHUNK], yd[s : s + CHUNK] = _distort(
+                x[s : s + CHUNK], y[s : s + CHUNK], dist
+            )
         return xd, yd
     return _distort(x, y, dist)
 
@@ -72,7 +74,14 @@ def undistort(
 
 
 def _newton_block(
-    x: np.ndarray, y: np.ndarray, xd: np.ndarray, yd: np.ndarray, dist: np.ndarray, tol: float, max_iter: int, r2max: float
+    x: np.ndarray,
+    y: np.ndarray,
+    xd: np.ndarray,
+    yd: np.ndarray,
+    dist: np.ndarray,
+    tol: float,
+    max_iter: int,
+    r2max: float,
 ) -> np.ndarray:
     """Newton iterations in place on views ``x, y``; returns the converged mask."""
     k1, k2, p1, p2, k3 = dist

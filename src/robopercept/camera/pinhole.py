@@ -50,12 +50,26 @@ class PinholeCamera:
     into the image).
     """
 
-    def __init__(self, K: ArrayLike, dist: ArrayLike = (0.0, 0.0, 0.0, 0.0, 0.0), size: ArrayLike = (640, 480), name: str = "camera") -> None:
+    def __init__(
+        self,
+        K: ArrayLike,
+        dist: ArrayLike = (0.0, 0.0, 0.0, 0.0, 0.0),
+        size: ArrayLike = (640, 480),
+        name: str = "camera",
+    ) -> None:
         K = as_array(K, "K", shape=(3, 3))
         if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise InvalidInputError(f"K: expected positive focal lengths fx, fy, got fx={K[0, 0]}, fy={K[1, 1]}")
-        if abs(K[0, 1]) > 1e-12 or np.any(np.abs(K[2] - [0.0, 0.0, 1.0]) > 1e-12) or abs(K[1, 0]) > 1e-12:
-            raise InvalidInputError(f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
+            raise InvalidInputError(
+                f"K: expected positive focal lengths fx, fy, got fx={K[0, 0]}, fy={K[1, 1]}"
+            )
+        if (
+            abs(K[0, 1]) > 1e-12
+            or np.any(np.abs(K[2] - [0.0, 0.0, 1.0]) > 1e-12)
+            or abs(K[1, 0]) > 1e-12
+        ):
+            raise InvalidInputError(
+                f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}"
+            )
         self._K = K.copy()
         self._dist = _check_dist(dist)
         self._size = _check_size(size)
@@ -103,7 +117,9 @@ class PinholeCamera:
         w, h = self._size
         edge = np.array([[-0.5, self.cy], [w - 0.5, self.cy], [self.cx, -0.5], [self.cx, h - 0.5]])
         n = self.normalize(edge)
-        return float(np.arctan(-n[0, 0]) + np.arctan(n[1, 0])), float(np.arctan(-n[2, 1]) + np.arctan(n[3, 1]))
+        return float(np.arctan(-n[0, 0]) + np.arctan(n[1, 0])), float(
+            np.arctan(-n[2, 1]) + np.arctan(n[3, 1])
+        )
 
     # projection -----------------------------------------------------------------------------
     def in_image(self, uv: np.ndarray) -> np.ndarray:
@@ -158,7 +174,9 @@ class PinholeCamera:
         xy = self.normalize(uv)
         d = as_array(depth, "depth")
         if d.ndim > 1 or (d.ndim == 1 and len(d) != len(xy)):
-            raise InvalidInputError(f"depth: expected a scalar or shape ({len(xy)},), got {d.shape}")
+            raise InvalidInputError(
+                f"depth: expected a scalar or shape ({len(xy)},), got {d.shape}"
+            )
         d = np.broadcast_to(d, (len(xy),))
         return np.stack([xy[:, 0] * d, xy[:, 1] * d, d.astype(np.float64)], axis=1)
 
@@ -177,24 +195,34 @@ class PinholeCamera:
         if alpha is None or not self.has_distortion:
             K = self._K
         else:
-            K, _ = cv2.getOptimalNewCameraMatrix(self._K, self._dist, self._size, float(alpha), self._size)
+            K, _ = cv2.getOptimalNewCameraMatrix(
+                self._K, self._dist, self._size, float(alpha), self._size
+            )
             K[0, 1] = 0.0
         return PinholeCamera(K, np.zeros(5), self._size, name=self.name + "_undistorted")
 
-    def undistort_image(self, image: np.ndarray, alpha: float | None = None, interpolation: int | None = None) -> np.ndarray:
+    def undistort_image(
+        self, image: np.ndarray, alpha: float | None = None, interpolation: int | None = None
+    ) -> np.ndarray:
         """Remove distortion from an image of this camera (the remap tables are cached)."""
         import cv2
 
         check_image(image, "image")
         if (image.shape[1], image.shape[0]) != self._size:
-            raise InvalidInputError(f"image: expected {self._size[0]}x{self._size[1]} px for this camera, got {image.shape[1]}x{image.shape[0]}")
+            raise InvalidInputError(
+                f"image: expected {self._size[0]}x{self._size[1]} px for this camera, got {image.shape[1]}x{image.shape[0]}"
+            )
         key = alpha
         if key not in self._remap_cache:
             new = self.undistorted_camera(alpha)
-            m1, m2 = cv2.initUndistortRectifyMap(self._K, self._dist, None, new.K, self._size, cv2.CV_16SC2)
+            m1, m2 = cv2.initUndistortRectifyMap(
+                self._K, self._dist, None, new.K, self._size, cv2.CV_16SC2
+            )
             self._remap_cache[key] = (m1, m2, new)
         m1, m2, _ = self._remap_cache[key]
-        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR if interpolation is None else interpolation)
+        return cv2.remap(
+            image, m1, m2, cv2.INTER_LINEAR if interpolation is None else interpolation
+        )
 
     def scaled(self, factor: float) -> PinholeCamera:
         """The same camera for an image resized by ``factor`` (pixel-centre convention kept)."""
@@ -204,7 +232,9 @@ class PinholeCamera:
         K[1, 1] *= f
         K[0, 2] = (K[0, 2] + 0.5) * f - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * f - 0.5
-        return PinholeCamera(K, self._dist, (round(self._size[0] * f), round(self._size[1] * f)), self.name)
+        return PinholeCamera(
+            K, self._dist, (round(self._size[0] * f), round(self._size[1] * f)), self.name
+        )
 
     # persistence ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -218,8 +248,16 @@ class PinholeCamera:
             "camera_name": self.name,
             "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in self._K.ravel()]},
             "distortion_model": "plumb_bob",
-            "distortion_coefficients": {"rows": 1, "cols": 5, "data": [float(v) for v in self._dist]},
-            "rectification_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in np.eye(3).ravel()]},
+            "distortion_coefficients": {
+                "rows": 1,
+                "cols": 5,
+                "data": [float(v) for v in self._dist],
+            },
+            "rectification_matrix": {
+                "rows": 3,
+                "cols": 3,
+                "data": [float(v) for v in np.eye(3).ravel()],
+            },
             "projection_matrix": {"rows": 3, "cols": 4, "data": [float(v) for v in P.ravel()]},
         }
 
@@ -237,7 +275,10 @@ class PinholeCamera:
         return load_camera(path)
 
     def allclose(self, other: PinholeCamera, atol: float = 1e-9) -> bool:
-        return self._size == other._size and bool(np.allclose(self._K, other._K, atol=atol) and np.allclose(self._dist, other._dist, atol=atol))
+        return self._size == other._size and bool(
+            np.allclose(self._K, other._K, atol=atol)
+            and np.allclose(self._dist, other._dist, atol=atol)
+        )
 
     def __repr__(self) -> str:
         k1, k2, p1, p2, k3 = self._dist

@@ -48,7 +48,9 @@ def _matrix(value: Any, key: str, path: object) -> np.ndarray:
         rows, cols = value.get("rows"), value.get("cols")
         if rows is not None and cols is not None:
             if int(rows) * int(cols) != data.size:
-                raise DatasetFormatError(f"{key!r}: rows x cols = {rows}x{cols} but data has {data.size} values", path)
+                raise DatasetFormatError(
+                    f"{key!r}: rows x cols = {rows}x{cols} but data has {data.size} values", path
+                )
             return data.reshape(int(rows), int(cols))
         return data
     try:
@@ -67,17 +69,24 @@ def _first(d: dict[str, Any], keys: tuple[str, ...]) -> tuple[str, Any] | None:
 def camera_from_dict(d: dict[str, Any], path: object = "<dict>") -> PinholeCamera:
     """Build a camera from a parsed ROS ``camera_info`` or OpenCV calibration mapping."""
     if not isinstance(d, dict):
-        raise DatasetFormatError(f"expected a YAML mapping of calibration keys, got {type(d).__name__}", path)
+        raise DatasetFormatError(
+            f"expected a YAML mapping of calibration keys, got {type(d).__name__}", path
+        )
     kk = _first(d, _K_KEYS)
     if kk is None:
-        raise DatasetFormatError(f"no camera matrix (looked for {', '.join(_K_KEYS)}); keys present: {sorted(d)}", path)
+        raise DatasetFormatError(
+            f"no camera matrix (looked for {', '.join(_K_KEYS)}); keys present: {sorted(d)}", path
+        )
     K = _matrix(kk[1], kk[0], path)
     if K.size != 9:
         raise DatasetFormatError(f"{kk[0]!r}: expected 9 values (3x3), got {K.size}", path)
     K = K.reshape(3, 3)
     model = str(d.get("distortion_model", "plumb_bob"))
     if model not in ("plumb_bob", "rational_polynomial", "radtan"):
-        raise DatasetFormatError(f"distortion_model {model!r} is not supported (plumb_bob, rational_polynomial with k4..k6 = 0)", path)
+        raise DatasetFormatError(
+            f"distortion_model {model!r} is not supported (plumb_bob, rational_polynomial with k4..k6 = 0)",
+            path,
+        )
     dd = _first(d, _D_KEYS)
     dist = np.zeros(5) if dd is None else _matrix(dd[1], dd[0], path).ravel()
     w = _first(d, _W_KEYS)
@@ -113,7 +122,7 @@ def load_camera(path: str | os.PathLike[str]) -> PinholeCamera:
         text = text[first_nl + 1 :] if first_nl >= 0 else ""
         offset = 1
     try:
-        d = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        d = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 + offset if exc.problem_mark else None
         raise DatasetFormatError(f"invalid YAML: {exc.problem}", p, line) from None

@@ -52,12 +52,25 @@ def info() -> None:
     click.echo(f"robopercept {robopercept.__version__}")
     click.echo(f"python {platform.python_version()} on {platform.system()} {platform.machine()}")
     click.echo(f"numpy {np.__version__}, opencv {cv2.__version__}")
-    missing_cv = [m for m in ("HOGDescriptor", "bgsegm", "omnidir", "ximgproc") if not hasattr(cv2, m)]
-    click.echo("opencv contrib modules: " + ("ok" if not missing_cv else f"MISSING {', '.join(missing_cv)} (is opencv-python installed over opencv-contrib?)"))
+    missing_cv = [
+        m for m in ("HOGDescriptor", "bgsegm", "omnidir", "ximgproc") if not hasattr(cv2, m)
+    ]
+    click.echo(
+        "opencv contrib modules: "
+        + (
+            "ok"
+            if not missing_cv
+            else f"MISSING {', '.join(missing_cv)} (is opencv-python installed over opencv-contrib?)"
+        )
+    )
     click.echo("extras:")
     for extra, mods in EXTRAS.items():
         have = [m for m in mods if available(m)]
-        state = "installed" if len(have) == len(mods) else ("partial: " + ", ".join(have) if have else "not installed")
+        state = (
+            "installed"
+            if len(have) == len(mods)
+            else ("partial: " + ", ".join(have) if have else "not installed")
+        )
         click.echo(f"  [{extra}] {', '.join(mods)}: {state}")
 
 
@@ -72,13 +85,41 @@ def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tu
 
 @cli.command()
 @click.argument("images", nargs=-1, type=click.Path(path_type=Path))
-@click.option("--board", default="9x6", show_default=True, callback=_parse_board, help="Inner corners COLSxROWS.")
+@click.option(
+    "--board",
+    default="9x6",
+    show_default=True,
+    callback=_parse_board,
+    help="Inner corners COLSxROWS.",
+)
 @click.option("--square", default=0.025, show_default=True, type=float, help="Square size in m.")
-@click.option("--views", default=20, show_default=True, type=int, help="Rendered views when no IMAGES are given.")
-@click.option("--out", default="out/calibrate", show_default=True, type=click.Path(path_type=Path), help="Output directory.")
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the rendered default input.")
+@click.option(
+    "--views",
+    default=20,
+    show_default=True,
+    type=int,
+    help="Rendered views when no IMAGES are given.",
+)
+@click.option(
+    "--out",
+    default="out/calibrate",
+    show_default=True,
+    type=click.Path(path_type=Path),
+    help="Output directory.",
+)
+@click.option(
+    "--seed", default=0, show_default=True, type=int, help="Seed of the rendered default input."
+)
 @click.option("--quiet", is_flag=True, help="No progress bar, only the report path.")
-def calibrate(images: tuple[Path, ...], board: tuple[int, int], square: float, views: int, out: Path, seed: int, quiet: bool) -> None:
+def calibrate(
+    images: tuple[Path, ...],
+    board: tuple[int, int],
+    square: float,
+    views: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
     """Calibrate a camera from chessboard IMAGES (files or directories).
 
     Without IMAGES, renders VIEWS synthetic boards with known truth and reports the errors.
@@ -88,11 +129,21 @@ def calibrate(images: tuple[Path, ...], board: tuple[int, int], square: float, v
     from robopercept.pipelines.calibration import run_calibration
 
     with progress_bar(quiet) as update:
-        run = run_calibration(list(images) or None, out, board, square, seed, views, None if update is None else (lambda i, n: update("detecting boards", i, n)))
+        run = run_calibration(
+            list(images) or None,
+            out,
+            board,
+            square,
+            seed,
+            views,
+            None if update is None else (lambda i, n: update("detecting boards", i, n)),
+        )
     r = run.result
     if not quiet:
-        click.echo(f"RMS {r.rms_px:.3f} px, fx {r.camera.fx:.2f}, fy {r.camera.fy:.2f}, cx {r.camera.cx:.2f}, cy {r.camera.cy:.2f}; "
-                   f"{len(r.used)} views used, {len(r.rejected)} rejected")
+        click.echo(
+            f"RMS {r.rms_px:.3f} px, fx {r.camera.fx:.2f}, fy {r.camera.fy:.2f}, cx {r.camera.cx:.2f}, cy {r.camera.cy:.2f}; "
+            f"{len(r.used)} views used, {len(r.rejected)} rejected"
+        )
         for name, reason in r.rejected:
             click.echo(f"  rejected {name}: {reason}")
         if not r.ok:
@@ -101,7 +152,13 @@ def calibrate(images: tuple[Path, ...], board: tuple[int, int], square: float, v
 
 
 @cli.command()
-@click.option("--out", default="out/demo", show_default=True, type=click.Path(path_type=Path), help="Output directory.")
+@click.option(
+    "--out",
+    default="out/demo",
+    show_default=True,
+    type=click.Path(path_type=Path),
+    help="Output directory.",
+)
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--quiet", is_flag=True)
 def demo(out: Path, seed: int, quiet: bool) -> None:

@@ -1,6 +1,11 @@
 """Errors, validation, seeded RNG and atomic output: no domain types."""
 
-from robopercept.core.atomic import atomic_open, atomic_write_bytes, atomic_write_json, atomic_write_text
+from robopercept.core.atomic import (
+    atomic_open,
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+)
 from robopercept.core.errors import (
     CalibrationError,
     DatasetFormatError,

@@ -23,12 +23,19 @@ __all__ = [
 
 
 def _fmt_shape(shape: Sequence[int | None]) -> str:
-    return "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    return (
+        "("
+        + ", ".join("*" if s is None else str(s) for s in shape)
+        + ("," if len(shape) == 1 else "")
+        + ")"
+    )
 
 
 def check_shape(a: np.ndarray, name: str, shape: Sequence[int | None]) -> None:
     """Raise :class:`ShapeError` unless ``a.shape`` matches ``shape`` (``None`` = any length)."""
-    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape, strict=True)):
+    if a.ndim != len(shape) or any(
+        s is not None and s != d for s, d in zip(shape, a.shape, strict=True)
+    ):
         raise ShapeError(f"{name}: expected shape {_fmt_shape(shape)}, got {a.shape}")
 
 
@@ -53,7 +60,9 @@ def as_array(
     try:
         a = np.asarray(x, dtype=dtype)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: cannot convert {type(x).__name__} to {np.dtype(dtype)} array ({exc})") from None
+        raise InvalidInputError(
+            f"{name}: cannot convert {type(x).__name__} to {np.dtype(dtype)} array ({exc})"
+        ) from None
     if shape is not None:
         check_shape(a, name, shape)
     if finite:
@@ -84,7 +93,9 @@ def check_positive(value: float, name: str, strict: bool = True) -> float:
     except (TypeError, ValueError):
         raise InvalidInputError(f"{name}: expected a number, got {value!r}") from None
     if not np.isfinite(v) or (v <= 0 if strict else v < 0):
-        raise InvalidInputError(f"{name}: expected a {'positive' if strict else 'non-negative'} number, got {value!r}")
+        raise InvalidInputError(
+            f"{name}: expected a {'positive' if strict else 'non-negative'} number, got {value!r}"
+        )
     return v
 
 
@@ -97,5 +108,7 @@ def check_image(image: object, name: str = "image", min_size: int = 1) -> np.nda
     if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
         raise ShapeError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
     if min(image.shape[:2]) < min_size:
-        raise InvalidInputError(f"{name}: image is {image.shape[1]}x{image.shape[0]} px, smaller than {min_size} px")
+        raise InvalidInputError(
+            f"{name}: image is {image.shape[1]}x{image.shape[0]} px, smaller than {min_size} px"
+        )
     return image

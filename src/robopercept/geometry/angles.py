@@ -19,9 +19,15 @@ def angle_diff(a: ArrayLike, b: ArrayLike) -> np.ndarray | float:
     return wrap_angle(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64))
 
 
-def circular_mean(a: ArrayLike, weights: ArrayLike | None = None, axis: int = 0) -> np.ndarray | float:
+def circular_mean(
+    a: ArrayLike, weights: ArrayLike | None = None, axis: int = 0
+) -> np.ndarray | float:
     """Weighted mean of angles in rad along ``axis`` (via the mean unit vector)."""
     a = np.asarray(a, dtype=np.float64)
-    w = np.ones_like(a) if weights is None else np.broadcast_to(np.asarray(weights, dtype=np.float64), a.shape)
+    w = (
+        np.ones_like(a)
+        if weights is None
+        else np.broadcast_to(np.asarray(weights, dtype=np.float64), a.shape)
+    )
     m = np.arctan2(np.sum(w * np.sin(a), axis=axis), np.sum(w * np.cos(a), axis=axis))
     return wrap_angle(m)

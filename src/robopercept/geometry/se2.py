@@ -132,9 +132,9 @@ class SE2:
         return bool(np.allclose(self._xy, other._xy, atol=atol, rtol=0.0) and dt <= atol)
 
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, SE2) and bool(np.array_equal(self.as_xytheta(), other.as_xytheta()))
+        return isinstance(other, SE2) and bool(
+            np.array_equal(self.as_xytheta(), other.as_xytheta())
+        )
 
     def __repr__(self) -> str:
         return f"SE2(x={self.x:.6g}, y={self.y:.6g}, theta={self._theta:.6g})"
-
-

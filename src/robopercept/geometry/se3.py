@@ -47,7 +47,9 @@ class SE3:
     __slots__ = ("_rot", "_t")
     __hash__ = None
 
-    def __init__(self, rotation: SO3 | None = None, translation: ArrayLike = (0.0, 0.0, 0.0)) -> None:
+    def __init__(
+        self, rotation: SO3 | None = None, translation: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> None:
         self._rot = SO3() if rotation is None else rotation
         self._t = vec(translation, "translation", 3).copy()
 
@@ -63,7 +65,10 @@ class SE3:
     @classmethod
     def from_rt(cls, rvec: ArrayLike, tvec: ArrayLike) -> SE3:
         """From an OpenCV ``(rvec, tvec)`` pair (e.g. ``camera_T_board`` from ``solvePnP``)."""
-        return cls(SO3.exp(np.ravel(np.asarray(rvec, dtype=np.float64))), np.ravel(np.asarray(tvec, dtype=np.float64)))
+        return cls(
+            SO3.exp(np.ravel(np.asarray(rvec, dtype=np.float64))),
+            np.ravel(np.asarray(tvec, dtype=np.float64)),
+        )
 
     @classmethod
     def from_tum(cls, xyz_qxyzw: ArrayLike) -> SE3:
@@ -139,10 +144,16 @@ class SE3:
         return self @ SE3.exp(float(t) * (self.inverse() @ other).log())
 
     def allclose(self, other: SE3, atol: float = 1e-9) -> bool:
-        return self._rot.allclose(other._rot, atol) and bool(np.allclose(self._t, other._t, atol=atol, rtol=0.0))
+        return self._rot.allclose(other._rot, atol) and bool(
+            np.allclose(self._t, other._t, atol=atol, rtol=0.0)
+        )
 
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, SE3) and self._rot == other._rot and bool(np.array_equal(self._t, other._t))
+        return (
+            isinstance(other, SE3)
+            and self._rot == other._rot
+            and bool(np.array_equal(self._t, other._t))
+        )
 
     def __repr__(self) -> str:
         return f"SE3(t={np.array2string(self._t, precision=6)}, rotvec={np.array2string(self._rot.log(), precision=6)})"

@@ -87,7 +87,14 @@ class SO3:
     @classmethod
     def from_rpy(cls, roll: float, pitch: float, yaw: float) -> SO3:
         """From roll, pitch, yaw in rad (fixed axes x, y, z: ``R = Rz(yaw) Ry(pitch) Rx(roll)``)."""
-        cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+        cr, sr, cp, sp, cy, sy = (
+            np.cos(roll),
+            np.sin(roll),
+            np.cos(pitch),
+            np.sin(pitch),
+            np.cos(yaw),
+            np.sin(yaw),
+        )
         return cls(
             np.array(
                 [
@@ -119,7 +126,14 @@ class SO3:
         k = int(np.argmax(diag))
         if k == 3:
             s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
-            q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+            q = np.array(
+                [
+                    (R[2, 1] - R[1, 2]) / s,
+                    (R[0, 2] - R[2, 0]) / s,
+                    (R[1, 0] - R[0, 1]) / s,
+                    0.25 * s,
+                ]
+            )
         else:
             i, j, m = k, (k + 1) % 3, (k + 2) % 3
             s = 2.0 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[m, m], 0.0))

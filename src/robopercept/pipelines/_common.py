@@ -35,7 +35,9 @@ def write_metrics(path: Path, metrics: dict[str, float], meta: dict[str, Any]) -
     flat: dict[str, Any] = {}
     for k, v in metrics.items():
         fv = float(v)
-        flat[k] = int(v) if isinstance(v, (bool, int, np.integer)) else (fv if np.isfinite(fv) else None)
+        flat[k] = (
+            int(v) if isinstance(v, (bool, int, np.integer)) else (fv if np.isfinite(fv) else None)
+        )
     flat["meta"] = meta
     return atomic_write_json(path, flat)
 
@@ -45,4 +47,6 @@ def check_outputs_not_inputs(outputs: list[Path], inputs: list[Path]) -> None:
     ins = {os.path.realpath(p) for p in inputs}
     for o in outputs:
         if os.path.realpath(o) in ins:
-            raise InvalidInputError(f"{o}: output would overwrite an input file; choose another --out directory")
+            raise InvalidInputError(
+                f"{o}: output would overwrite an input file; choose another --out directory"
+            )

@@ -5,11 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from robopercept.calib import CalibrationResult, calibrate_chessboard, parse_board, render_board_views, resolve_images
+from robopercept.calib import (
+    CalibrationResult,
+    calibrate_chessboard,
+    parse_board,
+    render_board_views,
+    resolve_images,
+)
 from robopercept.calib.synthetic import SyntheticBoardViews
 from robopercept.camera import save_camera
 from robopercept.pipelines._common import check_outputs_not_inputs, run_meta, write_metrics
@@ -17,7 +22,14 @@ from robopercept.viz import Report, new_figure, save_figure
 
 __all__ = ["CalibrationRun", "run_calibration"]
 
-OUTPUT_FILES = ("camera.yaml", "metrics.json", "reprojection_errors.png", "coverage.png", "undistorted.png", "report.html")
+OUTPUT_FILES = (
+    "camera.yaml",
+    "metrics.json",
+    "reprojection_errors.png",
+    "coverage.png",
+    "undistorted.png",
+    "report.html",
+)
 
 
 @dataclass
@@ -38,7 +50,11 @@ def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[s
         "cx_err_px": abs(c.cx - t.cx),
         "cy_err_px": abs(c.cy - t.cy),
     }
-    errs = [np.linalg.norm(d.corners - tc, axis=1) for d, tc in zip(res.detections, truth.corners, strict=True) if d.found]
+    errs = [
+        np.linalg.norm(d.corners - tc, axis=1)
+        for d, tc in zip(res.detections, truth.corners, strict=True)
+        if d.found
+    ]
     if errs:
         e = np.concatenate(errs)
         m["corner_err_rms_px"] = float(np.sqrt(np.mean(e * e)))
@@ -95,7 +111,12 @@ def _undistort_figure(res: CalibrationResult, image: np.ndarray) -> bytes:
     und = res.camera.undistort_image(image)
     fig, (a, b) = new_figure(1, 2, size=(10.5, 4.0))
     for ax, im, title in ((a, image, "input"), (b, und, "undistorted")):
-        ax.imshow(im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2RGB), cmap="gray", vmin=0, vmax=255)
+        ax.imshow(
+            im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2RGB),
+            cmap="gray",
+            vmin=0,
+            vmax=255,
+        )
         ax.set_title(title)
         ax.axis("off")
     return save_figure(fig)
@@ -124,7 +145,9 @@ def run_calibration(
         source = [str(p) for p in paths]
     else:
         truth = render_board_views(n_views, board=board, square=square, seed=seed)
-        res = calibrate_chessboard(truth.images, board, square, names=truth.names, progress=progress)
+        res = calibrate_chessboard(
+            truth.images, board, square, names=truth.names, progress=progress
+        )
         first = truth.images[truth.names.index(res.used[0])]
         source = f"rendered: {n_views} synthetic views, seed {seed}"
 
@@ -142,31 +165,67 @@ def run_calibration(
         views_used=res.used,
         views_rejected=[{"image": n, "reason": r} for n, r in res.rejected],
     )
-    files = {"camera": save_camera(res.camera, out / "camera.yaml"), "metrics": write_metrics(out / "metrics.json", metrics, meta)}
+    files = {
+        "camera": save_camera(res.camera, out / "camera.yaml"),
+        "metrics": write_metrics(out / "metrics.json", metrics, meta),
+    }
     figs = {
         "reprojection_errors.png": (_residual_figure(res), "Per-view RMS and corner residuals"),
         "coverage.png": (_coverage_figure(res), "Where the used corners fall in the image"),
-        "undistorted.png": (_undistort_figure(res, first), f"{Path(res.used[0]).name} before and after undistortion"),
+        "undistorted.png": (
+            _undistort_figure(res, first),
+            f"{Path(res.used[0]).name} before and after undistortion",
+        ),
     }
     from robopercept.core.atomic import atomic_write_bytes
 
     for name, (png, _) in figs.items():
         files[name] = atomic_write_bytes(out / name, png)
 
-    report = Report("robopercept calibrate", meta={"board": meta["board"], "square": f"{square} m", "version": meta["robopercept_version"]})
+    report = Report(
+        "robopercept calibrate",
+        meta={
+            "board": meta["board"],
+            "square": f"{square} m",
+            "version": meta["robopercept_version"],
+        },
+    )
     s = report.section("Camera calibration")
     s.status(res.ok, "Calibration OK" if res.ok else f"Calibration questionable: {res.reason}")
-    s.text(f"Input: {source if isinstance(source, str) else f'{len(source)} image(s)'}. "
-           f"{len(res.used)} view(s) used, {len(res.rejected)} rejected.")
-    intr = [["fx", res.camera.fx, res.std["fx"]], ["fy", res.camera.fy, res.std["fy"]], ["cx", res.camera.cx, res.std["cx"]], ["cy", res.camera.cy, res.std["cy"]]]
-    intr += [[k, float(v), res.std[k]] for k, v in zip(("k1", "k2", "p1", "p2", "k3"), res.camera.dist, strict=True)]
+    s.text(
+        f"Input: {source if isinstance(source, str) else f'{len(source)} image(s)'}. "
+        f"{len(res.used)} view(s) used, {len(res.rejected)} rejected."
+    )
+    intr = [
+        ["fx", res.camera.fx, res.std["fx"]],
+        ["fy", res.camera.fy, res.std["fy"]],
+        ["cx", res.camera.cx, res.std["cx"]],
+        ["cy", res.camera.cy, res.std["cy"]],
+    ]
+    intr += [
+        [k, float(v), res.std[k]]
+        for k, v in zip(("k1", "k2", "p1", "p2", "k3"), res.camera.dist, strict=True)
+    ]
     if truth is not None:
-        tv = [truth.camera.fx, truth.camera.fy, truth.camera.cx, truth.camera.cy, *truth.camera.dist]
+        tv = [
+            truth.camera.fx,
+            truth.camera.fy,
+            truth.camera.cx,
+            truth.camera.cy,
+            *truth.camera.dist,
+        ]
         intr = [[*row, float(t)] for row, t in zip(intr, tv, strict=True)]
         s.table(intr, ["parameter", "estimate", "std (OpenCV)", "truth"])
     else:
         s.table(intr, ["parameter", "estimate", "std (OpenCV)"])
-    s.table({k: v for k, v in metrics.items() if not k.startswith("std_") and k not in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")})
+    s.table(
+        {
+            k: v
+            for k, v in metrics.items()
+            if not k.startswith("std_")
+            and k not in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+        }
+    )
     if res.rejected:
         s.table([[Path(n).name, r] for n, r in res.rejected], ["rejected image", "reason"])
     for png, cap in figs.values():

@@ -20,7 +20,9 @@ class DemoRun:
     metrics: dict[str, float]
 
 
-def run_demo(out: str | Path, seed: int = 0, progress: Callable[[str, int, int], None] | None = None) -> DemoRun:
+def run_demo(
+    out: str | Path, seed: int = 0, progress: Callable[[str, int, int], None] | None = None
+) -> DemoRun:
     """Run each pipeline into ``out/<pipeline>/`` and write ``out/report.html`` and ``out/metrics.json``."""
     out = Path(out)
     report = Report("robopercept demo", meta={"seed": seed})
@@ -33,6 +35,8 @@ def run_demo(out: str | Path, seed: int = 0, progress: Callable[[str, int, int],
     report.extend(cal.report)
     metrics.update({f"calibration_{k}": v for k, v in cal.metrics.items()})
 
-    write_metrics(out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration"]))
+    write_metrics(
+        out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration"])
+    )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)

@@ -9,14 +9,18 @@ from robopercept.types.protocols import CameraModel
 __all__ = ["check_camera_model"]
 
 
-def check_camera_model(camera: CameraModel, n: int = 2000, seed: int = 0, atol_px: float = 1e-6) -> None:
+def check_camera_model(
+    camera: CameraModel, n: int = 2000, seed: int = 0, atol_px: float = 1e-6
+) -> None:
     """Assert the round trips every camera model must satisfy on random in-image pixels.
 
     - ``project(unproject(uv, d)) == uv`` to ``atol_px`` for depths 0.1-50 m, all marked valid;
     - ``bearing`` returns unit rays pointing forward (z > 0) that project back onto ``uv``;
     - points behind the camera are invalid; empty input gives empty output.
     """
-    assert isinstance(camera, CameraModel), f"{type(camera).__name__} does not implement CameraModel"
+    assert isinstance(camera, CameraModel), (
+        f"{type(camera).__name__} does not implement CameraModel"
+    )
     rng = np.random.default_rng(seed)
     w, h = camera.size
     uv = np.stack([rng.uniform(0, w - 1, n), rng.uniform(0, h - 1, n)], axis=1)

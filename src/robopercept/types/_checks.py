@@ -18,7 +18,9 @@ def covariance(cov: object, name: str, dim: int, tol: float = 1e-9) -> np.ndarra
     if dim:
         lam = float(np.linalg.eigvalsh(0.5 * (c + c.T)).min())
         if lam < -tol * scale:
-            raise InvalidInputError(f"{name}: expected a positive semi-definite matrix, smallest eigenvalue {lam:.3g}")
+            raise InvalidInputError(
+                f"{name}: expected a positive semi-definite matrix, smallest eigenvalue {lam:.3g}"
+            )
     return c
 
 
@@ -31,9 +33,13 @@ def covariance_stack(cov: object, name: str, n: int, dim: int, tol: float = 1e-9
     asym = np.abs(c - np.swapaxes(c, 1, 2)).max(axis=(1, 2))
     bad = np.flatnonzero(asym > tol * scale)
     if bad.size:
-        raise InvalidInputError(f"{name}[{bad[0]}]: expected a symmetric matrix, max |C - C^T| = {asym[bad[0]]:.3g}")
+        raise InvalidInputError(
+            f"{name}[{bad[0]}]: expected a symmetric matrix, max |C - C^T| = {asym[bad[0]]:.3g}"
+        )
     lam = np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, 1, 2)))[:, 0]
     bad = np.flatnonzero(lam < -tol * scale)
     if bad.size:
-        raise InvalidInputError(f"{name}[{bad[0]}]: expected positive semi-definite, smallest eigenvalue {lam[bad[0]]:.3g}")
+        raise InvalidInputError(
+            f"{name}[{bad[0]}]: expected positive semi-definite, smallest eigenvalue {lam[bad[0]]:.3g}"
+        )
     return c

@@ -32,10 +32,14 @@ class ItemContainer:
         for name in (*self._items, *self._lists):
             v = getattr(self, name)
             if v is not None and len(v) != n:
-                raise ShapeError(f"{type(self).__name__}.{name}: expected {n} items (like {self._items[0]}), got {len(v)}")
+                raise ShapeError(
+                    f"{type(self).__name__}.{name}: expected {n} items (like {self._items[0]}), got {len(v)}"
+                )
         for key, col in getattr(self, "data", {}).items():
             if len(col) != n:
-                raise ShapeError(f"{type(self).__name__}.data[{key!r}]: expected {n} items, got {len(col)}")
+                raise ShapeError(
+                    f"{type(self).__name__}.data[{key!r}]: expected {n} items, got {len(col)}"
+                )
 
     def __getitem__(self, index: Any) -> Self:
         """Select items by boolean mask, integer indices or slice (always returns a container)."""
@@ -52,7 +56,9 @@ class ItemContainer:
             elif idx.size == 0:
                 idx = idx.astype(np.intp)
             elif idx.dtype.kind not in "iu":
-                raise InvalidInputError(f"index: expected a boolean mask, integers or a slice, got dtype {idx.dtype}")
+                raise InvalidInputError(
+                    f"index: expected a boolean mask, integers or a slice, got dtype {idx.dtype}"
+                )
         changes: dict[str, Any] = {}
         for name in self._items:
             v = getattr(self, name)
@@ -77,7 +83,9 @@ class ItemContainer:
             if all(v is None for v in vals):
                 changes[name] = None
             elif any(v is None for v in vals):
-                raise InvalidInputError(f"concat: field {name!r} is set in some parts and None in others")
+                raise InvalidInputError(
+                    f"concat: field {name!r} is set in some parts and None in others"
+                )
             else:
                 changes[name] = np.concatenate(vals, axis=0)
         for name in cls._lists:
@@ -85,13 +93,22 @@ class ItemContainer:
             if all(v is None for v in vals):
                 changes[name] = None
             else:
-                changes[name] = [x for p, v in zip(parts, vals, strict=True) for x in (v if v is not None else [None] * len(p))]
+                changes[name] = [
+                    x
+                    for p, v in zip(parts, vals, strict=True)
+                    for x in (v if v is not None else [None] * len(p))
+                ]
         if hasattr(first, "data"):
             keys = set(first.data)
             for p in parts[1:]:
                 if set(p.data) != keys:
-                    raise InvalidInputError(f"concat: data keys differ: {sorted(keys)} vs {sorted(p.data)}")
-            changes["data"] = {k: np.concatenate([np.asarray(p.data[k]) for p in parts], axis=0) for k in first.data}
+                    raise InvalidInputError(
+                        f"concat: data keys differ: {sorted(keys)} vs {sorted(p.data)}"
+                    )
+            changes["data"] = {
+                k: np.concatenate([np.asarray(p.data[k]) for p in parts], axis=0)
+                for k in first.data
+            }
         return dataclasses.replace(first, **changes)  # type: ignore[type-var]
 
     @classmethod

@@ -39,16 +39,33 @@ class Detections(ItemContainer):
         self.xyxy = as_array(xyxy, "Detections.xyxy", shape=(None, 4))
         n = len(self.xyxy)
         if np.any(self.xyxy[:, 2] < self.xyxy[:, 0]) or np.any(self.xyxy[:, 3] < self.xyxy[:, 1]):
-            i = int(np.flatnonzero((self.xyxy[:, 2] < self.xyxy[:, 0]) | (self.xyxy[:, 3] < self.xyxy[:, 1]))[0])
-            raise InvalidInputError(f"Detections.xyxy: box {i} has x2 < x1 or y2 < y1: {self.xyxy[i].tolist()}")
-        self.score = np.ones(n) if self.score is None else as_array(self.score, "Detections.score", shape=(n,))
+            i = int(
+                np.flatnonzero(
+                    (self.xyxy[:, 2] < self.xyxy[:, 0]) | (self.xyxy[:, 3] < self.xyxy[:, 1])
+                )[0]
+            )
+            raise InvalidInputError(
+                f"Detections.xyxy: box {i} has x2 < x1 or y2 < y1: {self.xyxy[i].tolist()}"
+            )
+        self.score = (
+            np.ones(n)
+            if self.score is None
+            else as_array(self.score, "Detections.score", shape=(n,))
+        )
         if self.class_id is None:
             self.class_id = np.zeros(n, dtype=np.int64)
         else:
             cid = np.asarray(self.class_id)
             if cid.size and cid.dtype.kind not in "iu":
-                raise InvalidInputError(f"Detections.class_id: expected integers, got dtype {cid.dtype}")
-            self.class_id = as_array(cid.reshape(-1) if cid.size == 0 else cid, "Detections.class_id", shape=(n,), dtype=np.int64)
+                raise InvalidInputError(
+                    f"Detections.class_id: expected integers, got dtype {cid.dtype}"
+                )
+            self.class_id = as_array(
+                cid.reshape(-1) if cid.size == 0 else cid,
+                "Detections.class_id",
+                shape=(n,),
+                dtype=np.int64,
+            )
         if self.mask is not None:
             m = np.asarray(self.mask)
             if m.dtype != bool:
@@ -57,7 +74,10 @@ class Detections(ItemContainer):
                 raise ShapeError(f"Detections.mask: expected shape ({n}, H, W), got {m.shape}")
             self.mask = m
         if self.polygon is not None:
-            self.polygon = [as_array(p, f"Detections.polygon[{i}]", shape=(None, 2)) for i, p in enumerate(self.polygon)]
+            self.polygon = [
+                as_array(p, f"Detections.polygon[{i}]", shape=(None, 2))
+                for i, p in enumerate(self.polygon)
+            ]
         self.data = {k: np.asarray(v) for k, v in self.data.items()}
         self._check_lengths()
 
@@ -95,7 +115,16 @@ class Tracks(Detections):
     hits: np.ndarray | None = None
     misses: np.ndarray | None = None
 
-    _items: ClassVar[tuple[str, ...]] = ("xyxy", "score", "class_id", "mask", "track_id", "age", "hits", "misses")
+    _items: ClassVar[tuple[str, ...]] = (
+        "xyxy",
+        "score",
+        "class_id",
+        "mask",
+        "track_id",
+        "age",
+        "hits",
+        "misses",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -106,7 +135,16 @@ class Tracks(Detections):
                 if name == "track_id":
                     raise InvalidInputError("Tracks.track_id: required (one integer id per track)")
                 v = np.zeros(n, dtype=np.int64)
-            setattr(self, name, as_array(np.asarray(v).reshape(-1) if np.size(v) == 0 else v, f"Tracks.{name}", shape=(n,), dtype=np.int64))
+            setattr(
+                self,
+                name,
+                as_array(
+                    np.asarray(v).reshape(-1) if np.size(v) == 0 else v,
+                    f"Tracks.{name}",
+                    shape=(n,),
+                    dtype=np.int64,
+                ),
+            )
 
     @classmethod
     def empty(cls) -> Self:

@@ -77,7 +77,9 @@ class ParticleSet(ItemContainer):
         lw = as_array(self.log_weights, "ParticleSet.log_weights", shape=(m,), finite=False)
         if np.any(np.isnan(lw)) or np.any(lw == np.inf):
             i = int(np.flatnonzero(np.isnan(lw) | (lw == np.inf))[0])
-            raise InvalidInputError(f"ParticleSet.log_weights: expected finite or -inf, got {lw[i]} at index {i}")
+            raise InvalidInputError(
+                f"ParticleSet.log_weights: expected finite or -inf, got {lw[i]} at index {i}"
+            )
         self.log_weights = lw
 
     @classmethod

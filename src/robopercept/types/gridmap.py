@@ -29,7 +29,9 @@ class GridMap:
 
     def __post_init__(self) -> None:
         if not isinstance(self.origin, SE2):
-            raise InvalidInputError(f"GridMap.origin: expected SE2, got {type(self.origin).__name__}")
+            raise InvalidInputError(
+                f"GridMap.origin: expected SE2, got {type(self.origin).__name__}"
+            )
         self.resolution = check_positive(self.resolution, "GridMap.resolution")
         shape = None
         for name in ("log_odds", "hits", "misses"):
@@ -38,7 +40,9 @@ class GridMap:
                 continue
             v = as_array(v, f"GridMap.{name}", shape=(None, None))
             if shape is not None and v.shape != shape:
-                raise ShapeError(f"GridMap.{name}: expected shape {shape} like the other layers, got {v.shape}")
+                raise ShapeError(
+                    f"GridMap.{name}: expected shape {shape} like the other layers, got {v.shape}"
+                )
             shape = v.shape
             setattr(self, name, v)
         if shape is None:
@@ -51,7 +55,14 @@ class GridMap:
                 raise InvalidInputError(f"GridMap.{name}: counts must be >= 0")
 
     @classmethod
-    def zeros(cls, width_m: float, height_m: float, resolution: float, origin: SE2 | None = None, reflection: bool = False) -> GridMap:
+    def zeros(
+        cls,
+        width_m: float,
+        height_m: float,
+        resolution: float,
+        origin: SE2 | None = None,
+        reflection: bool = False,
+    ) -> GridMap:
         """An empty map covering ``width_m x height_m`` from ``origin`` (default: world origin)."""
         res = check_positive(resolution, "resolution")
         w = int(np.ceil(check_positive(width_m, "width_m") / res))

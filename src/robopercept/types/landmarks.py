@@ -36,20 +36,35 @@ class Landmarks(ItemContainer):
         if (self.xy is None) == (self.xyz is None):
             raise InvalidInputError("Landmarks: give exactly one of xy (L, 2) or xyz (L, 3)")
         if self.xy is not None:
-            self.xy = as_array(np.asarray(self.xy, dtype=np.float64).reshape(-1, 2), "Landmarks.xy", shape=(n, 2))
+            self.xy = as_array(
+                np.asarray(self.xy, dtype=np.float64).reshape(-1, 2), "Landmarks.xy", shape=(n, 2)
+            )
         else:
-            self.xyz = as_array(np.asarray(self.xyz, dtype=np.float64).reshape(-1, 3), "Landmarks.xyz", shape=(n, 3))
+            self.xyz = as_array(
+                np.asarray(self.xyz, dtype=np.float64).reshape(-1, 3), "Landmarks.xyz", shape=(n, 3)
+            )
         if self.cov is not None:
-            self.cov = covariance_stack(np.asarray(self.cov, dtype=np.float64).reshape(n, self.dim, self.dim), "Landmarks.cov", n, self.dim)
+            self.cov = covariance_stack(
+                np.asarray(self.cov, dtype=np.float64).reshape(n, self.dim, self.dim),
+                "Landmarks.cov",
+                n,
+                self.dim,
+            )
         if len(np.unique(self.ids)) != n:
             vals, counts = np.unique(self.ids, return_counts=True)
-            raise InvalidInputError(f"Landmarks.ids: ids must be unique, {int(vals[counts > 1][0])} appears more than once")
+            raise InvalidInputError(
+                f"Landmarks.ids: ids must be unique, {int(vals[counts > 1][0])} appears more than once"
+            )
         self.data = {k: np.asarray(v) for k, v in self.data.items()}
         self._check_lengths()
 
     @classmethod
     def empty(cls, dim: int = 2) -> Self:
-        return cls(np.zeros(0, dtype=np.int64), xy=np.zeros((0, 2))) if dim == 2 else cls(np.zeros(0, dtype=np.int64), xyz=np.zeros((0, 3)))
+        return (
+            cls(np.zeros(0, dtype=np.int64), xy=np.zeros((0, 2)))
+            if dim == 2
+            else cls(np.zeros(0, dtype=np.int64), xyz=np.zeros((0, 3)))
+        )
 
     @property
     def dim(self) -> int:
@@ -66,7 +81,11 @@ class Landmarks(ItemContainer):
         order = np.argsort(self.ids)
         pos = np.searchsorted(self.ids[order], ids)
         pos = np.clip(pos, 0, max(len(self) - 1, 0))
-        found = (len(self) > 0) & (self.ids[order][pos] == ids) if len(self) else np.zeros(len(ids), bool)
+        found = (
+            (len(self) > 0) & (self.ids[order][pos] == ids)
+            if len(self)
+            else np.zeros(len(ids), bool)
+        )
         if not np.all(found):
             raise InvalidInputError(f"Landmarks.by_id: unknown landmark id {int(ids[~found][0])}")
         return self[order[pos]]

@@ -29,7 +29,9 @@ class PoseWithCovariance:
 
     def __post_init__(self) -> None:
         if not isinstance(self.pose, (SE2, SE3)):
-            raise InvalidInputError(f"PoseWithCovariance.pose: expected SE2 or SE3, got {type(self.pose).__name__}")
+            raise InvalidInputError(
+                f"PoseWithCovariance.pose: expected SE2 or SE3, got {type(self.pose).__name__}"
+            )
         object.__setattr__(self, "cov", covariance(self.cov, "PoseWithCovariance.cov", self.dim))
 
     @property

@@ -51,11 +51,15 @@ class MotionModel(Protocol):
         """Noise-free propagation of ``(M, D)`` states."""
         ...
 
-    def sample(self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator) -> np.ndarray:
+    def sample(
+        self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator
+    ) -> np.ndarray:
         """Propagation with sampled noise (particle filters)."""
         ...
 
-    def jacobians(self, state: np.ndarray, control: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def jacobians(
+        self, state: np.ndarray, control: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(G, V)``: Jacobians of ``g`` with respect to state and control at one state."""
         ...
 

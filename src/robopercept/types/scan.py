@@ -34,12 +34,16 @@ class RangeScan(ItemContainer):
     _items: ClassVar[tuple[str, ...]] = ("bearing", "range", "range_var")
 
     def __post_init__(self) -> None:
-        self.bearing = np.asarray(wrap_angle(as_array(np.ravel(self.bearing), "RangeScan.bearing")), dtype=np.float64).reshape(-1)
+        self.bearing = np.asarray(
+            wrap_angle(as_array(np.ravel(self.bearing), "RangeScan.bearing")), dtype=np.float64
+        ).reshape(-1)
         m = len(self.bearing)
         r = as_array(np.ravel(self.range), "RangeScan.range", shape=(m,), finite=False)
         if np.any(np.isinf(r)) or np.any(r[~np.isnan(r)] < 0):
             i = int(np.flatnonzero(np.isinf(r) | (np.nan_to_num(r, nan=0.0) < 0))[0])
-            raise InvalidInputError(f"RangeScan.range: expected >= 0 m or NaN (no return), got {r[i]} at beam {i}")
+            raise InvalidInputError(
+                f"RangeScan.range: expected >= 0 m or NaN (no return), got {r[i]} at beam {i}"
+            )
         self.range = r
         if self.range_var is not None:
             v = as_array(np.ravel(self.range_var), "RangeScan.range_var", shape=(m,), finite=False)
@@ -61,4 +65,7 @@ class RangeScan(ItemContainer):
     def points(self) -> np.ndarray:
         """End points of the valid beams ``(K, 2)`` in m, sensor frame."""
         v = self.valid
-        return np.stack([self.range[v] * np.cos(self.bearing[v]), self.range[v] * np.sin(self.bearing[v])], axis=1)
+        return np.stack(
+            [self.range[v] * np.cos(self.bearing[v]), self.range[v] * np.sin(self.bearing[v])],
+            axis=1,
+        )

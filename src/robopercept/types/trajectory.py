@@ -35,7 +35,9 @@ class Trajectory(ItemContainer):
         if p.size == 0:
             p = p.reshape(0, p.shape[-1] if p.ndim == 2 else 3)
         if p.ndim != 2 or p.shape[1] not in (3, 7) or len(p) != n:
-            raise ShapeError(f"Trajectory.poses: expected shape ({n}, 3) or ({n}, 7), got {p.shape}")
+            raise ShapeError(
+                f"Trajectory.poses: expected shape ({n}, 3) or ({n}, 7), got {p.shape}"
+            )
         p = as_array(p, "Trajectory.poses")
         if p.shape[1] == 3:
             p = p.copy()
@@ -43,7 +45,9 @@ class Trajectory(ItemContainer):
         else:
             qn = np.linalg.norm(p[:, 3:], axis=1)
             if np.any(qn < 1e-9):
-                raise InvalidInputError(f"Trajectory.poses: zero quaternion at row {int(np.argmin(qn))}")
+                raise InvalidInputError(
+                    f"Trajectory.poses: zero quaternion at row {int(np.argmin(qn))}"
+                )
             p = p.copy()
             p[:, 3:] /= qn[:, None]
         self.poses = p
@@ -95,7 +99,9 @@ class Trajectory(ItemContainer):
         if len(self) == 0:
             raise InvalidInputError("Trajectory.interpolate: the trajectory is empty")
         if np.any(t < self.stamp[0]) or np.any(t > self.stamp[-1]):
-            raise InvalidInputError(f"t: expected times within [{self.stamp[0]}, {self.stamp[-1]}] s, got [{t.min()}, {t.max()}]")
+            raise InvalidInputError(
+                f"t: expected times within [{self.stamp[0]}, {self.stamp[-1]}] s, got [{t.min()}, {t.max()}]"
+            )
         j = np.clip(np.searchsorted(self.stamp, t, side="right"), 1, len(self) - 1)
         out = []
         for tk, jk in zip(t, j, strict=True):

@@ -12,7 +12,9 @@ from robopercept.core.atomic import atomic_write_bytes
 __all__ = ["new_figure", "save_figure"]
 
 
-def new_figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6.4, 4.0)) -> tuple[Any, Any]:
+def new_figure(
+    nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6.4, 4.0)
+) -> tuple[Any, Any]:
     """``(fig, axes)`` on a non-interactive Agg canvas (independent of pyplot's global state)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

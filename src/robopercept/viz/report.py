@@ -48,14 +48,18 @@ class Section:
         self.blocks.append(f"<p{cls}>{html.escape(text)}</p>")
         return self
 
-    def table(self, rows: list[list[Any]] | dict[str, Any], header: list[str] | None = None) -> Section:
+    def table(
+        self, rows: list[list[Any]] | dict[str, Any], header: list[str] | None = None
+    ) -> Section:
         """A table from rows or from a ``{name: value}`` mapping."""
         if isinstance(rows, dict):
             rows = [[k, v] for k, v in rows.items()]
             header = header or ["metric", "value"]
         out = ["<table>"]
         if header:
-            out.append("<tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in header) + "</tr>")
+            out.append(
+                "<tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in header) + "</tr>"
+            )
         for r in rows:
             cells = []
             for v in r:
@@ -102,7 +106,9 @@ class Report:
         return self
 
     def html(self) -> str:
-        meta = " · ".join(f"{html.escape(str(k))}: {html.escape(str(v))}" for k, v in self.meta.items())
+        meta = " · ".join(
+            f"{html.escape(str(k))}: {html.escape(str(v))}" for k, v in self.meta.items()
+        )
         body = "".join(s.html() for s in self.sections)
         return (
             f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{html.escape(self.title)}</title>'

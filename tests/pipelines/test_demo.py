@@ -1,0 +1,27 @@
+import json
+
+from robopercept.pipelines.calibration import run_calibration
+from robopercept.pipelines.demo import run_demo
+
+
+def test_demo_writes_combined_report(tmp_path):
+    run = run_demo(tmp_path / "demo", seed=0)
+    html = run.report_path.read_text()
+    assert "Camera calibration" in html and "data:image/png;base64," in html
+    m = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    assert m["calibration_rms_px"] < 0.35
+    assert m["calibration_fx_err_pct"] < 0.3 and m["calibration_cx_err_px"] < 2
+    assert m["meta"]["pipelines"] == ["calibration"]
+    assert (tmp_path / "demo" / "calibration" / "camera.yaml").exists()
+
+
+def test_default_calibration_is_reproducible(tmp_path):
+    a = run_calibration(None, tmp_path / "a", seed=4, n_views=8)
+    b = run_calibration(None, tmp_path / "b", seed=4, n_views=8)
+    assert (tmp_path / "a" / "metrics.json").read_bytes() == (
+        tmp_path / "b" / "metrics.json"
+    ).read_bytes()
+    assert (tmp_path / "a" / "camera.yaml").read_bytes() == (
+        tmp_path / "b" / "camera.yaml"
+    ).read_bytes()
+    assert a.metrics["views_used"] == 8 == b.metrics["views_used"]
