@@ -11,6 +11,8 @@ __all__ = ["distort", "max_valid_radius2", "undistort"]
 
 #: points per block: temporaries stay in cache (about 2.5x faster than whole-array numpy)
 CHUNK = 16384
+#: residual (normalised units, about 1e-6 px at f = 1000 px) below which a point counts as converged
+CONVERGED = 1e-9
 
 
 def distort(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,13 +52,14 @@ def max_valid_radius2(dist: np.ndarray) -> float:
 
 
 def undistort(
-    xd: np.ndarray, yd: np.ndarray, dist: np.ndarray, tol: float = 1e-14, max_iter: int = 20
+    xd: np.ndarray, yd: np.ndarray, dist: np.ndarray, tol: float = 1e-12, max_iter: int = 20
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Invert :func:`distort` by Newton's method with the analytic 2x2 Jacobian.
 
-    Returns undistorted ``x, y (N,)`` and ``converged (N,)`` (finite, residual below
-    ``sqrt(tol)`` and inside the monotonic radius). Quadratic convergence: 3-5 iterations reach
-    1e-12 for typical lenses. Works in cache-sized blocks.
+    Iterates until the distortion residual is below ``tol`` (normalised units, about
+    ``tol * f`` px) for the whole block. Returns undistorted ``x, y (N,)`` and ``converged (N,)``:
+    finite, residual below :data:`CONVERGED` and inside the monotonic radius. Quadratic
+    convergence: 3-4 iterations for typical lenses. Works in cache-sized blocks.
     """
     xd = np.ascontiguousarray(xd, dtype=np.float64).ravel()
     yd = np.ascontiguousarray(yd, dtype=np.float64).ravel()
@@ -85,21 +88,21 @@ def _newton_block(
 ) -> np.ndarray:
     """Newton iterations in place on views ``x, y``; returns the converged mask."""
     k1, k2, p1, p2, k3 = dist
-    for _ in range(max_iter):
+    tol2 = tol * tol
+    for it in range(max_iter + 1):
         r2 = x * x + y * y
-        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         xy = x * y
         ex = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x) - xd
         ey = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy - yd
+        err2 = ex * ex + ey * ey
+        if it == max_iter or not float(np.max(err2, initial=0.0)) >= tol2:  # also stops on NaN
+            break
+        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
         j11 = radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x
         j22 = radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x
         j12 = 2.0 * xy * dr + 2.0 * p1 * x + 2.0 * p2 * y
         det = j11 * j22 - j12 * j12
         x -= (j22 * ex - j12 * ey) / det
         y -= (j11 * ey - j12 * ex) / det
-        if not float(np.max(ex * ex + ey * ey, initial=0.0)) >= tol:  # also stops on NaN
-            break
-    exd, eyd = distort(x, y, dist)
-    err2 = (exd - xd) ** 2 + (eyd - yd) ** 2
-    return np.isfinite(err2) & (err2 < np.sqrt(tol)) & (x * x + y * y <= r2max)
+    return np.isfinite(err2) & (err2 < CONVERGED**2) & (r2 <= r2max)
