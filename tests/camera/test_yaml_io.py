@@ -1,6 +1,8 @@
 import cv2
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robopercept.camera import PinholeCamera, load_camera
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
@@ -79,3 +81,24 @@ def test_malformed_files(tmp_path):
     binf.write_bytes(bytes([0xFF, 0xD8, 0xFF, 0x00]))
     with pytest.raises(DatasetFormatError, match=r"img\.yaml"):
         load_camera(binf)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(50, 5000),
+    st.floats(50, 5000),
+    st.floats(0, 2000),
+    st.floats(0, 2000),
+    st.lists(st.floats(-1, 1), min_size=5, max_size=5),
+    st.integers(1, 8000),
+    st.integers(1, 8000),
+)
+def test_yaml_round_trip_property(fx, fy, cx, cy, dist, w, h):
+    import tempfile
+    from pathlib import Path
+
+    cam = PinholeCamera([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dist, (w, h))
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "c.yaml"
+        cam.save(p)
+        assert load_camera(p).allclose(cam, 0.0)
