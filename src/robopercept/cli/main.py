@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 import click
 
@@ -17,12 +19,36 @@ from robopercept.core.errors import RoboperceptError
 __all__ = ["cli", "main"]
 
 _DEBUG_ENV = "ROBOPERCEPT_DEBUG"
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 def _echo_done(out: Path, report: Path, quiet: bool) -> None:
     if not quiet:
         click.echo(f"wrote {out}/")
     click.echo(f"report: {report}")
+
+
+def run_options(default_out: str) -> Callable[[F], F]:
+    """The options every pipeline command takes (DESIGN.md section 6): --out, --seed, --quiet."""
+
+    def deco(f: F) -> F:
+        f = click.option("--quiet", is_flag=True, help="No progress bar, only the report path.")(f)
+        f = click.option(
+            "--seed",
+            default=0,
+            show_default=True,
+            type=int,
+            help="Seed of the embedded default input and of any randomness.",
+        )(f)
+        return click.option(
+            "--out",
+            default=default_out,
+            show_default=True,
+            type=click.Path(path_type=Path),
+            help="Output directory.",
+        )(f)
+
+    return deco
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -100,17 +126,7 @@ def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tu
     type=int,
     help="Rendered views when no IMAGES are given.",
 )
-@click.option(
-    "--out",
-    default="out/calibrate",
-    show_default=True,
-    type=click.Path(path_type=Path),
-    help="Output directory.",
-)
-@click.option(
-    "--seed", default=0, show_default=True, type=int, help="Seed of the rendered default input."
-)
-@click.option("--quiet", is_flag=True, help="No progress bar, only the report path.")
+@run_options("out/calibrate")
 def calibrate(
     images: tuple[Path, ...],
     board: tuple[int, int],
@@ -152,15 +168,7 @@ def calibrate(
 
 
 @cli.command()
-@click.option(
-    "--out",
-    default="out/demo",
-    show_default=True,
-    type=click.Path(path_type=Path),
-    help="Output directory.",
-)
-@click.option("--seed", default=0, show_default=True, type=int)
-@click.option("--quiet", is_flag=True)
+@run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:
     """Run every pipeline on embedded data and write one combined report."""
     from robopercept.cli._progress import progress_bar
