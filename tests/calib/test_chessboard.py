@@ -126,6 +126,8 @@ def test_bad_inputs(tmp_path, views):
         parse_board("2x6")
     with pytest.raises(InvalidInputError, match="COLSxROWS"):
         parse_board("9by6")
+    bad = detect_board(np.zeros((480, 640), np.float32), (9, 6))
+    assert not bad.found and "expected a uint8" in bad.reason
     with pytest.raises(InvalidInputError, match="square"):
         calibrate_chessboard(views.images, (9, 6), square=-1)
 

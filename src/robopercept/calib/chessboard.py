@@ -116,8 +116,6 @@ def _load_gray(item: Any) -> np.ndarray | None:
     import cv2
 
     if isinstance(item, np.ndarray):
-        if item.dtype != np.uint8 or item.ndim not in (2, 3):
-            return None
         return item if item.ndim == 2 else cv2.cvtColor(item, cv2.COLOR_BGR2GRAY)
     data = np.fromfile(str(item), dtype=np.uint8)
     if data.size == 0:
@@ -143,6 +141,12 @@ def detect_board(
     """Find the inner corners of a ``board = (cols, rows)`` chessboard in one image (path or array)."""
     import cv2
 
+    if isinstance(image, np.ndarray) and (image.dtype != np.uint8 or image.ndim not in (2, 3)):
+        return BoardDetection(
+            name,
+            None,
+            reason=f"expected a uint8 (H, W) or (H, W, 3) image, got {image.dtype} {image.shape}",
+        )
     gray = _load_gray(image)
     if gray is None:
         return BoardDetection(name, None, reason="not a readable image")

@@ -36,6 +36,14 @@ class SE2:
         self._theta = float(wrap_angle(xyt[2]))
 
     @classmethod
+    def _trusted(cls, x: float, y: float, theta: float) -> SE2:
+        """Construct from values already known to be finite (group operations): no validation."""
+        out = cls.__new__(cls)
+        out._xy = np.array([x, y], dtype=np.float64)
+        out._theta = float(np.pi - (np.pi - theta) % (2.0 * np.pi))
+        return out
+
+    @classmethod
     def identity(cls) -> SE2:
         return cls()
 
@@ -101,13 +109,16 @@ class SE2:
     def __matmul__(self, other: SE2) -> SE2:
         if not isinstance(other, SE2):
             return NotImplemented
-        xy = self._xy + self.rotation @ other._xy
-        return SE2(xy[0], xy[1], self._theta + other._theta)
+        c, s = np.cos(self._theta), np.sin(self._theta)
+        ox, oy = other._xy
+        return SE2._trusted(
+            self._xy[0] + c * ox - s * oy, self._xy[1] + s * ox + c * oy, self._theta + other._theta
+        )
 
     def inverse(self) -> SE2:
-        R = self.rotation
-        xy = -R.T @ self._xy
-        return SE2(xy[0], xy[1], -self._theta)
+        c, s = np.cos(self._theta), np.sin(self._theta)
+        x, y = self._xy
+        return SE2._trusted(-c * x - s * y, s * x - c * y, -self._theta)
 
     def act(self, p: ArrayLike) -> np.ndarray:
         """Map points ``(N, 2)`` (or one ``(2,)``) from the body frame to the parent frame."""

@@ -54,6 +54,14 @@ class SE3:
         self._t = vec(translation, "translation", 3).copy()
 
     @classmethod
+    def _trusted(cls, rotation: SO3, translation: np.ndarray) -> SE3:
+        """Construct from a rotation and a finite ``(3,)`` array (group operations): no validation."""
+        out = cls.__new__(cls)
+        out._rot = rotation
+        out._t = translation
+        return out
+
+    @classmethod
     def identity(cls) -> SE3:
         return cls()
 
@@ -118,11 +126,12 @@ class SE3:
     def __matmul__(self, other: SE3) -> SE3:
         if not isinstance(other, SE3):
             return NotImplemented
-        return SE3(self._rot @ other._rot, self._t + self._rot.act(other._t))
+        R = self._rot._R
+        return SE3._trusted(self._rot @ other._rot, self._t + R @ other._t)
 
     def inverse(self) -> SE3:
         rinv = self._rot.inverse()
-        return SE3(rinv, -rinv.act(self._t))
+        return SE3._trusted(rinv, -(rinv._R @ self._t))
 
     def act(self, p: ArrayLike) -> np.ndarray:
         """Map points ``(N, 3)`` (or one ``(3,)``) from the child to the parent frame."""
