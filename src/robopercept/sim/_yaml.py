@@ -77,7 +77,7 @@ def load_marked(path: str | Path, text: str | None = None) -> tuple[Any, Where]:
         except (OSError, UnicodeDecodeError) as exc:
             raise InvalidInputError(f"{p}: cannot read ({exc})") from None
     try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        data = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 if exc.problem_mark else "?"
         raise InvalidInputError(f"{p}:{line}: invalid YAML: {exc.problem}") from None

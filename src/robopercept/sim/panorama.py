@@ -22,7 +22,7 @@ from robopercept.sim.textures import shade, texture
 from robopercept.sim.world import World
 from robopercept.types import RangeScan
 
-__all__ = ["MirrorModel", "PanoramicCamera", "PanoramaView"]
+__all__ = ["MirrorModel", "PanoramaView", "PanoramicCamera"]
 
 
 @dataclass(frozen=True)
