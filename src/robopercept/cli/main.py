@@ -168,6 +168,52 @@ def calibrate(
 
 
 @cli.command()
+@click.argument("scenario", default="office")
+@click.option(
+    "--steps", default=300, show_default=True, type=int, help="Time steps (at --rate Hz)."
+)
+@click.option("--rate", default=10.0, show_default=True, type=float, help="Step rate in Hz.")
+@click.option(
+    "--image-every",
+    default=20,
+    show_default=True,
+    type=int,
+    help="Write panorama/donut/pinhole images every N steps (0: none).",
+)
+@click.option("--no-pinhole", is_flag=True, help="Skip the (slower) pinhole frames.")
+@run_options("out/sim")
+def sim(
+    scenario: str,
+    steps: int,
+    rate: float,
+    image_every: int,
+    no_pinhole: bool,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Simulate SCENARIO (office, store, facade or a world YAML file) and write a dataset with
+    ground truth: groundtruth.tum, odometry.csv, landmarks.csv, measurements.csv, scans.npz,
+    panoramas.npz, images/, camera.yaml and meta.json."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.sim.run import SimConfig, simulate
+
+    cfg = SimConfig(rate=rate, image_every=image_every, pinhole=not no_pinhole)
+    with progress_bar(quiet) as update:
+        run = simulate(
+            scenario,
+            out,
+            steps,
+            seed,
+            cfg,
+            progress=None if update is None else (lambda i, n: update("simulating", i, n)),
+        )
+    if not quiet:
+        click.echo(f"{run.world.name}: {steps} steps, {len(run.files)} files")
+    click.echo(f"wrote {out}/")
+
+
+@cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:
     """Run every pipeline on embedded data and write one combined report."""

@@ -14,7 +14,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_json", "atomic_write_text"]
+__all__ = [
+    "atomic_open",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_npz",
+    "atomic_write_text",
+]
 
 
 @contextlib.contextmanager
@@ -59,3 +65,22 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> Path:
     return atomic_write_text(
         path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n"
     )
+
+
+def atomic_write_npz(path: str | os.PathLike[str], **arrays: Any) -> Path:
+    """Atomically write arrays as an uncompressed ``.npz`` whose bytes depend only on the data
+    (fixed zip timestamps, unlike ``numpy.savez``), so same input -> identical file."""
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name, arr in arrays.items():
+            b = io.BytesIO()
+            np.lib.format.write_array(b, np.asarray(arr), allow_pickle=False)
+            zf.writestr(
+                zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), b.getvalue()
+            )
+    return atomic_write_bytes(path, buf.getvalue())

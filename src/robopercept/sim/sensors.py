@@ -50,17 +50,27 @@ class LaserScanner:
             return -np.pi + (np.arange(n) + 0.5) * (2 * np.pi / n)
         return np.linspace(-self.fov / 2, self.fov / 2, n)
 
+    mount_height: float = 0.3
+
     def scan(
         self,
         pose: np.ndarray,
-        segments: np.ndarray,
+        world: World | np.ndarray,
         rng: np.random.Generator | None = None,
         stamp: float = 0.0,
+        table: ObstacleTable | None = None,
     ) -> tuple[RangeScan, np.ndarray]:
-        """Measured scan from robot ``pose (3,)`` and the true ranges ``(beams,)`` (NaN = no hit)."""
+        """Measured scan from robot ``pose (3,)`` in a world (or against raw ``(S, 4)`` segments)
+        and the true ranges ``(beams,)`` (NaN = no hit). Obstacles lower than ``mount_height`` are
+        not seen; landmark cylinders are."""
         p = as_array(pose, "pose", shape=(3,))
         b = self.bearings
-        true, _ = cast_rays(p[:2], p[2] + b, segments, self.max_range)
+        if isinstance(world, World):
+            tab = ObstacleTable.from_world(world) if table is None else table
+            segs, circles, _ = tab.blocking(self.mount_height)
+        else:
+            segs, circles = world, None
+        true, _ = cast_rays(p[:2], p[2] + b, segs, self.max_range, circles)
         meas = true.copy()
         if rng is not None:
             if self.sigma > 0:

@@ -1,0 +1,1 @@
+"""Readers and writers of standard formats, and dataset loaders (``io.datasets``)."""

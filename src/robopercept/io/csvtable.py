@@ -1,0 +1,42 @@
+"""Numeric CSV tables with a header line; errors name the file and the line."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from robopercept.core.errors import DatasetFormatError
+
+__all__ = ["read_numeric_csv"]
+
+
+def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> np.ndarray:
+    """Read a CSV whose header starts with ``columns``; returns ``(N, len(columns))`` float64."""
+    p = Path(path)
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise DatasetFormatError("file is missing", p) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    if not lines:
+        raise DatasetFormatError(f"empty file, expected a header {','.join(columns)}", p, 1)
+    header = [h.strip() for h in lines[0].split(",")]
+    if tuple(header[: len(columns)]) != columns:
+        raise DatasetFormatError(
+            f"expected header starting {','.join(columns)}, got {lines[0]!r}", p, 1
+        )
+    rows = []
+    for n, line in enumerate(lines[1:], 2):
+        if not line.strip():
+            continue
+        parts = line.split(",")
+        if len(parts) != len(header):
+            raise DatasetFormatError(f"expected {len(header)} fields, got {len(parts)}", p, n)
+        try:
+            rows.append([float(v) for v in parts[: len(columns)]])
+        except ValueError:
+            raise DatasetFormatError(f"not a number in {line!r}", p, n) from None
+    return np.array(rows, dtype=np.float64).reshape(-1, len(columns))

@@ -1,0 +1,1 @@
+"""Dataset loaders returning robopercept's core types."""

@@ -1,0 +1,116 @@
+"""Load a run written by ``robopercept sim`` back into core types."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robopercept.camera import PinholeCamera, load_camera
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.io.csvtable import read_numeric_csv
+from robopercept.io.tum import read_tum
+from robopercept.types import Landmarks, RangeScan, Trajectory
+
+__all__ = ["SimulatedRun", "load_simulated"]
+
+
+@dataclass
+class SimulatedRun:
+    path: Path
+    meta: dict[str, Any]
+    truth: Trajectory  # robot runs: SE2 (x y theta); fly-bys: SE3 camera poses
+    camera: PinholeCamera
+    odometry: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  # t v w rot1 trans rot2
+    landmarks: Landmarks = field(default_factory=Landmarks.empty)
+    measurements: dict[str, np.ndarray] = field(
+        default_factory=dict
+    )  # t, id, range, bearing, true_id
+    scans: list[RangeScan] = field(default_factory=list)
+    true_scans: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    panorama_stamps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    panorama_bearing: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    panorama_true_range: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # fly-by: t, range_m
+
+    def images(self, kind: str) -> list[Path]:
+        """Sorted image paths of ``kind``: ``panorama``, ``donut`` or ``pinhole``."""
+        return sorted((self.path / "images").glob(f"{kind}_*.png"))
+
+
+def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in keys if k not in z]
+            if missing:
+                raise DatasetFormatError(f"missing arrays {missing}", path)
+            return {k: z[k] for k in keys}
+    except FileNotFoundError:
+        raise DatasetFormatError("file is missing", path) from None
+    except (OSError, ValueError) as exc:
+        raise DatasetFormatError(f"not a valid .npz ({exc})", path) from None
+
+
+def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
+    """Load a simulated run directory (see :mod:`robopercept.sim.run`)."""
+    p = Path(path)
+    if not p.is_dir():
+        raise InvalidInputError(f"{p}: not a directory")
+    try:
+        meta = json.loads((p / "meta.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatasetFormatError("meta.json is missing: not a robopercept sim run", p) from None
+    except json.JSONDecodeError as exc:
+        raise DatasetFormatError(f"invalid JSON: {exc.msg}", p / "meta.json", exc.lineno) from None
+    kind = meta.get("kind")
+    camera = load_camera(p / "camera.yaml")
+    if kind == "flyby":
+        return SimulatedRun(
+            p,
+            meta,
+            read_tum(p / "groundtruth.tum"),
+            camera,
+            ranges=read_numeric_csv(p / "ranges.csv", ("t", "range_m")),
+        )
+    if kind != "robot":
+        raise DatasetFormatError(f"unknown run kind {kind!r}", p / "meta.json")
+    truth = read_tum(p / "groundtruth.tum", planar=True)
+    odo = read_numeric_csv(p / "odometry.csv", ("t", "v", "w", "rot1", "trans", "rot2"))
+    lm = read_numeric_csv(p / "landmarks.csv", ("id", "x", "y", "radius", "height"))
+    landmarks = Landmarks(
+        lm[:, 0].astype(np.int64), xy=lm[:, 1:3], data={"radius": lm[:, 3], "height": lm[:, 4]}
+    )
+    m = read_numeric_csv(p / "measurements.csv", ("t", "id", "range", "bearing", "true_id"))
+    meas = {
+        "t": m[:, 0],
+        "id": m[:, 1].astype(np.int64),
+        "range": m[:, 2],
+        "bearing": m[:, 3],
+        "true_id": m[:, 4].astype(np.int64),
+    }
+    sc = _npz(p / "scans.npz", ("stamp", "bearing", "range", "true_range"))
+    var = float(meta.get("laser", {}).get("sigma", 0.0)) ** 2
+    max_r = float(meta.get("laser", {}).get("max_range", np.inf))
+    scans = [
+        RangeScan(sc["bearing"], r, np.full(len(r), var), stamp=float(t), max_range=max_r)
+        for t, r in zip(sc["stamp"], sc["range"], strict=True)
+    ]
+    pa = _npz(p / "panoramas.npz", ("stamp", "bearing", "true_range"))
+    return SimulatedRun(
+        p,
+        meta,
+        truth,
+        camera,
+        odo,
+        landmarks,
+        meas,
+        scans,
+        sc["true_range"],
+        pa["stamp"],
+        pa["bearing"],
+        pa["true_range"],
+    )

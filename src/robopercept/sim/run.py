@@ -1,0 +1,246 @@
+"""``robopercept sim``: drive a scenario and write a dataset with ground truth.
+
+A run directory holds ``groundtruth.tum``, ``odometry.csv`` (t, v, w and the raw rot1, trans, rot2
+increments), ``landmarks.csv``, ``measurements.csv`` (t, id or -1, range, bearing, true_id),
+``scans.npz`` (laser), ``panoramas.npz`` (true range per panorama column), ``images/``
+(panorama, donut and pinhole PNGs), ``camera.yaml`` and ``meta.json``. The same seed and
+software version give identical bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robopercept
+from robopercept.calib.synthetic import default_camera
+from robopercept.camera import PinholeCamera, save_camera
+from robopercept.core.atomic import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_npz,
+    atomic_write_text,
+)
+from robopercept.core.errors import InvalidInputError
+from robopercept.core.rng import make_rng
+from robopercept.geometry import SE3, SO3
+from robopercept.io.tum import write_tum
+from robopercept.sim.panorama import MirrorModel, PanoramicCamera
+from robopercept.sim.render import render, scene_from_world
+from robopercept.sim.robot import drive_waypoints, noisy_odometry
+from robopercept.sim.scene2d import ObstacleTable
+from robopercept.sim.sensors import LaserScanner, RangeBearingSensor
+from robopercept.sim.world import World, load_scenario
+from robopercept.types import Trajectory
+
+__all__ = ["ROBOT_T_OPTICAL", "SimConfig", "SimRun", "flyby_trajectory", "simulate"]
+
+#: robot frame (x forward, y left, z up) -> camera optical frame (x right, y down, z forward)
+ROBOT_T_OPTICAL = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    rate: float = 10.0
+    alpha: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.01)
+    laser: LaserScanner = field(
+        default_factory=lambda: LaserScanner(beams=360, max_range=10.0, sigma=0.01, dropout=0.01)
+    )
+    landmark_sensor: RangeBearingSensor = field(default_factory=RangeBearingSensor)
+    panorama: PanoramicCamera = field(default_factory=PanoramicCamera)
+    mirror: MirrorModel = field(default_factory=MirrorModel)
+    image_every: int = 20
+    pinhole: bool = True
+    camera_height: float = 1.0
+
+
+@dataclass
+class SimRun:
+    out: Path
+    world: World
+    truth: Trajectory
+    files: dict[str, Path]
+
+
+def _csv(header: str, rows: np.ndarray, fmt: list[str]) -> str:
+    lines = [header]
+    lines += [",".join(f % v for f, v in zip(fmt, r, strict=True)) for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _png(path: Path, image: np.ndarray) -> Path:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:  # pragma: no cover - OpenCV always encodes uint8 images
+        raise InvalidInputError(f"could not encode {path.name}")
+    return atomic_write_bytes(path, buf.tobytes())
+
+
+def flyby_trajectory(
+    world: World, steps: int, rate: float, distance: float = 6.0
+) -> tuple[np.ndarray, list[SE3]]:
+    """A 6-DoF camera fly-by parallel to the first target: side to side at ``distance`` m, height
+    and yaw oscillating, always roughly facing it. Returns stamps and ``world_T_camera`` poses."""
+    if not world.targets:
+        raise InvalidInputError(f"{world.source}: a fly-by needs a target (facade) to fly past")
+    t = world.targets[0]
+    Tt = t.world_T_target
+    normal = Tt.rotation.matrix[:, 2]
+    right = Tt.rotation.matrix[:, 0]
+    stamps = np.arange(steps) / rate
+    s = np.linspace(-0.5, 0.5, steps) if steps > 1 else np.zeros(1)
+    poses = []
+    for k in range(steps):
+        pos = Tt.translation + distance * normal + s[k] * t.size[0] * 0.8 * right
+        pos[2] = 2.5 + 0.8 * np.sin(2 * np.pi * k / max(steps, 2))
+        yaw = np.arctan2(-normal[1], -normal[0]) + 0.15 * np.sin(4 * np.pi * k / max(steps, 2))
+        pitch = 0.05 * np.cos(2 * np.pi * k / max(steps, 2))
+        R = SO3.from_rpy(0.02 * np.sin(6 * np.pi * k / max(steps, 2)), pitch, yaw) @ ROBOT_T_OPTICAL
+        poses.append(SE3(R, pos))
+    return stamps, poses
+
+
+def simulate(
+    scenario: str | World,
+    out: str | Path,
+    steps: int = 300,
+    seed: int = 0,
+    config: SimConfig | None = None,
+    camera: PinholeCamera | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimRun:
+    """Simulate ``steps`` steps of ``scenario`` (a packaged name, a YAML path or a World) into ``out``."""
+    if steps < 1:
+        raise InvalidInputError(f"steps: expected >= 1, got {steps}")
+    cfg = SimConfig() if config is None else config
+    world = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    out = Path(out)
+    rng = make_rng(seed)
+    cam = default_camera() if camera is None else camera
+    files: dict[str, Path] = {"camera": save_camera(cam, out / "camera.yaml")}
+    images = out / "images"
+    scene = scene_from_world(world) if cfg.pinhole else None
+    meta: dict[str, Any] = {
+        "scenario": world.name,
+        "source": world.source
+        if isinstance(scenario, World) or scenario not in ("office", "store", "facade")
+        else f"packaged:{scenario}",
+        "seed": seed,
+        "steps": steps,
+        "robopercept_version": robopercept.__version__,
+        "rate_hz": cfg.rate,
+    }
+    if world.robot is None:
+        stamps, cam_poses = flyby_trajectory(world, steps, cfg.rate)
+        ranges = []
+        for k, T in enumerate(cam_poses):
+            res = render(scene, cam, T, noise_std=1.5, rng=rng)  # type: ignore[arg-type]
+            files[f"frame{k}"] = _png(images / f"pinhole_{k:05d}.png", res.image)
+            c = res.depth[cam.size[1] // 2, cam.size[0] // 2]
+            ranges.append(c if np.isfinite(c) else np.nan)
+            if progress:
+                progress(k + 1, steps)
+        traj = Trajectory(stamps, np.array([p.as_tum() for p in cam_poses]))
+        files["groundtruth"] = write_tum(out / "groundtruth.tum", traj)
+        rng_arr = np.column_stack([stamps, np.array(ranges)])
+        files["ranges"] = atomic_write_text(
+            out / "ranges.csv", _csv("t,range_m", rng_arr, ["%.6f", "%.6f"])
+        )
+        meta.update(
+            kind="flyby", range_sensor="depth along the optical axis at the image centre, m"
+        )
+        files["meta"] = atomic_write_json(out / "meta.json", meta)
+        return SimRun(out, world, traj, files)
+
+    dt = 1.0 / cfg.rate
+    drive = drive_waypoints(world.robot, steps, cfg.rate)
+    table = ObstacleTable.from_world(world)
+    truth = Trajectory(drive.stamp, drive.poses)
+    files["groundtruth"] = write_tum(out / "groundtruth.tum", truth)
+    inc, vel = noisy_odometry(drive.poses, cfg.alpha, rng, dt)
+    od = np.column_stack([drive.stamp[1:], vel, inc])
+    files["odometry"] = atomic_write_text(
+        out / "odometry.csv", _csv("t,v,w,rot1,trans,rot2", od, ["%.6f"] + ["%.9f"] * 5)
+    )
+    lm = world.landmarks
+    lrows = (
+        np.column_stack([lm.ids, lm.xy, world.landmark_radius, world.landmark_height])
+        if len(lm)
+        else np.zeros((0, 5))
+    )
+    files["landmarks"] = atomic_write_text(
+        out / "landmarks.csv",
+        _csv("id,x,y,radius,height", lrows, ["%d", "%.6f", "%.6f", "%.4f", "%.4f"]),
+    )
+
+    meas_rows, scans, true_scans = [], [], []
+    pano_stamps, pano_ranges = [], []
+    for k in range(steps):
+        pose, t = drive.poses[k], drive.stamp[k]
+        m = cfg.landmark_sensor.measure(pose, world, rng, t, table)
+        meas_rows.append(
+            np.column_stack([np.full(len(m), t), m.ids, m.range, m.bearing, m.true_ids])
+        )
+        scan, true = cfg.laser.scan(pose, world, rng, t, table)
+        scans.append(scan.range)
+        true_scans.append(true)
+        if cfg.image_every > 0 and k % cfg.image_every == 0:
+            view = cfg.panorama.render(world, pose, rng, table, t)
+            files[f"pano{k}"] = _png(images / f"panorama_{k:05d}.png", view.image)
+            files[f"donut{k}"] = _png(
+                images / f"donut_{k:05d}.png", cfg.mirror.donut(view.image, cfg.panorama)
+            )
+            pano_stamps.append(t)
+            pano_ranges.append(view.true_range.range)
+            if cfg.pinhole:
+                T = SE3(
+                    SO3.exp([0, 0, pose[2]]) @ ROBOT_T_OPTICAL,
+                    [pose[0], pose[1], cfg.camera_height],
+                )
+                res = render(scene, cam, T, noise_std=1.5, rng=rng)  # type: ignore[arg-type]
+                files[f"pin{k}"] = _png(images / f"pinhole_{k:05d}.png", res.image)
+        if progress:
+            progress(k + 1, steps)
+    mr = np.concatenate(meas_rows) if meas_rows else np.zeros((0, 5))
+    files["measurements"] = atomic_write_text(
+        out / "measurements.csv",
+        _csv("t,id,range,bearing,true_id", mr, ["%.6f", "%d", "%.6f", "%.6f", "%d"]),
+    )
+    files["scans"] = atomic_write_npz(
+        out / "scans.npz",
+        stamp=drive.stamp,
+        bearing=cfg.laser.bearings,
+        range=np.array(scans),
+        true_range=np.array(true_scans),
+    )
+    files["panoramas"] = atomic_write_npz(
+        out / "panoramas.npz",
+        stamp=np.array(pano_stamps),
+        bearing=cfg.panorama.bearings,
+        true_range=np.array(pano_ranges).reshape(len(pano_stamps), -1),
+    )
+
+    def params(obj: Any) -> dict[str, Any]:
+        return {
+            k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()
+        }
+
+    meta.update(
+        kind="robot",
+        alpha=list(cfg.alpha),
+        laser=params(cfg.laser),
+        landmark_sensor=params(cfg.landmark_sensor),
+        panorama=params(cfg.panorama),
+        mirror=params(cfg.mirror),
+        image_every=cfg.image_every,
+        camera_height_m=cfg.camera_height,
+        robot_T_optical=ROBOT_T_OPTICAL.matrix.tolist(),
+    )
+    files["meta"] = atomic_write_json(out / "meta.json", meta)
+    return SimRun(out, world, truth, files)

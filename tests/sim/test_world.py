@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.sim.world import SCENARIOS, load_scenario, load_world
+
+ROOM = """\
+name: square
+ceiling_height: 2.5
+walls:
+  - {points: [[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]], height: 2.5}
+robot:
+  start: [1.0, 1.0, 0.0]
+  waypoints: [[3, 1], [3, 3]]
+"""
+
+
+def _write(tmp_path, text, name="w.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_packaged_scenarios():
+    for name in SCENARIOS:
+        w = load_scenario(name)
+        assert w.name == name
+    office = load_scenario("office")
+    segs, _, _ = office.obstacles()
+    lo, hi = segs.reshape(-1, 2).min(0), segs.reshape(-1, 2).max(0)
+    assert np.allclose(hi - lo, [20, 15]) and 15 <= len(office.landmarks) <= 30
+    assert len({w.surface.texture for w in office.walls}) >= 3 and len(office.boxes) >= 8
+    assert len({lt.level for lt in office.lights}) >= 4
+    store = load_scenario("store")
+    assert sum(b.kind == "product" for b in store.boxes) >= 8
+    facade = load_scenario("facade")
+    t = facade.targets[0]
+    assert t.kind == "facade" and len({win.area for win in t.windows}) >= 5
+    assert sum(b.kind == "person" for b in facade.boxes) >= 3
+
+
+def test_minimal_world(tmp_path):
+    w = load_world(_write(tmp_path, ROOM))
+    assert w.robot is not None and w.robot.waypoints.shape == (2, 2)
+    np.testing.assert_allclose(w.clearance([[2.0, 2.0]]), [2.0])
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ("name: x\nwalls: [\n", r"w\.yaml:\d+: invalid YAML"),
+        (
+            ROOM.replace("height: 2.5}", "height: 2.5, colour: [1, 2, 3]}"),
+            r"w\.yaml:4: walls\[0\]\.colour: unknown key",
+        ),
+        (
+            ROOM.replace("ceiling_height: 2.5", "ceiling_hieght: 2.5"),
+            r"w\.yaml:2: ceiling_hieght: unknown key",
+        ),
+        (
+            ROOM.replace("start: [1.0, 1.0, 0.0]", "start: [0.05, 1.0, 0.0]"),
+            r"w\.yaml:6: robot\.start: robot start .* inside or within the robot radius",
+        ),
+        (
+            ROOM.replace("[[3, 1], [3, 3]]", "[[3, 1], [4.1, 3]]"),
+            r"w\.yaml:7: robot\.waypoints: robot waypoint 1",
+        ),
+        (
+            ROOM.replace("height: 2.5}", "height: -1}"),
+            r"w\.yaml:4: walls\[0\]\.height: expected a positive number",
+        ),
+        (
+            ROOM.replace("height: 2.5}", "height: 2.5, texture: marble}"),
+            r"walls\[0\]\.texture: unknown texture 'marble'",
+        ),
+        ("walls: []\n", r"w\.yaml:1: <top>: missing required key 'name'"),
+        (
+            ROOM + "landmarks:\n  - {id: 1, xy: [2, 2]}\n  - {id: 1, xy: [3, 2]}\n",
+            r"w\.yaml:10: landmarks\[1\]\.id: duplicate landmark id 1",
+        ),
+    ],
+)
+def test_bad_world_files(tmp_path, text, pattern):
+    with pytest.raises(InvalidInputError, match=pattern):
+        load_world(_write(tmp_path, text))
+
+
+def test_path_through_wall_and_unknown_scenario(tmp_path):
+    text = ROOM.replace("walls:\n", "walls:\n  - {points: [[2, 0], [2, 2]]}\n")
+    with pytest.raises(InvalidInputError, match=r"crosses obstacle segment|passes"):
+        load_world(_write(tmp_path, text))
+    with pytest.raises(InvalidInputError, match="expected one of office, store, facade"):
+        load_scenario("warehouse")
+    with pytest.raises(InvalidInputError, match="no such file"):
+        load_world(tmp_path / "missing.yaml")
