@@ -223,7 +223,7 @@ def simulate(
         out / "panoramas.npz",
         stamp=np.array(pano_stamps),
         bearing=cfg.panorama.bearings,
-        true_range=np.array(pano_ranges).reshape(len(pano_stamps), -1),
+        true_range=np.array(pano_ranges).reshape(len(pano_stamps), cfg.panorama.width),
     )
 
     def params(obj: Any) -> dict[str, Any]:
