@@ -1,7 +1,10 @@
-"""Simulator speed: laser scans of 360 beams against 500 wall segments (target >= 2,000 scans/s).
+"""Simulator speed, per item: laser scans of 360 beams against 500 wall segments (target
+>= 2,000 scans/s), 360 x 160 panoramas of the office (target >= 100 frames/s) and 640 x 480
+pinhole renders of the facade with the numpy rasteriser (the >= 20 frames/s target is for the
+optional moderngl backend).
 
-Peer: the straightforward per-beam Python loop over a segment array (what course scripts do),
-timed on fewer scans.
+Peer for the laser: the straightforward per-beam loop over a segment array (what course scripts
+do), timed on fewer scans.
 """
 
 from __future__ import annotations
@@ -53,6 +56,42 @@ def main() -> None:
         f"{'laser 360 beams x 500 segments':<34}{ours * 1e3:>10.3f}{loop * 1e3:>10.3f}{ours / loop:>11.3f}  per-beam numpy loop"
     )
     print(f"scans/s: {1 / ours:.0f} (target 2000)")
+
+    from robopercept.calib import default_camera
+    from robopercept.geometry import SE3
+    from robopercept.sim.panorama import PanoramicCamera
+    from robopercept.sim.render import render, scene_from_world
+    from robopercept.sim.run import ROBOT_T_OPTICAL
+    from robopercept.sim.scene2d import ObstacleTable
+    from robopercept.sim.world import load_scenario
+
+    office = load_scenario("office")
+    cam = PanoramicCamera()
+    table = ObstacleTable.from_world(office)
+    pose = np.array([9.5, 9.8, 0.5])
+    cam.render(office, pose, table=table)
+    n = 30
+    t = time.perf_counter()
+    for _ in range(n):
+        cam.render(office, pose, table=table)
+    pano = (time.perf_counter() - t) / n
+    print(
+        f"panorama 360x160 (office): {pano * 1e3:.1f} ms/frame = {1 / pano:.0f} frames/s (target 100)"
+    )
+
+    facade = load_scenario("facade")
+    scene = scene_from_world(facade)
+    pin = default_camera()
+    T = SE3(ROBOT_T_OPTICAL, [2.0, 0.0, 2.5])
+    render(scene, pin, T)
+    n = 5
+    t = time.perf_counter()
+    for _ in range(n):
+        render(scene, pin, T)
+    rt = (time.perf_counter() - t) / n
+    print(
+        f"pinhole 640x480 facade, numpy rasteriser (supersample 2): {rt * 1e3:.0f} ms/frame = {1 / rt:.1f} frames/s"
+    )
 
 
 if __name__ == "__main__":

@@ -76,6 +76,11 @@ class PanoramicCamera:
         """``tan`` of the elevation of each row ``(H,)``."""
         return (self.cy - np.arange(self.height)) / self.focal
 
+    @cached_property
+    def _pixel_rc(self) -> tuple[np.ndarray, np.ndarray]:
+        r, c = np.divmod(np.arange(self.height * self.width), self.width)
+        return r, c
+
     def row_of_tan(self, tan_phi: np.ndarray) -> np.ndarray:
         """Fractional row of elevation tangents (inverse of :attr:`tan_elevation`)."""
         return self.cy - self.focal * np.asarray(tan_phi)
@@ -120,8 +125,8 @@ class PanoramicCamera:
         owner[pix[win]] = pix_src[win]
 
         img = np.zeros((H * W, 3))
-        r_all, c_all = np.divmod(np.arange(H * W), W)
-        dirx, diry = np.cos(ang)[c_all], np.sin(ang)[c_all]
+        r_all, c_all = self._pixel_rc
+        cos_a, sin_a = np.cos(ang), np.sin(ang)
         # vertical surfaces
         m = owner >= 0
         k = owner[m]
@@ -135,10 +140,8 @@ class PanoramicCamera:
         for ti, name in enumerate(tab.texture_names):
             sel = tab.texture[ob] == ti
             if sel.any():
-                bright[sel] = texture(
-                    name, along[sel], zz[sel], float(np.median(tab.scale[ob[sel]]))
-                )
-        hx, hy = p[0] + dist * dirx[m], p[1] + dist * diry[m]
+                bright[sel] = texture(name, along[sel], zz[sel], tab.scale[ob[sel]])
+        hx, hy = p[0] + dist * cos_a[c_all[m]], p[1] + dist * sin_a[c_all[m]]
         img[m] = (
             tab.color[ob]
             * (bright * world.light_level(np.stack([hx, hy], 1)) * shade(dist))[:, None]
@@ -148,7 +151,7 @@ class PanoramicCamera:
         if m.any():
             bidx = -owner[m] - 1
             dist = depth[m]
-            hx, hy = p[0] + dist * dirx[m], p[1] + dist * diry[m]
+            hx, hy = p[0] + dist * cos_a[c_all[m]], p[1] + dist * sin_a[c_all[m]]
             for i in np.unique(bidx):
                 sel = bidx == i
                 b = world.boxes[int(i)]
@@ -165,7 +168,8 @@ class PanoramicCamera:
         down = tp < 0
         with np.errstate(divide="ignore"):
             dist = np.where(down, h / -tp, (world.ceiling_height - h) / np.maximum(tp, 1e-12))
-        hx, hy = p[0] + dist * dirx[free], p[1] + dist * diry[free]
+        cf = c_all[free]
+        hx, hy = p[0] + dist * cos_a[cf], p[1] + dist * sin_a[cf]
         lvl = world.light_level(np.stack([hx, hy], 1)) * shade(dist)
         fl = world.floor
         ce = world.ceiling

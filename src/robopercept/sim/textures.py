@@ -29,8 +29,9 @@ def _value_noise(u: np.ndarray, v: np.ndarray, salt: int = 0) -> np.ndarray:
     return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
 
 
-def texture(name: str, u: np.ndarray, v: np.ndarray, scale: float = 0.5) -> np.ndarray:
-    """Brightness multiplier (about 0.5..1.25) of texture ``name`` at surface coordinates ``u, v`` m."""
+def texture(name: str, u: np.ndarray, v: np.ndarray, scale: float | np.ndarray = 0.5) -> np.ndarray:
+    """Brightness multiplier (about 0.5..1.25) of texture ``name`` at surface coordinates ``u, v`` m;
+    ``scale`` (texture period, m) may be a scalar or one value per point."""
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     if name == "plain":
