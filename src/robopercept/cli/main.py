@@ -196,11 +196,12 @@ def sim(
     ground truth: groundtruth.tum, odometry.csv, landmarks.csv, measurements.csv, scans.npz,
     panoramas.npz, images/, camera.yaml and meta.json."""
     from robopercept.cli._progress import progress_bar
-    from robopercept.sim.run import SimConfig, simulate
+    from robopercept.pipelines.simulation import run_simulation
+    from robopercept.sim.run import SimConfig
 
     cfg = SimConfig(rate=rate, image_every=image_every, pinhole=not no_pinhole)
     with progress_bar(quiet) as update:
-        run = simulate(
+        run = run_simulation(
             scenario,
             out,
             steps,
@@ -209,8 +210,9 @@ def sim(
             progress=None if update is None else (lambda i, n: update("simulating", i, n)),
         )
     if not quiet:
-        click.echo(f"{run.world.name}: {steps} steps, {len(run.files)} files")
-    click.echo(f"wrote {out}/")
+        for k, v in run.metrics.items():
+            click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, run.report_path, quiet)
 
 
 @cli.command()

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.pipelines.calibration import run_calibration
+from robopercept.pipelines.simulation import run_simulation
+from robopercept.sim.run import SimConfig
 from robopercept.viz import Report
 
 __all__ = ["DemoRun", "run_demo"]
@@ -35,8 +37,19 @@ def run_demo(
     report.extend(cal.report)
     metrics.update({f"calibration_{k}": v for k, v in cal.metrics.items()})
 
+    sim = run_simulation(
+        "office",
+        out / "sim",
+        steps=150,
+        seed=seed,
+        config=SimConfig(image_every=50),
+        progress=stage("simulation"),
+    )
+    report.extend(sim.report)
+    metrics.update({f"sim_{k}": v for k, v in sim.metrics.items()})
+
     write_metrics(
-        out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration"])
+        out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration", "sim"])
     )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)
