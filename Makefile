@@ -13,7 +13,7 @@ export MPLBACKEND := Agg
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,render]'
 	@touch $(STAMP)
 
 venv: $(STAMP)

@@ -83,15 +83,28 @@ def main() -> None:
     scene = scene_from_world(facade)
     pin = default_camera()
     T = SE3(ROBOT_T_OPTICAL, [2.0, 0.0, 2.5])
-    render(scene, pin, T)
+    render(scene, pin, T, backend="numpy")
     n = 5
     t = time.perf_counter()
     for _ in range(n):
-        render(scene, pin, T)
+        render(scene, pin, T, backend="numpy")
     rt = (time.perf_counter() - t) / n
     print(
         f"pinhole 640x480 facade, numpy rasteriser (supersample 2): {rt * 1e3:.0f} ms/frame = {1 / rt:.1f} frames/s"
     )
+    from robopercept.sim.render import gl_available
+
+    if gl_available():
+        render(scene, pin, T, backend="moderngl")
+        t = time.perf_counter()
+        for _ in range(n):
+            render(scene, pin, T, backend="moderngl")
+        gl = (time.perf_counter() - t) / n
+        print(
+            f"pinhole 640x480 facade, moderngl rasteriser + numpy shading: {gl * 1e3:.0f} ms/frame = {1 / gl:.1f} frames/s (target 20)"
+        )
+    else:
+        print("moderngl backend unavailable: pip install 'robopercept[render]' (needs EGL)")
 
 
 if __name__ == "__main__":

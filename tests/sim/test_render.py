@@ -3,6 +3,7 @@ import pytest
 
 from robopercept.calib import default_camera, detect_board
 from robopercept.camera import PinholeCamera
+from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3, SO3
 from robopercept.sim.render import Material, Scene, render, scene_from_world
 from robopercept.sim.world import Surface, Target, World, load_scenario
@@ -34,11 +35,12 @@ def _board_world(tilt=0.3):
         PinholeCamera([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]], np.zeros(5), (640, 480)),
     ],
 )
-def test_rendered_chessboard_corners_match_projection(cam):
+@pytest.mark.parametrize("backend", ["numpy", "auto"])
+def test_rendered_chessboard_corners_match_projection(cam, backend):
     world = _board_world()
     t = world.targets[0]
     T = SE3(SO3.from_rpy(0.0, 0.05, 0.0) @ LOOK_X, [-0.75, 0.05, 1.3])
-    res = render(scene_from_world(world), cam, T, supersample=3)
+    res = render(scene_from_world(world), cam, T, supersample=3, backend=backend)
     gray = res.image[..., 1]
     det = detect_board(gray, (9, 6))
     assert det.found, det.reason
@@ -90,3 +92,35 @@ def test_cuboid_stack_and_facade():
     assert sum(lbl.startswith("window:") for lbl in labels) >= 5 and any(
         lbl.startswith("person") for lbl in labels
     )
+
+
+def test_moderngl_and_numpy_masks_agree():
+    from robopercept.sim.render import gl_available
+    from robopercept.sim.render_gl import _STATE
+
+    if not gl_available():
+        pytest.skip(
+            f"moderngl/EGL unavailable ({_STATE.get('error', 'moderngl not installed')}); pip install 'robopercept[render]'"
+        )
+    facade = load_scenario("facade")
+    scene = scene_from_world(facade)
+    for cam, T in [
+        (default_camera(), SE3(SO3.from_rpy(0.03, -0.05, 0.2) @ LOOK_X, [2.5, -1.0, 2.2])),
+        (
+            PinholeCamera(
+                [[700.0, 0, 319.5], [0, 700.0, 239.5], [0, 0, 1]], np.zeros(5), (640, 480)
+            ),
+            SE3(LOOK_X, [4.0, 2.0, 1.5]),
+        ),
+    ]:
+        a = render(scene, cam, T, backend="numpy")
+        b = render(scene, cam, T, backend="moderngl")
+        for i in np.unique(a.instance[a.instance > 0]):
+            ma, mb = a.instance == i, b.instance == i
+            iou = (ma & mb).sum() / (ma | mb).sum()
+            assert iou > 0.99, (a.labels[int(i)], iou)
+        both = np.isfinite(a.depth) & np.isfinite(b.depth) & (a.instance == b.instance)
+        assert np.abs(a.depth[both] - b.depth[both]).max() < 1e-3
+        assert np.abs(a.image.astype(int) - b.image.astype(int)).mean() < 2.0
+    with pytest.raises(InvalidInputError, match="backend"):
+        render(scene, default_camera(), SE3(LOOK_X, [2.0, 0.0, 2.0]), backend="vulkan")

@@ -258,75 +258,16 @@ def _clip_near(
     return np.concatenate(out_v), np.concatenate(out_uv), np.concatenate(out_f), tri
 
 
-_WARP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
-def _warp_tables(
-    camera: PinholeCamera, s: int, u0: float, v0: float, cw: int, ch: int
+def rasterise_numpy(
+    tri: np.ndarray, tuv: np.ndarray, src: np.ndarray, canvas: tuple
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Remap tables from the distorted (supersampled) output to the ideal canvas, and the
-    nearest canvas pixel of each output pixel centre; cached per camera and canvas."""
-    key = (tuple(camera.K.ravel()), tuple(camera.dist), camera.size, s, u0, v0)
-    if key in _WARP_CACHE:
-        return _WARP_CACHE[key]
-    W, H = camera.size
-    ou, ov = np.meshgrid((np.arange(W * s) + 0.5) / s - 0.5, (np.arange(H * s) + 0.5) / s - 0.5)
-    ideal, _ = camera.undistort_points(np.stack([ou.ravel(), ov.ravel()], 1))
-    mx = (((ideal[:, 0] - u0) + 0.5) * s - 0.5).reshape(H * s, W * s).astype(np.float32)
-    my = (((ideal[:, 1] - v0) + 0.5) * s - 0.5).reshape(H * s, W * s).astype(np.float32)
-    pu, pv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-    ideal1, _ = camera.undistort_points(np.stack([pu.ravel(), pv.ravel()], 1))
-    ix = np.clip(np.rint(((ideal1[:, 0] - u0) + 0.5) * s - 0.5).astype(np.int64), 0, cw - 1)
-    iy = np.clip(np.rint(((ideal1[:, 1] - v0) + 0.5) * s - 0.5).astype(np.int64), 0, ch - 1)
-    if len(_WARP_CACHE) > 8:
-        _WARP_CACHE.clear()
-    _WARP_CACHE[key] = (mx, my, ix, iy)
-    return mx, my, ix, iy
+    """Z-buffer rasterisation of camera-frame triangles ``(T, 3, 3)`` on the ideal canvas.
 
-
-def render(
-    scene: Scene,
-    camera: PinholeCamera,
-    world_T_camera: SE3,
-    supersample: int = 2,
-    near: float = 0.02,
-    noise_std: float = 0.0,
-    rng: np.random.Generator | None = None,
-) -> RenderResult:
-    """Render ``scene`` seen by ``camera`` at ``world_T_camera`` (camera optical frame: x right,
-    y down, z forward)."""
-    import cv2
-
-    V, F, UV, FM, FI = scene.arrays()
-    W, H = camera.size
-    s = int(supersample)
-    if s < 1:
-        raise InvalidInputError(f"supersample: expected >= 1, got {supersample}")
-    cam_T_world = world_T_camera.inverse()
-    pc = cam_T_world.act(V)
-    tri, tuv, src, _ = _clip_near(pc, F, UV, near)
-
-    # ideal canvas covering the distorted image
-    K = camera.K
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    if camera.has_distortion:
-        bu = np.linspace(-0.5, W - 0.5, 64)
-        bv = np.linspace(-0.5, H - 0.5, 48)
-        border = np.concatenate(
-            [
-                np.c_[bu, np.full_like(bu, -0.5)],
-                np.c_[bu, np.full_like(bu, H - 0.5)],
-                np.c_[np.full_like(bv, -0.5), bv],
-                np.c_[np.full_like(bv, W - 0.5), bv],
-            ]
-        )
-        ideal, _ = camera.undistort_points(border)
-        u0, v0 = np.floor(ideal.min(0)) - 2
-        u1, v1 = np.ceil(ideal.max(0)) + 2
-    else:
-        u0, v0, u1, v1 = 0.0, 0.0, float(W - 1), float(H - 1)
-    cw, ch = int((u1 - u0 + 1) * s), int((v1 - v0 + 1) * s)
-    # vertex positions on the canvas: canvas x = (u_ideal - u0 + 0.5) s - 0.5
+    Returns per canvas pixel: depth z (inf where empty), source face (-1), and the
+    perspective-correct surface coordinates u, v. Pixel centres are inside when all barycentric
+    weights are >= 0.
+    """
+    fx, fy, cx, cy, u0, v0, s, cw, ch = canvas
     z = tri[:, :, 2]
     px = ((fx * tri[:, :, 0] / z + cx) - u0 + 0.5) * s - 0.5
     py = ((fy * tri[:, :, 1] / z + cy) - v0 + 0.5) * s - 0.5
@@ -366,6 +307,103 @@ def render(
         ubuf[sl][closer] = ((w0 * uz[t, 0] + w1 * uz[t, 1] + w2 * uz[t, 2]) * zp)[closer]
         vbuf[sl][closer] = ((w0 * vz[t, 0] + w1 * vz[t, 1] + w2 * vz[t, 2]) * zp)[closer]
 
+    return zbuf, fbuf, ubuf, vbuf
+
+
+def gl_available() -> bool:
+    """True when the moderngl backend can create a headless (EGL) context."""
+    from robopercept.core.extras import available
+
+    if not available("moderngl"):
+        return False
+    from robopercept.sim.render_gl import context
+
+    return context() is not None
+
+
+_WARP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _warp_tables(
+    camera: PinholeCamera, s: int, u0: float, v0: float, cw: int, ch: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Remap tables from the distorted (supersampled) output to the ideal canvas, and the
+    nearest canvas pixel of each output pixel centre; cached per camera and canvas."""
+    key = (tuple(camera.K.ravel()), tuple(camera.dist), camera.size, s, u0, v0)
+    if key in _WARP_CACHE:
+        return _WARP_CACHE[key]
+    W, H = camera.size
+    ou, ov = np.meshgrid((np.arange(W * s) + 0.5) / s - 0.5, (np.arange(H * s) + 0.5) / s - 0.5)
+    ideal, _ = camera.undistort_points(np.stack([ou.ravel(), ov.ravel()], 1))
+    mx = (((ideal[:, 0] - u0) + 0.5) * s - 0.5).reshape(H * s, W * s).astype(np.float32)
+    my = (((ideal[:, 1] - v0) + 0.5) * s - 0.5).reshape(H * s, W * s).astype(np.float32)
+    pu, pv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    ideal1, _ = camera.undistort_points(np.stack([pu.ravel(), pv.ravel()], 1))
+    ix = np.clip(np.rint(((ideal1[:, 0] - u0) + 0.5) * s - 0.5).astype(np.int64), 0, cw - 1)
+    iy = np.clip(np.rint(((ideal1[:, 1] - v0) + 0.5) * s - 0.5).astype(np.int64), 0, ch - 1)
+    if len(_WARP_CACHE) > 8:
+        _WARP_CACHE.clear()
+    _WARP_CACHE[key] = (mx, my, ix, iy)
+    return mx, my, ix, iy
+
+
+def render(
+    scene: Scene,
+    camera: PinholeCamera,
+    world_T_camera: SE3,
+    supersample: int = 2,
+    near: float = 0.02,
+    noise_std: float = 0.0,
+    rng: np.random.Generator | None = None,
+    backend: str = "auto",
+) -> RenderResult:
+    """Render ``scene`` seen by ``camera`` at ``world_T_camera`` (camera optical frame: x right,
+    y down, z forward). ``backend``: ``"numpy"``, ``"moderngl"`` (the ``[render]`` extra, EGL) or
+    ``"auto"`` (moderngl when it can create a context, else numpy); both rasterise the same
+    canvas and share the shading and lens warp."""
+    import cv2
+
+    V, F, UV, FM, FI = scene.arrays()
+    W, H = camera.size
+    s = int(supersample)
+    if s < 1:
+        raise InvalidInputError(f"supersample: expected >= 1, got {supersample}")
+    cam_T_world = world_T_camera.inverse()
+    pc = cam_T_world.act(V)
+    tri, tuv, src, _ = _clip_near(pc, F, UV, near)
+
+    # ideal canvas covering the distorted image
+    K = camera.K
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    if camera.has_distortion:
+        bu = np.linspace(-0.5, W - 0.5, 64)
+        bv = np.linspace(-0.5, H - 0.5, 48)
+        border = np.concatenate(
+            [
+                np.c_[bu, np.full_like(bu, -0.5)],
+                np.c_[bu, np.full_like(bu, H - 0.5)],
+                np.c_[np.full_like(bv, -0.5), bv],
+                np.c_[np.full_like(bv, W - 0.5), bv],
+            ]
+        )
+        ideal, _ = camera.undistort_points(border)
+        u0, v0 = np.floor(ideal.min(0)) - 2
+        u1, v1 = np.ceil(ideal.max(0)) + 2
+    else:
+        u0, v0, u1, v1 = 0.0, 0.0, float(W - 1), float(H - 1)
+    cw, ch = int((u1 - u0 + 1) * s), int((v1 - v0 + 1) * s)
+    # vertex positions on the canvas: canvas x = (u_ideal - u0 + 0.5) s - 0.5
+    canvas = (fx, fy, cx, cy, float(u0), float(v0), s, cw, ch)
+    use_gl = backend == "moderngl" or (backend == "auto" and gl_available())
+    if backend not in ("auto", "numpy", "moderngl"):
+        raise InvalidInputError(f"backend: expected 'auto', 'numpy' or 'moderngl', got {backend!r}")
+    if use_gl:
+        from robopercept.sim.render_gl import rasterise_gl
+
+        zbuf, fbuf, ubuf, vbuf = rasterise_gl(tri, tuv, src, canvas, near)
+    else:
+        zbuf, fbuf, ubuf, vbuf = rasterise_numpy(tri, tuv, src, canvas)
+
     # shading on the canvas
     col = np.zeros((ch, cw, 3), dtype=np.float32)
     hit = fbuf >= 0
@@ -373,7 +411,7 @@ def render(
     mat = FM[fid]
     u, v = ubuf[hit], vbuf[hit]
     bright = np.ones(len(fid))
-    for mi in np.unique(mat):
+    for mi in np.flatnonzero(np.bincount(mat, minlength=len(scene.materials))):
         m = scene.materials[int(mi)]
         sel = mat == mi
         bright[sel] = (
@@ -386,8 +424,8 @@ def render(
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     lambert = (0.65 + 0.35 * np.abs(normal @ _LIGHT_DIR))[fid]
     zz = zbuf[hit]
-    level = np.ones(len(fid))
-    if scene.world is not None:
+    level = np.full(len(fid), scene.world.ambient if scene.world is not None else 1.0)
+    if scene.world is not None and scene.world.lights:  # ambient-only worlds need no positions
         rr, cc = np.nonzero(hit)
         ui = (cc + 0.5) / s - 0.5 + u0
         vi = (rr + 0.5) / s - 0.5 + v0

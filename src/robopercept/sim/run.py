@@ -31,7 +31,7 @@ from robopercept.core.rng import make_rng
 from robopercept.geometry import SE3, SO3
 from robopercept.io.tum import write_tum
 from robopercept.sim.panorama import MirrorModel, PanoramicCamera
-from robopercept.sim.render import render, scene_from_world
+from robopercept.sim.render import gl_available, render, scene_from_world
 from robopercept.sim.robot import drive_waypoints, noisy_odometry
 from robopercept.sim.scene2d import ObstacleTable
 from robopercept.sim.sensors import LaserScanner, RangeBearingSensor
@@ -135,6 +135,7 @@ def simulate(
         "steps": steps,
         "robopercept_version": robopercept.__version__,
         "rate_hz": cfg.rate,
+        "renderer": "moderngl" if cfg.pinhole and gl_available() else "numpy",
     }
     if world.robot is None:
         stamps, cam_poses = flyby_trajectory(world, steps, cfg.rate)
