@@ -69,3 +69,14 @@ def test_waypoint_follower_reaches_waypoints():
     office = load_scenario("office")
     run = drive_waypoints(office.robot, 600)
     assert np.all(office.clearance(run.poses[:, :2]) > 0.1)  # never drives through furniture
+
+
+def test_command_noise_statistics():
+    spec = RobotSpec(np.array([0.0, 0.0, 0.0]), np.array([[300.0, 0.0]]), speed=0.5)
+    d = drive_waypoints(
+        spec, 5001, rate=10.0, command_noise=(0.05, 0.03), rng=np.random.default_rng(1), loop=False
+    )
+    moving = (d.v != 0) | (d.w != 0)
+    assert moving.sum() > 4000
+    assert abs(np.std(d.v_true[moving] - d.v[moving]) - 0.05) < 0.003
+    assert abs(np.std(d.w_true[moving] - d.w[moving]) - 0.03) < 0.002

@@ -93,3 +93,40 @@ def test_path_through_wall_and_unknown_scenario(tmp_path):
         load_scenario("warehouse")
     with pytest.raises(InvalidInputError, match="no such file"):
         load_world(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize(
+    ("sensors", "pattern"),
+    [
+        ("  laser: {beams: 0}\n", r"w\.yaml:9: sensors\.laser\.beams: expected >= 1, got 0"),
+        (
+            "  laser:\n    beams: 90\n    fov: -1.0\n",
+            r"w\.yaml:11: sensors\.laser\.fov: expected 0 < fov",
+        ),
+        ("  landmarks: {fov: -0.5}\n", r"w\.yaml:9: sensors\.landmarks\.fov"),
+        ("  laser: {beams: 2.5}\n", r"sensors\.laser\.beams: expected an integer"),
+        ("  sonar: {beams: 8}\n", r"w\.yaml:9: sensors\.sonar: unknown key"),
+        ("  panorama: {vfov: 4.0}\n", r"sensors\.panorama\.vfov"),
+    ],
+)
+def test_bad_sensor_settings(tmp_path, sensors, pattern):
+    with pytest.raises(InvalidInputError, match=pattern):
+        load_world(_write(tmp_path, ROOM + "sensors:\n" + sensors))
+
+
+def test_sensor_settings_are_used(tmp_path):
+    from robopercept.sim.run import simulate
+
+    w = load_world(
+        _write(
+            tmp_path,
+            ROOM
+            + "sensors:\n  laser: {beams: 90, max_range: 5.0}\n  landmarks: {identities: false}\n",
+        )
+    )
+    assert w.sensors["laser"].beams == 90
+    simulate(w, tmp_path / "run", steps=3, seed=0)
+    import numpy as np
+
+    with np.load(tmp_path / "run" / "scans.npz") as z:
+        assert z["range"].shape == (3, 90)

@@ -16,12 +16,15 @@ __all__ = ["Drive", "drive_waypoints", "noisy_odometry"]
 
 @dataclass(frozen=True)
 class Drive:
-    """``stamp (T,)`` s, true ``poses (T, 3)``, commanded ``v, w (T-1,)`` applied over each step."""
+    """``stamp (T,)`` s, true ``poses (T, 3)``, commanded ``v, w (T-1,)`` and the velocities the
+    robot actually executed over each step."""
 
     stamp: np.ndarray
     poses: np.ndarray
     v: np.ndarray
     w: np.ndarray
+    v_true: np.ndarray  # executed (commanded + execution noise)
+    w_true: np.ndarray
 
 
 def drive_waypoints(
@@ -31,10 +34,14 @@ def drive_waypoints(
     reach: float = 0.15,
     loop: bool = True,
     gain: float = 2.0,
+    command_noise: tuple[float, float] = (0.0, 0.0),
+    rng: np.random.Generator | None = None,
 ) -> Drive:
     """Follow ``spec.waypoints`` for ``steps`` steps at ``rate`` Hz: turn towards the next waypoint
     (turn rate ``gain * heading error`` capped at ``spec.turn_rate``), drive at ``spec.speed``
-    scaled by ``cos(heading error)`` (0 beyond 60°). Loops over the waypoints when ``loop``."""
+    scaled by ``cos(heading error)`` (0 beyond 60°). Loops over the waypoints when ``loop``.
+    With ``command_noise = (sigma_v, sigma_w)`` and an ``rng`` the robot executes noisy versions of
+    the commands (a robot standing still stays still)."""
     if steps < 1:
         raise InvalidInputError(f"steps: expected >= 1, got {steps}")
     if not rate > 0:
@@ -45,6 +52,8 @@ def drive_waypoints(
     poses[0] = spec.start
     v = np.zeros(steps - 1)
     w = np.zeros(steps - 1)
+    vt = np.zeros(steps - 1)
+    wt = np.zeros(steps - 1)
     k = 0
     for i in range(steps - 1):
         x, y, th = poses[i]
@@ -60,8 +69,12 @@ def drive_waypoints(
                 w[i] = np.clip(gain * err, -spec.turn_rate, spec.turn_rate)
                 v[i] = spec.speed * max(0.0, np.cos(err)) if abs(err) < np.pi / 3 else 0.0
                 v[i] = min(v[i], dist / dt)  # do not overshoot the waypoint
-        poses[i + 1] = unicycle_step(poses[i : i + 1], v[i], w[i], dt)[0]
-    return Drive(np.arange(steps) * dt, poses, v, w)
+        vt[i], wt[i] = v[i], w[i]
+        if rng is not None and (command_noise[0] > 0 or command_noise[1] > 0):
+            vt[i] += rng.normal(0.0, command_noise[0]) if v[i] != 0 or w[i] != 0 else 0.0
+            wt[i] += rng.normal(0.0, command_noise[1]) if v[i] != 0 or w[i] != 0 else 0.0
+        poses[i + 1] = unicycle_step(poses[i : i + 1], vt[i], wt[i], dt)[0]
+    return Drive(np.arange(steps) * dt, poses, v, w, vt, wt)
 
 
 def noisy_odometry(

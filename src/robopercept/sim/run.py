@@ -1,7 +1,7 @@
 """``robopercept sim``: drive a scenario and write a dataset with ground truth.
 
-A run directory holds ``groundtruth.tum``, ``odometry.csv`` (t, v, w and the raw rot1, trans, rot2
-increments), ``landmarks.csv``, ``measurements.csv`` (t, id or -1, range, bearing, true_id),
+A run directory holds ``groundtruth.tum``, ``commands.csv`` (t, v, w as commanded; the robot
+executes them with noise), ``odometry.csv`` (t, v, w and the raw rot1, trans, rot2 increments), ``landmarks.csv``, ``measurements.csv`` (t, id or -1, range, bearing, true_id),
 ``scans.npz`` (laser), ``panoramas.npz`` (true range per panorama column), ``images/``
 (panorama, donut and pinhole PNGs), ``camera.yaml`` and ``meta.json``. The same seed and
 software version give identical bytes.
@@ -54,6 +54,7 @@ class SimConfig:
     landmark_sensor: RangeBearingSensor = field(default_factory=RangeBearingSensor)
     panorama: PanoramicCamera = field(default_factory=PanoramicCamera)
     mirror: MirrorModel = field(default_factory=MirrorModel)
+    command_noise: tuple[float, float] = (0.02, 0.02)  # m/s, rad/s executed-velocity noise
     image_every: int = 20
     pinhole: bool = True
     camera_height: float = 1.0
@@ -118,8 +119,10 @@ def simulate(
     """Simulate ``steps`` steps of ``scenario`` (a packaged name, a YAML path or a World) into ``out``."""
     if steps < 1:
         raise InvalidInputError(f"steps: expected >= 1, got {steps}")
-    cfg = SimConfig() if config is None else config
     world = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    cfg = SimConfig() if config is None else config
+    overrides = {"laser": "laser", "landmarks": "landmark_sensor", "panorama": "panorama"}
+    cfg = dataclasses.replace(cfg, **{overrides[k]: v for k, v in world.sensors.items()})
     out = Path(out)
     rng = make_rng(seed)
     cam = default_camera() if camera is None else camera
@@ -160,10 +163,14 @@ def simulate(
         return SimRun(out, world, traj, files)
 
     dt = 1.0 / cfg.rate
-    drive = drive_waypoints(world.robot, steps, cfg.rate)
+    drive = drive_waypoints(world.robot, steps, cfg.rate, command_noise=cfg.command_noise, rng=rng)
     table = ObstacleTable.from_world(world)
     truth = Trajectory(drive.stamp, drive.poses)
     files["groundtruth"] = write_tum(out / "groundtruth.tum", truth)
+    cmd = np.column_stack([drive.stamp[:-1], drive.v, drive.w])
+    files["commands"] = atomic_write_text(
+        out / "commands.csv", _csv("t,v,w", cmd, ["%.6f", "%.9f", "%.9f"])
+    )
     inc, vel = noisy_odometry(drive.poses, cfg.alpha, rng, dt)
     od = np.column_stack([drive.stamp[1:], vel, inc])
     files["odometry"] = atomic_write_text(
@@ -235,6 +242,7 @@ def simulate(
     meta.update(
         kind="robot",
         alpha=list(cfg.alpha),
+        command_noise=list(cfg.command_noise),
         laser=params(cfg.laser),
         landmark_sensor=params(cfg.landmark_sensor),
         panorama=params(cfg.panorama),

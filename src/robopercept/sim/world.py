@@ -148,6 +148,8 @@ class World:
     ceiling_height: float = 2.6
     ambient: float = 1.0
     robot: RobotSpec | None = None
+    #: sensor overrides from the YAML ``sensors`` section: ``laser``, ``landmarks``, ``panorama``
+    sensors: dict[str, Any] = field(default_factory=dict)
     source: str = "<memory>"
 
     # geometry for range sensors ---------------------------------------------------------------
@@ -329,6 +331,7 @@ def _parse(data: Any, root: Where) -> World:
             "targets",
             "lights",
             "robot",
+            "sensors",
         ),
     )
     w = World(name=str(top["name"]), source=root.path)
@@ -396,6 +399,8 @@ def _parse(data: Any, root: Where) -> World:
         wh = root.child(n, f"lights[{i}]")
         n = _keys(n, wh, ("region", "level"), ())
         w.lights.append(Light(_vec(n, "region", wh, 4), _num(n, "level", wh, positive=True)))
+    if "sensors" in top:
+        w.sensors = _sensors(top["sensors"], root.child(top["sensors"], "sensors"))
     if "robot" in top:
         wh = root.child(top["robot"], "robot")
         n = _keys(top["robot"], wh, ("start",), ("waypoints", "speed", "turn_rate", "radius"))
@@ -409,6 +414,43 @@ def _parse(data: Any, root: Where) -> World:
         )
         _check_robot(w, wh)
     return w
+
+
+def _sensors(node: Any, wh: Where) -> dict[str, Any]:
+    """Sensor objects from ``sensors: {laser: {...}, landmarks: {...}, panorama: {...}}``; every
+    value is checked by the sensor itself and a rejection names the key and its line."""
+    import dataclasses
+
+    from robopercept.sim.panorama import PanoramicCamera
+    from robopercept.sim.sensors import LaserScanner, RangeBearingSensor
+
+    kinds = {"laser": LaserScanner, "landmarks": RangeBearingSensor, "panorama": PanoramicCamera}
+    node = _keys(node, wh, (), tuple(kinds))
+    out: dict[str, Any] = {}
+    for name, cls in kinds.items():
+        if name not in node:
+            continue
+        sw = wh.child(node[name], name)
+        fields = {f.name: f.type for f in dataclasses.fields(cls)}
+        n = _keys(node[name], sw, (), tuple(fields))
+        kw: dict[str, Any] = {}
+        for k, v in n.items():
+            if k == "identities":
+                if not isinstance(v, bool):
+                    raise sw.error(f"expected true or false, got {v!r}", k)
+                kw[k] = v
+            elif k in ("beams", "width", "height"):
+                if not isinstance(v, int) or isinstance(v, bool):
+                    raise sw.error(f"expected an integer, got {v!r}", k)
+                kw[k] = v
+            else:
+                kw[k] = _num(n, k, sw)
+        try:
+            out[name] = cls(**kw)
+        except InvalidInputError as exc:
+            bad = next((k for k in n if k in str(exc)), None)
+            raise sw.error(str(exc).split(": ", 1)[-1], bad) from None
+    return out
 
 
 def _target(n: Any, wh: Where) -> Target:

@@ -36,6 +36,7 @@ class SimulatedRun:
     panorama_bearing: np.ndarray = field(default_factory=lambda: np.zeros(0))
     panorama_true_range: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     ranges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # fly-by: t, range_m
+    commands: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # t, v, w as commanded
 
     def images(self, kind: str) -> list[Path]:
         """Sorted image paths of ``kind``: ``panorama``, ``donut`` or ``pinhole``."""
@@ -113,4 +114,5 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
         pa["stamp"],
         pa["bearing"],
         pa["true_range"],
+        commands=read_numeric_csv(p / "commands.csv", ("t", "v", "w")),
     )
