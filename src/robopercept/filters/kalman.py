@@ -1,0 +1,39 @@
+"""Linear Kalman filter predict/update, vectorised over a batch of N independent filters.
+
+Shapes: states ``x (N, D)``, covariances ``P (N, D, D)``, measurements ``z (N, M)``. The update
+uses the Joseph form and symmetrises, so covariances stay symmetric positive semi-definite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["kf_predict", "kf_update"]
+
+
+def kf_predict(
+    x: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x' = F x``, ``P' = F P F^T + Q`` with ``F (D, D)`` or ``(N, D, D)`` and ``Q (N, D, D)``."""
+    xn = x @ F.T if F.ndim == 2 else np.einsum("nij,nj->ni", F, x)
+    Pn = F @ P @ np.swapaxes(F, -1, -2) + Q
+    return xn, 0.5 * (Pn + np.swapaxes(Pn, -1, -2))
+
+
+def kf_update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Update with ``z = H x + v``, ``v ~ N(0, R)``; ``H (M, D)``, ``R (N, M, M)``.
+
+    Returns the updated ``x, P``, the innovations ``y (N, M)`` and the NIS ``y^T S^-1 y (N,)``.
+    """
+    y = z - x @ H.T
+    PHt = P @ H.T  # (N, D, M)
+    S = H @ PHt + R
+    S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H^T S^-1
+    xn = x + np.einsum("ndm,nm->nd", K, y)
+    I_KH = np.eye(x.shape[1])[None] - K @ H
+    Pn = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+    nis = np.einsum("nm,nm->n", y, np.linalg.solve(S, y[..., None])[..., 0])
+    return xn, 0.5 * (Pn + np.swapaxes(Pn, -1, -2)), y, nis

@@ -1,0 +1,349 @@
+"""Identity-keeping multi-object tracker over :class:`Detections` -> :class:`Tracks`.
+
+Per track a constant-velocity Kalman filter over ``(cx, cy, w, h)`` (noise scaled by the box
+height), vectorised over tracks. Each frame:
+
+1. predict every track;
+2. match high-confidence detections (``score >= high_score``) to confirmed and lost tracks by
+   ``1 - IoU`` blended with appearance (HSV histogram, aspect ratio) when an image is given;
+   lost tracks may also be re-identified by appearance alone within a size-normalised distance;
+3. match low-confidence detections to the still unmatched confirmed tracks by IoU (recovers
+   partly occluded objects);
+4. match the remaining high-confidence detections to tentative tracks;
+5. start tentative tracks from unmatched detections with ``score >= new_track_score``.
+
+Lifecycle: *tentative* until ``min_hits`` consecutive hits (then it gets its public id), then
+*confirmed*; a confirmed track that misses a frame is *lost*; lost tracks are deleted after
+``max_age`` missed frames, tentative tracks at their first miss. Detections of different classes
+are never matched. Memory holds only live tracks, so it is bounded over any run length.
+The input detections are never modified.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.eval.mot import box_iou
+from robopercept.filters.kalman import kf_predict, kf_update
+from robopercept.types import Detections, Tracks
+
+__all__ = ["MultiObjectTracker", "TrackerConfig"]
+
+TENTATIVE, CONFIRMED, LOST = 0, 1, 2
+_H = np.hstack([np.eye(4), np.zeros((4, 4))])
+_BIG = 1e6
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    high_score: float = 0.5
+    low_score: float = 0.1
+    new_track_score: float = 0.6
+    match_iou: float = 0.2  # minimum IoU of a stage-1 match
+    low_match_iou: float = 0.5
+    tentative_iou: float = 0.3
+    min_hits: int = 3
+    max_age: int = 30
+    appearance_weight: float = 0.3
+    reid_distance: float = 0.35  # appearance distance for re-identifying a lost track
+    reid_gate: float = 4.0  # centre distance / box height allowed for re-identification
+    std_position: float = 1.0 / 20
+    std_velocity: float = 1.0 / 160
+    hist_bins: tuple[int, int] = (16, 4)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.low_score <= self.high_score <= 1 + 1e-9 and self.high_score > 0:
+            raise InvalidInputError(
+                f"TrackerConfig: expected 0 <= low_score <= high_score, got {self.low_score}, {self.high_score}"
+            )
+        if self.min_hits < 1 or self.max_age < 0:
+            raise InvalidInputError(
+                f"TrackerConfig: expected min_hits >= 1 and max_age >= 0, got {self.min_hits}, {self.max_age}"
+            )
+
+
+@dataclass
+class _State:
+    mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 8, 8)))
+    uid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # internal id
+    pid: np.ndarray = field(
+        default_factory=lambda: np.zeros(0, dtype=np.int64)
+    )  # public id (-1 tentative)
+    cls: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    state: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    age: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    misses: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    score: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    hist: np.ndarray | None = None
+
+    def select(self, keep: np.ndarray) -> None:
+        for name in ("mean", "cov", "uid", "pid", "cls", "state", "hits", "age", "misses", "score"):
+            setattr(self, name, getattr(self, name)[keep])
+        if self.hist is not None:
+            self.hist = self.hist[keep]
+
+
+def _xyxy_to_z(b: np.ndarray) -> np.ndarray:
+    return np.column_stack(
+        [(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]]
+    )
+
+
+def _z_to_xyxy(z: np.ndarray) -> np.ndarray:
+    w, h = np.maximum(z[:, 2], 1e-3), np.maximum(z[:, 3], 1e-3)
+    return np.column_stack([z[:, 0] - w / 2, z[:, 1] - h / 2, z[:, 0] + w / 2, z[:, 1] + h / 2])
+
+
+def colour_histograms(
+    image: np.ndarray, xyxy: np.ndarray, bins: tuple[int, int] = (16, 4)
+) -> np.ndarray:
+    """L1-normalised hue x saturation histograms ``(N, bins[0] * bins[1])`` of the boxes' central
+    region (the inner 80 %, which holds less background)."""
+    import cv2
+
+    if image.ndim == 2:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    H, W = image.shape[:2]
+    out = np.zeros((len(xyxy), bins[0] * bins[1]), dtype=np.float64)
+    for k, (x1, y1, x2, y2) in enumerate(xyxy):
+        dx, dy = 0.1 * (x2 - x1), 0.1 * (y2 - y1)
+        a, b = int(np.clip(np.floor(x1 + dx), 0, W - 1)), int(np.clip(np.ceil(x2 - dx), 1, W))
+        c, d = int(np.clip(np.floor(y1 + dy), 0, H - 1)), int(np.clip(np.ceil(y2 - dy), 1, H))
+        if b <= a or d <= c:
+            continue
+        h = cv2.calcHist([hsv[c:d, a:b]], [0, 1], None, list(bins), [0, 180, 0, 256]).ravel()
+        s = h.sum()
+        out[k] = h / s if s > 0 else h
+    return out
+
+
+def _hist_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hellinger distance matrix in [0, 1] between L1-normalised histograms."""
+    bc = np.sqrt(a)[:, None, :] * np.sqrt(b)[None, :, :]
+    return np.sqrt(np.clip(1.0 - bc.sum(-1), 0.0, 1.0))
+
+
+class MultiObjectTracker:
+    """Stateful tracker: call :meth:`update` once per frame, in order."""
+
+    def __init__(self, config: TrackerConfig | None = None, frame_rate: float = 25.0) -> None:
+        self.config = TrackerConfig() if config is None else config
+        if not frame_rate > 0:
+            raise InvalidInputError(f"frame_rate: expected > 0 fps, got {frame_rate}")
+        self.frame_rate = float(frame_rate)
+        self._s = _State()
+        self._next_uid = 0
+        self._next_pid = 1
+        self.frame = 0
+        dt = 1.0
+        self._F = np.eye(8)
+        self._F[:4, 4:] = dt * np.eye(4)
+
+    @property
+    def num_live(self) -> int:
+        return len(self._s.uid)
+
+    def _noise(self, h: np.ndarray, q: bool) -> np.ndarray:
+        c = self.config
+        h = np.maximum(h, 1.0)
+        if q:
+            std = np.column_stack(
+                [c.std_position * h] * 2 + [c.std_position * h] * 2 + [c.std_velocity * h] * 4
+            )
+            std[:, 2] *= 1.0
+            return np.einsum("ni,ij->nij", std**2, np.eye(8))
+        std = np.column_stack([c.std_position * h] * 4)
+        return np.einsum("ni,ij->nij", std**2, np.eye(4))
+
+    def update(self, detections: Detections, image: np.ndarray | None = None) -> Tracks:
+        """Advance one frame with ``detections`` (optionally the frame ``image`` for appearance);
+        returns the confirmed tracks seen in this frame."""
+        if not isinstance(detections, Detections):
+            raise InvalidInputError(
+                f"detections: expected Detections, got {type(detections).__name__}"
+            )
+        c = self.config
+        s = self._s
+        self.frame += 1
+        # 1. predict
+        if len(s.uid):
+            s.mean, s.cov = kf_predict(s.mean, s.cov, self._F, self._noise(s.mean[:, 3], True))
+            s.mean[:, 2:4] = np.maximum(s.mean[:, 2:4], 1e-3)
+        s.age += 1
+        det_box = detections.xyxy
+        det_score = detections.score
+        det_cls = detections.class_id
+        nd = len(det_box)
+        det_hist = (
+            colour_histograms(image, det_box, c.hist_bins) if (image is not None and nd) else None
+        )
+        if det_hist is not None and s.hist is None:
+            s.hist = np.zeros((len(s.uid), det_hist.shape[1]))
+        track_box = _z_to_xyxy(s.mean[:, :4]) if len(s.uid) else np.zeros((0, 4))
+        iou = box_iou(track_box, det_box)
+        same_cls = s.cls[:, None] == det_cls[None, :]
+        app = (
+            _hist_distance(s.hist, det_hist)
+            if (det_hist is not None and s.hist is not None and len(s.uid))
+            else None
+        )
+
+        det_used = np.zeros(nd, dtype=bool)
+        trk_matched = np.full(len(s.uid), -1, dtype=np.int64)
+        high = det_score >= c.high_score
+        low = (det_score >= c.low_score) & ~high
+
+        def assign(trk: np.ndarray, det: np.ndarray, cost: np.ndarray, limit: float) -> None:
+            if len(trk) == 0 or len(det) == 0:
+                return
+            cst = np.where(np.isfinite(cost), cost, _BIG)
+            r, k = linear_sum_assignment(cst)
+            ok = cst[r, k] <= limit
+            trk_matched[trk[r[ok]]] = det[k[ok]]
+            det_used[det[k[ok]]] = True
+
+        # 2. high-score detections vs confirmed + lost tracks
+        trk = np.flatnonzero(s.state != TENTATIVE)
+        det = np.flatnonzero(high)
+        if len(trk) and len(det):
+            sub_iou = iou[np.ix_(trk, det)]
+            cost = 1.0 - sub_iou
+            if app is not None:
+                sub_app = app[np.ix_(trk, det)]
+                cost = (1 - c.appearance_weight) * cost + c.appearance_weight * sub_app
+                # re-identification of lost tracks: appearance alone, near the prediction
+                lost = (s.state[trk] == LOST)[:, None]
+                ctr_t = s.mean[trk, :2]
+                ctr_d = _xyxy_to_z(det_box[det])[:, :2]
+                dist = np.linalg.norm(ctr_t[:, None] - ctr_d[None], axis=2) / np.maximum(
+                    s.mean[trk, 3:4], 1.0
+                )
+                reid = (
+                    lost
+                    & (sub_iou < c.match_iou)
+                    & (sub_app < c.reid_distance)
+                    & (dist < c.reid_gate)
+                )
+                cost = np.where(reid, 0.5 + sub_app, cost)
+                gate = (sub_iou >= c.match_iou) | reid
+            else:
+                gate = sub_iou >= c.match_iou
+            cost = np.where(gate & same_cls[np.ix_(trk, det)], cost, np.inf)
+            assign(trk, det, cost, 1.0)
+        # 3. low-score detections vs unmatched confirmed tracks
+        trk = np.flatnonzero((s.state == CONFIRMED) & (trk_matched < 0))
+        det = np.flatnonzero(low & ~det_used)
+        if len(trk) and len(det):
+            sub = iou[np.ix_(trk, det)]
+            cost = np.where(
+                (sub >= c.low_match_iou) & same_cls[np.ix_(trk, det)], 1.0 - sub, np.inf
+            )
+            assign(trk, det, cost, 1.0 - c.low_match_iou)
+        # 4. remaining high-score detections vs tentative tracks
+        trk = np.flatnonzero(s.state == TENTATIVE)
+        det = np.flatnonzero(high & ~det_used)
+        if len(trk) and len(det):
+            sub = iou[np.ix_(trk, det)]
+            cost = np.where(
+                (sub >= c.tentative_iou) & same_cls[np.ix_(trk, det)], 1.0 - sub, np.inf
+            )
+            assign(trk, det, cost, 1.0 - c.tentative_iou)
+
+        # update matched tracks
+        m = np.flatnonzero(trk_matched >= 0)
+        if len(m):
+            dk = trk_matched[m]
+            z = _xyxy_to_z(det_box[dk])
+            s.mean[m], s.cov[m], _, _ = kf_update(
+                s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False)
+            )
+            s.hits[m] += 1
+            s.misses[m] = 0
+            s.score[m] = det_score[dk]
+            s.state[m] = np.where(s.state[m] == LOST, CONFIRMED, s.state[m])
+            if det_hist is not None and s.hist is not None:
+                s.hist[m] = 0.8 * s.hist[m] + 0.2 * det_hist[dk]
+                s.hist[m] /= np.maximum(s.hist[m].sum(1, keepdims=True), 1e-12)
+            promote = m[(s.state[m] == TENTATIVE) & (s.hits[m] >= c.min_hits)]
+            s.state[promote] = CONFIRMED
+            s.pid[promote] = np.arange(self._next_pid, self._next_pid + len(promote))
+            self._next_pid += len(promote)
+        # misses and deletion
+        miss = trk_matched < 0
+        s.misses[miss] += 1
+        s.hits[miss] = 0
+        s.state[miss & (s.state == CONFIRMED)] = LOST
+        keep = ~((miss & (s.state == TENTATIVE)) | (s.misses > c.max_age))
+        matched_now = (trk_matched >= 0) & keep
+        out_idx = np.flatnonzero(matched_now & (s.state == CONFIRMED))
+        out = Tracks(
+            _z_to_xyxy(s.mean[out_idx, :4]),
+            score=s.score[out_idx],
+            class_id=s.cls[out_idx],
+            track_id=s.pid[out_idx],
+            age=s.age[out_idx],
+            hits=s.hits[out_idx],
+            misses=s.misses[out_idx],
+            data={"detection": trk_matched[out_idx]},
+        )
+        s.select(keep)
+        # 5. new tentative tracks
+        new = np.flatnonzero(~det_used & (det_score >= c.new_track_score))
+        if len(new):
+            z = _xyxy_to_z(det_box[new])
+            mean = np.hstack([z, np.zeros((len(new), 4))])
+            std = np.column_stack(
+                [2 * c.std_position * z[:, 3]] * 4 + [10 * c.std_velocity * z[:, 3]] * 4
+            )
+            cov = np.einsum("ni,ij->nij", np.maximum(std, 1e-3) ** 2, np.eye(8))
+            n0 = len(s.uid)
+            s.mean = np.vstack([s.mean, mean])
+            s.cov = np.concatenate([s.cov, cov])
+            s.uid = np.concatenate([s.uid, np.arange(self._next_uid, self._next_uid + len(new))])
+            self._next_uid += len(new)
+            s.pid = np.concatenate([s.pid, np.full(len(new), -1)])
+            s.cls = np.concatenate([s.cls, det_cls[new]])
+            first = c.min_hits <= 1
+            s.state = np.concatenate(
+                [s.state, np.full(len(new), CONFIRMED if first else TENTATIVE)]
+            )
+            s.hits = np.concatenate([s.hits, np.ones(len(new), dtype=np.int64)])
+            s.age = np.concatenate([s.age, np.ones(len(new), dtype=np.int64)])
+            s.misses = np.concatenate([s.misses, np.zeros(len(new), dtype=np.int64)])
+            s.score = np.concatenate([s.score, det_score[new]])
+            if s.hist is not None:
+                s.hist = np.vstack(
+                    [
+                        s.hist,
+                        det_hist[new]
+                        if det_hist is not None
+                        else np.zeros((len(new), s.hist.shape[1])),
+                    ]
+                )
+            if first:
+                s.pid[n0:] = np.arange(self._next_pid, self._next_pid + len(new))
+                self._next_pid += len(new)
+                add = np.arange(n0, n0 + len(new))
+                out = Tracks.concat(
+                    [
+                        out,
+                        Tracks(
+                            det_box[new].copy(),
+                            score=det_score[new],
+                            class_id=det_cls[new],
+                            track_id=s.pid[add],
+                            age=s.age[add],
+                            hits=s.hits[add],
+                            misses=s.misses[add],
+                            data={"detection": new},
+                        ),
+                    ]
+                )
+        return out
