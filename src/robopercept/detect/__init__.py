@@ -1,0 +1,5 @@
+"""Detectors returning :class:`robopercept.types.Detections`."""
+
+from robopercept.detect.colorblobs import ColorBlobDetector
+
+__all__ = ["ColorBlobDetector"]
