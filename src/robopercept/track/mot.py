@@ -46,7 +46,7 @@ class TrackerConfig:
     match_iou: float = 0.2  # minimum IoU of a stage-1 match
     low_match_iou: float = 0.5
     tentative_iou: float = 0.3
-    min_hits: int = 3
+    min_hits: int = 2
     max_age: int = 30
     appearance_weight: float = 0.3
     reid_distance: float = 0.35  # appearance distance for re-identifying a lost track
