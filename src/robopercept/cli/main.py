@@ -216,6 +216,81 @@ def sim(
 
 
 @cli.command()
+@click.argument("source", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--detector",
+    default="blobs",
+    show_default=True,
+    help="det (the sequence's det/det.txt), gt-noise (ground truth with errors) or blobs.",
+)
+@click.option(
+    "--miss",
+    default=0.05,
+    show_default=True,
+    type=float,
+    help="gt-noise: fraction of missed boxes.",
+)
+@click.option(
+    "--jitter",
+    default=2.0,
+    show_default=True,
+    type=float,
+    help="gt-noise: box corner jitter in px.",
+)
+@click.option(
+    "--fp",
+    "false_positives",
+    default=2.0,
+    show_default=True,
+    type=float,
+    help="gt-noise: false positives per frame.",
+)
+@click.option(
+    "--frame-every",
+    default=25,
+    show_default=True,
+    type=int,
+    help="Write an annotated frame every N frames (0: none).",
+)
+@run_options("out/track")
+def track(
+    source: Path | None,
+    detector: str,
+    miss: float,
+    jitter: float,
+    false_positives: float,
+    frame_every: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Track objects in SOURCE: a video, an image folder or a MOTChallenge sequence folder
+    (img1/, gt/gt.txt, det/det.txt, seqinfo.ini). Without SOURCE: a simulated sequence of
+    coloured objects that cross and occlude each other, with ground truth. Writes tracks.txt
+    (MOTChallenge), landmarks.csv, frames/, metrics.json (mota, idf1, hota, ...) and report.html."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.tracking import run_tracking
+
+    with progress_bar(quiet) as update:
+        run = run_tracking(
+            source,
+            out,
+            detector,
+            seed,
+            miss,
+            jitter,
+            false_positives,
+            frame_every=frame_every,
+            progress=None if update is None else (lambda i, n: update("tracking", i, n)),
+        )
+    if not quiet:
+        for k in ("mota", "idf1", "hota", "id_switches", "tracks"):
+            if k in run.metrics:
+                click.echo(f"  {k}: {run.metrics[k]:.4g}")
+    _echo_done(out, run.report_path, quiet)
+
+
+@cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:
     """Run every pipeline on embedded data and write one combined report."""

@@ -9,6 +9,7 @@ from pathlib import Path
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.simulation import run_simulation
+from robopercept.pipelines.tracking import run_tracking
 from robopercept.sim.run import SimConfig
 from robopercept.viz import Report
 
@@ -48,8 +49,20 @@ def run_demo(
     report.extend(sim.report)
     metrics.update({f"sim_{k}": v for k, v in sim.metrics.items()})
 
+    trk = run_tracking(None, out / "track", seed=seed, progress=stage("tracking"))
+    report.extend(trk.report)
+    metrics.update(
+        {
+            f"track_{k}": v
+            for k, v in trk.metrics.items()
+            if k in ("mota", "idf1", "hota", "id_switches", "motp")
+        }
+    )
+
     write_metrics(
-        out / "metrics.json", metrics, run_meta("demo", seed=seed, pipelines=["calibration", "sim"])
+        out / "metrics.json",
+        metrics,
+        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "track"]),
     )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)
