@@ -283,8 +283,8 @@ class MultiObjectTracker:
         keep = ~((miss & (s.state == TENTATIVE)) | (s.misses > c.max_age))
         matched_now = (trk_matched >= 0) & keep
         out_idx = np.flatnonzero(matched_now & (s.state == CONFIRMED))
-        out = Tracks(
-            _z_to_xyxy(s.mean[out_idx, :4]),
+        out = Tracks._trusted(
+            xyxy=_z_to_xyxy(s.mean[out_idx, :4]),
             score=s.score[out_idx],
             class_id=s.cls[out_idx],
             track_id=s.pid[out_idx],
@@ -334,8 +334,8 @@ class MultiObjectTracker:
                 out = Tracks.concat(
                     [
                         out,
-                        Tracks(
-                            det_box[new].copy(),
+                        Tracks._trusted(
+                            xyxy=det_box[new].copy(),
                             score=det_score[new],
                             class_id=det_cls[new],
                             track_id=s.pid[add],

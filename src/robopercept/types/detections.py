@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
@@ -84,6 +85,21 @@ class Detections(ItemContainer):
     @classmethod
     def empty(cls) -> Self:
         return cls(np.zeros((0, 4)))
+
+    @classmethod
+    def _trusted(cls, **fields: Any) -> Self:
+        """Build from arrays produced by robopercept itself (already the right dtypes and shapes),
+        skipping validation; for hot paths such as the tracker's per-frame output."""
+        out = cls.__new__(cls)
+        for f in dataclasses.fields(cls):
+            if f.name in fields:
+                v = fields[f.name]
+            elif f.default is not dataclasses.MISSING:
+                v = f.default
+            else:
+                v = f.default_factory()  # type: ignore[misc]
+            object.__setattr__(out, f.name, v)
+        return out
 
     @property
     def center(self) -> np.ndarray:
