@@ -194,6 +194,12 @@ class MultiObjectTracker:
             if (det_hist is not None and s.hist is not None and len(s.uid))
             else None
         )
+        if app is not None:
+            # appearance = 0.8 colour (Hellinger) + 0.2 aspect-ratio change (|log ratio|, capped at 1)
+            ar_t = s.mean[:, 2] / np.maximum(s.mean[:, 3], 1e-6)
+            dz = _xyxy_to_z(det_box)
+            ar_d = dz[:, 2] / np.maximum(dz[:, 3], 1e-6)
+            app = 0.8 * app + 0.2 * np.minimum(np.abs(np.log(ar_t[:, None] / ar_d[None, :])), 1.0)
 
         det_used = np.zeros(nd, dtype=bool)
         trk_matched = np.full(len(s.uid), -1, dtype=np.int64)
