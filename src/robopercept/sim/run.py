@@ -38,7 +38,7 @@ from robopercept.sim.sensors import LaserScanner, RangeBearingSensor
 from robopercept.sim.world import World, load_scenario
 from robopercept.types import Trajectory
 
-__all__ = ["ROBOT_T_OPTICAL", "SimConfig", "SimRun", "flyby_trajectory", "simulate"]
+__all__ = ["ROBOT_T_OPTICAL", "SimConfig", "SimRun", "facade_range", "flyby_trajectory", "simulate"]
 
 #: robot frame (x forward, y left, z up) -> camera optical frame (x right, y down, z forward)
 ROBOT_T_OPTICAL = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
@@ -84,10 +84,15 @@ def _png(path: Path, image: np.ndarray) -> Path:
 
 
 def flyby_trajectory(
-    world: World, steps: int, rate: float, distance: float = 6.0
+    world: World,
+    steps: int,
+    rate: float,
+    distance: tuple[float, float] = (6.0, 6.0),
+    yaw_deg: float = 8.6,
 ) -> tuple[np.ndarray, list[SE3]]:
-    """A 6-DoF camera fly-by parallel to the first target: side to side at ``distance`` m, height
-    and yaw oscillating, always roughly facing it. Returns stamps and ``world_T_camera`` poses."""
+    """A 6-DoF camera fly-by in front of the first target: side to side, the distance to it
+    sweeping ``distance`` (min, max) m, height, roll and pitch oscillating, and the yaw turning up
+    to ``yaw_deg`` away from facing it. Returns stamps and ``world_T_camera`` poses."""
     if not world.targets:
         raise InvalidInputError(f"{world.source}: a fly-by needs a target (facade) to fly past")
     t = world.targets[0]
@@ -96,15 +101,35 @@ def flyby_trajectory(
     right = Tt.rotation.matrix[:, 0]
     stamps = np.arange(steps) / rate
     s = np.linspace(-0.5, 0.5, steps) if steps > 1 else np.zeros(1)
+    d_lo, d_hi = distance
     poses = []
     for k in range(steps):
-        pos = Tt.translation + distance * normal + s[k] * t.size[0] * 0.8 * right
-        pos[2] = 2.5 + 0.8 * np.sin(2 * np.pi * k / max(steps, 2))
-        yaw = np.arctan2(-normal[1], -normal[0]) + 0.15 * np.sin(4 * np.pi * k / max(steps, 2))
-        pitch = 0.05 * np.cos(2 * np.pi * k / max(steps, 2))
-        R = SO3.from_rpy(0.02 * np.sin(6 * np.pi * k / max(steps, 2)), pitch, yaw) @ ROBOT_T_OPTICAL
+        ph = 2 * np.pi * k / max(steps, 2)
+        d = 0.5 * (d_lo + d_hi) + 0.5 * (d_hi - d_lo) * np.sin(ph)
+        pos = Tt.translation + d * normal + s[k] * t.size[0] * 0.6 * right
+        pos[2] = 2.5 + 0.8 * np.sin(ph)
+        # look at the facade centre line, then turn away by up to yaw_deg
+        to_target = Tt.translation + s[k] * t.size[0] * 0.3 * right - pos
+        yaw = np.arctan2(to_target[1], to_target[0]) + np.deg2rad(yaw_deg) * np.sin(2 * ph)
+        pitch = 0.05 * np.cos(ph)
+        R = SO3.from_rpy(0.02 * np.sin(3 * ph), pitch, yaw) @ ROBOT_T_OPTICAL
         poses.append(SE3(R, pos))
     return stamps, poses
+
+
+def facade_range(world: World, world_T_camera: SE3) -> float:
+    """Range-sensor reading: depth (along the optical axis) of the first target's plane, NaN when
+    the axis misses it. The sensor is aimed at the facade, so people in front do not block it."""
+    t = world.targets[0]
+    Tt = t.world_T_target
+    n = Tt.rotation.matrix[:, 2]
+    o = world_T_camera.translation
+    axis = world_T_camera.rotation.matrix[:, 2]
+    den = float(axis @ n)
+    if abs(den) < 1e-9:
+        return float("nan")
+    lam = float((Tt.translation - o) @ n) / den
+    return lam if lam > 0 else float("nan")
 
 
 def simulate(
@@ -146,8 +171,7 @@ def simulate(
         for k, T in enumerate(cam_poses):
             res = render(scene, cam, T, noise_std=1.5, rng=rng)  # type: ignore[arg-type]
             files[f"frame{k}"] = _png(images / f"pinhole_{k:05d}.png", res.image)
-            c = res.depth[cam.size[1] // 2, cam.size[0] // 2]
-            ranges.append(c if np.isfinite(c) else np.nan)
+            ranges.append(facade_range(world, T))
             if progress:
                 progress(k + 1, steps)
         traj = Trajectory(stamps, np.array([p.as_tum() for p in cam_poses]))
@@ -157,7 +181,7 @@ def simulate(
             out / "ranges.csv", _csv("t,range_m", rng_arr, ["%.6f", "%.6f"])
         )
         meta.update(
-            kind="flyby", range_sensor="depth along the optical axis at the image centre, m"
+            kind="flyby", range_sensor="depth of the facade plane along the optical axis, m"
         )
         files["meta"] = atomic_write_json(out / "meta.json", meta)
         return SimRun(out, world, traj, files)

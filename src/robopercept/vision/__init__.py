@@ -1,0 +1,1 @@
+"""Classical image processing: colour filtering, background models, blobs."""

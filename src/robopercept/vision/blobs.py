@@ -1,0 +1,124 @@
+"""Blobs from binary masks: connected components with stats and shape priors, optional
+splitting of touching blobs (distance transform + watershed)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.types import Detections
+
+__all__ = ["BlobFilter", "find_blobs", "split_touching"]
+
+
+@dataclass(frozen=True)
+class BlobFilter:
+    """Priors: area px², aspect (w / h), fill (area / box area), circularity 4 pi A / P²."""
+
+    min_area: float = 20.0
+    max_area: float = np.inf
+    min_aspect: float = 0.0
+    max_aspect: float = np.inf
+    min_fill: float = 0.0
+    min_circularity: float = 0.0
+
+
+def split_touching(mask: np.ndarray, min_distance: float = 0.5) -> np.ndarray:
+    """Label image ``(H, W)`` int32 where touching convex blobs are separated by watershed on the
+    distance transform (seeds: maxima above ``min_distance`` x the blob's largest distance)."""
+    import cv2
+
+    m = mask.astype(np.uint8)
+    dist = cv2.distanceTransform(m, cv2.DIST_L2, 5)
+    n, labels = cv2.connectedComponents(m)
+    seeds = np.zeros_like(labels)
+    k = 1
+    for i in range(1, n):
+        comp = labels == i
+        dmax = dist[comp].max()
+        peaks = (comp & (dist >= min_distance * dmax)).astype(np.uint8)
+        _, pl = cv2.connectedComponents(peaks)
+        for j in range(1, pl.max() + 1):
+            seeds[pl == j] = k
+            k += 1
+    markers = seeds.astype(np.int32)
+    markers[(m == 0)] = 0
+    unknown = (m > 0) & (seeds == 0)
+    markers = markers + 1
+    markers[unknown] = 0
+    ws = cv2.watershed(cv2.cvtColor(m * 255, cv2.COLOR_GRAY2BGR), markers)
+    out = np.where(ws > 1, ws - 1, 0).astype(np.int32)
+    out[m == 0] = 0
+    return out
+
+
+def find_blobs(
+    mask: np.ndarray, prior: BlobFilter | None = None, split: bool = False
+) -> Detections:
+    """Blobs of a bool mask as :class:`Detections` with ``data`` columns ``area``, ``centroid``
+    (uv), ``fill``, ``circularity``; blobs failing ``prior`` are dropped."""
+    import cv2
+
+    m = np.asarray(mask)
+    if m.ndim != 2 or m.dtype != bool:
+        raise InvalidInputError(f"mask: expected a (H, W) bool mask, got {m.dtype} {m.shape}")
+    pr = BlobFilter() if prior is None else prior
+    if split:
+        labels = split_touching(m)
+        n = int(labels.max()) + 1
+        stats = np.zeros((n, 5), np.int64)
+        cents = np.zeros((n, 2))
+        for i in range(1, n):
+            ys, xs = np.nonzero(labels == i)
+            if len(xs):
+                stats[i] = [
+                    xs.min(),
+                    ys.min(),
+                    xs.max() - xs.min() + 1,
+                    ys.max() - ys.min() + 1,
+                    len(xs),
+                ]
+                cents[i] = [xs.mean(), ys.mean()]
+    else:
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(
+            m.astype(np.uint8), connectivity=8
+        )
+    boxes, keep_rows = [], []
+    for i in range(1, n):
+        x, y, w, h, a = stats[i]
+        if a == 0:
+            continue
+        comp = (labels == i).astype(np.uint8)
+        cs, _ = cv2.findContours(
+            comp[y : y + h, x : x + w], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+        )
+        perim = max(sum(cv2.arcLength(c, True) for c in cs), 1.0)
+        circ = 4 * np.pi * a / perim**2
+        fill = a / (w * h)
+        aspect = w / h
+        if not (
+            pr.min_area <= a <= pr.max_area
+            and pr.min_aspect <= aspect <= pr.max_aspect
+            and fill >= pr.min_fill
+            and circ >= pr.min_circularity
+        ):
+            continue
+        boxes.append([x, y, x + w, y + h])
+        keep_rows.append((a, cents[i][0], cents[i][1], fill, min(circ, 1.0)))
+    if not boxes:
+        return Detections(
+            np.zeros((0, 4)),
+            data={
+                "area": np.zeros(0),
+                "centroid": np.zeros((0, 2)),
+                "fill": np.zeros(0),
+                "circularity": np.zeros(0),
+            },
+        )
+    r = np.array(keep_rows)
+    return Detections(
+        np.array(boxes, dtype=np.float64),
+        data={"area": r[:, 0], "centroid": r[:, 1:3], "fill": r[:, 3], "circularity": r[:, 4]},
+    )
