@@ -291,6 +291,78 @@ def track(
 
 
 @cli.command()
+@click.option(
+    "--frames", default=40, show_default=True, type=int, help="Frames of the simulated fly-by."
+)
+@click.option(
+    "--person",
+    default="hog",
+    show_default=True,
+    help="Person detector: hog, haar, haar-upperbody or none.",
+)
+@click.option(
+    "--person-threshold",
+    default=0.6,
+    show_default=True,
+    type=float,
+    help="Minimum person score for the proceed signal.",
+)
+@click.option(
+    "--k",
+    "k_consecutive",
+    default=3,
+    show_default=True,
+    type=int,
+    help="Consecutive frames with a person before proceed.",
+)
+@click.option(
+    "--references",
+    default=2,
+    show_default=True,
+    type=int,
+    help="Reference images for the reference-scale area mode.",
+)
+@run_options("out/drone")
+def drone(
+    frames: int,
+    person: str,
+    person_threshold: float,
+    k_consecutive: int,
+    references: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Windows (centre, polygon, metric area, distance) and people on a rendered facade fly-by,
+    with a proceed signal. Writes detections.jsonl, frames/, metrics.json and report.html."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.drone import run_drone
+
+    with progress_bar(quiet) as update:
+        run = run_drone(
+            out,
+            frames,
+            seed,
+            person,
+            person_threshold,
+            k_consecutive,
+            references,
+            progress=None if update is None else (lambda i, n: update("fly-by", i, n)),
+        )
+    if not quiet:
+        for k in (
+            "window_recall",
+            "window_precision",
+            "area_err_median_pct",
+            "area_err_reference_median_pct",
+            "proceed",
+        ):
+            if k in run.metrics:
+                click.echo(f"  {k}: {run.metrics[k]:.4g}")
+    _echo_done(out, run.report_path, quiet)
+
+
+@cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:
     """Run every pipeline on embedded data and write one combined report."""

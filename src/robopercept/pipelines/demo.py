@@ -8,6 +8,7 @@ from pathlib import Path
 
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.pipelines.calibration import run_calibration
+from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.tracking import run_tracking
 from robopercept.sim.run import SimConfig
@@ -49,6 +50,12 @@ def run_demo(
     report.extend(sim.report)
     metrics.update({f"sim_{k}": v for k, v in sim.metrics.items()})
 
+    dr = run_drone(out / "drone", n_frames=30, seed=seed, progress=stage("drone"))
+    report.extend(dr.report)
+    metrics.update(
+        {f"drone_{k}": v for k, v in dr.metrics.items() if k.startswith(("window_", "area_err"))}
+    )
+
     trk = run_tracking(None, out / "track", seed=seed, progress=stage("tracking"))
     report.extend(trk.report)
     metrics.update(
@@ -62,7 +69,7 @@ def run_demo(
     write_metrics(
         out / "metrics.json",
         metrics,
-        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "track"]),
+        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "drone", "track"]),
     )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)

@@ -1,0 +1,96 @@
+import cv2
+import numpy as np
+import pytest
+from tests.conftest import need_dataset
+
+from robopercept.core.errors import InvalidInputError, ShapeError
+from robopercept.vision.background import BackgroundModel
+from robopercept.vision.blobs import BlobFilter, find_blobs
+from robopercept.vision.color import HsvRange, blur, hsv_mask, learn_hsv_range
+
+
+def _hue_strip():
+    hsv = np.zeros((10, 180, 3), np.uint8)
+    hsv[..., 0] = np.arange(180)[None, :]
+    hsv[..., 1:] = 220
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+
+
+def test_hue_wraparound_and_learnt_range():
+    img = _hue_strip()
+    red = hsv_mask(img, HsvRange(170, 10))
+    cols = np.flatnonzero(red[0])
+    assert set(cols) == set(range(0, 11)) | set(range(170, 180))
+    sample = np.zeros(img.shape[:2], bool)
+    sample[:, 172:180] = True
+    sample[:, 0:6] = True
+    r = learn_hsv_range(img, sample, margin=2)
+    assert r.wraps
+    learnt = np.flatnonzero(hsv_mask(img, r)[0])
+    assert {0, 5, 175} <= set(learnt) and 60 not in learnt and 120 not in learnt
+    g = learn_hsv_range(img[:, 55:65])
+    assert not g.wraps and g.hue_lo <= 55 and g.hue_hi >= 64
+    with pytest.raises(InvalidInputError, match="greyscale"):
+        hsv_mask(np.zeros((4, 4), np.uint8), r)
+    with pytest.raises(InvalidInputError, match="odd"):
+        blur(img, ksize=4)
+    with pytest.raises(InvalidInputError):
+        HsvRange(200, 10)
+
+
+def test_blob_splitting_of_touching_discs():
+    m = np.zeros((100, 160), np.uint8)
+    cv2.circle(m, (50, 50), 30, 1, -1)
+    cv2.circle(m, (105, 50), 30, 1, -1)  # overlaps the first disc
+    mask = m.astype(bool)
+    assert len(find_blobs(mask)) == 1
+    split = find_blobs(mask, split=True)
+    assert len(split) == 2
+    cx = np.sort(split.data["centroid"][:, 0])
+    assert abs(cx[0] - 47) < 6 and abs(cx[1] - 108) < 6
+    small = find_blobs(mask, BlobFilter(min_area=1e5))
+    assert len(small) == 0
+    with pytest.raises(InvalidInputError, match="bool"):
+        find_blobs(m)
+
+
+def test_background_models_on_pets():
+    d = need_dataset("pets2009_s3mf1")
+    from robopercept.io.motchallenge import read_mot
+
+    gt = read_mot(d / "gt" / "gt.txt")
+    by = gt.by_frame()
+    frames = [cv2.imread(str(d / "img" / f"frame_{f:04d}.jpg")) for f in range(1, 108)]
+    recalls = {}
+    settings = {
+        "mean": (30, 25.0),
+        "median": (30, 25.0),
+        "mog2": (200, 9.0),
+        "mog": (200, 16.0),
+        "cnt": (30, 16.0),
+    }
+    for method, (n, th) in settings.items():
+        bg = BackgroundModel(method, n=n, threshold=th)
+        hit = total = 0
+        for f, img in enumerate(frames, 1):
+            fg = bg.apply(img)
+            assert fg.shape == img.shape[:2] and fg.dtype == bool
+            if f < 40:
+                continue
+            for k in by.get(f, []):
+                x1, y1, x2, y2 = gt.xyxy[k].astype(int)
+                total += 1
+                hit += fg[max(y1, 0) : y2, max(x1, 0) : x2].mean() > 0.15
+        recalls[method] = hit / total
+    print({k: round(v, 3) for k, v in recalls.items()})
+    # fraction of ground-truth people (frames 40+) with >= 15 % foreground in their box
+    assert recalls["mean"] >= 0.95 and recalls["median"] >= 0.95 and recalls["cnt"] >= 0.95
+    assert recalls["mog2"] >= 0.9 and recalls["mog"] >= 0.7
+    with pytest.raises(InvalidInputError, match="method"):
+        BackgroundModel("vibe")
+    bg = BackgroundModel("mean")
+    bg.apply(frames[0])
+    with pytest.raises(InvalidInputError, match="like the previous frames"):
+        bg.apply(frames[0][:100])
+    with pytest.raises(ShapeError):
+        bg.apply(np.zeros((10, 10, 4), np.uint8))
