@@ -31,7 +31,7 @@ def nms(xyxy: np.ndarray, score: np.ndarray, iou: float = 0.45) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     wh = xyxy[:, 2:] - xyxy[:, :2]
     idx = cv2.dnn.NMSBoxes(
-        np.column_stack([xyxy[:, :2], wh]).tolist(), score.astype(float).tolist(), -np.inf, iou
+        np.column_stack([xyxy[:, :2], wh]).tolist(), score.astype(float).tolist(), 0.0, iou
     )
     return np.asarray(idx, dtype=np.int64).reshape(-1)
 
@@ -107,7 +107,10 @@ class HaarDetector:
             p = Path(self.path)
         if not p.is_file():
             raise ModelFileError(f"{p}: Haar cascade file not found")
-        cc = cv2.CascadeClassifier(str(p))
+        try:
+            cc = cv2.CascadeClassifier(str(p))
+        except (cv2.error, SystemError) as exc:
+            raise ModelFileError(f"{p}: not a valid Haar cascade XML ({type(exc).__name__})") from None
         if cc.empty():
             raise ModelFileError(f"{p}: not a valid Haar cascade XML")
         return cc

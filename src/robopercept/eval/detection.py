@@ -1,0 +1,80 @@
+"""Detection metrics: precision/recall matching and average precision at an IoU threshold."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robopercept.eval.mot import box_iou
+
+__all__ = ["average_precision", "match_detections"]
+
+
+def match_detections(
+    det_xyxy: np.ndarray,
+    det_score: np.ndarray,
+    gt_xyxy: np.ndarray,
+    iou: float = 0.5,
+    gt_ignore: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy matching by descending score (the PASCAL/COCO rule). Returns per detection
+    ``tp (N,)`` bool and ``ignored (N,)`` bool (matched to an ignored box such as a COCO crowd)."""
+    n = len(det_xyxy)
+    tp = np.zeros(n, dtype=bool)
+    ignored = np.zeros(n, dtype=bool)
+    if n == 0:
+        return tp, ignored
+    ign = np.zeros(len(gt_xyxy), dtype=bool) if gt_ignore is None else np.asarray(gt_ignore, bool)
+    ious = box_iou(det_xyxy, gt_xyxy)
+    used = np.zeros(len(gt_xyxy), dtype=bool)
+    for i in np.argsort(-det_score, kind="stable"):
+        cand = np.flatnonzero(~used & ~ign & (ious[i] >= iou))
+        if cand.size:
+            j = cand[np.argmax(ious[i, cand])]
+            used[j] = True
+            tp[i] = True
+        elif np.any(ign & (ious[i] >= iou)):
+            ignored[i] = True
+    return tp, ignored
+
+
+def average_precision(
+    per_image: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]], iou: float = 0.5
+) -> dict[str, float]:
+    """AP (all-point interpolated precision–recall area, as PASCAL VOC 2010+) over images given as
+    ``(det_xyxy, det_score, gt_xyxy, gt_ignore)``; also the precision and recall at all detections."""
+    scores, tps = [], []
+    n_gt = 0
+    for dx, ds, gx, gi in per_image:
+        tp, ignored = match_detections(dx, ds, gx, iou, gi)
+        keep = ~ignored
+        scores.append(np.asarray(ds)[keep])
+        tps.append(tp[keep])
+        n_gt += int(len(gx) - (0 if gi is None else np.sum(gi)))
+    s = np.concatenate(scores) if scores else np.zeros(0)
+    t = np.concatenate(tps) if tps else np.zeros(0, bool)
+    if n_gt == 0:
+        return {
+            "ap": float("nan"),
+            "precision": float("nan"),
+            "recall": float("nan"),
+            "num_gt": 0,
+            "num_det": len(s),
+        }
+    order = np.argsort(-s, kind="stable")
+    t = t[order]
+    ctp = np.cumsum(t)
+    cfp = np.cumsum(~t)
+    rec = ctp / n_gt
+    prec = ctp / np.maximum(ctp + cfp, 1)
+    mrec = np.concatenate([[0.0], rec, [1.0]])
+    mpre = np.concatenate([[0.0], prec, [0.0]])
+    mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+    idx = np.flatnonzero(mrec[1:] != mrec[:-1])
+    ap = float(np.sum((mrec[idx + 1] - mrec[idx]) * mpre[idx + 1]))
+    return {
+        "ap": ap,
+        "precision": float(prec[-1]) if len(prec) else 0.0,
+        "recall": float(rec[-1]) if len(rec) else 0.0,
+        "num_gt": n_gt,
+        "num_det": len(s),
+    }
