@@ -28,3 +28,5 @@ def test_simulated_flyby_windows_and_areas(tmp_path):
 def test_cli_drone_errors(tmp_path, capsys):
     assert main(["drone", "--frames", "3", "--person", "yolo", "--out", str(tmp_path / "x")]) == 2
     assert "person detector" in capsys.readouterr().err
+    assert main(["track", "--detector", "sift", "--out", str(tmp_path / "y")]) == 2
+    assert "onnx:MODEL" in capsys.readouterr().err

@@ -221,7 +221,7 @@ def sim(
     "--detector",
     default="blobs",
     show_default=True,
-    help="det (the sequence's det/det.txt), gt-noise (ground truth with errors) or blobs.",
+    help="det (the sequence's det/det.txt), gt-noise (ground truth with errors), blobs, hog, haar or onnx:MODEL.onnx.",
 )
 @click.option(
     "--miss",
@@ -298,7 +298,7 @@ def track(
     "--person",
     default="hog",
     show_default=True,
-    help="Person detector: hog, haar, haar-upperbody or none.",
+    help="Person detector: hog, haar, haar-upperbody, onnx:MODEL.onnx or none.",
 )
 @click.option(
     "--person-threshold",

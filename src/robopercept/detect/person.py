@@ -110,7 +110,9 @@ class HaarDetector:
         try:
             cc = cv2.CascadeClassifier(str(p))
         except (cv2.error, SystemError) as exc:
-            raise ModelFileError(f"{p}: not a valid Haar cascade XML ({type(exc).__name__})") from None
+            raise ModelFileError(
+                f"{p}: not a valid Haar cascade XML ({type(exc).__name__})"
+            ) from None
         if cc.empty():
             raise ModelFileError(f"{p}: not a valid Haar cascade XML")
         return cc

@@ -123,8 +123,12 @@ def _person_detector(name: str) -> Any:
         return HaarDetector("upperbody")
     if name == "none":
         return None
+    if name.startswith("onnx:"):
+        from robopercept.detect.dnn import OnnxDetector
+
+        return OnnxDetector(name[5:], ignore=())
     raise InvalidInputError(
-        f"person detector: expected hog, haar, haar-upperbody or none, got {name!r} (ONNX detectors are not in this version yet)"
+        f"person detector: expected hog, haar, haar-upperbody or none, got {name!r} (or onnx:MODEL.onnx)"
     )
 
 

@@ -164,8 +164,20 @@ def _detections(
     if detector == "blobs":
         blob = ColorBlobDetector()
         return lambda _f, img: blob.detect(img) if img is not None else Detections.empty()
+    if detector in ("hog", "haar") or detector.startswith("onnx:"):
+        from robopercept.detect.dnn import OnnxDetector
+        from robopercept.detect.person import HaarDetector, HogPersonDetector
+
+        model = (
+            HogPersonDetector()
+            if detector == "hog"
+            else HaarDetector("fullbody")
+            if detector == "haar"
+            else OnnxDetector(detector[5:])
+        )
+        return lambda _f, img: model.detect(img) if img is not None else Detections.empty()
     raise InvalidInputError(
-        f"detector: {detector!r} is not available in this version; choose one of {', '.join(DETECTORS)} (HOG, Haar and ONNX detectors come with the drone-vision detectors)"
+        f"detector: expected one of {', '.join(DETECTORS)}, hog, haar or onnx:MODEL.onnx, got {detector!r}"
     )
 
 
