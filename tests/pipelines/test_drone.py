@@ -30,3 +30,22 @@ def test_cli_drone_errors(tmp_path, capsys):
     assert "person detector" in capsys.readouterr().err
     assert main(["track", "--detector", "sift", "--out", str(tmp_path / "y")]) == 2
     assert "onnx:MODEL" in capsys.readouterr().err
+
+
+def test_drone_on_a_video_with_a_bad_frame(tmp_path):
+    import cv2
+    import numpy as np
+
+    from robopercept.pipelines.drone import simulated_flyby
+
+    _, frames = simulated_flyby(4)
+    imgs = [f.image for f in frames]
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k, im in enumerate(imgs):
+        cv2.imwrite(str(folder / f"f{k:02d}.png"), im)
+    (folder / "f99.png").write_bytes(b"broken")  # unreadable: counted, not fatal
+    cv2.imwrite(str(folder / "f50.png"), np.zeros((10, 10, 3), np.uint8))  # wrong size: skipped
+    run = run_drone(tmp_path / "o", source=folder, distance=6.0, person="none")
+    assert run.metrics["bad_frames"] == 2 and run.metrics["windows_detected"] >= 4
+    assert "window_recall" not in run.metrics  # no ground truth for real footage

@@ -22,6 +22,12 @@ _DEBUG_ENV = "ROBOPERCEPT_DEBUG"
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def _load_camera(path: Path):
+    from robopercept.camera import load_camera
+
+    return load_camera(path)
+
+
 def _echo_done(out: Path, report: Path, quiet: bool) -> None:
     if not quiet:
         click.echo(f"wrote {out}/")
@@ -291,6 +297,20 @@ def track(
 
 
 @cli.command()
+@click.argument("source", required=False)
+@click.option(
+    "--distance",
+    type=float,
+    default=None,
+    help="Distance to the facade in m for real sources (metric areas).",
+)
+@click.option(
+    "--camera",
+    "camera_file",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="camera.yaml of a real source.",
+)
 @click.option(
     "--frames", default=40, show_default=True, type=int, help="Frames of the simulated fly-by."
 )
@@ -324,6 +344,9 @@ def track(
 )
 @run_options("out/drone")
 def drone(
+    source: str | None,
+    distance: float | None,
+    camera_file: Path | None,
     frames: int,
     person: str,
     person_threshold: float,
@@ -333,8 +356,9 @@ def drone(
     seed: int,
     quiet: bool,
 ) -> None:
-    """Windows (centre, polygon, metric area, distance) and people on a rendered facade fly-by,
-    with a proceed signal. Writes detections.jsonl, frames/, metrics.json and report.html."""
+    """Windows (centre, polygon, metric area, distance) and people with a proceed signal, in
+    SOURCE (a video, an image folder or a camera index; default: a rendered facade fly-by with
+    ground truth). Writes detections.jsonl, frames/, metrics.json and report.html."""
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.drone import run_drone
 
@@ -347,7 +371,10 @@ def drone(
             person_threshold,
             k_consecutive,
             references,
-            progress=None if update is None else (lambda i, n: update("fly-by", i, n)),
+            progress=None if update is None else (lambda i, n: update("frames", i, n)),
+            source=source,
+            camera=None if camera_file is None else _load_camera(camera_file),
+            distance=distance,
         )
     if not quiet:
         for k in (

@@ -114,6 +114,77 @@ def simulated_flyby(
     return cam, frames()
 
 
+def _real_source(
+    source: str | Path, camera: PinholeCamera | None, distance: float | None, bad: list[int]
+) -> tuple[PinholeCamera, Iterator[_Frame], int]:
+    import cv2
+
+    src = str(source)
+    p = Path(src)
+    if p.is_dir():
+        files = sorted(
+            f for f in p.iterdir() if f.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp")
+        )
+        if not files:
+            raise InvalidInputError(f"{p}: no images found")
+        first = cv2.imread(str(files[0]))
+        n = len(files)
+
+        def read() -> Iterator[np.ndarray | None]:
+            for f in files:
+                yield cv2.imread(str(f))
+
+    else:
+        cap = cv2.VideoCapture(int(src) if src.isdigit() else src)
+        if not cap.isOpened():
+            raise InvalidInputError(f"{src}: cannot open as a video or camera")
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or 0
+        ok, first = cap.read()
+        cap.release()
+        if not ok:
+            raise InvalidInputError(f"{src}: the video has no readable frame")
+
+        def read() -> Iterator[np.ndarray | None]:
+            c = cv2.VideoCapture(int(src) if src.isdigit() else src)
+            misses = 0
+            while misses < 30:
+                ok, img = c.read()
+                if not ok:
+                    if c.get(cv2.CAP_PROP_POS_FRAMES) >= n > 0:
+                        break
+                    misses += 1
+                    yield None
+                    continue
+                misses = 0
+                yield img
+            c.release()
+
+    if first is None:
+        raise InvalidInputError(f"{src}: first frame is not readable")
+    h, w = first.shape[:2]
+    f_px = 0.5 * w / np.tan(np.deg2rad(30))
+    cam = camera or PinholeCamera(
+        [[f_px, 0, (w - 1) / 2], [0, f_px, (h - 1) / 2], [0, 0, 1]], np.zeros(5), (w, h)
+    )
+    empty = np.zeros((0, 4))
+
+    def frames() -> Iterator[_Frame]:
+        for img in read():
+            if img is None or img.shape[:2] != (h, w):
+                bad[0] += 1
+                continue
+            yield _Frame(
+                img,
+                float("nan") if distance is None else float(distance),
+                empty,
+                np.zeros(0),
+                False,
+                empty,
+            )
+
+    return cam, frames(), n
+
+
 def _person_detector(name: str) -> Any:
     if name == "hog":
         return HogPersonDetector()
@@ -142,13 +213,25 @@ def run_drone(
     reference_images: int = 2,
     frame_every: int = 5,
     progress: Callable[[int, int], None] | None = None,
+    source: str | Path | None = None,
+    camera: PinholeCamera | None = None,
+    distance: float | None = None,
 ) -> DroneRun:
-    """Run the window/person pipeline on the simulated fly-by and write ``detections.jsonl``,
-    ``frames/``, ``metrics.json`` and ``report.html``."""
+    """Run the window/person pipeline and write ``detections.jsonl``, ``frames/``,
+    ``metrics.json`` and ``report.html``. ``source``: None (the simulated fly-by), a video file,
+    an image folder or a camera index; real sources have no ground truth, take the window
+    distance from ``distance`` (m, constant; metric areas are NaN without it) and the intrinsics
+    from ``camera`` (default: a 60° field-of-view guess). Unreadable frames are counted and skipped."""
     import cv2
 
     out = Path(out)
-    cam, frames = simulated_flyby(n_frames, seed)
+    bad_frames = [0]
+    if source is None:
+        cam, frames = simulated_flyby(n_frames, seed)
+        source_name = f"simulated facade fly-by, {n_frames} frames, seed {seed}"
+    else:
+        cam, frames, n_frames = _real_source(source, camera, distance, bad_frames)
+        source_name = str(source)
     wdet = WindowDetector()
     pdet = _person_detector(person)
     lines: list[str] = []
@@ -273,6 +356,7 @@ def run_drone(
             lin_err[r] = med_err(kl * rest[:, 0] * rest[:, 1], rest[:, 2])
     metrics: dict[str, float] = {
         "frames": n_frames,
+        "bad_frames": bad_frames[0],
         "window_recall": tp / max(1, tp + fn),
         "window_precision": tp / max(1, tp + fp),
         "window_tp": tp,
@@ -289,13 +373,30 @@ def run_drone(
         "proceed_frame": proceed_frame,
         "person_frame_recall": person_hits / max(1, person_frames),
     }
+    if tp + fn == 0:  # no ground truth (real footage): only what was detected
+        for k in [
+            k
+            for k in metrics
+            if k.startswith(
+                (
+                    "window_recall",
+                    "window_precision",
+                    "window_tp",
+                    "window_fn",
+                    "area_err",
+                    "person_frame",
+                )
+            )
+        ]:
+            del metrics[k]
+        metrics["windows_detected"] = sum(len(json.loads(line)["windows"]) for line in lines)
     if reference_images in ref_err:
         metrics["area_err_reference_median_pct"] = ref_err[reference_images]
         metrics["area_err_reference_fronto_median_pct"] = fronto_ref_err[reference_images]
         metrics["area_err_reference_linear_median_pct"] = lin_err[reference_images]
     meta = run_meta(
         "drone",
-        source=f"simulated facade fly-by, {n_frames} frames, seed {seed}",
+        source=source_name,
         person_detector=person,
         person_threshold=person_threshold,
         k_consecutive=k_consecutive,
