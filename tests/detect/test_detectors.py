@@ -66,7 +66,7 @@ def test_cmp_facade_windows():
     precision, recall = tp / max(nd, 1), tp / ng
     print({"precision": round(precision, 3), "recall": round(recall, 3), "windows": ng})
     assert ng == 974
-    assert precision >= 0.18 and recall >= 0.06  # measured 0.20 / 0.069: see docs/accuracy.md
+    assert precision >= 0.24 and recall >= 0.06  # measured 0.258 / 0.062: see docs/accuracy.md
 
 
 def test_bad_inputs(tmp_path):

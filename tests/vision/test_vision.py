@@ -83,6 +83,22 @@ def test_background_models_on_pets():
                 hit += fg[max(y1, 0) : y2, max(x1, 0) : x2].mean() > 0.15
         recalls[method] = hit / total
     print({k: round(v, 3) for k, v in recalls.items()})
+    # blobs of the MOG2 mask matched to the people boxes (IoU >= 0.3; groups of people merge)
+    from robopercept.eval.mot import box_iou
+    from robopercept.vision.blobs import BlobFilter
+
+    bg = BackgroundModel("mog2", n=200, threshold=9.0)
+    hit = total = 0
+    for f, img in enumerate(frames, 1):
+        blobs = find_blobs(bg.apply(img), BlobFilter(min_area=150))
+        if f >= 40 and f in by:
+            g = gt.xyxy[by[f]]
+            iou = box_iou(g, blobs.xyxy)
+            hit += int(np.sum(iou.max(axis=1, initial=0) >= 0.3))
+            total += len(g)
+    blob_recall = hit / total
+    print({"blob_recall_iou0.3": round(blob_recall, 3)})
+    assert blob_recall >= 0.75  # measured 0.826
     # fraction of ground-truth people (frames 40+) with >= 15 % foreground in their box
     assert recalls["mean"] >= 0.95 and recalls["median"] >= 0.95 and recalls["cnt"] >= 0.95
     assert recalls["mog2"] >= 0.9 and recalls["mog"] >= 0.7
@@ -94,3 +110,5 @@ def test_background_models_on_pets():
         bg.apply(frames[0][:100])
     with pytest.raises(ShapeError):
         bg.apply(np.zeros((10, 10, 4), np.uint8))
+    with pytest.raises(InvalidInputError, match="0x0"):
+        BackgroundModel("mean").apply(np.zeros((0, 0), np.uint8))

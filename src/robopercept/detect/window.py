@@ -23,7 +23,7 @@ class WindowDetector:
     canny: tuple[int, int] | None = None  # None: 0.67 and 1.33 x the median grey level
     dilate: int = 3
     min_area_px: float = 600.0
-    min_side_px: float = 18.0
+    min_side_px: float = 25.0
     aspect: tuple[float, float] = (0.25, 2.5)  # width / height of the minimum-area rectangle
     max_area_frac: float = 0.5
     vertices: tuple[int, int] = (4, 6)

@@ -65,7 +65,7 @@ def simulated_flyby(
     world = load_scenario("facade")
     scene = scene_from_world(world)
     cam = default_camera() if camera is None else camera
-    _, poses = flyby_trajectory(world, n_frames, 10.0, distance=(3.0, 9.0), yaw_deg=25.0)
+    _, poses = flyby_trajectory(world, n_frames, 10.0, distance=(2.0, 10.0), yaw_deg=30.0)
     target = world.targets[0]
     rng = np.random.default_rng(seed)
 
