@@ -1,0 +1,365 @@
+"""Gaussian-process regression: exact (squared-exponential ARD, Matérn 3/2 and 5/2) with
+hyperparameters from the log marginal likelihood and its analytic gradient (L-BFGS with
+restarts), per-point noise variances (heteroscedastic GP), Cholesky with jitter escalation
+reported in ``status_``, and a sparse approximation (VFE / FITC with inducing points) for n far
+beyond 10^4. scikit-learn contract: ``fit(X, y)`` returns self, ``predict(X, return_std=True)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+from scipy.optimize import minimize
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.core.rng import make_rng
+from robopercept.core.validate import as_array
+
+__all__ = ["GaussianProcessRegressor", "SparseGPRegressor", "kernel_matrix"]
+
+KERNELS = ("se", "matern32", "matern52")
+_LOG_BOUNDS = (-11.5, 11.5)  # e^±11.5 ~ 1e±5
+
+
+def _sqdist_per_dim(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``(N, M, D)`` squared differences per input dimension."""
+    return (A[:, None, :] - B[None, :, :]) ** 2
+
+
+def kernel_matrix(
+    kind: str, A: np.ndarray, B: np.ndarray, length_scale: np.ndarray, signal_var: float
+) -> np.ndarray:
+    """Covariance ``(N, M)`` between rows of ``A`` and ``B``."""
+    As, Bs = A / length_scale, B / length_scale
+    d2 = np.maximum(np.sum(As**2, 1)[:, None] + np.sum(Bs**2, 1)[None, :] - 2 * As @ Bs.T, 0.0)
+    if kind == "se":
+        return signal_var * np.exp(-0.5 * d2)
+    r = np.sqrt(d2)
+    if kind == "matern32":
+        s = np.sqrt(3.0) * r
+        return signal_var * (1 + s) * np.exp(-s)
+    if kind == "matern52":
+        s = np.sqrt(5.0) * r
+        return signal_var * (1 + s + s * s / 3) * np.exp(-s)
+    raise InvalidInputError(f"kernel: expected one of {', '.join(KERNELS)}, got {kind!r}")
+
+
+def _chol_with_jitter(K: np.ndarray, jitter: float) -> tuple[np.ndarray, float]:
+    """Cholesky of ``K + j I``, escalating ``j`` by 10x (from ``jitter``) until it succeeds."""
+    n = len(K)
+    j = 0.0
+    scale = max(float(np.mean(np.diag(K))), 1e-300)
+    for _ in range(12):
+        try:
+            return np.linalg.cholesky(K + j * np.eye(n)), j
+        except np.linalg.LinAlgError:
+            j = jitter * scale if j == 0.0 else j * 10
+    raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {j:.3g}")
+
+
+@dataclass
+class _Data:
+    X: np.ndarray
+    y: np.ndarray
+    noise: np.ndarray | None  # per-point variances (heteroscedastic) or None
+
+
+def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    Xa = as_array(X, "X")
+    if Xa.ndim == 1:
+        Xa = Xa[:, None]
+    if Xa.ndim != 2 or len(Xa) == 0:
+        raise InvalidInputError(f"X: expected a non-empty (N, D) array, got shape {Xa.shape}")
+    if y is None:
+        return Xa, None
+    ya = as_array(np.ravel(y), "y")
+    if len(ya) != len(Xa):
+        raise InvalidInputError(f"y: expected {len(Xa)} targets like X, got {len(ya)}")
+    return Xa, ya
+
+
+class GaussianProcessRegressor:
+    """Exact GP. Hyperparameters: ``length_scale`` (scalar or per-dimension, ARD),
+    ``signal_var``, ``noise_var``; optimised in log space when ``optimize``. With per-point
+    ``noise`` passed to :meth:`fit` (heteroscedastic GP) the noise variances are those values
+    times a learnt global factor (``noise_var``)."""
+
+    def __init__(
+        self,
+        kernel: str = "se",
+        length_scale: float | np.ndarray = 1.0,
+        signal_var: float = 1.0,
+        noise_var: float = 0.1,
+        optimize: bool = True,
+        n_restarts: int = 2,
+        max_iter: int = 200,
+        normalize_y: bool = True,
+        jitter: float = 1e-10,
+        seed: int = 0,
+    ) -> None:
+        self.kernel = kernel
+        self.length_scale = length_scale
+        self.signal_var = signal_var
+        self.noise_var = noise_var
+        self.optimize = optimize
+        self.n_restarts = n_restarts
+        self.max_iter = max_iter
+        self.normalize_y = normalize_y
+        self.jitter = jitter
+        self.seed = seed
+
+    # scikit-learn plumbing
+    def get_params(self, deep: bool = True) -> dict[str, object]:
+        return {
+            k: getattr(self, k)
+            for k in (
+                "kernel",
+                "length_scale",
+                "signal_var",
+                "noise_var",
+                "optimize",
+                "n_restarts",
+                "max_iter",
+                "normalize_y",
+                "jitter",
+                "seed",
+            )
+        }
+
+    def set_params(self, **params: object) -> GaussianProcessRegressor:
+        for k, v in params.items():
+            setattr(self, k, v)
+        return self
+
+    # -------------------------------------------------------------------------------------
+    def _theta0(self, d: int) -> np.ndarray:
+        ls = (
+            np.broadcast_to(np.asarray(self.length_scale, dtype=np.float64), (d,))
+            if np.ndim(self.length_scale)
+            else np.full(d, float(self.length_scale))
+        )
+        if np.any(ls <= 0) or self.signal_var <= 0 or self.noise_var <= 0:
+            raise InvalidInputError("length_scale, signal_var and noise_var must be positive")
+        return np.log(np.concatenate([ls, [self.signal_var, self.noise_var]]))
+
+    def _nll(self, theta: np.ndarray, data: _Data, grad: bool = True) -> tuple[float, np.ndarray]:
+        X, y = data.X, data.y
+        n, d = X.shape
+        ls, sf, sn = np.exp(theta[:d]), np.exp(theta[d]), np.exp(theta[d + 1])
+        Kf = kernel_matrix(self.kernel, X, X, ls, sf)
+        noise = sn * (data.noise if data.noise is not None else np.ones(n))
+        K = Kf + np.diag(noise)
+        try:
+            L, _ = _chol_with_jitter(K, self.jitter)
+        except np.linalg.LinAlgError:
+            return 1e25, np.zeros_like(theta)
+        alpha = cho_solve((L, True), y)
+        nll = 0.5 * y @ alpha + np.sum(np.log(np.diag(L))) + 0.5 * n * np.log(2 * np.pi)
+        if not grad:
+            return float(nll), np.zeros_like(theta)
+        W = np.outer(alpha, alpha) - cho_solve((L, True), np.eye(n))
+        g = np.zeros_like(theta)
+        D2 = _sqdist_per_dim(X, X) / ls**2  # (n, n, d)
+        if self.kernel == "se":
+            dK = Kf[..., None] * D2
+        else:
+            r = np.sqrt(np.maximum(D2.sum(-1), 0.0))
+            if self.kernel == "matern32":
+                f = sf * 3.0 * np.exp(-np.sqrt(3.0) * r)
+            else:
+                f = sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r)
+            dK = f[..., None] * D2
+        g[:d] = -0.5 * np.einsum("ij,ijk->k", W, dK)
+        g[d] = -0.5 * np.sum(W * Kf)
+        g[d + 1] = -0.5 * np.sum(np.diag(W) * noise)
+        return float(nll), g
+
+    def log_marginal_likelihood(self, theta: np.ndarray | None = None) -> float:
+        """Log marginal likelihood at ``theta`` (log hyperparameters; default: the fitted ones)."""
+        if not hasattr(self, "theta_"):
+            raise InvalidInputError("log_marginal_likelihood: call fit first")
+        t = self.theta_ if theta is None else np.asarray(theta, dtype=np.float64)
+        return -self._nll(t, self._data, grad=False)[0]
+
+    def fit(self, X: object, y: object, noise: object | None = None) -> GaussianProcessRegressor:
+        """Fit to ``X (N, D)``, ``y (N,)``; optional per-point noise variances ``noise (N,)``
+        (relative to ``noise_var``, which is then learnt as a global factor)."""
+        Xa, ya = _check_xy(X, y)
+        assert ya is not None
+        nz = None
+        if noise is not None:
+            nz = as_array(np.ravel(noise), "noise", shape=(len(Xa),))
+            if np.any(nz <= 0):
+                raise InvalidInputError("noise: per-point variances must be > 0")
+        self.y_mean_ = float(ya.mean()) if self.normalize_y else 0.0
+        self.y_std_ = float(ya.std()) if self.normalize_y and ya.std() > 0 else 1.0
+        yn = (ya - self.y_mean_) / self.y_std_
+        self._data = _Data(Xa, yn, None if nz is None else nz / self.y_std_**2)
+        theta = self._theta0(Xa.shape[1])
+        if self.optimize and len(Xa) > 1:
+            rng = make_rng(self.seed)
+            starts = [theta] + [
+                rng.uniform(-2.0, 2.0, len(theta))
+                + np.r_[np.log(np.std(Xa, 0) + 1e-12), 0.0, np.log(0.1)]
+                for _ in range(self.n_restarts)
+            ]
+            best = None
+            for t0 in starts:
+                res = minimize(
+                    self._nll,
+                    np.clip(t0, *_LOG_BOUNDS),
+                    args=(self._data,),
+                    jac=True,
+                    method="L-BFGS-B",
+                    bounds=[_LOG_BOUNDS] * len(theta),
+                    options={"maxiter": self.max_iter},
+                )
+                if best is None or res.fun < best.fun:
+                    best = res
+            theta = best.x
+            self.optimizer_status_ = str(best.message)
+        self.theta_ = theta
+        d = Xa.shape[1]
+        self.length_scale_ = np.exp(theta[:d])
+        self.signal_var_ = float(np.exp(theta[d])) * self.y_std_**2
+        self.noise_var_ = float(np.exp(theta[d + 1])) * (1.0 if nz is not None else self.y_std_**2)
+        self._factor()
+        return self
+
+    def _factor(self) -> None:
+        X, y = self._data.X, self._data.y
+        d = X.shape[1]
+        ls, sf, sn = np.exp(self.theta_[:d]), np.exp(self.theta_[d]), np.exp(self.theta_[d + 1])
+        noise = sn * (self._data.noise if self._data.noise is not None else np.ones(len(X)))
+        K = kernel_matrix(self.kernel, X, X, ls, sf) + np.diag(noise)
+        try:
+            self.L_, self.jitter_ = _chol_with_jitter(K, self.jitter)
+        except np.linalg.LinAlgError as exc:
+            raise InvalidInputError(f"GP fit failed: {exc}") from None
+        self.status_ = (
+            "ok" if self.jitter_ == 0 else f"jitter {self.jitter_:.3g} added to the kernel diagonal"
+        )
+        self.alpha_ = cho_solve((self.L_, True), y)
+        self.X_train_ = X
+
+    def predict(
+        self, X: object, return_std: bool = False, return_var: bool = False, batch: int = 4096
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Predictive mean ``(M,)`` and, on request, the standard deviation or variance of the
+        latent function (add ``noise_var_`` for noisy observations). Works in batches."""
+        if not hasattr(self, "alpha_"):
+            raise InvalidInputError("predict: call fit first")
+        Xs, _ = _check_xy(X)
+        if Xs.shape[1] != self.X_train_.shape[1]:
+            raise InvalidInputError(
+                f"X: expected {self.X_train_.shape[1]} features, got {Xs.shape[1]}"
+            )
+        d = Xs.shape[1]
+        ls, sf = np.exp(self.theta_[:d]), np.exp(self.theta_[d])
+        mean = np.empty(len(Xs))
+        var = np.empty(len(Xs))
+        for s in range(0, len(Xs), batch):
+            Ks = kernel_matrix(self.kernel, Xs[s : s + batch], self.X_train_, ls, sf)
+            mean[s : s + batch] = Ks @ self.alpha_
+            if return_std or return_var:
+                v = solve_triangular(self.L_, Ks.T, lower=True)
+                var[s : s + batch] = np.maximum(sf - np.sum(v * v, 0), 0.0)
+        mean = mean * self.y_std_ + self.y_mean_
+        if return_var:
+            return mean, var * self.y_std_**2
+        if return_std:
+            return mean, np.sqrt(var) * self.y_std_
+        return mean
+
+
+class SparseGPRegressor:
+    """Sparse GP with ``n_inducing`` inducing inputs (k-means++-style farthest-point subset):
+    ``method="vfe"`` (Titsias) or ``"fitc"`` predictive equations. Hyperparameters are learnt by an
+    exact GP on a random subset of ``hyper_subset`` points, then the full data enter through the
+    inducing points in O(n m²) time and O(n m) memory (processed in chunks)."""
+
+    def __init__(
+        self,
+        kernel: str = "se",
+        n_inducing: int = 256,
+        method: str = "vfe",
+        hyper_subset: int = 1000,
+        seed: int = 0,
+        chunk: int = 20000,
+    ) -> None:
+        self.kernel, self.n_inducing, self.method, self.hyper_subset, self.seed, self.chunk = (
+            kernel,
+            n_inducing,
+            method,
+            hyper_subset,
+            seed,
+            chunk,
+        )
+
+    def fit(self, X: object, y: object) -> SparseGPRegressor:
+        if self.method not in ("vfe", "fitc"):
+            raise InvalidInputError(f"method: expected 'vfe' or 'fitc', got {self.method!r}")
+        Xa, ya = _check_xy(X, y)
+        assert ya is not None
+        rng = make_rng(self.seed)
+        sub = rng.choice(len(Xa), size=min(self.hyper_subset, len(Xa)), replace=False)
+        exact = GaussianProcessRegressor(
+            self.kernel, length_scale=np.std(Xa, 0) + 1e-6, n_restarts=1, seed=self.seed
+        ).fit(Xa[sub], ya[sub])
+        self.hyper_ = exact
+        d = Xa.shape[1]
+        ls, sf = exact.length_scale_, exact.signal_var_ / exact.y_std_**2
+        sn = exact.noise_var_ / exact.y_std_**2
+        yn = (ya - exact.y_mean_) / exact.y_std_
+        m = min(self.n_inducing, len(Xa))
+        # farthest-point selection on a random pool: spread-out inducing inputs
+        pool = Xa[rng.choice(len(Xa), size=min(len(Xa), 20 * m), replace=False)] / ls
+        idx = [0]
+        dmin = np.sum((pool - pool[0]) ** 2, 1)
+        for _ in range(m - 1):
+            j = int(np.argmax(dmin))
+            idx.append(j)
+            dmin = np.minimum(dmin, np.sum((pool - pool[j]) ** 2, 1))
+        Z = pool[idx] * ls
+        Kuu = kernel_matrix(self.kernel, Z, Z, ls, sf)
+        Lu, _ = _chol_with_jitter(Kuu, 1e-8)
+        A = np.zeros((m, m))
+        b = np.zeros(m)
+        for s in range(0, len(Xa), self.chunk):
+            Kuf = kernel_matrix(self.kernel, Z, Xa[s : s + self.chunk], ls, sf)
+            if self.method == "fitc":
+                V = solve_triangular(Lu, Kuf, lower=True)
+                lam = np.maximum(sf - np.sum(V * V, 0), 0.0) + sn
+            else:
+                lam = np.full(Kuf.shape[1], sn)
+            A += (Kuf / lam) @ Kuf.T
+            b += Kuf @ (yn[s : s + self.chunk] / lam)
+        Sigma = Kuu + A
+        Ls, self.jitter_ = _chol_with_jitter(0.5 * (Sigma + Sigma.T), 1e-8)
+        self.Z_, self.Lu_, self.Ls_ = Z, Lu, Ls
+        self.w_ = cho_solve((Ls, True), b)
+        self._params = (ls, sf, sn, exact.y_mean_, exact.y_std_)
+        self.status_ = "ok" if self.jitter_ == 0 else f"jitter {self.jitter_:.3g}"
+        _ = d
+        return self
+
+    def predict(
+        self, X: object, return_std: bool = False, batch: int = 20000
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        if not hasattr(self, "w_"):
+            raise InvalidInputError("predict: call fit first")
+        Xs, _ = _check_xy(X)
+        ls, sf, _sn, ym, ys = self._params
+        mean = np.empty(len(Xs))
+        var = np.empty(len(Xs))
+        for s in range(0, len(Xs), batch):
+            Ksu = kernel_matrix(self.kernel, Xs[s : s + batch], self.Z_, ls, sf)
+            mean[s : s + batch] = Ksu @ self.w_
+            if return_std:
+                a = solve_triangular(self.Lu_, Ksu.T, lower=True)
+                c = solve_triangular(self.Ls_, Ksu.T, lower=True)
+                var[s : s + batch] = np.maximum(sf - np.sum(a * a, 0) + np.sum(c * c, 0), 0.0)
+        mean = mean * ys + ym
+        return (mean, np.sqrt(var) * ys) if return_std else mean
