@@ -1,0 +1,114 @@
+import numpy as np
+import pytest
+from sklearn.gaussian_process import GaussianProcessRegressor as SkGP
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.learn import GaussianProcessRegressor, SparseGPRegressor
+from robopercept.learn.gp import kernel_matrix
+
+RNG = np.random.default_rng(0)
+X = RNG.uniform(-3, 3, (200, 2))
+Y = np.sin(X[:, 0]) * np.cos(0.5 * X[:, 1]) + RNG.normal(0, 0.1, 200)
+
+
+@pytest.mark.parametrize(
+    ("kind", "sk"),
+    [
+        ("se", RBF),
+        ("matern32", lambda **k: Matern(nu=1.5, **k)),
+        ("matern52", lambda **k: Matern(nu=2.5, **k)),
+    ],
+)
+def test_matches_sklearn_with_fixed_kernel(kind, sk):
+    ours = GaussianProcessRegressor(
+        kind,
+        length_scale=[1.0, 2.0],
+        signal_var=1.5,
+        noise_var=0.05,
+        optimize=False,
+        normalize_y=False,
+    ).fit(X, Y)
+    kern = ConstantKernel(1.5, "fixed") * sk(
+        length_scale=[1.0, 2.0], length_scale_bounds="fixed"
+    ) + WhiteKernel(0.05, "fixed")
+    ref = SkGP(kern, optimizer=None, normalize_y=False, alpha=0.0).fit(X, Y)
+    Xt = RNG.uniform(-3, 3, (100, 2))
+    m, s = ours.predict(Xt, return_std=True)
+    mr, sr = ref.predict(Xt, return_std=True)
+    np.testing.assert_allclose(m, mr, atol=1e-8)
+    np.testing.assert_allclose(
+        np.sqrt(s**2 + 0.05), sr, atol=1e-8
+    )  # sklearn's std includes the white noise
+    assert ours.log_marginal_likelihood() == pytest.approx(
+        ref.log_marginal_likelihood_value_, abs=1e-6
+    )
+
+
+@pytest.mark.parametrize("kind", ["se", "matern32", "matern52"])
+def test_analytic_gradient(kind):
+    from scipy.optimize import approx_fprime
+
+    gp = GaussianProcessRegressor(kind, length_scale=[1.0, 1.0], optimize=False).fit(X[:80], Y[:80])
+    theta = np.log([0.7, 1.3, 1.2, 0.08])
+    _, g = gp._nll(theta, gp._data)
+    num = approx_fprime(theta, lambda t: gp._nll(t, gp._data, grad=False)[0], 1e-6)
+    np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-4)
+
+
+def test_learns_known_hyperparameters():
+    rng = np.random.default_rng(3)
+    Xs = rng.uniform(0, 10, (600, 2))
+    ls, sf, sn = np.array([1.5, 3.0]), 2.0, 0.05
+    K = kernel_matrix("se", Xs, Xs, ls, sf) + sn * np.eye(600)
+    ys = np.linalg.cholesky(K) @ rng.normal(size=600)
+    gp = GaussianProcessRegressor(
+        "se", length_scale=[1.0, 1.0], normalize_y=False, n_restarts=2
+    ).fit(Xs, ys)
+    np.testing.assert_allclose(gp.length_scale_, ls, rtol=0.2)
+    assert gp.signal_var_ == pytest.approx(
+        sf, rel=0.5
+    )  # the amplitude is the hardest to pin down from one draw
+    assert gp.noise_var_ == pytest.approx(sn, rel=0.2)
+
+
+def test_degenerate_inputs_and_jitter():
+    dup = np.repeat(X[:5], 4, axis=0)
+    gp = GaussianProcessRegressor(noise_var=1e-20, optimize=False, normalize_y=False).fit(
+        dup, np.repeat(Y[:5], 4)
+    )
+    assert "jitter" in gp.status_ and np.all(np.isfinite(gp.predict(X[:5])))
+    const = GaussianProcessRegressor().fit(X[:20], np.full(20, 3.0))
+    np.testing.assert_allclose(const.predict(X[20:30]), 3.0, atol=1e-6)
+    one = GaussianProcessRegressor().fit(X[:1], Y[:1])
+    assert one.predict(X[:1])[0] == pytest.approx(Y[0], abs=0.5)
+    with pytest.raises(InvalidInputError, match="targets"):
+        GaussianProcessRegressor().fit(X, Y[:10])
+    with pytest.raises(InvalidInputError, match="finite"):
+        GaussianProcessRegressor().fit(np.full((3, 2), np.nan), np.zeros(3))
+    with pytest.raises(InvalidInputError, match="kernel"):
+        GaussianProcessRegressor("linear", optimize=False).fit(X[:5], Y[:5])
+    with pytest.raises(InvalidInputError, match="fit first"):
+        GaussianProcessRegressor().predict(X)
+
+
+def test_heteroscedastic_noise_widens_uncertainty():
+    noise = np.where(X[:, 0] > 0, 1.0, 0.01)
+    gp = GaussianProcessRegressor(
+        length_scale=[1.0, 1.0], noise_var=1.0, optimize=False, normalize_y=False
+    ).fit(X, Y, noise=noise)
+    _, s = gp.predict(np.array([[2.0, 0.0], [-2.0, 0.0]]), return_std=True)
+    assert s[0] > 2 * s[1]
+
+
+def test_sparse_gp_close_to_exact():
+    rng = np.random.default_rng(1)
+    Xb = rng.uniform(-3, 3, (20000, 2))
+    yb = np.sin(Xb[:, 0]) * np.cos(0.5 * Xb[:, 1]) + rng.normal(0, 0.1, len(Xb))
+    Xt = rng.uniform(-3, 3, (500, 2))
+    truth = np.sin(Xt[:, 0]) * np.cos(0.5 * Xt[:, 1])
+    for method in ("vfe", "fitc"):
+        sp = SparseGPRegressor(n_inducing=128, method=method, hyper_subset=500).fit(Xb, yb)
+        m, s = sp.predict(Xt, return_std=True)
+        assert np.sqrt(np.mean((m - truth) ** 2)) < 0.03, method
+        assert np.all(s > 0) and np.all(s < 0.2)
