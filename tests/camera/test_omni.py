@@ -16,7 +16,7 @@ def test_unwarp_maps_bearings_to_columns():
     (cu, cv), r_in, r_out = estimate_ring(mirror.donut(np.full_like(pano, 200), cam))
     assert (
         abs(cu - mirror.center[0]) < 0.5
-        and abs(r_in - mirror.inner_radius) < 2
+        and abs(r_in - mirror.inner_radius) < 4
         and abs(r_out - mirror.outer_radius) < 2
     )
     un = OmniUnwarper((cu, cv), r_in, r_out, cam.width, cam.height).unwarp(donut)

@@ -2,10 +2,10 @@
 
 * ``hsv_columns``: raw HSV column vectors (rows downsampled), the input of PCA / LDA;
 * ``lightmap``: divide by a strongly blurred grey copy, damping illumination differences;
-* ``edge_features``: the 4-D "Feature" vector per column: the first (from the bottom) row where
-  the Laws E5L5 response, the vertical Sobel gradient and Canny exceed learnt/automatic
-  thresholds, plus the strength of the strongest Laws response — all on the lightmap-damped
-  image. The floor–obstacle boundary row is what carries the range.
+* ``edge_features``: the 4-D "Feature" vector per column: the row of the strongest colour step
+  below the horizon, the first (from the bottom) rows where the vertical Sobel gradient and Canny
+  exceed their thresholds, and the strength of the strongest Laws E5L5 response — edges on the
+  lightmap-damped image. The floor–obstacle boundary row is what carries the range.
 """
 
 from __future__ import annotations
@@ -15,7 +15,14 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import check_image
 
-__all__ = ["edge_features", "first_row_from_bottom", "hsv_columns", "laws_e5l5", "lightmap"]
+__all__ = [
+    "edge_features",
+    "first_row_from_bottom",
+    "hsv_columns",
+    "laws_e5l5",
+    "lightmap",
+    "step_row",
+]
 
 L5 = np.array([1, 4, 6, 4, 1], dtype=np.float32)
 E5 = np.array([-1, -2, 0, 2, 1], dtype=np.float32)
@@ -69,6 +76,27 @@ def first_row_from_bottom(
     return np.where(hit, start - first, start + 1).astype(np.float64)
 
 
+def step_row(pano: np.ndarray, horizon: int, k: int = 6) -> np.ndarray:
+    """Per column, the row below ``horizon`` with the largest HSV-colour step between the ``k``
+    rows above and the ``k`` rows below it: the floor–obstacle boundary, insensitive to edges
+    inside a uniformly coloured floor (tile joints)."""
+    import cv2
+
+    hsv = cv2.cvtColor(_colour(pano), cv2.COLOR_BGR2HSV).astype(np.float64)
+    ang = hsv[..., 0] * (np.pi / 90.0)
+    sat = hsv[..., 1] / 255.0
+    feat = np.stack(
+        [np.cos(ang) * sat, np.sin(ang) * sat, hsv[..., 2] / 255.0], axis=-1
+    )  # (H, W, 3)
+    c = np.concatenate([np.zeros((1, *feat.shape[1:])), np.cumsum(feat, axis=0)])
+    H = feat.shape[0]
+    rows = np.arange(max(horizon, k), H - k)
+    above = (c[rows] - c[rows - k]) / k
+    below = (c[rows + k] - c[rows]) / k
+    contrast = np.linalg.norm(above - below, axis=-1)  # (R, W)
+    return rows[np.argmax(contrast, axis=0)].astype(np.float64)
+
+
 def edge_features(
     pano: np.ndarray, horizon: int | None = None, quantile: float = 0.9
 ) -> np.ndarray:
@@ -86,7 +114,7 @@ def edge_features(
     sob = np.abs(cv2.Sobel(lm, cv2.CV_32F, 0, 1, ksize=3))
     g8 = np.clip(lm * 128, 0, 255).astype(np.uint8)
     can = cv2.Canny(cv2.GaussianBlur(g8, (5, 5), 0), 40, 100).astype(np.float32)
-    f1 = first_row_from_bottom(laws, np.quantile(laws[lower], quantile), start)
+    f1 = step_row(pano, hz)
     f2 = first_row_from_bottom(sob, np.quantile(sob[lower], quantile), start)
     f3 = first_row_from_bottom(can, 0.5, start)
     f4 = np.log1p(laws[lower].max(axis=0))
