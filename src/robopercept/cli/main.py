@@ -389,6 +389,61 @@ def drone(
     _echo_done(out, run.report_path, quiet)
 
 
+@cli.command(name="range")
+@click.argument("run", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--train",
+    "train_run",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Training run (robopercept sim output); default: simulated office.",
+)
+@click.option(
+    "--features",
+    default="feature,pca,lda",
+    show_default=True,
+    help="Comma-separated: feature, pca, lda.",
+)
+@click.option(
+    "--gbp/--no-gbp",
+    default=True,
+    show_default=True,
+    help="Also run each model with GP smoothing over bearing.",
+)
+@run_options("out/range")
+def range_cmd(
+    run: Path | None,
+    train_run: Path | None,
+    features: str,
+    gbp: bool,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Predict range scans with uncertainty from single panoramas (GP on visual features) and
+    build reflection maps. RUN: a test run from robopercept sim (default: the simulated office
+    with moved furniture and other lighting)."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.ranging import run_ranging
+
+    feats = tuple(f.strip() for f in features.split(",") if f.strip())
+    with progress_bar(quiet) as update:
+        res = run_ranging(
+            out,
+            run,
+            train_run,
+            feats,
+            gbp,
+            seed=seed,
+            progress=None if update is None else (lambda i, n: update("training", i, n)),
+        )
+    if not quiet:
+        for k, v in res.metrics.items():
+            if k.endswith(("rmse_m", "coverage95")) or k == "map_agreement":
+                click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
 @cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
+from robopercept.pipelines.ranging import run_ranging
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.tracking import run_tracking
 from robopercept.sim.run import SimConfig
@@ -56,6 +57,20 @@ def run_demo(
         {f"drone_{k}": v for k, v in dr.metrics.items() if k.startswith(("window_", "area_err"))}
     )
 
+    rg = run_ranging(
+        out / "range",
+        features=("pca",),
+        gbp=False,
+        n_train=16,
+        n_test=6,
+        seed=seed,
+        progress=stage("range"),
+    )
+    report.extend(rg.report)
+    metrics.update(
+        {f"range_{k}": v for k, v in rg.metrics.items() if k.startswith(("pca_gp", "map_"))}
+    )
+
     trk = run_tracking(None, out / "track", seed=seed, progress=stage("tracking"))
     report.extend(trk.report)
     metrics.update(
@@ -69,7 +84,7 @@ def run_demo(
     write_metrics(
         out / "metrics.json",
         metrics,
-        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "drone", "track"]),
+        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "drone", "track", "range"]),
     )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)

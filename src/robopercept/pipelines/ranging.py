@@ -1,0 +1,219 @@
+"""Range-from-image pipeline: train GP range models on panoramas with true ranges, predict full
+scans with per-beam uncertainty on other panoramas, evaluate, and build reflection maps from the
+predictions beside the map from the true ranges."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from robopercept.core.atomic import atomic_write_npz
+from robopercept.core.errors import InvalidInputError
+from robopercept.geometry import SE2
+from robopercept.mapping import integrate_beams
+from robopercept.pipelines._common import run_meta, write_metrics
+from robopercept.ranging.dataset import RangeDataset, make_range_dataset, vary_world
+from robopercept.ranging.features import edge_features
+from robopercept.ranging.model import RangeModel, SingleFeatureBaseline
+from robopercept.types import GridMap, RangeScan
+from robopercept.viz import Report, new_figure, save_figure
+
+__all__ = ["RangingRun", "load_range_dataset", "run_ranging"]
+
+
+@dataclass
+class RangingRun:
+    metrics: dict[str, float]
+    report: Report
+    report_path: Path
+
+
+def load_range_dataset(run_dir: str | Path) -> RangeDataset:
+    """Panoramas, true ranges and poses of a run written by ``robopercept sim``."""
+    import cv2
+
+    from robopercept.io.datasets.simulated import load_simulated
+
+    run = load_simulated(run_dir)
+    paths = run.images("panorama")
+    if not paths or len(paths) != len(run.panorama_stamps):
+        raise InvalidInputError(
+            f"{run_dir}: expected panorama images matching panoramas.npz (run robopercept sim with --image-every > 0)"
+        )
+    poses = run.truth.interpolate(run.panorama_stamps).poses
+    from robopercept.sim.world import World
+
+    return RangeDataset(
+        World(str(run.meta.get("scenario", "run"))),
+        poses,
+        [cv2.imread(str(p)) for p in paths],
+        run.panorama_true_range,
+        run.panorama_bearing,
+    )
+
+
+def _evaluate(
+    model: RangeModel, data: RangeDataset, max_range: float
+) -> tuple[dict[str, float], list[RangeScan]]:
+    scans = [model.predict(p, data.bearing) for p in data.panoramas]
+    mu = np.concatenate([s.range for s in scans])
+    sd = np.sqrt(np.concatenate([s.range_var for s in scans]))
+    y = np.minimum(data.ranges.ravel(), max_range)
+    ok = np.isfinite(y)
+    e = mu[ok] - y[ok]
+    return {
+        "rmse_m": float(np.sqrt(np.mean(e**2))),
+        "mae_m": float(np.mean(np.abs(e))),
+        "mean_rel_err": float(np.mean(np.abs(e) / np.maximum(y[ok], 0.1))),
+        "coverage68": float(np.mean(np.abs(e) <= sd[ok])),
+        "coverage95": float(np.mean(np.abs(e) <= 1.96 * sd[ok])),
+    }, scans
+
+
+def run_ranging(
+    out: str | Path,
+    test_run: str | Path | None = None,
+    train_run: str | Path | None = None,
+    features: tuple[str, ...] = ("feature", "pca", "lda"),
+    gbp: bool = True,
+    n_train: int = 24,
+    n_test: int = 8,
+    max_train: int = 600,
+    max_range: float = 10.0,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> RangingRun:
+    """Train on ``train_run`` (default: random poses in the simulated office) and test on
+    ``test_run`` (default: the office with moved furniture and other lighting)."""
+    out = Path(out)
+    from robopercept.sim.world import load_scenario
+
+    office = load_scenario("office")
+    train = (
+        load_range_dataset(train_run)
+        if train_run
+        else make_range_dataset(office, n_train, seed=seed)
+    )
+    test = (
+        load_range_dataset(test_run)
+        if test_run
+        else make_range_dataset(vary_world(office, seed=seed + 1), n_test, seed=seed + 5)
+    )
+    ytr = np.minimum(train.ranges, max_range)
+    configs = [(f, False) for f in features] + ([(f, True) for f in features] if gbp else [])
+    metrics: dict[str, float] = {}
+    rows = []
+    ftr = np.concatenate([edge_features(p) for p in train.panoramas])
+    fte = np.concatenate([edge_features(p) for p in test.panoramas])
+    yte = np.minimum(test.ranges.ravel(), max_range)
+    for k, name in enumerate(("boundary-row", "sobel-row", "canny-row")):
+        b = SingleFeatureBaseline(k).fit(ftr, ytr.ravel())
+        e = b.predict(fte) - yte
+        ok = np.isfinite(e)
+        rmse = float(np.sqrt(np.mean(e[ok] ** 2)))
+        metrics[f"baseline_{name}_rmse_m"] = rmse
+        rows.append(
+            [f"baseline: {name}", rmse, float(np.mean(np.abs(e[ok]))), float("nan"), float("nan")]
+        )
+    best_scans: list[RangeScan] = []
+    best = np.inf
+    total = len(configs)
+    for i, (f, g) in enumerate(configs):
+        model = RangeModel(f, gbp=g, max_train=max_train, max_range=max_range, seed=seed).fit(
+            train.panoramas, ytr
+        )
+        m, scans = _evaluate(model, test, max_range)
+        name = f"{f.upper() if f != 'feature' else 'Feature'}-GP" + ("+GBP" if g else "")
+        for k, v in m.items():
+            metrics[f"{name.lower().replace('-', '_').replace('+', '_')}_{k}"] = v
+        rows.append([name, m["rmse_m"], m["mae_m"], m["coverage68"], m["coverage95"]])
+        if m["rmse_m"] < best:
+            best, best_scans, best_name = m["rmse_m"], scans, name
+        if progress:
+            progress(i + 1, total)
+    atomic_write_npz(
+        out / "predicted_scans.npz",
+        bearing=test.bearing,
+        poses=test.poses,
+        range=np.array([s.range for s in best_scans]),
+        range_var=np.array([s.range_var for s in best_scans]),
+        true_range=test.ranges,
+    )
+    # reflection maps on the test poses: predictions of the best model vs the true ranges
+    segs = office.obstacles()[0].reshape(-1, 2)
+    lo, hi = segs.min(0) - 0.5, segs.max(0) + 0.5
+    maps = []
+    for use_pred in (True, False):
+        g = GridMap.zeros(*(hi - lo), 0.25, origin=SE2(*lo, 0.0), reflection=True)
+        for pose, scan, true in zip(test.poses, best_scans, test.ranges, strict=True):
+            s = (
+                scan
+                if use_pred
+                else RangeScan(test.bearing, np.minimum(true, max_range), np.full(len(true), 1e-4))
+            )
+            integrate_beams(g, pose, s, max_range=max_range)
+        maps.append(g)
+    seen = ((maps[0].hits + maps[0].misses) > 1) & ((maps[1].hits + maps[1].misses) > 1)
+    metrics["map_agreement"] = (
+        float(np.mean((maps[0].probability()[seen] > 0.5) == (maps[1].probability()[seen] > 0.5)))
+        if seen.any()
+        else float("nan")
+    )
+    write_metrics(
+        out / "metrics.json",
+        metrics,
+        run_meta(
+            "range",
+            train=str(train_run or "simulated office"),
+            test=str(test_run or "simulated office, moved furniture and lighting"),
+            best=best_name,
+            seed=seed,
+        ),
+    )
+
+    report = Report(
+        "robopercept range",
+        meta={"train images": len(train.panoramas), "test images": len(test.panoramas)},
+    )
+    s = report.section("Range from a single omnidirectional image")
+    s.table(rows, ["configuration", "RMSE [m]", "MAE [m]", "68 % coverage", "95 % coverage"])
+    s.text(
+        f"Best: {best_name}. Reflection map from its predictions agrees with the map from the true ranges on {100 * metrics['map_agreement']:.1f} % of the cells both observe."
+    )
+    mu = np.concatenate([x.range for x in best_scans])
+    err = mu - yte
+    fig, ax = new_figure(size=(6.0, 3.4))
+    ax.hist(err[np.isfinite(err)], bins=60, color="#4477aa")
+    ax.set_xlabel("predicted - true range [m]")
+    ax.set_title(f"Error histogram ({best_name})")
+    s.figure(save_figure(fig), "Range error histogram")
+    fig, ax = new_figure(size=(7.0, 3.4))
+    sc = best_scans[0]
+    ax.plot(
+        np.degrees(test.bearing), np.minimum(test.ranges[0], max_range), "k-", lw=1, label="true"
+    )
+    ax.plot(np.degrees(test.bearing), sc.range, "r-", lw=1, label="predicted")
+    sd = np.sqrt(sc.range_var)
+    ax.fill_between(
+        np.degrees(test.bearing),
+        sc.range - 1.96 * sd,
+        sc.range + 1.96 * sd,
+        color="r",
+        alpha=0.15,
+        label="95 %",
+    )
+    ax.set_xlabel("bearing [deg]")
+    ax.set_ylabel("range [m]")
+    ax.legend(fontsize=8)
+    s.figure(save_figure(fig), "Predicted vs true scan (first test image)")
+    fig, axes = new_figure(1, 2, size=(10.0, 4.0))
+    for ax, g, title in zip(axes, maps, ("from predicted ranges", "from true ranges"), strict=True):
+        ax.imshow(g.probability(), origin="lower", cmap="gray_r", vmin=0, vmax=1)
+        ax.set_title(f"Reflection map {title}")
+        ax.axis("off")
+    s.figure(save_figure(fig), "Reflection probability maps")
+    path = report.write(out / "report.html")
+    return RangingRun(metrics, report, path)
