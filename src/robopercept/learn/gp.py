@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
+from scipy.linalg import cho_solve, lapack, solve_triangular
 from scipy.optimize import minimize
 
 from robopercept.core.errors import InvalidInputError
@@ -21,11 +21,6 @@ __all__ = ["GaussianProcessRegressor", "SparseGPRegressor", "kernel_matrix"]
 
 KERNELS = ("se", "matern32", "matern52")
 _LOG_BOUNDS = (-11.5, 11.5)  # e^±11.5 ~ 1e±5
-
-
-def _sqdist_per_dim(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``(N, M, D)`` squared differences per input dimension."""
-    return (A[:, None, :] - B[None, :, :]) ** 2
 
 
 def kernel_matrix(
@@ -64,6 +59,7 @@ class _Data:
     X: np.ndarray
     y: np.ndarray
     noise: np.ndarray | None  # per-point variances (heteroscedastic) or None
+    d2: list[np.ndarray] | None = None  # cached per-dimension squared distances
 
 
 def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -159,19 +155,25 @@ class GaussianProcessRegressor:
         nll = 0.5 * y @ alpha + np.sum(np.log(np.diag(L))) + 0.5 * n * np.log(2 * np.pi)
         if not grad:
             return float(nll), np.zeros_like(theta)
-        W = np.outer(alpha, alpha) - cho_solve((L, True), np.eye(n))
+        # K^-1 from the Cholesky factor (LAPACK potri: a third of the work of solving for I)
+        Kinv, info = lapack.dpotri(L, lower=1)
+        if info != 0:
+            return 1e25, np.zeros_like(theta)
+        Kinv = np.tril(Kinv) + np.tril(Kinv, -1).T
+        W = np.outer(alpha, alpha) - Kinv
         g = np.zeros_like(theta)
-        D2 = _sqdist_per_dim(X, X) / ls**2  # (n, n, d)
+        if data.d2 is None:  # per-dimension squared distances depend only on X: computed once
+            data.d2 = [np.subtract.outer(X[:, k], X[:, k]) ** 2 for k in range(d)]
         if self.kernel == "se":
-            dK = Kf[..., None] * D2
+            F = W * Kf
         else:
-            r = np.sqrt(np.maximum(D2.sum(-1), 0.0))
+            r = np.sqrt(np.maximum(sum(data.d2[k] / ls[k] ** 2 for k in range(d)), 0.0))
             if self.kernel == "matern32":
-                f = sf * 3.0 * np.exp(-np.sqrt(3.0) * r)
+                F = W * (sf * 3.0 * np.exp(-np.sqrt(3.0) * r))
             else:
-                f = sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r)
-            dK = f[..., None] * D2
-        g[:d] = -0.5 * np.einsum("ij,ijk->k", W, dK)
+                F = W * (sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r))
+        for k in range(d):
+            g[k] = -0.5 * np.sum(F * data.d2[k]) / ls[k] ** 2
         g[d] = -0.5 * np.sum(W * Kf)
         g[d + 1] = -0.5 * np.sum(np.diag(W) * noise)
         return float(nll), g
