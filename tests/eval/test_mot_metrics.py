@@ -4,19 +4,7 @@ from tests.conftest import need_dataset
 
 from robopercept.eval.mot import box_iou, evaluate_mot
 from robopercept.io.motchallenge import MotTable, read_mot
-
-
-def _table(rows):
-    r = np.array(rows, dtype=np.float64).reshape(-1, 6)
-    n = len(r)
-    return MotTable(
-        r[:, 0].astype(np.int64),
-        r[:, 1].astype(np.int64),
-        r[:, 2:6],
-        np.ones(n),
-        np.ones(n, dtype=np.int64),
-        np.ones(n),
-    )
+from robopercept.testing.peers import table_from_rows as _table
 
 
 def test_hand_computed_id_switch():
