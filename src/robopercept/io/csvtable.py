@@ -9,7 +9,7 @@ import numpy as np
 
 from robopercept.core.errors import DatasetFormatError
 
-__all__ = ["read_numeric_csv"]
+__all__ = ["read_numeric_csv", "read_numeric_table"]
 
 
 def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> np.ndarray:
@@ -40,3 +40,39 @@ def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> 
         except ValueError:
             raise DatasetFormatError(f"not a number in {line!r}", p, n) from None
     return np.array(rows, dtype=np.float64).reshape(-1, len(columns))
+
+
+def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
+    """Read a whitespace-separated numeric table with ``#`` comments (``.gz`` read transparently).
+
+    Returns ``(N, ncols)`` float64. A row with the wrong field count or a non-number raises
+    :class:`DatasetFormatError` naming the file and line.
+    """
+    import gzip
+
+    p = Path(path)
+    try:
+        raw = gzip.decompress(p.read_bytes()) if p.suffix == ".gz" else p.read_bytes()
+        text = raw.decode("utf-8")
+    except FileNotFoundError:
+        raise DatasetFormatError("file is missing", p) from None
+    except (OSError, UnicodeDecodeError, EOFError, gzip.BadGzipFile) as exc:
+        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    try:
+        out = np.loadtxt(text.splitlines(), comments="#", dtype=np.float64, ndmin=2)
+    except ValueError:
+        out = None
+    if out is not None and (out.size == 0 or out.shape[1] == ncols):
+        return out.reshape(-1, ncols)
+    # slow path only to locate the offending line
+    for n, line in enumerate(text.splitlines(), 1):
+        s = line.split("#", 1)[0].split()
+        if not s:
+            continue
+        if len(s) != ncols:
+            raise DatasetFormatError(f"expected {ncols} fields, got {len(s)}: {line!r}", p, n)
+        try:
+            [float(v) for v in s]
+        except ValueError:
+            raise DatasetFormatError(f"not a number in {line!r}", p, n) from None
+    raise DatasetFormatError("unreadable numeric table", p)

@@ -102,7 +102,15 @@ class Trajectory(ItemContainer):
             raise InvalidInputError(
                 f"t: expected times within [{self.stamp[0]}, {self.stamp[-1]}] s, got [{t.min()}, {t.max()}]"
             )
+        if len(self) == 1:
+            return type(self)(t, np.repeat(self.poses, len(t), axis=0), frame_id=self.frame_id)
         j = np.clip(np.searchsorted(self.stamp, t, side="right"), 1, len(self) - 1)
+        if self.is_se2:
+            t0, t1 = self.stamp[j - 1], self.stamp[j]
+            span = t1 - t0
+            f = np.where(span > 0, (t - t0) / np.where(span > 0, span, 1.0), 0.0)
+            poses = _se2_geodesic(self.poses[j - 1], self.poses[j], f)
+            return type(self)(t, poses, frame_id=self.frame_id)
         out = []
         for tk, jk in zip(t, j, strict=True):
             if len(self) == 1:
@@ -112,3 +120,25 @@ class Trajectory(ItemContainer):
             f = 0.0 if t1 == t0 else (tk - t0) / (t1 - t0)
             out.append(self.pose(jk - 1).interpolate(self.pose(jk), f))
         return type(self).from_poses(t, out, frame_id=self.frame_id)
+
+
+def _se2_geodesic(a: np.ndarray, b: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Row-wise ``a exp(f log(a^-1 b))`` for ``(K, 3)`` poses (vectorised SE(2) geodesic)."""
+    ca, sa = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    rx, ry = ca * dx + sa * dy, -sa * dx + ca * dy
+    phi = wrap_angle(b[:, 2] - a[:, 2])
+    # log: V(phi)^-1 (rx, ry); exp: V(f phi) (f rho)
+    small = np.abs(phi) < 1e-9
+    ph = np.where(small, 1.0, phi)
+    A = np.where(small, 1.0, np.sin(ph) / ph)
+    B = np.where(small, 0.0, (1.0 - np.cos(ph)) / ph)
+    det = A * A + B * B
+    ux, uy = (A * rx + B * ry) / det, (-B * rx + A * ry) / det
+    fp = f * phi
+    smallf = np.abs(fp) < 1e-9
+    fq = np.where(smallf, 1.0, fp)
+    A2 = np.where(smallf, 1.0, np.sin(fq) / fq)
+    B2 = np.where(smallf, 0.0, (1.0 - np.cos(fq)) / fq)
+    px, py = f * (A2 * ux - B2 * uy), f * (B2 * ux + A2 * uy)
+    return np.column_stack([a[:, 0] + ca * px - sa * py, a[:, 1] + sa * px + ca * py, a[:, 2] + fp])
