@@ -143,6 +143,28 @@ class PinholeCamera:
             valid = front & (x * x + y * y <= self._r2max) & self.in_image(uv)
         return uv, valid
 
+    def project_jacobian(self, points_cam: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Like :meth:`project`, plus ``J (N, 2, 3)``: d uv / d point (px/m), distortion included."""
+        uv, valid = self.project(points_cam)
+        p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+        z = np.where(p[:, 2] > 0, p[:, 2], np.nan)
+        x, y = p[:, 0] / z, p[:, 1] / z
+        k1, k2, p1, p2, k3 = self._dist
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        j11 = radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x
+        j22 = radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x
+        j12 = 2.0 * x * y * dr + 2.0 * p1 * x + 2.0 * p2 * y
+        Jd = np.stack([np.stack([j11, j12], -1), np.stack([j12, j22], -1)], -2)  # d xd / d (x, y)
+        Jn = np.zeros((len(p), 2, 3))  # d (x, y) / d point
+        Jn[:, 0, 0] = 1.0 / z
+        Jn[:, 1, 1] = 1.0 / z
+        Jn[:, 0, 2] = -x / z
+        Jn[:, 1, 2] = -y / z
+        F = np.diag([self._K[0, 0], self._K[1, 1]])
+        return uv, valid, F @ Jd @ Jn
+
     def _to_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         uv = np.empty((len(x), 2))
         uv[:, 0] = self._K[0, 0] * x + self._K[0, 2]

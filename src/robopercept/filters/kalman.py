@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["kf_predict", "kf_update"]
+__all__ = ["KalmanFilter", "kf_predict", "kf_update"]
 
 
 def kf_predict(
@@ -37,3 +37,30 @@ def kf_update(
     Pn = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
     nis = np.einsum("nm,nm->n", y, np.linalg.solve(S, y[..., None])[..., 0])
     return xn, 0.5 * (Pn + np.swapaxes(Pn, -1, -2)), y, nis
+
+
+class KalmanFilter:
+    """One linear Kalman filter: a stateful wrapper over :func:`kf_predict` / :func:`kf_update`
+    with a batch of one (so results agree with the functions exactly)."""
+
+    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
+        from robopercept.filters.gaussian import check_cov
+
+        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.P = check_cov(P, "P", len(self.x))
+        self.nis = float("nan")
+        self.innovation = np.zeros(0)
+        self.skipped = 0
+
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
+        x, P = kf_predict(self.x[None], self.P[None], F, np.asarray(Q)[None])
+        self.x, self.P = x[0], P[0]
+
+    def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
+        z = np.asarray(z, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(z)):
+            self.skipped += 1
+            return "skipped_nonfinite"
+        x, P, y, nis = kf_update(self.x[None], self.P[None], z[None], H, np.asarray(R)[None])
+        self.x, self.P, self.innovation, self.nis = x[0], P[0], y[0], float(nis[0])
+        return "ok"

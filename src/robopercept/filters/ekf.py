@@ -1,0 +1,117 @@
+"""Extended Kalman filter: pure ``ekf_predict`` / ``ekf_update`` and a thin stateful class.
+
+The update uses the Joseph form and symmetrises, skips (with a status) measurements that are
+not finite, fail the optional NIS gate or give a singular innovation covariance, and repairs
+the posterior covariance if round-off makes it indefinite.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+
+import numpy as np
+
+from robopercept.core.errors import ShapeError
+from robopercept.filters.gaussian import (
+    GATED,
+    OK,
+    REPAIRED,
+    SINGULAR,
+    SKIPPED_NONFINITE,
+    UpdateResult,
+    check_cov,
+    ensure_pd,
+    symmetrize,
+)
+
+__all__ = ["ExtendedKalmanFilter", "ekf_predict", "ekf_update"]
+
+ArrayOrFn = np.ndarray | Callable[[np.ndarray], np.ndarray]
+
+
+def _ev(v: ArrayOrFn, x: np.ndarray) -> np.ndarray:
+    return np.asarray(v(x) if callable(v) else v, dtype=np.float64)
+
+
+def ekf_predict(
+    x: np.ndarray, P: np.ndarray, f: ArrayOrFn, F: ArrayOrFn, Q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``x' = f(x)``, ``P' = F P F^T + Q``. ``f`` and ``F`` are callables of ``x`` or the already
+    evaluated arrays ``(D,)`` and ``(D, D)``; ``Q (D, D)`` is the process noise in state space."""
+    Fx = _ev(F, x)
+    Pn, _ = ensure_pd(Fx @ P @ Fx.T + Q)
+    return _ev(f, x), Pn
+
+
+def ekf_update(
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    h: ArrayOrFn,
+    H: ArrayOrFn,
+    R: np.ndarray,
+    residual: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    add: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    gate: float | None = None,
+) -> UpdateResult:
+    """Update with ``z = h(x) + v``, ``v ~ N(0, R)``.
+
+    ``residual(z, z_hat)`` and ``add(x, dx)`` handle angles (defaults: subtraction, addition).
+    ``gate`` rejects measurements whose NIS exceeds it (e.g. ``chi2.ppf(0.999, M)``).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    m = z.shape[0]
+    if not np.all(np.isfinite(z)):
+        return UpdateResult(
+            x, P, np.full(m, np.nan), np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE
+        )
+    zh = _ev(h, x)
+    Hx = _ev(H, x)
+    if Hx.shape != (m, len(x)):
+        raise ShapeError(f"H: expected shape ({m}, {len(x)}), got {Hx.shape}")
+    y = residual(z, zh) if residual else z - zh
+    PHt = P @ Hx.T
+    S = symmetrize(Hx @ PHt + R)
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return UpdateResult(x, P, y, S, np.nan, SINGULAR)
+    # K = P H^T S^-1 via the Cholesky factor
+    Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
+    K = Kt.T
+    w = np.linalg.solve(L, y)
+    nis = float(w @ w)
+    if gate is not None and nis > gate:
+        return UpdateResult(x, P, y, S, nis, GATED)
+    dx = K @ y
+    xn = add(x, dx) if add else x + dx
+    IKH = np.eye(len(x)) - K @ Hx
+    Pn, repaired = ensure_pd(IKH @ P @ IKH.T + K @ R @ K.T)
+    return UpdateResult(xn, Pn, y, S, nis, REPAIRED if repaired else OK)
+
+
+class ExtendedKalmanFilter:
+    """Stateful EKF over :func:`ekf_predict` / :func:`ekf_update`; counts update statuses."""
+
+    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
+        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.P = check_cov(P, "P", len(self.x))
+        self.status: Counter[str] = Counter()
+        self.last: UpdateResult | None = None
+
+    def predict(self, f: ArrayOrFn, F: ArrayOrFn, Q: np.ndarray) -> None:
+        self.x, self.P = ekf_predict(self.x, self.P, f, F, Q)
+
+    def update(
+        self, z: np.ndarray, h: ArrayOrFn, H: ArrayOrFn, R: np.ndarray, **kw: object
+    ) -> UpdateResult:
+        r = ekf_update(self.x, self.P, z, h, H, R, **kw)  # type: ignore[arg-type]
+        self.status[r.status] += 1
+        self.last = r
+        if r.applied:
+            self.x, self.P = r.x, r.P
+        return r
+
+
+__all__ += ["GATED", "OK", "REPAIRED", "SINGULAR", "SKIPPED_NONFINITE"]

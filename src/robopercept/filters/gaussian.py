@@ -1,0 +1,67 @@
+"""Shared pieces of the Gaussian filters: update results, health status, covariance repair."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robopercept.core.errors import InvalidInputError, ShapeError
+
+__all__ = ["UpdateResult", "check_cov", "ensure_pd", "symmetrize"]
+
+#: health status of one update
+OK = "ok"
+SKIPPED_NONFINITE = "skipped_nonfinite"  # the measurement had NaN/Inf: state unchanged
+GATED = "gated"  # NIS above the gate: rejected as an outlier, state unchanged
+SINGULAR = "singular_innovation"  # S not positive definite: state unchanged
+REPAIRED = "repaired_covariance"  # update applied, covariance had to be repaired to stay PD
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """Posterior ``x (D,)``, ``P (D, D)`` with the innovation ``y (M,)``, its covariance ``S``,
+    the NIS ``y^T S^-1 y`` and a health ``status`` (``ok`` or why the update was skipped)."""
+
+    x: np.ndarray
+    P: np.ndarray
+    innovation: np.ndarray
+    S: np.ndarray
+    nis: float
+    status: str
+
+    @property
+    def applied(self) -> bool:
+        return self.status in (OK, REPAIRED)
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def ensure_pd(P: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, bool]:
+    """Symmetrise ``P`` and, if it is not positive definite, clip its eigenvalues to
+    ``floor * max(1, largest)``. Returns ``(P, repaired)``."""
+    P = symmetrize(P)
+    try:
+        np.linalg.cholesky(P)
+        return P, False
+    except np.linalg.LinAlgError:
+        pass
+    if not np.all(np.isfinite(P)):
+        raise InvalidInputError("covariance contains NaN/Inf and cannot be repaired")
+    w, V = np.linalg.eigh(P)
+    w = np.maximum(w, floor * max(1.0, float(w.max())))
+    return symmetrize((V * w) @ V.T), True
+
+
+def check_cov(P: object, name: str, n: int) -> np.ndarray:
+    """A finite symmetric ``(n, n)`` covariance, else ShapeError / InvalidInputError."""
+    a = np.asarray(P, dtype=np.float64)
+    if a.shape != (n, n):
+        raise ShapeError(f"{name}: expected shape ({n}, {n}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidInputError(f"{name}: contains NaN or Inf")
+    if not np.allclose(a, a.T, rtol=1e-6, atol=1e-12 * max(1.0, float(np.abs(a).max()))):
+        raise InvalidInputError(f"{name}: expected a symmetric matrix")
+    return symmetrize(a)

@@ -1,0 +1,194 @@
+"""Unscented Kalman filter with scaled (van der Merwe) sigma points.
+
+User ``mean_fn`` / ``residual_fn`` make angles average and subtract correctly. The matrix square
+root escalates jitter when Cholesky fails instead of raising (a known failure of peers' UKFs).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from robopercept.filters.gaussian import (
+    GATED,
+    OK,
+    REPAIRED,
+    SINGULAR,
+    SKIPPED_NONFINITE,
+    UpdateResult,
+    check_cov,
+    ensure_pd,
+    symmetrize,
+)
+
+__all__ = [
+    "MerweSigmaPoints",
+    "UnscentedKalmanFilter",
+    "robust_cholesky",
+    "ukf_predict",
+    "ukf_update",
+]
+
+MeanFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+ResFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def robust_cholesky(A: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of a symmetric PSD matrix, adding growing jitter when needed."""
+    A = symmetrize(A)
+    scale = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
+    for k in range(10):
+        try:
+            return np.linalg.cholesky(
+                A + (0.0 if k == 0 else scale * 10.0 ** (k - 13)) * np.eye(len(A))
+            )
+        except np.linalg.LinAlgError:
+            continue
+    A, _ = ensure_pd(A)
+    return np.linalg.cholesky(A)
+
+
+@dataclass(frozen=True)
+class MerweSigmaPoints:
+    """``2n + 1`` scaled sigma points; the defaults (alpha 1, beta 2, kappa 0) keep every
+    covariance weight non-negative, so the predicted covariance stays PSD."""
+
+    n: int
+    alpha: float = 1.0
+    beta: float = 2.0
+    kappa: float = 0.0
+
+    @property
+    def lam(self) -> float:
+        return self.alpha**2 * (self.n + self.kappa) - self.n
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.n + self.lam
+        Wm = np.full(2 * self.n + 1, 0.5 / c)
+        Wc = Wm.copy()
+        Wm[0] = self.lam / c
+        Wc[0] = self.lam / c + 1.0 - self.alpha**2 + self.beta
+        return Wm, Wc
+
+    def points(self, x: np.ndarray, P: np.ndarray, add: ResFn | None = None) -> np.ndarray:
+        U = robust_cholesky((self.n + self.lam) * P).T  # rows are the offsets
+        offs = np.concatenate([np.zeros((1, self.n)), U, -U])
+        return add(np.broadcast_to(x, offs.shape), offs) if add else x + offs
+
+
+def _wmean(s: np.ndarray, Wm: np.ndarray) -> np.ndarray:
+    return Wm @ s
+
+
+def ukf_predict(
+    x: np.ndarray,
+    P: np.ndarray,
+    fx: Callable[[np.ndarray], np.ndarray],
+    Q: np.ndarray,
+    points: MerweSigmaPoints,
+    mean_fn: MeanFn | None = None,
+    residual_fn: ResFn | None = None,
+    add_fn: ResFn | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Propagate sigma points through ``fx`` (a function of ``(2n+1, n)`` rows)."""
+    Wm, Wc = points.weights()
+    sf = np.asarray(fx(points.points(x, P, add_fn)), dtype=np.float64)
+    xm = (mean_fn or _wmean)(sf, Wm)
+    d = residual_fn(sf, xm) if residual_fn else sf - xm
+    Pn, _ = ensure_pd((d * Wc[:, None]).T @ d + Q)
+    return xm, Pn
+
+
+def ukf_update(
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    hx: Callable[[np.ndarray], np.ndarray],
+    R: np.ndarray,
+    points: MerweSigmaPoints,
+    z_mean_fn: MeanFn | None = None,
+    z_residual_fn: ResFn | None = None,
+    x_residual_fn: ResFn | None = None,
+    add_fn: ResFn | None = None,
+    gate: float | None = None,
+) -> UpdateResult:
+    """Update with ``z = h(x) + v``; ``hx`` maps ``(2n+1, n)`` sigma points to ``(2n+1, m)``."""
+    z = np.asarray(z, dtype=np.float64)
+    m = len(z)
+    if not np.all(np.isfinite(z)):
+        return UpdateResult(
+            x, P, np.full(m, np.nan), np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE
+        )
+    Wm, Wc = points.weights()
+    sig = points.points(x, P, add_fn)
+    sz = np.asarray(hx(sig), dtype=np.float64)
+    zm = (z_mean_fn or _wmean)(sz, Wm)
+    dz = z_residual_fn(sz, zm) if z_residual_fn else sz - zm
+    dx = x_residual_fn(sig, x) if x_residual_fn else sig - x
+    S = symmetrize((dz * Wc[:, None]).T @ dz + R)
+    Pxz = (dx * Wc[:, None]).T @ dz
+    y = z_residual_fn(z[None], zm)[0] if z_residual_fn else z - zm
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return UpdateResult(x, P, y, S, np.nan, SINGULAR)
+    w = np.linalg.solve(L, y)
+    nis = float(w @ w)
+    if gate is not None and nis > gate:
+        return UpdateResult(x, P, y, S, nis, GATED)
+    K = np.linalg.solve(L.T, np.linalg.solve(L, Pxz.T)).T
+    step = K @ y
+    xn = add_fn(x[None], step[None])[0] if add_fn else x + step
+    Pn, repaired = ensure_pd(P - K @ S @ K.T)
+    return UpdateResult(xn, Pn, y, S, nis, REPAIRED if repaired else OK)
+
+
+class UnscentedKalmanFilter:
+    """Stateful UKF over :func:`ukf_predict` / :func:`ukf_update`."""
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        P: np.ndarray,
+        points: MerweSigmaPoints | None = None,
+        mean_fn: MeanFn | None = None,
+        residual_fn: ResFn | None = None,
+        add_fn: ResFn | None = None,
+    ) -> None:
+        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.P = check_cov(P, "P", len(self.x))
+        self.points = points or MerweSigmaPoints(len(self.x))
+        self.mean_fn, self.residual_fn, self.add_fn = mean_fn, residual_fn, add_fn
+        self.status: Counter[str] = Counter()
+        self.last: UpdateResult | None = None
+
+    def predict(self, fx: Callable[[np.ndarray], np.ndarray], Q: np.ndarray) -> None:
+        self.x, self.P = ukf_predict(
+            self.x, self.P, fx, Q, self.points, self.mean_fn, self.residual_fn, self.add_fn
+        )
+
+    def update(
+        self, z: np.ndarray, hx: Callable[[np.ndarray], np.ndarray], R: np.ndarray, **kw: object
+    ) -> UpdateResult:
+        r = ukf_update(
+            self.x,
+            self.P,
+            z,
+            hx,
+            R,
+            self.points,
+            x_residual_fn=self.residual_fn,
+            add_fn=self.add_fn,
+            **kw,  # type: ignore[arg-type]
+        )
+        self.status[r.status] += 1
+        self.last = r
+        if r.applied:
+            self.x, self.P = r.x, r.P
+        return r
+
+
+__all__ += ["GATED", "OK", "REPAIRED", "SINGULAR", "SKIPPED_NONFINITE"]

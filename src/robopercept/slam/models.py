@@ -1,0 +1,295 @@
+"""Motion and measurement models with analytic Jacobians, vectorised over state batches.
+
+States are planar poses ``(x, y, theta)``; landmarks are points ``(x, y)`` (or ``(x, y, z)`` for
+the pinhole model). Every method takes batches ``(M, 3)`` (particles, sigma points) and returns
+batches; Jacobians are ``(M, dim, 3)`` and ``(M, dim, L)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robopercept.camera.pinhole import PinholeCamera
+from robopercept.core.errors import InvalidInputError
+from robopercept.geometry import SE3
+from robopercept.geometry.angles import wrap_angle
+from robopercept.sim.motion import unicycle_step
+
+__all__ = [
+    "BearingOnlyModel",
+    "OdometryMotionModel",
+    "PinholePixelModel",
+    "RangeBearingModel",
+    "VelocityMotionModel",
+]
+
+
+def _b(states: np.ndarray) -> np.ndarray:
+    return np.asarray(states, dtype=np.float64).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class OdometryMotionModel:
+    """Odometry ``u = (rot1, trans, rot2)`` with the alpha1..4 noise (Thrun et al., 5.4).
+
+    ``alpha`` are variances per unit² (rad²/rad², rad²/m², m²/m², m²/rad²). ``time_var`` adds
+    ``dt * time_var`` to each of ``(rot1, trans, rot2)``'s variances, so that long gaps with no
+    commanded motion still grow the uncertainty (unmodelled slip, a robot pushed).
+    """
+
+    alpha: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.01)
+    time_var: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dim: int = 3
+
+    def __post_init__(self) -> None:
+        if len(self.alpha) != 4 or min(self.alpha) < 0:
+            raise InvalidInputError(f"alpha: expected 4 non-negative values, got {self.alpha}")
+
+    def predict(self, states: np.ndarray, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        s = _b(states)
+        u = np.asarray(control, dtype=np.float64)
+        r1, t, r2 = (u[..., 0], u[..., 1], u[..., 2])
+        h = s[:, 2] + r1
+        return np.column_stack(
+            [s[:, 0] + t * np.cos(h), s[:, 1] + t * np.sin(h), wrap_angle(h + r2)]
+        )
+
+    def noise_cov(self, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """Diagonal control-space covariance ``(3, 3)`` of ``(rot1, trans, rot2)``."""
+        a1, a2, a3, a4 = self.alpha
+        r1, t, r2 = np.abs(np.asarray(control, dtype=np.float64))
+        var = np.array(
+            [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2]
+        )
+        return np.diag(var + dt * np.asarray(self.time_var))
+
+    def sample(
+        self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator
+    ) -> np.ndarray:
+        s = _b(states)
+        sd = np.sqrt(np.diag(self.noise_cov(control, dt)))
+        u = np.asarray(control, dtype=np.float64) + rng.normal(size=(len(s), 3)) * sd
+        return self.predict(s, u)
+
+    def jacobians(
+        self, state: np.ndarray, control: np.ndarray, dt: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``G (M, 3, 3)`` w.r.t. the state and ``V (M, 3, 3)`` w.r.t. ``(rot1, trans, rot2)``."""
+        s = _b(state)
+        r1, t, _ = np.asarray(control, dtype=np.float64)
+        h = s[:, 2] + r1
+        c, sn = np.cos(h), np.sin(h)
+        m = len(s)
+        G = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
+        G[:, 0, 2] = -t * sn
+        G[:, 1, 2] = t * c
+        V = np.zeros((m, 3, 3))
+        V[:, 0, 0], V[:, 0, 1] = -t * sn, c
+        V[:, 1, 0], V[:, 1, 1] = t * c, sn
+        V[:, 2, 0] = V[:, 2, 2] = 1.0
+        return G, V
+
+    def state_cov(self, states: np.ndarray, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """Process noise in state space ``V M V^T`` per state ``(M, 3, 3)``."""
+        _, V = self.jacobians(states, control, dt)
+        return V @ self.noise_cov(control, dt) @ np.swapaxes(V, 1, 2)
+
+
+@dataclass(frozen=True)
+class VelocityMotionModel:
+    """Unicycle velocity model ``u = (v, w)`` with the alpha1..6 noise (Thrun et al., 5.3)."""
+
+    alpha: tuple[float, ...] = (0.01, 0.005, 0.005, 0.01, 0.001, 0.001)
+    dim: int = 3
+
+    def predict(self, states: np.ndarray, control: np.ndarray, dt: float) -> np.ndarray:
+        v, w = (
+            np.asarray(control, dtype=np.float64)[..., 0],
+            np.asarray(control, dtype=np.float64)[..., 1],
+        )
+        return unicycle_step(_b(states), v, w, dt)
+
+    def noise_cov(self, control: np.ndarray, dt: float) -> np.ndarray:
+        a1, a2, a3, a4, _, _ = self.alpha
+        v, w = np.asarray(control, dtype=np.float64)
+        return np.diag([a1 * v * v + a2 * w * w, a3 * v * v + a4 * w * w])
+
+    def sample(
+        self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator
+    ) -> np.ndarray:
+        s = _b(states)
+        a = self.alpha
+        v, w = np.asarray(control, dtype=np.float64)
+        n = rng.normal(size=(len(s), 3))
+        vv = v + n[:, 0] * np.sqrt(a[0] * v * v + a[1] * w * w)
+        ww = w + n[:, 1] * np.sqrt(a[2] * v * v + a[3] * w * w)
+        g = n[:, 2] * np.sqrt(a[4] * v * v + a[5] * w * w)
+        out = unicycle_step(s, vv, ww, dt)
+        out[:, 2] = wrap_angle(out[:, 2] + g * dt)
+        return out
+
+    def jacobians(
+        self, state: np.ndarray, control: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``G (M, 3, 3)`` and ``V (M, 3, 2)`` (Thrun et al., table 7.2; straight-line limit)."""
+        s = _b(state)
+        v, w = np.asarray(control, dtype=np.float64)
+        th = s[:, 2]
+        m = len(s)
+        G = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
+        V = np.zeros((m, 3, 2))
+        if abs(w * dt) < 1e-9:
+            c, sn = np.cos(th), np.sin(th)
+            G[:, 0, 2], G[:, 1, 2] = -v * dt * sn, v * dt * c
+            V[:, 0, 0], V[:, 1, 0] = dt * c, dt * sn
+            V[:, 0, 1], V[:, 1, 1] = -0.5 * v * dt * dt * sn, 0.5 * v * dt * dt * c
+            V[:, 2, 1] = dt
+            return G, V
+        t1 = th + w * dt
+        s0, c0, s1, c1 = np.sin(th), np.cos(th), np.sin(t1), np.cos(t1)
+        G[:, 0, 2] = v / w * (-c0 + c1)
+        G[:, 1, 2] = v / w * (-s0 + s1)
+        V[:, 0, 0] = (-s0 + s1) / w
+        V[:, 1, 0] = (c0 - c1) / w
+        V[:, 0, 1] = v * (s0 - s1) / w**2 + v * c1 * dt / w
+        V[:, 1, 1] = -v * (c0 - c1) / w**2 + v * s1 * dt / w
+        V[:, 2, 1] = dt
+        return G, V
+
+
+@dataclass(frozen=True)
+class RangeBearingModel:
+    """``z = (range, bearing)`` of a point landmark from a planar pose; noise ``diag(sr², sb²)``."""
+
+    sigma_range: float = 0.1
+    sigma_bearing: float = 0.05
+    dim: int = 2
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.diag([self.sigma_range**2, self.sigma_bearing**2])
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        s = _b(states)
+        d = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2) - s[:, :2]
+        return np.column_stack(
+            [np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - s[:, 2])]
+        )
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 2)``."""
+        s = _b(state)
+        d = np.asarray(landmark, dtype=np.float64).reshape(-1, 2) - s[:, :2]
+        q = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, 1e-18)
+        r = np.sqrt(q)
+        Hm = np.empty((len(s), 2, 2))
+        Hm[:, 0, 0], Hm[:, 0, 1] = d[:, 0] / r, d[:, 1] / r
+        Hm[:, 1, 0], Hm[:, 1, 1] = -d[:, 1] / q, d[:, 0] / q
+        Hx = np.empty((len(s), 2, 3))
+        Hx[:, :, :2] = -Hm
+        Hx[:, 0, 2], Hx[:, 1, 2] = 0.0, -1.0
+        return Hx, Hm
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        d = np.asarray(z, dtype=np.float64) - z_hat
+        d[..., 1] = wrap_angle(d[..., 1])
+        return d
+
+    def inverse(self, states: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Landmark positions ``(M, 2)`` from measurements and ``d m / d z (M, 2, 2)``."""
+        s = _b(states)
+        z = np.asarray(z, dtype=np.float64).reshape(-1, 2)
+        a = s[:, 2] + z[:, 1]
+        c, sn = np.cos(a), np.sin(a)
+        m = np.column_stack([s[:, 0] + z[:, 0] * c, s[:, 1] + z[:, 0] * sn])
+        J = np.empty((len(s), 2, 2))
+        J[:, 0, 0], J[:, 0, 1] = c, -z[:, 0] * sn
+        J[:, 1, 0], J[:, 1, 1] = sn, z[:, 0] * c
+        return m, J
+
+
+@dataclass(frozen=True)
+class BearingOnlyModel:
+    """``z = bearing`` of a point landmark (rad); noise ``sb²``."""
+
+    sigma_bearing: float = 0.05
+    dim: int = 1
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.array([[self.sigma_bearing**2]])
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        return RangeBearingModel().predict(states, landmarks)[:, 1:]
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Hx, Hm = RangeBearingModel().jacobians(state, landmark)
+        return Hx[:, 1:], Hm[:, 1:]
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        return wrap_angle(np.asarray(z, dtype=np.float64) - z_hat)
+
+    def triangulate(self, poses: np.ndarray, bearings: np.ndarray) -> tuple[np.ndarray, float]:
+        """Least-squares landmark ``(2,)`` from bearings ``(K,)`` seen at poses ``(K, 3)``
+        (delayed initialisation). Returns the point and the smallest angle between rays (rad);
+        a small angle means a poorly conditioned (near-parallel) intersection."""
+        p = _b(poses)
+        a = p[:, 2] + np.asarray(bearings, dtype=np.float64).reshape(-1)
+        n = np.column_stack([-np.sin(a), np.cos(a)])  # ray normals
+        A = n.T @ n
+        x = np.linalg.lstsq(A, n.T @ np.sum(n * p[:, :2], axis=1), rcond=None)[0]
+        spread = float(np.ptp(wrap_angle(a - a[0]))) if len(a) > 1 else 0.0
+        return x, spread
+
+
+@dataclass(frozen=True)
+class PinholePixelModel:
+    """Pixel ``uv`` of a 3-D landmark seen by a camera on a planar robot.
+
+    ``robot_T_camera`` maps camera-optical-frame points to the robot frame (z up);
+    noise ``sigma_px²`` per axis.
+    """
+
+    camera: PinholeCamera
+    robot_T_camera: SE3 = field(default_factory=lambda: SE3.identity())
+    sigma_px: float = 1.0
+    dim: int = 2
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.eye(2) * self.sigma_px**2
+
+    def _cam(self, states: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, ...]:
+        s = _b(states)
+        m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 3)
+        c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+        d = m - np.column_stack([s[:, 0], s[:, 1], np.zeros(len(s))])
+        pr = np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
+        Ci = self.robot_T_camera.inverse()
+        Rc = Ci.R.matrix
+        pc = pr @ Rc.T + Ci.t
+        return s, d, c, sn, pr, Rc, pc
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        pc = self._cam(states, landmarks)[-1]
+        uv, _ = self.camera.project(pc)
+        return uv
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
+        s, d, c, sn, pr, Rc, pc = self._cam(state, landmark)
+        _, _, J = self.camera.project_jacobian(pc)
+        n = len(s)
+        Rw = np.zeros((n, 3, 3))  # d pr / d m = R(theta)^T
+        Rw[:, 0, 0], Rw[:, 0, 1], Rw[:, 1, 0], Rw[:, 1, 1], Rw[:, 2, 2] = c, sn, -sn, c, 1.0
+        dpr_dx = np.zeros((n, 3, 3))
+        dpr_dx[:, :, :2] = -Rw[:, :, :2]
+        dpr_dx[:, 0, 2] = -sn * d[:, 0] + c * d[:, 1]
+        dpr_dx[:, 1, 2] = -c * d[:, 0] - sn * d[:, 1]
+        JR = J @ Rc
+        return JR @ dpr_dx, JR @ Rw
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        return np.asarray(z, dtype=np.float64) - z_hat

@@ -1,0 +1,26 @@
+"""``SlamResult``: what every estimator in ``slam/`` returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from robopercept.types import Landmarks, Trajectory
+
+__all__ = ["SlamResult"]
+
+
+@dataclass
+class SlamResult:
+    """Filtered pose per step (``trajectory``, with ``cov (T, 3, 3)``), the final map and the
+    counters of everything that was skipped or repaired (bad measurements, unknown ids, gaps,
+    resamplings, zero-likelihood updates, covariance repairs)."""
+
+    method: str
+    trajectory: Trajectory
+    landmarks: Landmarks
+    counters: dict[str, int] = field(default_factory=dict)
+    nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    meta: dict[str, Any] = field(default_factory=dict)
