@@ -8,42 +8,9 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import odometry_from_poses, unicycle_step
 
 __all__ = ["odometry_from_poses", "sample_odometry", "unicycle_step"]
-
-
-def unicycle_step(
-    poses: np.ndarray, v: np.ndarray | float, w: np.ndarray | float, dt: float
-) -> np.ndarray:
-    """Exact unicycle motion of ``(M, 3)`` poses ``x y theta`` for speed ``v`` m/s and turn rate
-    ``w`` rad/s held for ``dt`` s (circular arcs; straight lines as the limit w -> 0)."""
-    p = as_array(poses, "poses", shape=(None, 3))
-    v = np.broadcast_to(np.asarray(v, dtype=np.float64), (len(p),))
-    w = np.broadcast_to(np.asarray(w, dtype=np.float64), (len(p),))
-    th = p[:, 2]
-    dth = w * dt
-    small = np.abs(dth) < 1e-9
-    safe_w = np.where(small, 1.0, w)
-    # arc: r = v / w; straight-line limit uses the midpoint heading (exact when w = 0)
-    dx = np.where(
-        small, v * dt * np.cos(th + 0.5 * dth), v / safe_w * (np.sin(th + dth) - np.sin(th))
-    )
-    dy = np.where(
-        small, v * dt * np.sin(th + 0.5 * dth), -v / safe_w * (np.cos(th + dth) - np.cos(th))
-    )
-    return np.stack([p[:, 0] + dx, p[:, 1] + dy, wrap_angle(th + dth)], axis=1)
-
-
-def odometry_from_poses(prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
-    """Odometry ``(rot1, trans, rot2)`` between pose rows ``(N, 3)`` -> ``(N, 3)``."""
-    a = as_array(prev, "prev", shape=(None, 3))
-    b = as_array(cur, "cur", shape=(len(a), 3))
-    d = b[:, :2] - a[:, :2]
-    trans = np.hypot(d[:, 0], d[:, 1])
-    heading = np.where(trans > 1e-12, np.arctan2(d[:, 1], d[:, 0]), a[:, 2])
-    rot1 = wrap_angle(heading - a[:, 2])
-    rot2 = wrap_angle(b[:, 2] - a[:, 2] - rot1)
-    return np.stack([rot1, trans, rot2], axis=1)
 
 
 def _check_alpha(alpha: object) -> np.ndarray:

@@ -35,3 +35,53 @@ def circular_mean_pose(states: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, n
     cov = (d * w[:, None]).T @ d
     cov = 0.5 * (cov + cov.T) + 1e-12 * np.eye(3)
     return np.array([mx[0], mx[1], th]), cov
+
+
+class DelayedInit:
+    """Initialise a landmark only once ``n`` recent sightings agree (within ``tol`` m of their
+    median position), so that one outlier first sighting cannot poison the map.
+
+    ``offer(id, point)`` returns True when the landmark should be initialised from the current
+    sighting; until then the sightings are held (and not used for updates).
+    """
+
+    def __init__(self, n: int = 3, tol: float = 0.3) -> None:
+        self.n, self.tol = n, tol
+        self.pending: dict[int, list[np.ndarray]] = {}
+        self.held = 0
+
+    def offer(self, lid: int, point: np.ndarray) -> bool:
+        if self.n <= 1:
+            return True
+        buf = self.pending.setdefault(lid, [])
+        buf.append(np.asarray(point, dtype=np.float64))
+        if len(buf) > self.n:
+            buf.pop(0)
+        if len(buf) == self.n:
+            med = np.median(np.array(buf), axis=0)
+            if np.all(np.linalg.norm(np.array(buf) - med, axis=1) <= self.tol):
+                del self.pending[lid]
+                return True
+        self.held += 1
+        return False
+
+
+class GateStreak:
+    """Counts, per landmark, the steps in a row whose sighting the gate rejected; after
+    ``patience`` of them the next sighting is accepted regardless (the belief, not the sensor,
+    is then the likely culprit: a filter that gates forever never recovers)."""
+
+    def __init__(self, patience: int = 5) -> None:
+        self.patience = patience
+        self.streak: dict[int, int] = {}
+        self.overridden = 0
+
+    def force(self, lid: int) -> bool:
+        if self.streak.get(lid, 0) >= self.patience:
+            self.streak[lid] = 0
+            self.overridden += 1
+            return True
+        return False
+
+    def record(self, lid: int, rejected: bool) -> None:
+        self.streak[lid] = self.streak.get(lid, 0) + 1 if rejected else 0

@@ -14,7 +14,7 @@ from robopercept.filters.gaussian import ensure_pd
 from robopercept.filters.particle import effective_sample_size, pf_update, resample, roughen
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
-from robopercept.slam._common import Progress, circular_mean_pose, count_gaps, screen
+from robopercept.slam._common import GateStreak, Progress, circular_mean_pose, count_gaps, screen
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -65,6 +65,7 @@ def ekf_localization(
         else np.asarray(initial_cov, dtype=np.float64)
     )
     gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None
+    streak = GateStreak()
     T = log.steps
     poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
     nis: list[float] = []
@@ -91,8 +92,17 @@ def ekf_localization(
             Hx, Hm = sensor.jacobians(x, m)
             Ri = R + Hm[0] @ lcov[col[i]] @ Hm[0].T
             r = ekf_update(
-                x, P, log.meas_z[i], zh, Hx[0], Ri, residual=sensor.residual, add=add, gate=gate
+                x,
+                P,
+                log.meas_z[i],
+                zh,
+                Hx[0],
+                Ri,
+                residual=sensor.residual,
+                add=add,
+                gate=None if streak.force(int(col[i])) else gate,
             )
+            streak.record(int(col[i]), r.status == "gated")
             counters[f"update_{r.status}"] += 1
             if r.applied:
                 x, P = r.x, r.P
@@ -100,6 +110,7 @@ def ekf_localization(
         poses[k], covs[k] = x, P
         if progress and k % 500 == 0:
             progress(k, T)
+    counters["gate_overridden"] = streak.overridden
     traj = Trajectory(log.stamp, poses, cov=covs)
     return SlamResult("ekf-loc", traj, lm, dict(counters), np.array(nis))
 

@@ -15,7 +15,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
 from robopercept.geometry.angles import wrap_angle
-from robopercept.sim.motion import unicycle_step
+from robopercept.geometry.kinematics import unicycle_step
 
 __all__ = [
     "BearingOnlyModel",
@@ -36,11 +36,15 @@ class OdometryMotionModel:
 
     ``alpha`` are variances per unit² (rad²/rad², rad²/m², m²/m², m²/rad²). ``time_var`` adds
     ``dt * time_var`` to each of ``(rot1, trans, rot2)``'s variances, so that long gaps with no
-    commanded motion still grow the uncertainty (unmodelled slip, a robot pushed).
+    commanded motion still grow the uncertainty (unmodelled slip, commands that lag the motion);
+    for a zero increment (the robot standing still) it is scaled by ``still_scale``, so that a
+    parked robot re-observing the same landmarks does not random-walk (which makes a particle
+    filter's map drift along with its particles).
     """
 
     alpha: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.01)
     time_var: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    still_scale: float = 0.01
     dim: int = 3
 
     def __post_init__(self) -> None:
@@ -63,7 +67,9 @@ class OdometryMotionModel:
         var = np.array(
             [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2]
         )
-        return np.diag(var + dt * np.asarray(self.time_var))
+        still = r1 + t + r2 < 1e-9  # no commanded motion: the robot is standing still
+        tv = np.asarray(self.time_var) * (self.still_scale if still else 1.0)
+        return np.diag(var + dt * tv)
 
     def sample(
         self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator
@@ -279,7 +285,7 @@ class PinholePixelModel:
 
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
-        s, d, c, sn, pr, Rc, pc = self._cam(state, landmark)
+        s, d, c, sn, _pr, Rc, pc = self._cam(state, landmark)
         _, _, J = self.camera.project_jacobian(pc)
         n = len(s)
         Rw = np.zeros((n, 3, 3))  # d pr / d m = R(theta)^T

@@ -24,3 +24,4 @@ class SlamResult:
     counters: dict[str, int] = field(default_factory=dict)
     nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
     meta: dict[str, Any] = field(default_factory=dict)
+    filtered: Trajectory | None = None  # per-step filtered estimate when `trajectory` is smoothed

@@ -13,10 +13,11 @@ import numpy as np
 from robopercept.camera import PinholeCamera, load_camera
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.io.csvtable import read_numeric_csv
+from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.io.tum import read_tum
 from robopercept.types import Landmarks, RangeScan, Trajectory
 
-__all__ = ["SimulatedRun", "load_simulated"]
+__all__ = ["SimulatedRun", "load_simulated", "slamlog_from_simulated"]
 
 
 @dataclass
@@ -115,4 +116,43 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
         pa["bearing"],
         pa["true_range"],
         commands=read_numeric_csv(p / "commands.csv", ("t", "v", "w")),
+    )
+
+
+def slamlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]) -> SlamLog:
+    """A simulated robot run as a :class:`SlamLog` (odometry increments + landmark sightings).
+
+    Sightings keep the sensor's ids (``-1`` for clutter or an id-less sensor); ``true_id`` is in
+    ``meta`` for scoring association.
+    """
+    r = run if isinstance(run, SimulatedRun) else load_simulated(run)
+    if r.meta.get("kind") != "robot":
+        raise InvalidInputError(f"{r.path}: a fly-by run has no odometry or landmarks")
+    stamp = r.truth.stamp
+    m = r.measurements
+    step = np.searchsorted(stamp, m["t"] - 1e-9)
+    if len(step) and (
+        np.any(step >= len(stamp))
+        or np.any(np.abs(stamp[np.minimum(step, len(stamp) - 1)] - m["t"]) > 1e-6)
+    ):
+        raise DatasetFormatError(
+            "measurement times do not match the ground-truth steps", r.path / "measurements.csv"
+        )
+    o = np.argsort(step, kind="stable")
+    return SlamLog(
+        name=f"sim:{r.meta.get('scenario', r.path.name)}",
+        stamp=stamp,
+        odometry=r.odometry[:, 3:6],
+        meas_step=step[o],
+        meas_id=m["id"][o],
+        meas_z=np.column_stack([m["range"], m["bearing"]])[o],
+        start=r.truth.poses[0],
+        truth=r.truth,
+        landmarks=r.landmarks,
+        meta={
+            "source": "simulated",
+            "true_id": m["true_id"][o],
+            "alpha": r.meta.get("alpha"),
+            "landmark_sensor": r.meta.get("landmark_sensor"),
+        },
     )

@@ -14,6 +14,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import odometry_from_poses
 from robopercept.types import Landmarks, Trajectory
 
 __all__ = ["SlamLog", "compose_odometry", "integrate_velocity", "odometry_between"]
@@ -91,19 +92,10 @@ def compose_odometry(start: np.ndarray, odometry: np.ndarray) -> np.ndarray:
 
 
 def odometry_between(poses: np.ndarray) -> np.ndarray:
-    """``(T-1, 3)`` increments ``(rot1, trans, rot2)`` between consecutive ``(T, 3)`` poses."""
+    """``(T-1, 3)`` increments ``(rot1, trans, rot2)`` between consecutive ``(T, 3)`` poses
+    (backwards motion as negative ``trans``)."""
     p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    d = np.diff(p[:, :2], axis=0)
-    trans = np.hypot(d[:, 0], d[:, 1])
-    heading = np.where(trans > 1e-12, np.arctan2(d[:, 1], d[:, 0]), p[:-1, 2])
-    rot1 = wrap_angle(heading - p[:-1, 2])
-    rot2 = wrap_angle(p[1:, 2] - p[:-1, 2] - rot1)
-    # backwards motion: a forward increment with a half turn is not what happened
-    back = np.abs(rot1) > 0.5 * np.pi
-    rot1 = np.where(back, wrap_angle(rot1 + np.pi), rot1)
-    rot2 = np.where(back, wrap_angle(rot2 + np.pi), rot2)
-    trans = np.where(back, -trans, trans)
-    return np.column_stack([rot1, trans, rot2])
+    return odometry_from_poses(p[:-1], p[1:])
 
 
 def integrate_velocity(

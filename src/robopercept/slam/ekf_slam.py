@@ -1,0 +1,135 @@
+"""EKF-SLAM with the full joint pose-map covariance (known data association)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from scipy.stats import chi2
+
+from robopercept.filters.ekf import ekf_update
+from robopercept.filters.gaussian import ensure_pd, symmetrize
+from robopercept.geometry.angles import wrap_angle
+from robopercept.io.datasets.slamlog import SlamLog
+from robopercept.slam._common import DelayedInit, GateStreak, Progress, count_gaps, screen
+from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
+from robopercept.slam.result import SlamResult
+from robopercept.types import Landmarks, Trajectory
+
+__all__ = ["ekf_slam"]
+
+
+def ekf_slam(
+    log: SlamLog,
+    motion: OdometryMotionModel | None = None,
+    sensor: RangeBearingModel | None = None,
+    initial_cov: np.ndarray | None = None,
+    gate_prob: float = 0.999,
+    init_sightings: int = 3,
+    init_tol: float = 0.3,
+    progress: Progress = None,
+) -> SlamResult:
+    """EKF-SLAM: state ``(x, y, theta, m1x, m1y, ...)`` grown as landmarks are first seen.
+
+    New landmarks are initialised from the inverse range-bearing model with their full
+    cross-covariance to the pose and the rest of the map (``P_mX = G_x P_xX``), once
+    ``init_sightings`` consecutive sightings agree within ``init_tol`` m (see :class:`DelayedInit`). The prediction
+    touches only the pose rows and columns (O(n)); updates use the Joseph form.
+    """
+    motion = motion or OdometryMotionModel()
+    sensor = sensor or RangeBearingModel()
+    counters: Counter[str] = Counter()
+    ok = screen(log, counters)
+    counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
+    use = ok & (log.meas_id >= 0)
+    count_gaps(log, counters)
+    gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None
+    streak = GateStreak()
+    b = log.burst_bounds()
+    x = log.start.copy()
+    P = (
+        np.diag([1e-4, 1e-4, 1e-4])
+        if initial_cov is None
+        else np.asarray(initial_cov, dtype=np.float64)
+    )
+    slot: dict[int, int] = {}
+    delayed = DelayedInit(init_sightings, init_tol)
+    R = sensor.R
+    T = log.steps
+    poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
+    nis: list[float] = []
+
+    def add(a: np.ndarray, d: np.ndarray) -> np.ndarray:
+        o = a + d
+        o[2] = wrap_angle(o[2])
+        return o
+
+    for k in range(T):
+        if k:
+            u = log.odometry[k - 1]
+            dt = log.stamp[k] - log.stamp[k - 1]
+            G, V = motion.jacobians(x[:3], u, dt)
+            G, V = G[0], V[0]
+            P[:3, :3] = G @ P[:3, :3] @ G.T + V @ motion.noise_cov(u, dt) @ V.T
+            P[:3, 3:] = G @ P[:3, 3:]
+            P[3:, :3] = P[:3, 3:].T
+            P = symmetrize(P)
+            x[:3] = motion.predict(x[:3], u)[0]
+        for i in range(b[k], b[k + 1]):
+            if not use[i]:
+                continue
+            lid = int(log.meas_id[i])
+            z = log.meas_z[i]
+            if lid not in slot:
+                m, Jz = sensor.inverse(x[:3], z)
+                if not delayed.offer(lid, m[0]):
+                    continue
+                a = x[2] + z[1]
+                Gx = np.array([[1.0, 0.0, -z[0] * np.sin(a)], [0.0, 1.0, z[0] * np.cos(a)]])
+                n = len(x)
+                PmX = Gx @ P[:3, :]
+                Pmm = Gx @ P[:3, :3] @ Gx.T + Jz[0] @ R @ Jz[0].T
+                P = np.block([[P, PmX.T], [PmX, Pmm]])
+                x = np.concatenate([x, m[0]])
+                slot[lid] = n
+                counters["landmarks_initialised"] += 1
+                continue
+            j = slot[lid]
+            zh = sensor.predict(x[:3], x[j : j + 2])[0]
+            Hx, Hm = sensor.jacobians(x[:3], x[j : j + 2])
+            H = np.zeros((2, len(x)))
+            H[:, :3], H[:, j : j + 2] = Hx[0], Hm[0]
+            r = ekf_update(
+                x,
+                P,
+                z,
+                zh,
+                H,
+                R,
+                residual=sensor.residual,
+                add=add,
+                gate=None if streak.force(lid) else gate,
+            )
+            streak.record(lid, r.status == "gated")
+            counters[f"update_{r.status}"] += 1
+            if r.applied:
+                x, P = r.x, r.P
+                nis.append(r.nis)
+        poses[k], covs[k] = x[:3], P[:3, :3]
+        if progress and k % 500 == 0:
+            progress(k, T)
+    counters["sightings_held_for_init"] = delayed.held
+    P, rep = ensure_pd(P)
+    counters["final_cov_repaired"] = int(rep)
+    ids = np.array(sorted(slot, key=slot.get), dtype=np.int64)  # type: ignore[arg-type]
+    idx = np.array([slot[i] for i in ids], dtype=np.int64)
+    lm = Landmarks(
+        ids,
+        xy=np.stack([x[idx], x[idx + 1]], axis=1) if len(ids) else np.zeros((0, 2)),
+        cov=np.stack([P[j : j + 2, j : j + 2] for j in idx]) if len(ids) else None,
+    )
+    counters["gate_overridden"] = streak.overridden
+    traj = Trajectory(log.stamp, poses, cov=covs)
+    return SlamResult(
+        "ekf-slam", traj, lm, dict(counters), np.array(nis), meta={"state_dim": len(x)}
+    )
