@@ -82,6 +82,7 @@ class FastSlam:
         self.n_lm = np.zeros(n_particles, dtype=np.int64)
         self.gate_streak = np.zeros(capacity, dtype=np.int64)
         self.gate_patience = 5
+        self.new_d2 = np.inf  # unknown association: also start a new landmark beyond this NIS
         self.counters: Counter[str] = Counter()
         self._Xhat: np.ndarray | None = None
         self._Pm: np.ndarray | None = None
@@ -257,19 +258,27 @@ class FastSlam:
         landmarks, or a new landmark when the best log-likelihood is below the threshold."""
         M = self.M
         C = max(int(self.n_lm.max()), 1)
-        X = self._Xhat if (self.version == 2 and self._Xhat is not None) else self.X
+        if self.version == 2 and self._Xhat is None:  # pose already sampled in this step
+            self._Xhat, self._Pm = self.X.copy(), np.zeros((M, 3, 3)) + 1e-10 * np.eye(3)
+        X = self._Xhat if self.version == 2 else self.X
         Xr = np.repeat(X, C, axis=0)
-        y, Hx, _, _, Qi, logdet = self._innov(
+        y, Hx, _, Q, Qi, logdet = self._innov(
             Xr,
             self.mu[:, :C].reshape(-1, 2),
             self.Sg[:, :C].reshape(-1, 2, 2),
             np.tile(z, (M * C, 1)),
         )
-        ll_all = (-0.5 * (_quad(y, Qi) + logdet) - _LOG2PI).reshape(M, C)
+        if self.version == 2:  # associate under the predicted pose's uncertainty too
+            Pm = np.repeat(self._Pm, C, axis=0)  # type: ignore[arg-type]
+            Si, ld = _inv2(Hx @ Pm @ np.swapaxes(Hx, 1, 2) + Q)
+        else:
+            Si, ld = Qi, logdet
+        d2_all = _quad(y, Si).reshape(M, C)
+        ll_all = (-0.5 * d2_all - 0.5 * ld.reshape(M, C)) - _LOG2PI
         ll_all = np.where(self.has[:, :C], ll_all, -np.inf)
         best = np.argmax(ll_all, axis=1)
         best_ll = ll_all[np.arange(M), best]
-        match = best_ll >= new_landmark_logp
+        match = (best_ll >= new_landmark_logp) & (d2_all[np.arange(M), best] <= self.new_d2)
         ll = np.full(M, float(new_landmark_logp))
         if self.version == 2 and match.any():
             sel = np.arange(M) * C + best
@@ -350,6 +359,7 @@ def fastslam(
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
     new_landmark_logp: float = -12.0,
+    new_landmark_nis: float = np.inf,
     ess_threshold: float = 0.5,
     resample_method: str = "systematic",
     init_sightings: int = 3,
@@ -390,6 +400,7 @@ def fastslam(
     )
     fs.gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else np.inf
     fs.landmark_var = landmark_var
+    fs.new_d2 = new_landmark_nis
     started = np.zeros(cap, dtype=bool)
     delayed = DelayedInit(init_sightings, init_tol)
     b = log.burst_bounds()
