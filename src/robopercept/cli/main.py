@@ -445,6 +445,63 @@ def range_cmd(
 
 
 @cli.command()
+@click.argument("dataset", required=False, type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--method",
+    type=click.Choice(["dead-reckoning", "ekf-loc", "mcl", "ekf-slam", "fastslam1", "fastslam2"]),
+    default="fastslam2",
+    show_default=True,
+)
+@click.option(
+    "--particles", type=int, default=100, show_default=True, help="MCL / FastSLAM particles."
+)
+@click.option("--robot", type=int, default=1, show_default=True, help="MRCLAM robot number.")
+@click.option(
+    "--steps", type=int, default=1500, show_default=True, help="Steps of the default simulated run."
+)
+@click.option(
+    "--unknown-association",
+    is_flag=True,
+    help="Ignore landmark ids (FastSLAM: maximum-likelihood association).",
+)
+@run_options("out/slam")
+def slam(
+    dataset: Path | None,
+    method: str,
+    particles: int,
+    robot: int,
+    steps: int,
+    unknown_association: bool,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Localize or run SLAM on DATASET: an MRCLAM folder, the Victoria Park folder or a
+    robopercept sim run (default: a freshly simulated office run). Writes trajectory.tum,
+    landmarks.csv, metrics.json, plots and report.html."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.slam import run_slam_pipeline
+
+    with progress_bar(quiet) as update:
+        res = run_slam_pipeline(
+            dataset,
+            out,
+            method,
+            particles,
+            robot,
+            steps,
+            not unknown_association,
+            seed=seed,
+            progress=None if update is None else (lambda i, n: update(method, i, n)),
+        )
+    if not quiet:
+        for k in ("ate_rmse_m", "landmark_rmse_m", "gps_rms_m", "nees_mean", "landmarks_mapped"):
+            if k in res.metrics:
+                click.echo(f"  {k}: {res.metrics[k]:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
+@cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:
     """Run every pipeline on embedded data and write one combined report."""

@@ -11,6 +11,7 @@ from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.ranging import run_ranging
 from robopercept.pipelines.simulation import run_simulation
+from robopercept.pipelines.slam import run_slam_pipeline
 from robopercept.pipelines.tracking import run_tracking
 from robopercept.sim.run import SimConfig
 from robopercept.viz import Report
@@ -69,6 +70,14 @@ def run_demo(
     report.extend(rg.report)
     metrics.update(
         {f"range_{k}": v for k, v in rg.metrics.items() if k.startswith(("pca_gp", "map_"))}
+    )
+
+    sl = run_slam_pipeline(
+        None, out / "slam", "fastslam2", 100, steps=1000, seed=seed, progress=stage("slam")
+    )
+    report.extend(sl.report)
+    metrics.update(
+        {f"slam_{k}": v for k, v in sl.metrics.items() if k in ("ate_rmse_m", "landmark_rmse_m")}
     )
 
     trk = run_tracking(None, out / "track", seed=seed, progress=stage("tracking"))

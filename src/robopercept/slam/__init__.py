@@ -1,0 +1,31 @@
+"""Localization and SLAM: EKF localization, MCL, EKF-SLAM, FastSLAM 1.0/2.0."""
+
+from robopercept.slam.ekf_slam import ekf_slam
+from robopercept.slam.fastslam import FastSlam, fastslam
+from robopercept.slam.localization import ekf_localization, monte_carlo_localization
+from robopercept.slam.models import (
+    BearingOnlyModel,
+    OdometryMotionModel,
+    PinholePixelModel,
+    RangeBearingModel,
+    VelocityMotionModel,
+)
+from robopercept.slam.result import SlamResult
+from robopercept.slam.run import METHODS, default_models, run_slam
+
+__all__ = [
+    "METHODS",
+    "BearingOnlyModel",
+    "FastSlam",
+    "OdometryMotionModel",
+    "PinholePixelModel",
+    "RangeBearingModel",
+    "SlamResult",
+    "VelocityMotionModel",
+    "default_models",
+    "ekf_localization",
+    "ekf_slam",
+    "fastslam",
+    "monte_carlo_localization",
+    "run_slam",
+]
