@@ -160,7 +160,8 @@ def _rel_se2(p: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 def relative_pose_error(
     est: Trajectory, ref: Trajectory, delta: int = 1, associate_times: bool = True
 ) -> RpeResult:
-    """RPE over pose pairs ``(i, i + delta)`` (frames): translation and rotation of
+    """RPE over all overlapping pose pairs ``(i, i + delta)`` (frames; evo's ``all_pairs``):
+    translation and rotation of
     ``(ref_i^-1 ref_j)^-1 (est_i^-1 est_j)``."""
     if delta < 1:
         raise InvalidInputError(f"delta: expected >= 1 frame, got {delta}")

@@ -40,18 +40,22 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 
 
 def ensure_pd(P: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, bool]:
-    """Symmetrise ``P`` and, if it is not positive definite, clip its eigenvalues to
-    ``floor * max(1, largest)``. Returns ``(P, repaired)``."""
+    """Symmetrise ``P`` and, if it is not (numerically) positive definite, clip its eigenvalues
+    to ``floor * largest``. Returns ``(P, repaired)``."""
     P = symmetrize(P)
     try:
-        np.linalg.cholesky(P)
-        return P, False
+        L = np.linalg.cholesky(P)
+        d = np.diagonal(L)
+        # Cholesky also "succeeds" on matrices whose smallest eigenvalue is round-off (e.g. a
+        # huge prior hit by a near-exact measurement): treat those as not positive definite
+        if float(np.min(d)) ** 2 > floor * float(np.max(np.diagonal(P))):
+            return P, False
     except np.linalg.LinAlgError:
         pass
     if not np.all(np.isfinite(P)):
         raise InvalidInputError("covariance contains NaN/Inf and cannot be repaired")
     w, V = np.linalg.eigh(P)
-    w = np.maximum(w, floor * max(1.0, float(w.max())))
+    w = np.maximum(w, floor * max(float(w.max()), 1e-300))
     return symmetrize((V * w) @ V.T), True
 
 

@@ -274,8 +274,8 @@ class PinholePixelModel:
         d = m - np.column_stack([s[:, 0], s[:, 1], np.zeros(len(s))])
         pr = np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
         Ci = self.robot_T_camera.inverse()
-        Rc = Ci.R.matrix
-        pc = pr @ Rc.T + Ci.t
+        Rc = Ci.rotation.matrix
+        pc = pr @ Rc.T + Ci.translation
         return s, d, c, sn, pr, Rc, pc
 
     def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:

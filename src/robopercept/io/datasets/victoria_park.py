@@ -48,6 +48,8 @@ def _parse(
                 lms.append((int(f[1]), int(f[2]), float(f[3]), float(f[4])))
             else:
                 raise DatasetFormatError(f"unknown record {f[0]!r}", path, n)
+        except DatasetFormatError:
+            raise
         except ValueError:
             raise DatasetFormatError(f"malformed {f[0]} record: {line!r}", path, n) from None
     if not odo:

@@ -1,0 +1,113 @@
+"""Motion and measurement models: analytic Jacobians against central finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robopercept.camera.pinhole import PinholeCamera
+from robopercept.geometry import SE3, SO3
+from robopercept.slam.models import (
+    BearingOnlyModel,
+    OdometryMotionModel,
+    PinholePixelModel,
+    RangeBearingModel,
+    VelocityMotionModel,
+)
+from robopercept.geometry.angles import wrap_angle
+
+
+def _fd(f, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    cols = []
+    for i in range(len(x)):
+        d = np.zeros_like(x)
+        d[i] = eps
+        cols.append((f(x + d) - f(x - d)) / (2 * eps))
+    return np.stack(cols, axis=-1)
+
+
+STATES = np.array([[0.3, -0.2, 0.4], [1.0, 2.0, -2.9], [-1.0, 0.5, 3.1]])
+
+
+@pytest.mark.parametrize("state", STATES)
+def test_odometry_model_jacobians(state: np.ndarray) -> None:
+    m = OdometryMotionModel()
+    u = np.array([0.1, 0.5, -0.2])
+    G, V = m.jacobians(state, u)
+    g = lambda x: m.predict(x, u)[0]  # noqa: E731
+    G_fd = _fd(g, state)
+    G_fd[2] = np.array([0, 0, 1.0])
+    assert np.allclose(G[0], G_fd, atol=1e-7)
+    v = lambda uu: m.predict(state, uu)[0]  # noqa: E731
+    assert np.allclose(V[0], _fd(v, u), atol=1e-7)
+
+
+@pytest.mark.parametrize("w", [0.5, 0.0])
+def test_velocity_model_jacobians(w: float) -> None:
+    m = VelocityMotionModel()
+    s, u, dt = STATES[0], np.array([0.8, w]), 0.5
+    G, V = m.jacobians(s, u, dt)
+    assert np.allclose(G[0], _fd(lambda x: m.predict(x, u, dt)[0], s), atol=1e-6)
+    assert np.allclose(V[0], _fd(lambda uu: m.predict(s, uu, dt)[0], u, 1e-3), atol=1e-5)
+
+
+def test_range_bearing_and_bearing_only_jacobians_and_inverse() -> None:
+    m = RangeBearingModel()
+    lm = np.array([[3.0, 1.0], [-2.0, 4.0], [0.5, -3.0]])
+    Hx, Hm = m.jacobians(STATES, lm)
+    for i in range(3):
+
+        def hx(x: np.ndarray, i: int = i) -> np.ndarray:
+            z = m.predict(x, lm[i])[0]
+            z[1] = wrap_angle(z[1] - m.predict(STATES[i], lm[i])[0, 1])
+            return z
+
+        def hm(p: np.ndarray, i: int = i) -> np.ndarray:
+            z = m.predict(STATES[i], p)[0]
+            z[1] = wrap_angle(z[1] - m.predict(STATES[i], lm[i])[0, 1])
+            return z
+
+        assert np.allclose(Hx[i], _fd(hx, STATES[i]), atol=1e-7)
+        assert np.allclose(Hm[i], _fd(hm, lm[i]), atol=1e-7)
+    z = m.predict(STATES, lm)
+    back, J = m.inverse(STATES, z)
+    assert np.allclose(back, lm, atol=1e-12)
+    for i in range(3):
+        assert np.allclose(
+            J[i], _fd(lambda zz, i=i: m.inverse(STATES[i], zz)[0][0], z[i]), atol=1e-6
+        )
+    b = BearingOnlyModel()
+    bx, bm = b.jacobians(STATES, lm)
+    assert np.allclose(bx, Hx[:, 1:]) and np.allclose(bm, Hm[:, 1:])
+    assert np.allclose(b.residual(np.array([np.pi - 0.01]), np.array([-np.pi + 0.01])), -0.02)
+
+
+def test_bearing_only_triangulation() -> None:
+    b = BearingOnlyModel()
+    poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [2.0, 0.5, -0.2]])
+    lm = np.array([4.0, 3.0])
+    z = b.predict(poses, np.tile(lm, (3, 1)))[:, 0]
+    p, spread = b.triangulate(poses, z)
+    assert np.allclose(p, lm, atol=1e-9) and spread > 0.2
+
+
+def test_pinhole_pixel_model_jacobians_with_distortion() -> None:
+    cam = PinholeCamera(
+        np.array([[500.0, 0, 320], [0, 510.0, 240], [0, 0, 1]]),
+        [0.1, -0.05, 0.001, 0.002, 0.01],
+        (640, 480),
+    )
+    optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+    m = PinholePixelModel(cam, SE3(optical, [0.1, 0.0, 0.5]))
+    lm = np.array([[4.0, 0.5, 1.0], [3.0, -1.0, 0.2]])
+    st = np.array([[0.2, 0.1, 0.05], [0.0, 0.3, -0.1]])
+    Hx, Hm = m.jacobians(st, lm)
+    for i in range(2):
+        assert np.allclose(
+            Hx[i], _fd(lambda x, i=i: m.predict(x, lm[i])[0], st[i]), rtol=1e-5, atol=1e-4
+        )
+        assert np.allclose(
+            Hm[i], _fd(lambda p, i=i: m.predict(st[i], p)[0], lm[i]), rtol=1e-5, atol=1e-4
+        )
+    uv = m.predict(st, lm)
+    assert np.all((uv > 0) & (uv < [640, 480]))
