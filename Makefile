@@ -10,11 +10,12 @@ export MPLBACKEND := Agg
 .PHONY: demo test lint bench venv clean
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.
+# trackeval and evo (GPL) are test oracles only, installed without their dependencies.
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,render]'
-	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3
+	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 
 venv: $(STAMP)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from robopercept.errors import InvalidInputError
 from robopercept.eval.trajectory import (
     absolute_trajectory_error,
     landmark_rmse,
@@ -14,7 +15,6 @@ from robopercept.eval.trajectory import (
     relative_pose_error,
     umeyama,
 )
-from robopercept.errors import InvalidInputError
 from robopercept.io.tum import se2_to_tum
 from robopercept.types import Landmarks, Trajectory
 
@@ -103,7 +103,7 @@ def test_landmark_rmse_after_alignment_and_nees() -> None:
     a = 0.5
     R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     est = Landmarks(np.array([4, 3, 2, 1, 9]), xy=truth.xy[[4, 3, 2, 1, 0]] @ R.T + 5.0)
-    r, k, err = landmark_rmse(est, truth)
+    r, k, _ = landmark_rmse(est, truth)
     assert k == 4 and r < 1e-9
     rng = np.random.default_rng(0)
     C = np.array([[0.04, 0.01], [0.01, 0.09]])

@@ -7,6 +7,7 @@ import pytest
 
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.geometry import SE3, SO3
+from robopercept.geometry.angles import wrap_angle
 from robopercept.slam.models import (
     BearingOnlyModel,
     OdometryMotionModel,
@@ -14,7 +15,6 @@ from robopercept.slam.models import (
     RangeBearingModel,
     VelocityMotionModel,
 )
-from robopercept.geometry.angles import wrap_angle
 
 
 def _fd(f, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:

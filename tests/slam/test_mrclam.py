@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests.conftest import need_dataset
 
 from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse
 from robopercept.io.datasets.mrclam import load_mrclam
 from robopercept.io.datasets.victoria_park import load_victoria_park
 from robopercept.pipelines.slam import gps_rms
 from robopercept.slam import run_slam
-from tests.conftest import need_dataset
 
 ROBOTS = (1, 2, 3, 4, 5)
 

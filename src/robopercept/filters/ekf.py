@@ -22,7 +22,8 @@ from robopercept.filters.gaussian import (
     UpdateResult,
     check_cov,
     ensure_pd,
-    symmetrize,
+    eye,
+    spd_inverse,
 )
 
 __all__ = ["ExtendedKalmanFilter", "ekf_predict", "ekf_update"]
@@ -30,18 +31,15 @@ __all__ = ["ExtendedKalmanFilter", "ekf_predict", "ekf_update"]
 ArrayOrFn = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 
-def _ev(v: ArrayOrFn, x: np.ndarray) -> np.ndarray:
-    return np.asarray(v(x) if callable(v) else v, dtype=np.float64)
-
-
 def ekf_predict(
     x: np.ndarray, P: np.ndarray, f: ArrayOrFn, F: ArrayOrFn, Q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``x' = f(x)``, ``P' = F P F^T + Q``. ``f`` and ``F`` are callables of ``x`` or the already
-    evaluated arrays ``(D,)`` and ``(D, D)``; ``Q (D, D)`` is the process noise in state space."""
-    Fx = _ev(F, x)
-    Pn, _ = ensure_pd(Fx @ P @ Fx.T + Q)
-    return _ev(f, x), Pn
+    """``x' = f(x)``, ``P' = F P F^T + Q`` (symmetrised). ``f`` and ``F`` are callables of ``x``
+    or the already evaluated arrays ``(D,)`` and ``(D, D)``; ``Q (D, D)`` is the process noise in
+    state space. Positive definiteness is enforced at the next update."""
+    Fx = F(x) if callable(F) else F
+    Pn = Fx @ P @ Fx.T + Q
+    return (f(x) if callable(f) else f), (Pn + Pn.T) * 0.5
 
 
 def ekf_update(
@@ -55,38 +53,36 @@ def ekf_update(
     add: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     gate: float | None = None,
 ) -> UpdateResult:
-    """Update with ``z = h(x) + v``, ``v ~ N(0, R)``.
+    """Update with ``z = h(x) + v``, ``v ~ N(0, R)`` (Joseph form, symmetrised, PD-checked).
 
     ``residual(z, z_hat)`` and ``add(x, dx)`` handle angles (defaults: subtraction, addition).
     ``gate`` rejects measurements whose NIS exceeds it (e.g. ``chi2.ppf(0.999, M)``).
     """
     z = np.asarray(z, dtype=np.float64)
     m = z.shape[0]
-    if not np.all(np.isfinite(z)):
+    if not np.isfinite(z.sum()):
         return UpdateResult(
             x, P, np.full(m, np.nan), np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE
         )
-    zh = _ev(h, x)
-    Hx = _ev(H, x)
+    zh = h(x) if callable(h) else h
+    Hx = H(x) if callable(H) else H
     if Hx.shape != (m, len(x)):
         raise ShapeError(f"H: expected shape ({m}, {len(x)}), got {Hx.shape}")
     y = residual(z, zh) if residual else z - zh
     PHt = P @ Hx.T
-    S = symmetrize(Hx @ PHt + R)
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
+    S = Hx @ PHt + R
+    S = (S + S.T) * 0.5
+    Si = spd_inverse(S)
+    if Si is None:
         return UpdateResult(x, P, y, S, np.nan, SINGULAR)
-    # K = P H^T S^-1 via the Cholesky factor
-    Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
-    K = Kt.T
-    w = np.linalg.solve(L, y)
-    nis = float(w @ w)
+    Sy = Si @ y
+    nis = float(y @ Sy)
     if gate is not None and nis > gate:
         return UpdateResult(x, P, y, S, nis, GATED)
-    dx = K @ y
+    K = PHt @ Si
+    dx = PHt @ Sy
     xn = add(x, dx) if add else x + dx
-    IKH = np.eye(len(x)) - K @ Hx
+    IKH = eye(len(x)) - K @ Hx
     Pn, repaired = ensure_pd(IKH @ P @ IKH.T + K @ R @ K.T)
     return UpdateResult(xn, Pn, y, S, nis, REPAIRED if repaired else OK)
 

@@ -42,13 +42,12 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 def ensure_pd(P: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, bool]:
     """Symmetrise ``P`` and, if it is not (numerically) positive definite, clip its eigenvalues
     to ``floor * largest``. Returns ``(P, repaired)``."""
-    P = symmetrize(P)
+    P = (P + P.T) * 0.5 if P.ndim == 2 else symmetrize(P)
     try:
         L = np.linalg.cholesky(P)
-        d = np.diagonal(L)
         # Cholesky also "succeeds" on matrices whose smallest eigenvalue is round-off (e.g. a
         # huge prior hit by a near-exact measurement): treat those as not positive definite
-        if float(np.min(d)) ** 2 > floor * float(np.max(np.diagonal(P))):
+        if L.diagonal().min() ** 2 > floor * P.diagonal().max():
             return P, False
     except np.linalg.LinAlgError:
         pass
@@ -69,3 +68,38 @@ def check_cov(P: object, name: str, n: int) -> np.ndarray:
     if not np.allclose(a, a.T, rtol=1e-6, atol=1e-12 * max(1.0, float(np.abs(a).max()))):
         raise InvalidInputError(f"{name}: expected a symmetric matrix")
     return symmetrize(a)
+
+
+_EYE: dict[int, np.ndarray] = {}
+
+
+def eye(n: int) -> np.ndarray:
+    """Cached identity (read-only)."""
+    e = _EYE.get(n)
+    if e is None:
+        e = np.eye(n)
+        e.flags.writeable = False
+        _EYE[n] = e
+    return e
+
+
+def spd_inverse(S: np.ndarray) -> np.ndarray | None:
+    """Inverse of a small symmetric matrix, or None if it is not positive definite.
+
+    Closed form for 1x1 and 2x2 (the common measurement sizes), Cholesky otherwise.
+    """
+    m = S.shape[0]
+    if m == 1:
+        a = float(S[0, 0])
+        return np.array([[1.0 / a]]) if a > 0 else None
+    if m == 2:
+        a, b, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 1])
+        det = a * d - b * b
+        if not (a > 0 and det > 1e-300 * max(a * d, 1e-300)):
+            return None
+        return np.array([[d, -b], [-b, a]]) / det
+    try:
+        Li = np.linalg.inv(np.linalg.cholesky(S))
+    except np.linalg.LinAlgError:
+        return None
+    return Li.T @ Li

@@ -40,8 +40,11 @@ def kf_update(
 
 
 class KalmanFilter:
-    """One linear Kalman filter: a stateful wrapper over :func:`kf_predict` / :func:`kf_update`
-    with a batch of one (so results agree with the functions exactly)."""
+    """One linear Kalman filter (Joseph-form update, NIS, non-finite measurements skipped).
+
+    The single-filter counterpart of :func:`kf_predict` / :func:`kf_update` (same results to
+    round-off), using the lean EKF update with linear ``h``.
+    """
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
         from robopercept.filters.gaussian import check_cov
@@ -53,14 +56,17 @@ class KalmanFilter:
         self.skipped = 0
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
-        x, P = kf_predict(self.x[None], self.P[None], F, np.asarray(Q)[None])
-        self.x, self.P = x[0], P[0]
+        Pn = F @ self.P @ F.T + Q
+        self.x, self.P = F @ self.x, (Pn + Pn.T) * 0.5
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
-        z = np.asarray(z, dtype=np.float64).reshape(-1)
-        if not np.all(np.isfinite(z)):
+        from robopercept.filters.ekf import ekf_update
+
+        r = ekf_update(
+            self.x, self.P, np.asarray(z, dtype=np.float64).reshape(-1), H @ self.x, H, R
+        )
+        if not r.applied:
             self.skipped += 1
-            return "skipped_nonfinite"
-        x, P, y, nis = kf_update(self.x[None], self.P[None], z[None], H, np.asarray(R)[None])
-        self.x, self.P, self.innovation, self.nis = x[0], P[0], y[0], float(nis[0])
-        return "ok"
+            return r.status
+        self.x, self.P, self.innovation, self.nis = r.x, r.P, r.innovation, r.nis
+        return r.status

@@ -21,6 +21,7 @@ from robopercept.filters.gaussian import (
     UpdateResult,
     check_cov,
     ensure_pd,
+    spd_inverse,
     symmetrize,
 )
 
@@ -38,6 +39,10 @@ ResFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 def robust_cholesky(A: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor of a symmetric PSD matrix, adding growing jitter when needed."""
+    try:
+        return np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        pass
     A = symmetrize(A)
     scale = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
     for k in range(10):
@@ -66,6 +71,13 @@ class MerweSigmaPoints:
         return self.alpha**2 * (self.n + self.kappa) - self.n
 
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        w = self.__dict__.get("_w")
+        if w is None:
+            w = self._weights()
+            self.__dict__["_w"] = w
+        return w
+
+    def _weights(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.n + self.lam
         Wm = np.full(2 * self.n + 1, 0.5 / c)
         Wc = Wm.copy()
@@ -98,8 +110,8 @@ def ukf_predict(
     sf = np.asarray(fx(points.points(x, P, add_fn)), dtype=np.float64)
     xm = (mean_fn or _wmean)(sf, Wm)
     d = residual_fn(sf, xm) if residual_fn else sf - xm
-    Pn, _ = ensure_pd((d * Wc[:, None]).T @ d + Q)
-    return xm, Pn
+    Pn = (d * Wc[:, None]).T @ d + Q
+    return xm, (Pn + Pn.T) * 0.5
 
 
 def ukf_update(
@@ -118,7 +130,7 @@ def ukf_update(
     """Update with ``z = h(x) + v``; ``hx`` maps ``(2n+1, n)`` sigma points to ``(2n+1, m)``."""
     z = np.asarray(z, dtype=np.float64)
     m = len(z)
-    if not np.all(np.isfinite(z)):
+    if not np.isfinite(z.sum()):
         return UpdateResult(
             x, P, np.full(m, np.nan), np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE
         )
@@ -131,15 +143,13 @@ def ukf_update(
     S = symmetrize((dz * Wc[:, None]).T @ dz + R)
     Pxz = (dx * Wc[:, None]).T @ dz
     y = z_residual_fn(z[None], zm)[0] if z_residual_fn else z - zm
-    try:
-        L = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
+    Si = spd_inverse(S)
+    if Si is None:
         return UpdateResult(x, P, y, S, np.nan, SINGULAR)
-    w = np.linalg.solve(L, y)
-    nis = float(w @ w)
+    nis = float(y @ Si @ y)
     if gate is not None and nis > gate:
         return UpdateResult(x, P, y, S, nis, GATED)
-    K = np.linalg.solve(L.T, np.linalg.solve(L, Pxz.T)).T
+    K = Pxz @ Si
     step = K @ y
     xn = add_fn(x[None], step[None])[0] if add_fn else x + step
     Pn, repaired = ensure_pd(P - K @ S @ K.T)

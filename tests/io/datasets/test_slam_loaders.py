@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import need_dataset
 
 from robopercept.errors import DatasetFormatError, InvalidInputError, ShapeError
 from robopercept.eval.trajectory import absolute_trajectory_error
@@ -20,7 +21,6 @@ from robopercept.io.datasets.slamlog import (
 )
 from robopercept.io.datasets.victoria_park import load_victoria_park
 from robopercept.sim.motion import unicycle_step
-from tests.conftest import need_dataset
 
 
 def test_integrate_velocity_matches_stepping_the_unicycle() -> None:

@@ -1,0 +1,219 @@
+"""SLAM and filter speed: FastSLAM 1.0/2.0 per step over particles x landmarks, KF/EKF/UKF
+predict+update per step against FilterPy on the same models, MCL per step.
+Usage: python benchmarks/bench_slam.py"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from robopercept.filters import (
+    KalmanFilter,
+    MerweSigmaPoints,
+    ekf_predict,
+    ekf_update,
+    kf_predict,
+    kf_update,
+    ukf_predict,
+    ukf_update,
+)
+from robopercept.geometry.angles import wrap_angle
+from robopercept.io.datasets.slamlog import SlamLog
+from robopercept.slam import (
+    OdometryMotionModel,
+    RangeBearingModel,
+    fastslam,
+    monte_carlo_localization,
+)
+from robopercept.types import Landmarks
+
+
+def synthetic_log(n_landmarks: int, steps: int, seen_frac: float = 0.8, seed: int = 0) -> SlamLog:
+    """A robot driving a circle among ``n_landmarks``; ``seen_frac`` of them sighted per step."""
+    rng = np.random.default_rng(seed)
+    lm = rng.uniform(-15, 15, (n_landmarks, 2))
+    th = np.linspace(0, 2 * np.pi, steps)
+    poses = np.column_stack([5 * np.cos(th), 5 * np.sin(th), wrap_angle(th + np.pi / 2)])
+    from robopercept.io.datasets.slamlog import odometry_between
+
+    k = max(1, int(seen_frac * n_landmarks))
+    step, ids, z = [], [], []
+    sensor = RangeBearingModel(0.1, 0.02)
+    for t in range(steps):
+        sel = rng.choice(n_landmarks, k, replace=False)
+        zz = sensor.predict(np.tile(poses[t], (k, 1)), lm[sel]) + rng.normal(size=(k, 2)) * [
+            0.1,
+            0.02,
+        ]
+        step.append(np.full(k, t))
+        ids.append(sel)
+        z.append(zz)
+    return SlamLog(
+        "synthetic",
+        np.arange(steps) * 0.1,
+        odometry_between(poses),
+        np.concatenate(step),
+        np.concatenate(ids),
+        np.concatenate(z),
+        poses[0],
+        landmarks=Landmarks(np.arange(n_landmarks), xy=lm),
+    )
+
+
+def bench_fastslam() -> None:
+    print("FastSLAM time per step (sightings per step = 0.8 x landmarks, all initialised)")
+    print(f"{'particles':>10}{'landmarks':>10}{'FS1 [ms]':>10}{'FS2 [ms]':>10}{'FS2 steps/s':>12}")
+    mm, sm = OdometryMotionModel((0.01, 0.001, 0.01, 0.001)), RangeBearingModel(0.1, 0.02)
+    for m in (100, 500, 1000):
+        for n in (15, 50, 200):
+            steps = 12 if m * n > 20000 else 40
+            log = synthetic_log(n, steps)
+            out = []
+            for v in (1, 2):
+                t = time.perf_counter()
+                fastslam(log, v, m, motion=mm, sensor=sm, init_sightings=1, trajectory="filtered")
+                out.append((time.perf_counter() - t) / steps * 1000)
+            print(f"{m:>10}{n:>10}{out[0]:>10.1f}{out[1]:>10.1f}{1000 / out[1]:>12.0f}")
+
+
+def bench_gaussian_filters(n: int = 2000) -> None:
+    from filterpy.kalman import ExtendedKalmanFilter as FpEKF
+    from filterpy.kalman import KalmanFilter as FpKF
+    from filterpy.kalman import MerweScaledSigmaPoints
+    from filterpy.kalman import UnscentedKalmanFilter as FpUKF
+
+    rng = np.random.default_rng(0)
+    F = np.eye(4)
+    F[0, 2] = F[1, 3] = 0.1
+    H = np.eye(2, 4)
+    Q, R = np.eye(4) * 1e-3, np.eye(2) * 0.05
+    zs = rng.normal(size=(n, 2))
+    print(f"\nper predict+update, {n} steps: ours vs FilterPy (same models)")
+    # KF: constant velocity, 4-D state, 2-D position measurement
+    ours_kf = KalmanFilter(np.zeros(4), np.eye(4))
+    t = time.perf_counter()
+    for z in zs:
+        ours_kf.predict(F, Q)
+        ours_kf.update(z, H, R)
+    ours = time.perf_counter() - t
+    x = ours_kf.x[None]
+    kf = FpKF(4, 2)
+    kf.F, kf.H, kf.Q, kf.R, kf.P = F, H, Q, R, np.eye(4)
+    t = time.perf_counter()
+    for z in zs:
+        kf.predict()
+        kf.update(z)
+    peer = time.perf_counter() - t
+    assert np.allclose(kf.x.ravel(), x[0], atol=1e-9)
+    print(
+        f"  KF   ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
+    )
+    # the tracker's case: N filters at once (batched functions) vs N FilterPy objects
+    N, steps = 100, 200
+    zs_b = rng.normal(size=(steps, N, 2))
+    xb, Pb = np.zeros((N, 4)), np.tile(np.eye(4), (N, 1, 1))
+    Qb, Rb = np.tile(Q, (N, 1, 1)), np.tile(R, (N, 1, 1))
+    t = time.perf_counter()
+    for z in zs_b:
+        xb, Pb = kf_predict(xb, Pb, F, Qb)
+        xb, Pb, _, _ = kf_update(xb, Pb, z, H, Rb)
+    ours = time.perf_counter() - t
+    fps = []
+    for _ in range(N):
+        f = FpKF(4, 2)
+        f.F, f.H, f.Q, f.R, f.P = F, H, Q, R, np.eye(4)
+        fps.append(f)
+    t = time.perf_counter()
+    for z in zs_b:
+        for f, zz in zip(fps, z, strict=True):
+            f.predict()
+            f.update(zz)
+    peer = time.perf_counter() - t
+    assert np.allclose(fps[7].x.ravel(), xb[7], atol=1e-9)
+    print(
+        f"  KF x{N} batched: ours {ours / steps * 1e6:8.1f} us  FilterPy {peer / steps * 1e6:8.1f} us"
+        f" per step  ratio {peer / ours:5.2f}x"
+    )
+    # EKF / UKF: planar pose, range-bearing to a fixed landmark
+    lm = np.array([5.0, 3.0])
+    sensor = RangeBearingModel(0.1, 0.02)
+    Qp, Rz = np.diag([1e-3, 1e-3, 1e-4]), sensor.R
+    z_rb = sensor.predict(np.zeros((1, 3)), lm[None])[0] + rng.normal(size=(n, 2)) * [0.1, 0.02]
+
+    def h(x: np.ndarray) -> np.ndarray:
+        return sensor.predict(x[None], lm[None])[0]
+
+    def Hj(x: np.ndarray) -> np.ndarray:
+        return sensor.jacobians(x[None], lm[None])[0][0]
+
+    def res(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return sensor.residual(a, b)
+
+    x, P = np.zeros(3), np.eye(3) * 0.1
+    I3 = np.eye(3)
+    t = time.perf_counter()
+    for z in z_rb:
+        x, P = ekf_predict(x, P, x, I3, Qp)
+        r = ekf_update(x, P, z, h(x), Hj(x), Rz, residual=res)
+        x, P = r.x, r.P
+    ours = time.perf_counter() - t
+    ek = FpEKF(3, 2)
+    ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
+    t = time.perf_counter()
+    for z in z_rb:
+        ek.predict()
+        ek.update(z, Hj, h, residual=res)
+    peer = time.perf_counter() - t
+    print(
+        f"  EKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
+    )
+
+    def hs(s: np.ndarray) -> np.ndarray:
+        return sensor.predict(s, np.tile(lm, (len(s), 1)))
+
+    pts = MerweSigmaPoints(3, alpha=1.0, beta=2.0, kappa=0.0)
+    x, P = np.zeros(3), np.eye(3) * 0.1
+    t = time.perf_counter()
+    for z in z_rb:
+        x, P = ukf_predict(x, P, lambda s: s, Qp, pts)
+        r = ukf_update(x, P, z, hs, Rz, pts, z_residual_fn=res)
+        x, P = r.x, r.P
+    ours = time.perf_counter() - t
+    uk = FpUKF(
+        3,
+        2,
+        0.1,
+        hx=lambda s: h(s),
+        fx=lambda s, dt: s,
+        points=MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0),
+        residual_z=res,
+    )
+    uk.x, uk.P, uk.Q, uk.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
+    t = time.perf_counter()
+    for z in z_rb:
+        uk.predict()
+        uk.update(z)
+    peer = time.perf_counter() - t
+    print(
+        f"  UKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
+    )
+
+
+def bench_mcl() -> None:
+    log = synthetic_log(15, 200, seen_frac=0.5)
+    t = time.perf_counter()
+    monte_carlo_localization(
+        log,
+        n_particles=1000,
+        motion=OdometryMotionModel((0.01, 0.001, 0.01, 0.001)),
+        sensor=RangeBearingModel(0.1, 0.02),
+    )
+    dt = (time.perf_counter() - t) / 200
+    print(f"\nMCL, 1000 particles, 7 sightings per step: {dt * 1000:.2f} ms per step")
+
+
+if __name__ == "__main__":
+    bench_gaussian_filters()
+    bench_mcl()
+    bench_fastslam()
