@@ -76,7 +76,9 @@ def test_classes_agree_with_the_pure_functions() -> None:
     assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
     assert np.array_equal(ukf.x, ux) and np.array_equal(ukf.P, uP)
     # the single filter and the batched functions share the math, not the operation order
-    assert np.allclose(kf.x, kx[0], rtol=0, atol=1e-12) and np.allclose(kf.P, kP[0], rtol=0, atol=1e-12)
+    assert np.allclose(kf.x, kx[0], rtol=0, atol=1e-12) and np.allclose(
+        kf.P, kP[0], rtol=0, atol=1e-12
+    )
 
 
 def test_ukf_averages_headings_across_pi() -> None:

@@ -93,7 +93,9 @@ def run_demo(
     write_metrics(
         out / "metrics.json",
         metrics,
-        run_meta("demo", seed=seed, pipelines=["calibration", "sim", "drone", "track", "range"]),
+        run_meta(
+            "demo", seed=seed, pipelines=["calibration", "sim", "drone", "track", "range", "slam"]
+        ),
     )
     path = report.write(out / "report.html")
     return DemoRun(out, path, metrics)

@@ -1,0 +1,54 @@
+"""The SLAM pipeline and CLI: outputs on the default simulated run, dataset recognition."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robopercept.cli.main import main
+from robopercept.errors import InvalidInputError
+from robopercept.io.tum import read_tum
+from robopercept.pipelines.slam import load_slam_dataset, run_slam_pipeline
+from tests.conftest import need_dataset
+
+
+def test_default_run_writes_every_output(tmp_path: Path) -> None:
+    run = run_slam_pipeline(None, tmp_path, "fastslam2", 50, steps=600)
+    for f in ("trajectory.tum", "landmarks.csv", "metrics.json", "report.html"):
+        assert (tmp_path / f).stat().st_size > 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["ate_rmse_m"] < 0.1 and m["landmark_rmse_m"] < 0.1
+    assert m["dead_reckoning_ate_rmse_m"] > 3 * m["ate_rmse_m"]
+    assert m["meta"]["method"] == "fastslam2" and m["meta"]["trajectory"] == "path"
+    traj = read_tum(tmp_path / "trajectory.tum", planar=True)
+    assert np.allclose(traj.poses, run.result.trajectory.poses, atol=1e-8)
+    assert "data:image/png;base64" in (tmp_path / "report.html").read_text()
+
+
+def test_localization_metrics_are_unaligned(tmp_path: Path) -> None:
+    run = run_slam_pipeline(None, tmp_path, "ekf-loc", steps=400)
+    m = run.metrics
+    assert m["ate_rmse_m"] == m["ate_rmse_unaligned_m"] and m["ate_rmse_m"] < 0.05
+    assert m["nees_lo95"] < 3.0 < m["nees_hi95"]
+
+
+def test_dataset_recognition(tmp_path: Path) -> None:
+    with pytest.raises(InvalidInputError, match="not an MRCLAM folder"):
+        load_slam_dataset(tmp_path)
+    log = load_slam_dataset(need_dataset("mrclam") / "MRCLAM_Dataset6_raw", robot=3)
+    assert log.name.endswith("Robot3") and log.meta["form"] == "raw"
+
+
+def test_cli_slam_on_mrclam_and_bad_robot(tmp_path: Path) -> None:
+    d = need_dataset("mrclam") / "MRCLAM_Dataset1"
+    out = tmp_path / "ekf"
+    assert (
+        main(["slam", str(d), "--method", "ekf-loc", "--robot", "4", "--out", str(out), "--quiet"])
+        == 0
+    )
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["ate_rmse_m"] < 0.2 and m["meta"]["landmark_swap_fixed"] is True
+    assert main(["slam", str(d), "--robot", "9", "--out", str(tmp_path / "x"), "--quiet"]) == 2
