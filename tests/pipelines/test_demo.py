@@ -11,12 +11,14 @@ def test_demo_writes_combined_report(tmp_path):
     m = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     assert m["calibration_rms_px"] < 0.35
     assert m["calibration_fx_err_pct"] < 0.3 and m["calibration_cx_err_px"] < 2
-    assert m["meta"]["pipelines"] == ["calibration", "sim", "drone", "track", "range"]
+    assert m["meta"]["pipelines"] == ["calibration", "sim", "drone", "track", "range", "slam"]
     assert m["range_pca_gp_rmse_m"] < 1.5 and m["range_map_agreement"] > 0.85
     assert m["drone_window_recall"] >= 0.95 and m["drone_area_err_median_pct"] <= 2.0
     assert m["track_mota"] >= 0.9 and m["track_idf1"] >= 0.9 and "Multi-object tracking" in html
     assert m["sim_path_length_m"] > 5 and m["sim_landmark_measurements_per_step"] > 1
     assert "Simulated dataset: office" in html
+    assert m["slam_ate_rmse_m"] < 0.1 and m["slam_landmark_rmse_m"] < 0.1
+    assert "SLAM: fastslam2" in html
     assert (tmp_path / "demo" / "calibration" / "camera.yaml").exists()
 
 

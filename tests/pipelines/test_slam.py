@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import need_dataset
 
 from robopercept.cli.main import main
 from robopercept.errors import InvalidInputError
 from robopercept.io.tum import read_tum
 from robopercept.pipelines.slam import load_slam_dataset, run_slam_pipeline
-from tests.conftest import need_dataset
 
 
 def test_default_run_writes_every_output(tmp_path: Path) -> None:
