@@ -45,7 +45,11 @@ def max_valid_radius2(dist: np.ndarray) -> float:
     """
     k1, k2, _, _, k3 = dist
     # d/dr [r + k1 r³ + k2 r⁵ + k3 r⁷] = 1 + 3 k1 s + 5 k2 s² + 7 k3 s³ with s = r²
-    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0]) if (k1 or k2 or k3) else np.array([])
+    # coefficients below 1e-150 are zero for any radius a camera can see (and subnormal ones
+    # overflow the companion matrix of np.roots)
+    c = np.array([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0])
+    c[np.abs(c) < 1e-150] = 0.0
+    roots = np.roots(c) if np.any(c[:3]) else np.array([])
     real = roots[np.abs(roots.imag) < 1e-12].real
     pos = real[real > 0]
     return float(pos.min()) if pos.size else float("inf")
