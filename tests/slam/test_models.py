@@ -87,8 +87,16 @@ def test_bearing_only_triangulation() -> None:
     poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.3], [2.0, 0.5, -0.2]])
     lm = np.array([4.0, 3.0])
     z = b.predict(poses, np.tile(lm, (3, 1)))[:, 0]
-    p, spread = b.triangulate(poses, z)
-    assert np.allclose(p, lm, atol=1e-9) and spread > 0.2
+    p, _ = b.triangulate(poses, z)
+    assert np.allclose(p, lm, atol=1e-9)
+    # covariance matches the scatter of noisy triangulations
+    rng = np.random.default_rng(0)
+    pts = np.array([b.triangulate(poses, z + rng.normal(0, 0.01, 3))[0] for _ in range(3000)])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    Cn = BearingOnlyModel(0.01).triangulate(poses, z)[1]
+    assert np.allclose(np.cov(pts.T), Cn, rtol=0.2, atol=1e-5)
+    behind, _ = b.triangulate(poses, z + np.pi)
+    assert np.all(np.isnan(behind))
 
 
 def test_pinhole_pixel_model_jacobians_with_distortion() -> None:

@@ -14,7 +14,7 @@ from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse
 from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.sim.run import SimConfig, simulate
-from robopercept.slam import ekf_localization, fastslam, run_slam
+from robopercept.slam import ekf_localization, ekf_slam, fastslam, run_slam
 from robopercept.slam.run import default_models
 
 CFG = SimConfig(image_every=0, pinhole=False)
@@ -147,3 +147,15 @@ def test_run_slam_rejects_unknown_methods(office: SlamLog) -> None:
         run_slam(office, "graph-slam")
     with pytest.raises(InvalidInputError, match="only known data association"):
         run_slam(office, "ekf-slam", known_association=False)
+
+
+def test_bearing_only_ekf_slam_with_delayed_initialisation(office: SlamLog) -> None:
+    """Ranges ignored; landmarks start once their rays intersect with depth sd <= 10 % of range.
+    Weak (see docs): it halves the dead-reckoning error but is far from range-bearing SLAM."""
+    motion, sensor, _ = default_models(office)
+    res = ekf_slam(office, motion=motion, sensor=sensor, bearing_only=True)
+    dr = absolute_trajectory_error(office.dead_reckoning(), office.truth).rmse
+    a = absolute_trajectory_error(res.trajectory, office.truth, "rigid").rmse
+    assert res.counters["landmarks_initialised"] == len(np.unique(office.meas_id))
+    assert a < 0.7 * dr, (a, dr)
+    assert res.counters["final_cov_repaired"] == 0

@@ -12,7 +12,7 @@ from robopercept.filters.gaussian import ensure_pd, symmetrize
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.slam._common import DelayedInit, GateStreak, Progress, count_gaps, screen
-from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
+from robopercept.slam.models import BearingOnlyModel, OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
 
@@ -27,13 +27,19 @@ def ekf_slam(
     gate_prob: float = 0.999,
     init_sightings: int = 3,
     init_tol: float = 0.3,
+    bearing_only: bool = False,
+    max_depth_sd: float = 0.1,
     progress: Progress = None,
 ) -> SlamResult:
     """EKF-SLAM: state ``(x, y, theta, m1x, m1y, ...)`` grown as landmarks are first seen.
 
     New landmarks are initialised from the inverse range-bearing model with their full
     cross-covariance to the pose and the rest of the map (``P_mX = G_x P_xX``), once
-    ``init_sightings`` consecutive sightings agree within ``init_tol`` m (see :class:`DelayedInit`). The prediction
+    ``init_sightings`` consecutive sightings agree within ``init_tol`` m (see :class:`DelayedInit`).
+    With ``bearing_only`` the ranges are ignored: a landmark is initialised (delayed) once its
+    rays from different poses intersect well enough that the depth standard deviation is at most
+    ``max_depth_sd`` of the range (weighted least squares over the rays), and updates use
+    :class:`BearingOnlyModel`. The prediction
     touches only the pose rows and columns (O(n)); updates use the Joseph form.
     """
     motion = motion or OdometryMotionModel()
@@ -43,7 +49,6 @@ def ekf_slam(
     counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
     use = ok & (log.meas_id >= 0)
     count_gaps(log, counters)
-    gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None
     streak = GateStreak()
     b = log.burst_bounds()
     x = log.start.copy()
@@ -54,6 +59,9 @@ def ekf_slam(
     )
     slot: dict[int, int] = {}
     delayed = DelayedInit(init_sightings, init_tol)
+    pending: dict[int, list[tuple[np.ndarray, float]]] = {}
+    bo = BearingOnlyModel(sensor.sigma_bearing)
+    gate = float(chi2.ppf(gate_prob, 1 if bearing_only else 2)) if gate_prob < 1 else None
     R = sensor.R
     T = log.steps
     poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
@@ -80,33 +88,54 @@ def ekf_slam(
                 continue
             lid = int(log.meas_id[i])
             z = log.meas_z[i]
+            Rinit = R
+            if lid not in slot and bearing_only:
+                # delayed initialisation: collect rays until they intersect at a useful angle,
+                # then start the landmark with a pseudo-range whose variance is the depth
+                # uncertainty of that intersection
+                rays = pending.setdefault(lid, [])
+                rays.append((x[:3].copy(), z[1]))
+                if len(rays) < 3:
+                    continue
+                pts, brg = np.array([r[0] for r in rays]), np.array([r[1] for r in rays])
+                pt, C = bo.triangulate(pts, brg)
+                rng_ = float(np.hypot(*(pt - x[:2]))) if np.all(np.isfinite(pt)) else np.inf
+                sd = float(np.sqrt(np.max(np.linalg.eigvalsh(C)))) if np.isfinite(rng_) else np.inf
+                if not (np.isfinite(rng_) and sd <= max_depth_sd * rng_):
+                    if len(rays) > 200:
+                        rays.pop(0)
+                    continue
+                del pending[lid]
+                z = np.array([rng_, z[1]])
+                Rinit = np.diag([sd**2, bo.sigma_bearing**2])
             if lid not in slot:
                 m, Jz = sensor.inverse(x[:3], z)
-                if not delayed.offer(lid, m[0]):
+                if not bearing_only and not delayed.offer(lid, m[0]):
                     continue
                 a = x[2] + z[1]
                 Gx = np.array([[1.0, 0.0, -z[0] * np.sin(a)], [0.0, 1.0, z[0] * np.cos(a)]])
                 n = len(x)
                 PmX = Gx @ P[:3, :]
-                Pmm = Gx @ P[:3, :3] @ Gx.T + Jz[0] @ R @ Jz[0].T
+                Pmm = Gx @ P[:3, :3] @ Gx.T + Jz[0] @ Rinit @ Jz[0].T
                 P = np.block([[P, PmX.T], [PmX, Pmm]])
                 x = np.concatenate([x, m[0]])
                 slot[lid] = n
                 counters["landmarks_initialised"] += 1
                 continue
             j = slot[lid]
-            zh = sensor.predict(x[:3], x[j : j + 2])[0]
-            Hx, Hm = sensor.jacobians(x[:3], x[j : j + 2])
-            H = np.zeros((2, len(x)))
+            mm = bo if bearing_only else sensor
+            zh = mm.predict(x[:3], x[j : j + 2])[0]
+            Hx, Hm = mm.jacobians(x[:3], x[j : j + 2])
+            H = np.zeros((mm.dim, len(x)))
             H[:, :3], H[:, j : j + 2] = Hx[0], Hm[0]
             r = ekf_update(
                 x,
                 P,
-                z,
+                z[1:] if bearing_only else z,
                 zh,
                 H,
-                R,
-                residual=sensor.residual,
+                mm.R,
+                residual=mm.residual,
                 add=add,
                 gate=None if streak.force(lid) else gate,
             )

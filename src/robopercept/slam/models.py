@@ -237,17 +237,30 @@ class BearingOnlyModel:
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         return wrap_angle(np.asarray(z, dtype=np.float64) - z_hat)
 
-    def triangulate(self, poses: np.ndarray, bearings: np.ndarray) -> tuple[np.ndarray, float]:
-        """Least-squares landmark ``(2,)`` from bearings ``(K,)`` seen at poses ``(K, 3)``
-        (delayed initialisation). Returns the point and the smallest angle between rays (rad);
-        a small angle means a poorly conditioned (near-parallel) intersection."""
+    def triangulate(self, poses: np.ndarray, bearings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Landmark ``(2,)`` from bearings ``(K,)`` seen at poses ``(K, 3)`` (delayed
+        initialisation) and its covariance ``(2, 2)`` from the bearing noise.
+
+        Weighted least squares over the lines of sight (weights ``1 / range²``, re-estimated
+        twice), so the covariance reflects the real depth uncertainty of a short baseline.
+        The point is NaN when it lies behind any of the poses.
+        """
         p = _b(poses)
         a = p[:, 2] + np.asarray(bearings, dtype=np.float64).reshape(-1)
         n = np.column_stack([-np.sin(a), np.cos(a)])  # ray normals
-        A = n.T @ n
-        x = np.linalg.lstsq(A, n.T @ np.sum(n * p[:, :2], axis=1), rcond=None)[0]
-        spread = float(np.ptp(wrap_angle(a - a[0]))) if len(a) > 1 else 0.0
-        return x, spread
+        c = np.sum(n * p[:, :2], axis=1)
+        w = np.ones(len(p))
+        x = np.zeros(2)
+        for _ in range(3):
+            A = (n * w[:, None]).T @ n
+            if np.linalg.cond(A) > 1e12:
+                return np.full(2, np.nan), np.full((2, 2), np.inf)
+            x = np.linalg.solve(A, (n * w[:, None]).T @ c)
+            w = 1.0 / np.maximum(np.sum((x - p[:, :2]) ** 2, axis=1), 1e-6)
+        ahead = np.sum((x - p[:, :2]) * np.column_stack([np.cos(a), np.sin(a)]), axis=1) > 0
+        if not ahead.all():
+            return np.full(2, np.nan), np.full((2, 2), np.inf)
+        return x, self.sigma_bearing**2 * np.linalg.inv((n * w[:, None]).T @ n)
 
 
 @dataclass(frozen=True)
