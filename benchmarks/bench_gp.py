@@ -22,6 +22,30 @@ def data(n: int, d: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return X, y
 
 
+def lml_eval(n: int, d: int = 4) -> None:
+    """One log-marginal-likelihood evaluation with gradient at ``n`` (a full scikit-learn fit
+    takes over 10 minutes there), same kernel and hyperparameters."""
+    X, y = data(n, d)
+    ours = GaussianProcessRegressor(
+        "se", length_scale=np.ones(d), optimize=False, normalize_y=False
+    ).fit(X, y)
+    kern = ConstantKernel(1.0) * RBF(np.ones(d)) + WhiteKernel(0.1)
+    sk = SkGP(kern, optimizer=None, normalize_y=False).fit(X, y)
+    th_sk = sk.kernel_.theta  # log: constant, length scales, noise
+    th = np.r_[th_sk[1 : 1 + d], th_sk[0], th_sk[-1]]
+    t = time.perf_counter()
+    lo, go = ours.log_marginal_likelihood(th, eval_gradient=True)
+    t_ours = time.perf_counter() - t
+    t = time.perf_counter()
+    ls, gs = sk.log_marginal_likelihood(th_sk, eval_gradient=True)
+    t_sk = time.perf_counter() - t
+    gs = np.r_[gs[1 : 1 + d], gs[0], gs[-1]]
+    print(
+        f"n = {n}, {d}-D: one LML + gradient: ours {t_ours:.2f} s, scikit-learn {t_sk:.2f} s,"
+        f" ratio {t_sk / t_ours:.2f}x; |dLML| {abs(lo - ls):.2e}, max |d grad| {np.max(np.abs(go - gs)):.2e}"
+    )
+
+
 def main() -> None:
     sizes = [int(a) for a in sys.argv[1:]] or [1000, 2000]
     print(
@@ -46,6 +70,7 @@ def main() -> None:
             print(
                 f"{n:>6}{d:>3}{t_ours:>19.2f}{t_sk:>13.2f}{t_sk / t_ours:>7.2f}{rmse(po):>11.4f}{rmse(ps):>9.4f}"
             )
+    lml_eval(8000)
     X, y = data(100_000, 4)
     tracemalloc.start()
     t = time.perf_counter()

@@ -178,12 +178,17 @@ class GaussianProcessRegressor:
         g[d + 1] = -0.5 * np.sum(np.diag(W) * noise)
         return float(nll), g
 
-    def log_marginal_likelihood(self, theta: np.ndarray | None = None) -> float:
-        """Log marginal likelihood at ``theta`` (log hyperparameters; default: the fitted ones)."""
+    def log_marginal_likelihood(
+        self, theta: np.ndarray | None = None, eval_gradient: bool = False
+    ) -> float | tuple[float, np.ndarray]:
+        """Log marginal likelihood at ``theta`` (log hyperparameters: length scales, signal and
+        noise variance; default: the fitted ones), with its gradient when ``eval_gradient``
+        (scikit-learn's signature)."""
         if not hasattr(self, "theta_"):
             raise InvalidInputError("log_marginal_likelihood: call fit first")
         t = self.theta_ if theta is None else np.asarray(theta, dtype=np.float64)
-        return -self._nll(t, self._data, grad=False)[0]
+        nll, g = self._nll(t, self._data, grad=eval_gradient)
+        return (-nll, -g) if eval_gradient else -nll
 
     def fit(self, X: object, y: object, noise: object | None = None) -> GaussianProcessRegressor:
         """Fit to ``X (N, D)``, ``y (N,)``; optional per-point noise variances ``noise (N,)``

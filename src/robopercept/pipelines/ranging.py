@@ -129,6 +129,10 @@ def run_ranging(
         name = f"{f.upper() if f != 'feature' else 'Feature'}-GP" + ("+GBP" if g else "")
         for k, v in m.items():
             metrics[f"{name.lower().replace('-', '_').replace('+', '_')}_{k}"] = v
+        if g:  # 0 means the out-of-fold selection chose no smoothing
+            metrics[f"{name.lower().replace('-', '_').replace('+', '_')}_length_scale"] = (
+                model.gbp_length_scale_ or 0.0
+            )
         rows.append([name, m["rmse_m"], m["mae_m"], m["coverage68"], m["coverage95"]])
         if m["rmse_m"] < best:
             best, best_scans, best_name = m["rmse_m"], scans, name

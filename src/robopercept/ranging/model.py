@@ -50,7 +50,8 @@ class SingleFeatureBaseline:
 class RangeModel:
     """``features``: ``feature`` (4-D edge features), ``pca`` (``n_components`` of HSV column
     vectors) or ``lda`` (LDA on ranges discretised into ``n_bins``). ``gbp`` adds the bearing
-    GP. Training uses at most ``max_train`` columns (random subset, exact GP)."""
+    GP, whose length scale is chosen among ``gbp_length_scales`` (or no smoothing) by
+    out-of-fold RMSE on the training images. Training uses at most ``max_train`` columns (random subset, exact GP)."""
 
     def __init__(
         self,
@@ -62,6 +63,7 @@ class RangeModel:
         kernel: str = "matern52",
         max_range: float = 10.0,
         seed: int = 0,
+        gbp_length_scales: tuple[float, ...] = (0.02, 0.04, 0.08, 0.16),
     ) -> None:
         if features not in ("feature", "pca", "lda"):
             raise InvalidInputError(f"features: expected feature, pca or lda, got {features!r}")
@@ -72,6 +74,7 @@ class RangeModel:
             n_bins,
         )
         self.max_train, self.kernel, self.max_range, self.seed = max_train, kernel, max_range, seed
+        self.gbp_length_scales = tuple(gbp_length_scales)
 
     def _raw(self, panos: list[np.ndarray]) -> np.ndarray:
         if self.features == "feature":
@@ -111,28 +114,75 @@ class RangeModel:
         self.gp_ = GaussianProcessRegressor(
             self.kernel, length_scale=np.ones(X.shape[1]), n_restarts=1, seed=self.seed
         ).fit(X[sub], y[sub])
+        self.gbp_length_scale_: float | None = None
+        if self.gbp and len(panoramas) >= 2:
+            width = len(ok) // len(panoramas)
+            img = np.repeat(np.arange(len(panoramas)), width)[ok]
+            self.gbp_length_scale_ = self._select_gbp(X, y, img, sub, width)
         return self
+
+    def _fold_gp(self, X: np.ndarray, y: np.ndarray) -> GaussianProcessRegressor:
+        """The first GP with the full model's hyperparameters, refitted on other data."""
+        s2 = float(np.var(y)) if len(y) > 1 and np.var(y) > 0 else 1.0
+        return GaussianProcessRegressor(
+            self.kernel,
+            length_scale=self.gp_.length_scale_,
+            signal_var=self.gp_.signal_var_ / s2,
+            noise_var=self.gp_.noise_var_ / s2,
+            optimize=False,
+        ).fit(X, y)
+
+    def _gbp(
+        self, mean: np.ndarray, var: np.ndarray, bearing: np.ndarray, ls: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        B = np.column_stack([np.cos(bearing), np.sin(bearing)])
+        g = GaussianProcessRegressor(
+            "se",
+            length_scale=[ls, ls],
+            signal_var=float(np.var(mean)) + 1e-6,
+            noise_var=1.0,
+            optimize=False,
+        ).fit(B, mean, noise=var)
+        m2, v2 = g.predict(B, return_var=True)
+        # the smoothed mean's error is still correlated across beams, so the first GP's
+        # variance stays: adding the smoother's own variance keeps the intervals calibrated
+        return m2, v2 + var
+
+    def _select_gbp(
+        self, X: np.ndarray, y: np.ndarray, img: np.ndarray, sub: np.ndarray, width: int
+    ) -> float | None:
+        """Bearing length scale (chord units) with the lowest out-of-fold RMSE on the training
+        images (two folds by image), or None when no smoothing is best."""
+        bearing = np.linspace(-np.pi, np.pi, width, endpoint=False)
+        folds = np.arange(img.max() + 1) % 2
+        err: dict[float | None, list[float]] = {ls: [] for ls in (None, *self.gbp_length_scales)}
+        for f in (0, 1):
+            tr = sub[folds[img[sub]] != f]
+            gp = self._fold_gp(X[tr], y[tr])
+            for i in np.flatnonzero(folds == f):
+                rows = np.flatnonzero(img == i)
+                if len(rows) != width:  # a column without a true range: skip the image
+                    continue
+                m, v = gp.predict(X[rows], return_var=True)
+                v = v + gp.noise_var_
+                for ls in err:
+                    mm = m if ls is None else self._gbp(m, v, bearing, ls)[0]
+                    err[ls].append(float(np.mean((np.clip(mm, 0, None) - y[rows]) ** 2)))
+        scores = {ls: np.mean(e) for ls, e in err.items() if e}
+        self.gbp_cv_rmse_ = {
+            ("none" if k is None else k): float(np.sqrt(v)) for k, v in scores.items()
+        }
+        return min(scores, key=scores.get) if scores else None  # type: ignore[arg-type]
 
     def predict(self, panorama: np.ndarray, bearing: np.ndarray, stamp: float = 0.0) -> RangeScan:
         """Predicted scan with per-beam variance (latent + observation noise)."""
         X = self._project(self._raw([panorama]))
         mean, var = self.gp_.predict(X, return_var=True)
         var = var + self.gp_.noise_var_
-        if self.gbp:
-            B = np.column_stack([np.cos(bearing), np.sin(bearing)])
-            g = GaussianProcessRegressor(
-                "se",
-                length_scale=[0.3, 0.3],
-                signal_var=float(np.var(mean)) + 1e-6,
-                noise_var=1.0,
-                n_restarts=0,
-                seed=self.seed,
+        if self.gbp and getattr(self, "gbp_length_scale_", None) is not None:
+            mean, var = self._gbp(
+                mean, var, np.asarray(bearing, dtype=np.float64), self.gbp_length_scale_
             )
-            g.fit(B, mean, noise=var)
-            mean, v2 = g.predict(B, return_var=True)
-            # the true range scatters around the smooth function by the learnt share of the
-            # first GP's variance
-            var = v2 + g.noise_var_ * var
         mean = np.clip(mean, 0.0, None)
         return RangeScan(
             bearing, mean, var, stamp=stamp, frame_id="panorama", max_range=self.max_range
