@@ -1,6 +1,8 @@
-"""Camera models: pinhole with Brown–Conrady distortion, calibration file I/O."""
+"""Camera models: pinhole with Brown–Conrady distortion, the unified (Mei) catadioptric model,
+calibration file I/O."""
 
 from robopercept.camera.pinhole import PinholeCamera
+from robopercept.camera.unified import UnifiedCamera
 from robopercept.camera.yaml_io import camera_from_dict, load_camera, save_camera
 
-__all__ = ["PinholeCamera", "camera_from_dict", "load_camera", "save_camera"]
+__all__ = ["PinholeCamera", "UnifiedCamera", "camera_from_dict", "load_camera", "save_camera"]
