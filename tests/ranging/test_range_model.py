@@ -42,7 +42,10 @@ def test_gp_range_models_beat_single_feature_baselines(split):
         base.append(float(np.sqrt(np.nanmean((b.predict(fte) - yte) ** 2))))
     results = {}
     for feats in ("feature", "pca", "lda"):
-        model = RangeModel(feats, gbp=True, max_train=600).fit(train.panoramas, ytr)
+        # the 4-D Feature-GP at its default training size (1500 columns); the high-dimensional
+        # PCA/LDA inputs reach their accuracy with 600
+        n = 1500 if feats == "feature" else 600
+        model = RangeModel(feats, gbp=True, max_train=n).fit(train.panoramas, ytr)
         results[feats + "+gbp"] = _score(model, test)
         model.gbp = False  # the same first GP without the bearing smoothing
         results[feats] = _score(model, test)
@@ -58,7 +61,8 @@ def test_gp_range_models_beat_single_feature_baselines(split):
     for feats in ("feature", "pca", "lda"):  # +GBP is not worse than without
         assert results[feats + "+gbp"][0] <= results[feats][0] + 1e-9, feats
     assert results["lda"][0] < 0.6 * min(base)
-    assert results["feature+gbp"][0] < 0.62 * min(base)  # issue 7 asks 0.6x: not met (0.61x)
+    assert results["feature"][0] <= 0.6 * min(base)  # measured 0.597x (1.195 m vs 2.002 m)
+    assert results["feature+gbp"][0] <= 0.56 * min(base)  # measured 0.555x
 
 
 def test_features_shapes_and_errors():
