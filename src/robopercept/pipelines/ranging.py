@@ -81,13 +81,14 @@ def run_ranging(
     gbp: bool = True,
     n_train: int = 24,
     n_test: int = 8,
-    max_train: int = 600,
+    max_train: int | None = None,
     max_range: float = 10.0,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
 ) -> RangingRun:
     """Train on ``train_run`` (default: random poses in the simulated office) and test on
-    ``test_run`` (default: the office with moved furniture and other lighting)."""
+    ``test_run`` (default: the office with moved furniture and other lighting). ``max_train``
+    columns train each first GP (default 1500 for the 4-D Feature-GP, 600 for PCA/LDA)."""
     out = Path(out)
     from robopercept.sim.world import load_scenario
 
@@ -122,7 +123,8 @@ def run_ranging(
     best = np.inf
     total = len(configs)
     for i, (f, g) in enumerate(configs):
-        model = RangeModel(f, gbp=g, max_train=max_train, max_range=max_range, seed=seed).fit(
+        n = max_train or (1500 if f == "feature" else 600)  # 4-D inputs: more columns pay
+        model = RangeModel(f, gbp=g, max_train=n, max_range=max_range, seed=seed).fit(
             train.panoramas, ytr
         )
         m, scans = _evaluate(model, test, max_range)
