@@ -47,10 +47,13 @@ def _chol_with_jitter(K: np.ndarray, jitter: float) -> tuple[np.ndarray, float]:
     j = 0.0
     scale = max(float(np.mean(np.diag(K))), 1e-300)
     for _ in range(12):
-        try:
-            return np.linalg.cholesky(K + j * np.eye(n)), j
-        except np.linalg.LinAlgError:
-            j = jitter * scale if j == 0.0 else j * 10
+        # LAPACK potrf on the transposed (Fortran-ordered) view of the symmetric matrix: no
+        # copy, and a Fortran-ordered factor that potri/potrs then use without copying either
+        A = np.asfortranarray(K + j * np.eye(n)) if j else K.T
+        L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=bool(j))
+        if info == 0:
+            return L, j
+        j = jitter * scale if j == 0.0 else j * 10
     raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {j:.3g}")
 
 
@@ -59,7 +62,6 @@ class _Data:
     X: np.ndarray
     y: np.ndarray
     noise: np.ndarray | None  # per-point variances (heteroscedastic) or None
-    d2: list[np.ndarray] | None = None  # cached per-dimension squared distances
 
 
 def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -162,19 +164,23 @@ class GaussianProcessRegressor:
         Kinv = np.tril(Kinv) + np.tril(Kinv, -1).T
         W = np.outer(alpha, alpha) - Kinv
         g = np.zeros_like(theta)
-        if data.d2 is None:  # per-dimension squared distances depend only on X: computed once
-            data.d2 = [np.subtract.outer(X[:, k], X[:, k]) ** 2 for k in range(d)]
         if self.kernel == "se":
             F = W * Kf
         else:
-            r = np.sqrt(np.maximum(sum(data.d2[k] / ls[k] ** 2 for k in range(d)), 0.0))
+            Xs = X / ls
+            sq = np.sum(Xs**2, 1)
+            r = np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2.0 * Xs @ Xs.T, 0.0))
             if self.kernel == "matern32":
                 F = W * (sf * 3.0 * np.exp(-np.sqrt(3.0) * r))
             else:
                 F = W * (sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r))
-        for k in range(d):
-            g[k] = -0.5 * np.sum(F * data.d2[k]) / ls[k] ** 2
-        g[d] = -0.5 * np.sum(W * Kf)
+        # sum_ij F_ij (x_ik - x_jk)^2 = 2 sum_i x_ik^2 (F 1)_i - 2 x_k^T F x_k for symmetric F:
+        # one matrix product instead of d n x n temporaries (X is centred, so no cancellation)
+        Xc = X - X.mean(axis=0)
+        FX = F @ Xc
+        rs = F.sum(axis=1)
+        g[:d] = -(rs @ Xc**2 - np.einsum("ik,ik->k", Xc, FX)) / ls**2
+        g[d] = -0.5 * float(np.vdot(W, Kf))
         g[d + 1] = -0.5 * np.sum(np.diag(W) * noise)
         return float(nll), g
 
