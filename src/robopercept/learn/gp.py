@@ -28,9 +28,17 @@ def kernel_matrix(
 ) -> np.ndarray:
     """Covariance ``(N, M)`` between rows of ``A`` and ``B``."""
     As, Bs = A / length_scale, B / length_scale
-    d2 = np.maximum(np.sum(As**2, 1)[:, None] + np.sum(Bs**2, 1)[None, :] - 2 * As @ Bs.T, 0.0)
+    # squared distances in place: one BLAS product, no n x m temporaries
+    d2 = As @ Bs.T
+    d2 *= -2.0
+    d2 += np.sum(As**2, 1)[:, None]
+    d2 += np.sum(Bs**2, 1)[None, :]
+    np.maximum(d2, 0.0, out=d2)
     if kind == "se":
-        return signal_var * np.exp(-0.5 * d2)
+        d2 *= -0.5
+        np.exp(d2, out=d2)
+        d2 *= signal_var
+        return d2
     r = np.sqrt(d2)
     if kind == "matern32":
         s = np.sqrt(3.0) * r
@@ -148,7 +156,8 @@ class GaussianProcessRegressor:
         ls, sf, sn = np.exp(theta[:d]), np.exp(theta[d]), np.exp(theta[d + 1])
         Kf = kernel_matrix(self.kernel, X, X, ls, sf)
         noise = sn * (data.noise if data.noise is not None else np.ones(n))
-        K = Kf + np.diag(noise)
+        K = Kf.copy()
+        K.flat[:: n + 1] += noise
         try:
             L, _ = _chol_with_jitter(K, self.jitter)
         except np.linalg.LinAlgError:
@@ -161,8 +170,13 @@ class GaussianProcessRegressor:
         Kinv, info = lapack.dpotri(L, lower=1)
         if info != 0:
             return 1e25, np.zeros_like(theta)
-        Kinv = np.tril(Kinv) + np.tril(Kinv, -1).T
-        W = np.outer(alpha, alpha) - Kinv
+        # potrf(clean=1) zeroed the factor's upper triangle and potri leaves it so: mirror the
+        # lower triangle in place instead of building two triangular copies
+        Kinv += Kinv.T
+        Kinv.flat[:: n + 1] *= 0.5
+        W = np.outer(alpha, alpha)
+        W -= Kinv
+        del Kinv
         g = np.zeros_like(theta)
         if self.kernel == "se":
             F = W * Kf
