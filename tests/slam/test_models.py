@@ -119,3 +119,44 @@ def test_pinhole_pixel_model_jacobians_with_distortion() -> None:
         )
     uv = m.predict(st, lm)
     assert np.all((uv > 0) & (uv < [640, 480]))
+
+
+def test_fastslam2_proposal_equals_the_dense_joint_gaussian() -> None:
+    """The batched information-form proposal and its marginal likelihood (matrix determinant
+    lemma) against an EKF update and the dense joint Gaussian over all sightings."""
+    from scipy.stats import multivariate_normal
+
+    from robopercept.slam.fastslam import FastSlam
+
+    rng = np.random.default_rng(0)
+    sm = RangeBearingModel(0.15, 0.03)
+    fs = FastSlam(np.zeros(3), 4, 2, OdometryMotionModel(), sm, rng)
+    Xh = rng.normal(size=(4, 3)) * 0.1
+    A = rng.normal(size=(4, 3, 3)) * 0.1
+    P = A @ A.transpose(0, 2, 1) + 1e-3 * np.eye(3)
+    fs._Xhat, fs._Pm = Xh.copy(), P.copy()
+    k = 3
+    mu = rng.uniform(2, 5, size=(4, k, 2))
+    Sg = np.tile(np.eye(2) * 0.01, (4, k, 1, 1))
+    z = np.column_stack([rng.uniform(2, 5, k), rng.uniform(-1, 1, k)])
+    y, Hx, _, Q, Qi, ld = fs._innov(
+        np.repeat(Xh, k, 0), mu.reshape(-1, 2), Sg.reshape(-1, 2, 2), np.tile(z, (4, 1))
+    )
+    ll = fs._proposal(
+        y.reshape(4, k, 2),
+        Hx.reshape(4, k, 2, 3),
+        Qi.reshape(4, k, 2, 2),
+        ld.reshape(4, k),
+        np.ones((4, k), bool),
+    )
+    for m in range(4):
+        H = Hx.reshape(4, k, 2, 3)[m].reshape(2 * k, 3)
+        Qb = np.zeros((2 * k, 2 * k))
+        for j in range(k):
+            Qb[2 * j : 2 * j + 2, 2 * j : 2 * j + 2] = Q.reshape(4, k, 2, 2)[m, j]
+        S = H @ P[m] @ H.T + Qb
+        yy = y.reshape(4, k, 2)[m].ravel()
+        Kg = P[m] @ H.T @ np.linalg.inv(S)
+        assert ll[m] == pytest.approx(multivariate_normal(np.zeros(2 * k), S).logpdf(yy), abs=1e-9)
+        assert np.allclose(fs._Xhat[m], Xh[m] + Kg @ yy, atol=1e-12)
+        assert np.allclose(fs._Pm[m], P[m] - Kg @ S @ Kg.T, atol=1e-12)
