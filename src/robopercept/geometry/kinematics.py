@@ -7,7 +7,7 @@ import numpy as np
 from robopercept.core.validate import as_array
 from robopercept.geometry.angles import wrap_angle
 
-__all__ = ["odometry_from_poses", "unicycle_step"]
+__all__ = ["arc_displacement", "odometry_from_poses", "unicycle_step"]
 
 
 def unicycle_step(
@@ -19,17 +19,30 @@ def unicycle_step(
     v = np.broadcast_to(np.asarray(v, dtype=np.float64), (len(p),))
     w = np.broadcast_to(np.asarray(w, dtype=np.float64), (len(p),))
     th = p[:, 2]
+    dx, dy = arc_displacement(th, v, w, dt)
+    return np.stack([p[:, 0] + dx, p[:, 1] + dy, wrap_angle(th + w * dt)], axis=1)
+
+
+def arc_displacement(
+    theta: np.ndarray, v: np.ndarray, w: np.ndarray, dt: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame ``(dx, dy)`` of the unicycle arc from heading ``theta`` with speed ``v`` and
+    turn rate ``w`` held for ``dt`` (all broadcast); radius ``v / w``, and the straight line
+    along the midpoint heading when ``|w dt| < 1e-9`` (exact at w = 0)."""
     dth = w * dt
     small = np.abs(dth) < 1e-9
     safe_w = np.where(small, 1.0, w)
-    # arc: r = v / w; straight-line limit uses the midpoint heading (exact when w = 0)
     dx = np.where(
-        small, v * dt * np.cos(th + 0.5 * dth), v / safe_w * (np.sin(th + dth) - np.sin(th))
+        small,
+        v * dt * np.cos(theta + 0.5 * dth),
+        v / safe_w * (np.sin(theta + dth) - np.sin(theta)),
     )
     dy = np.where(
-        small, v * dt * np.sin(th + 0.5 * dth), -v / safe_w * (np.cos(th + dth) - np.cos(th))
+        small,
+        v * dt * np.sin(theta + 0.5 * dth),
+        -v / safe_w * (np.cos(theta + dth) - np.cos(theta)),
     )
-    return np.stack([p[:, 0] + dx, p[:, 1] + dy, wrap_angle(th + dth)], axis=1)
+    return dx, dy
 
 
 def odometry_from_poses(prev: np.ndarray, cur: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.geometry.angles import wrap_angle
-from robopercept.geometry.kinematics import odometry_from_poses
+from robopercept.geometry.kinematics import arc_displacement, odometry_from_poses
 from robopercept.types import Landmarks, Trajectory
 
 __all__ = ["SlamLog", "compose_odometry", "integrate_velocity", "odometry_between"]
@@ -113,23 +113,11 @@ def integrate_velocity(
     dt = np.diff(t)
     th = start[2] + np.concatenate([[0.0], np.cumsum(w[:-1] * dt)])
 
-    def arc(th0: np.ndarray, vv: np.ndarray, ww: np.ndarray, h: np.ndarray) -> tuple:
-        dth = ww * h
-        small = np.abs(dth) < 1e-9
-        sw = np.where(small, 1.0, ww)
-        dx = np.where(
-            small, vv * h * np.cos(th0 + 0.5 * dth), vv / sw * (np.sin(th0 + dth) - np.sin(th0))
-        )
-        dy = np.where(
-            small, vv * h * np.sin(th0 + 0.5 * dth), -vv / sw * (np.cos(th0 + dth) - np.cos(th0))
-        )
-        return dx, dy
-
-    dx, dy = arc(th[:-1], v[:-1], w[:-1], dt)
+    dx, dy = arc_displacement(th[:-1], v[:-1], w[:-1], dt)
     x = start[0] + np.concatenate([[0.0], np.cumsum(dx)])
     y = start[1] + np.concatenate([[0.0], np.cumsum(dy)])
     q = np.clip(np.asarray(query, dtype=np.float64), t[0], t[-1])
     i = np.clip(np.searchsorted(t, q, side="right") - 1, 0, len(t) - 1)
     h = q - t[i]
-    ex, ey = arc(th[i], v[i], w[i], h)
+    ex, ey = arc_displacement(th[i], v[i], w[i], h)
     return np.column_stack([x[i] + ex, y[i] + ey, wrap_angle(th[i] + w[i] * h)])
