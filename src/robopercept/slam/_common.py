@@ -7,7 +7,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from robopercept.core.errors import InvalidInputError
+from robopercept.filters.gaussian import check_cov
+from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
+from robopercept.types import Landmarks
 
 Progress = Callable[[int, int], None] | None
 
@@ -85,3 +89,25 @@ class GateStreak:
 
     def record(self, lid: int, rejected: bool) -> None:
         self.streak[lid] = self.streak.get(lid, 0) + 1 if rejected else 0
+
+
+def pose_add(a: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """State ``a + d`` with the heading (index 2) wrapped: the ``add`` of the EKF updates."""
+    o = a + d
+    o[2] = wrap_angle(o[2])
+    return o
+
+
+def initial_covariance(initial_cov: object | None) -> np.ndarray:
+    """The start pose's ``(3, 3)`` covariance: ``initial_cov`` checked, or 1e-4 on the diagonal."""
+    if initial_cov is None:
+        return np.diag([1e-4, 1e-4, 1e-4])
+    return check_cov(initial_cov, "initial_cov", 3)
+
+
+def known_map(log: SlamLog, landmarks: Landmarks | None, who: str) -> Landmarks:
+    """``landmarks`` or the log's ground-truth map; localization needs one."""
+    lm = landmarks if landmarks is not None else log.landmarks
+    if lm is None or len(lm) == 0:
+        raise InvalidInputError(f"{who}: {log.name} has no landmark map; pass landmarks=")
+    return lm

@@ -9,9 +9,16 @@ from scipy.stats import chi2
 
 from robopercept.filters.ekf import ekf_update
 from robopercept.filters.gaussian import ensure_pd, symmetrize
-from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
-from robopercept.slam._common import DelayedInit, GateStreak, Progress, count_gaps, screen
+from robopercept.slam._common import (
+    DelayedInit,
+    GateStreak,
+    Progress,
+    count_gaps,
+    initial_covariance,
+    pose_add,
+    screen,
+)
 from robopercept.slam.models import BearingOnlyModel, OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -52,11 +59,7 @@ def ekf_slam(
     streak = GateStreak()
     b = log.burst_bounds()
     x = log.start.copy()
-    P = (
-        np.diag([1e-4, 1e-4, 1e-4])
-        if initial_cov is None
-        else np.asarray(initial_cov, dtype=np.float64)
-    )
+    P = initial_covariance(initial_cov)
     slot: dict[int, int] = {}
     delayed = DelayedInit(init_sightings, init_tol)
     pending: dict[int, list[tuple[np.ndarray, float]]] = {}
@@ -66,11 +69,6 @@ def ekf_slam(
     T = log.steps
     poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
     nis: list[float] = []
-
-    def add(a: np.ndarray, d: np.ndarray) -> np.ndarray:
-        o = a + d
-        o[2] = wrap_angle(o[2])
-        return o
 
     for k in range(T):
         if k:
@@ -136,7 +134,7 @@ def ekf_slam(
                 H,
                 mm.R,
                 residual=mm.residual,
-                add=add,
+                add=pose_add,
                 gate=None if streak.force(lid) else gate,
             )
             streak.record(lid, r.status == "gated")

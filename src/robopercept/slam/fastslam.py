@@ -29,7 +29,14 @@ from robopercept.core.rng import make_rng
 from robopercept.filters.particle import effective_sample_size, normalize_log_weights, resample
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
-from robopercept.slam._common import DelayedInit, Progress, circular_mean_pose, count_gaps, screen
+from robopercept.slam._common import (
+    DelayedInit,
+    Progress,
+    circular_mean_pose,
+    count_gaps,
+    initial_covariance,
+    screen,
+)
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -73,8 +80,9 @@ class FastSlam:
             raise InvalidInputError(f"n_particles: expected >= 1, got {n_particles}")
         self.M, self.version = n_particles, version
         self.motion, self.sensor, self.rng = motion, sensor, rng
-        P0 = np.diag([1e-4, 1e-4, 1e-4]) if initial_cov is None else np.asarray(initial_cov)
-        self.X = rng.multivariate_normal(start, P0, size=n_particles, method="eigh")
+        self.X = rng.multivariate_normal(
+            start, initial_covariance(initial_cov), size=n_particles, method="eigh"
+        )
         self.lw = np.full(n_particles, -np.log(n_particles))
         self.mu = np.zeros((n_particles, capacity, 2))
         self.Sg = np.zeros((n_particles, capacity, 2, 2))

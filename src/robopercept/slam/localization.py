@@ -9,12 +9,20 @@ from scipy.stats import chi2
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
-from robopercept.filters.ekf import ekf_update
-from robopercept.filters.gaussian import ensure_pd
+from robopercept.filters.ekf import ekf_predict, ekf_update
 from robopercept.filters.particle import effective_sample_size, pf_update, resample, roughen
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
-from robopercept.slam._common import GateStreak, Progress, circular_mean_pose, count_gaps, screen
+from robopercept.slam._common import (
+    GateStreak,
+    Progress,
+    circular_mean_pose,
+    count_gaps,
+    initial_covariance,
+    known_map,
+    pose_add,
+    screen,
+)
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -45,11 +53,7 @@ def ekf_localization(
     Landmark position uncertainty (``landmarks.cov``) is added to the measurement noise.
     Sightings with NIS beyond the ``gate_prob`` chi-square quantile are rejected and counted.
     """
-    lm = landmarks if landmarks is not None else log.landmarks
-    if lm is None or len(lm) == 0:
-        raise InvalidInputError(
-            f"ekf_localization: {log.name} has no landmark map; pass landmarks="
-        )
+    lm = known_map(log, landmarks, "ekf_localization")
     motion = motion or OdometryMotionModel()
     sensor = sensor or RangeBearingModel()
     counters: Counter[str] = Counter()
@@ -59,11 +63,7 @@ def ekf_localization(
     count_gaps(log, counters)
     b = log.burst_bounds()
     x = log.start.copy()
-    P = (
-        np.diag([1e-4, 1e-4, 1e-4])
-        if initial_cov is None
-        else np.asarray(initial_cov, dtype=np.float64)
-    )
+    P = initial_covariance(initial_cov)
     gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None
     streak = GateStreak()
     T = log.steps
@@ -72,18 +72,14 @@ def ekf_localization(
     lcov = lm.cov if lm.cov is not None else np.zeros((len(lm), 2, 2))
     R = sensor.R
 
-    def add(a: np.ndarray, d: np.ndarray) -> np.ndarray:
-        o = a + d
-        o[2] = wrap_angle(o[2])
-        return o
-
     for k in range(T):
         if k:
             u = log.odometry[k - 1]
             dt = log.stamp[k] - log.stamp[k - 1]
             G, V = motion.jacobians(x, u, dt)
-            P, _ = ensure_pd(G[0] @ P @ G[0].T + V[0] @ motion.noise_cov(u, dt) @ V[0].T)
-            x = motion.predict(x, u)[0]
+            x, P = ekf_predict(
+                x, P, motion.predict(x, u)[0], G[0], V[0] @ motion.noise_cov(u, dt) @ V[0].T
+            )
         for i in range(b[k], b[k + 1]):
             if not use[i]:
                 continue
@@ -99,7 +95,7 @@ def ekf_localization(
                 Hx[0],
                 Ri,
                 residual=sensor.residual,
-                add=add,
+                add=pose_add,
                 gate=None if streak.force(int(col[i])) else gate,
             )
             streak.record(int(col[i]), r.status == "gated")
@@ -132,9 +128,7 @@ def monte_carlo_localization(
     """MCL with a likelihood mixture (Gaussian + ``outlier_prob`` uniform over the sensor range),
     resampling when ESS drops below ``ess_threshold * n_particles``. All sightings of one step are
     scored jointly, vectorised over particles and sightings."""
-    lm = landmarks if landmarks is not None else log.landmarks
-    if lm is None or len(lm) == 0:
-        raise InvalidInputError(f"monte_carlo_localization: {log.name} has no landmark map")
+    lm = known_map(log, landmarks, "monte_carlo_localization")
     if n_particles < 1:
         raise InvalidInputError(f"n_particles: expected >= 1, got {n_particles}")
     motion = motion or OdometryMotionModel()
@@ -146,8 +140,9 @@ def monte_carlo_localization(
     use = ok & (col >= 0)
     count_gaps(log, counters)
     b = log.burst_bounds()
-    P0 = np.diag([1e-4, 1e-4, 1e-4]) if initial_cov is None else np.asarray(initial_cov)
-    X = rng.multivariate_normal(log.start, P0, size=n_particles, method="eigh")
+    X = rng.multivariate_normal(
+        log.start, initial_covariance(initial_cov), size=n_particles, method="eigh"
+    )
     lw = np.full(n_particles, -np.log(n_particles))
     sr, sb = sensor.sigma_range, sensor.sigma_bearing
     zmax = float(np.nanmax(log.meas_z[:, 0])) if len(log.meas_z) else 10.0
