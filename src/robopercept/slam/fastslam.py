@@ -161,11 +161,21 @@ class FastSlam:
         self._Xhat, self._Pm = mean, Sx
         return ll
 
-    def _update_landmarks(self, rows: np.ndarray, cols: np.ndarray, z: np.ndarray) -> np.ndarray:
+    def _update_landmarks(
+        self,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        z: np.ndarray,
+        pre: tuple[np.ndarray, ...] | None = None,
+    ) -> np.ndarray:
         """EKF update of landmark ``cols`` in particles ``rows`` (flat, unique pairs) with ``z``
-        at the current poses; returns the log-likelihood per pair."""
+        at the current poses; returns the log-likelihood per pair. ``pre`` = ``(y, H_m, Q^-1,
+        log det Q)`` of these pairs when the caller already has them at the current poses."""
         mu, Sg = self.mu[rows, cols], self.Sg[rows, cols]
-        y, _, Hm, _, Qi, logdet = self._innov(self.X[rows], mu, Sg, z)
+        if pre is None:
+            y, _, Hm, _, Qi, logdet = self._innov(self.X[rows], mu, Sg, z)
+        else:
+            y, Hm, Qi, logdet = pre
         K = Sg @ np.swapaxes(Hm, 1, 2) @ Qi
         self.mu[rows, cols] = mu + np.einsum("nij,nj->ni", K, y)
         IKH = np.eye(2) - K @ Hm
@@ -198,7 +208,7 @@ class FastSlam:
             sh = (M, k)
             fs2 = self.version == 2 and self._Xhat is not None
             X = np.repeat(self._Xhat if fs2 else self.X, k, axis=0)  # type: ignore[arg-type]
-            y, Hx, _, Q, Qi, logdet = self._innov(
+            y, Hx, Hm, Q, Qi, logdet = self._innov(
                 X,
                 self.mu[:, oc].reshape(-1, 2),
                 self.Sg[:, oc].reshape(-1, 2, 2),
@@ -239,7 +249,9 @@ class FastSlam:
                 ll = np.zeros(M)
             flat = np.flatnonzero(inl.ravel())
             rows, cc = flat // k, oc[flat % k]
-            l1 = self._update_landmarks(rows, cc, oz[flat % k])
+            # FastSLAM 1.0 keeps the poses the innovations were computed at: reuse them
+            pre = None if fs2 else (y[flat], Hm[flat], Qi[flat], logdet[flat])
+            l1 = self._update_landmarks(rows, cc, oz[flat % k], pre)
             if self.version == 1:
                 ll = ll + np.bincount(rows, weights=l1, minlength=M)
             self._reweight(ll + pen)
@@ -270,7 +282,7 @@ class FastSlam:
             self._Xhat, self._Pm = self.X.copy(), np.zeros((M, 3, 3)) + 1e-10 * np.eye(3)
         X = self._Xhat if self.version == 2 else self.X
         Xr = np.repeat(X, C, axis=0)
-        y, Hx, _, Q, Qi, logdet = self._innov(
+        y, Hx, Hm, Q, Qi, logdet = self._innov(
             Xr,
             self.mu[:, :C].reshape(-1, 2),
             self.Sg[:, :C].reshape(-1, 2, 2),
@@ -300,7 +312,9 @@ class FastSlam:
             self._Xhat, self._Pm = self.X, np.zeros((M, 3, 3)) + 1e-10 * np.eye(3)
         rows = np.flatnonzero(match)
         if len(rows):
-            l1 = self._update_landmarks(rows, best[rows], np.tile(z, (len(rows), 1)))
+            s1 = rows * C + best[rows]
+            pre = None if self.version == 2 else (y[s1], Hm[s1], Qi[s1], logdet[s1])
+            l1 = self._update_landmarks(rows, best[rows], np.tile(z, (len(rows), 1)), pre)
             if self.version == 1:
                 ll[rows] = l1
         newr = np.flatnonzero(~match)
