@@ -19,6 +19,7 @@ from robopercept.eval.trajectory import (
     relative_pose_error,
     umeyama,
 )
+from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.mrclam import load_mrclam
 from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
@@ -96,9 +97,7 @@ def slam_metrics(log: SlamLog, res: SlamResult) -> dict[str, float]:
         m["dead_reckoning_ate_rmse_m"] = dr.rmse
         filt = res.filtered or res.trajectory
         if filt.cov is not None:
-            e = filt.poses - log.truth.poses
-            e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
-            n = nees(e, filt.cov)
+            n = _step_nees(filt, log.truth)
             lo, hi = mean_nees_interval(3, len(n))
             m.update(nees_mean=float(n.mean()), nees_lo95=lo, nees_hi95=hi)
         if res.filtered is not None:
@@ -117,13 +116,26 @@ def slam_metrics(log: SlamLog, res: SlamResult) -> dict[str, float]:
     return m
 
 
+def _step_nees(filt: Trajectory, truth: Trajectory) -> np.ndarray:
+    """Per-step NEES of a filtered SE(2) trajectory against truth at the same stamps."""
+    e = filt.poses - truth.poses
+    e[:, 2] = wrap_angle(e[:, 2])
+    return nees(e, filt.cov)  # type: ignore[arg-type]
+
+
 def _plots(log: SlamLog, res: SlamResult, section: object) -> None:
     s = section
     slam = res.method not in LOCALIZATION
     est = res.trajectory
     truth = log.truth
-    if truth is not None and slam:
-        est = absolute_trajectory_error(res.trajectory, truth, "rigid").aligned
+    # one alignment for the map plot, the landmarks and the error panel
+    a = (
+        None
+        if truth is None
+        else absolute_trajectory_error(res.trajectory, truth, "rigid" if slam else "none")
+    )
+    if a is not None and slam:
+        est = a.aligned
     fig, ax = new_figure(size=(7.5, 6.0))
     dr = log.dead_reckoning()
     ax.plot(dr.xy[:, 0], dr.xy[:, 1], color="0.6", lw=0.8, label="dead reckoning")
@@ -136,8 +148,8 @@ def _plots(log: SlamLog, res: SlamResult, section: object) -> None:
     ax.plot(est.xy[:, 0], est.xy[:, 1], "C0-", lw=1.0, label=res.method)
     if log.landmarks is not None:
         ax.plot(*log.landmarks.pos.T, "k^", ms=6, mfc="none", label="true landmarks")
-    if slam and len(res.landmarks) and truth is not None and log.landmarks is not None:
-        al = absolute_trajectory_error(res.trajectory, truth, "rigid")
+    if slam and len(res.landmarks) and a is not None and log.landmarks is not None:
+        al = a
         lm = res.landmarks.pos @ al.rotation.T + al.translation
         ax.plot(*lm.T, "C3+", ms=7, label="estimated landmarks")
         if res.landmarks.cov is not None:
@@ -156,10 +168,9 @@ def _plots(log: SlamLog, res: SlamResult, section: object) -> None:
     s.figure(
         save_figure(fig), "Trajectory (SLAM: after SE(2) alignment) and map; landmark 95 % ellipses"
     )  # type: ignore[attr-defined]
-    if truth is None:
+    if truth is None or a is None:
         return
     fig, axs = new_figure(2, 1, size=(7.5, 4.5))
-    a = absolute_trajectory_error(res.trajectory, truth, "rigid" if slam else "none")
     d = absolute_trajectory_error(dr, truth, "none")
     axs[0].plot(truth.stamp, d.errors, color="0.6", lw=0.8, label="dead reckoning")
     axs[0].plot(a.aligned.stamp, a.errors, "C0-", lw=0.8, label=res.method)
@@ -171,9 +182,7 @@ def _plots(log: SlamLog, res: SlamResult, section: object) -> None:
     axs[0].legend(fontsize=7)
     filt = res.filtered or res.trajectory
     if filt.cov is not None:
-        e = filt.poses - truth.poses
-        e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
-        n = nees(e, filt.cov)
+        n = _step_nees(filt, truth)
         axs[1].plot(filt.stamp, n, "C2-", lw=0.5)
         axs[1].axhline(3.0, color="k", lw=0.8)
         axs[1].set_yscale("log")
