@@ -35,7 +35,7 @@ def circular_mean_pose(states: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, n
     mx = w @ states[:, :2]
     th = np.arctan2(w @ np.sin(states[:, 2]), w @ np.cos(states[:, 2]))
     d = states - np.array([mx[0], mx[1], th])
-    d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
+    d[:, 2] = wrap_angle(d[:, 2])
     cov = (d * w[:, None]).T @ d
     cov = 0.5 * (cov + cov.T) + 1e-12 * np.eye(3)
     return np.array([mx[0], mx[1], th]), cov

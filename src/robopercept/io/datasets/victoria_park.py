@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
 
 __all__ = ["load_victoria_park", "read_victoria_gps"]
@@ -110,9 +111,9 @@ def load_victoria_park(path: str | os.PathLike[str]) -> SlamLog:
     trans = np.hypot(d[:, 0], d[:, 1])
     rot1 = np.where(trans > 1e-9, np.arctan2(d[:, 1], d[:, 0]), 0.0)
     back = np.abs(rot1) > 0.5 * np.pi
-    rot1 = np.where(back, np.angle(np.exp(1j * (rot1 + np.pi))), rot1)
+    rot1 = np.where(back, wrap_angle(rot1 + np.pi), rot1)
     trans = np.where(back, -trans, trans)
-    rot2 = np.angle(np.exp(1j * (d[:, 2] - rot1)))
+    rot2 = wrap_angle(d[:, 2] - rot1)
     counters = {"sightings_unknown_pose": 0}
     rows = []
     for pid, k, x, y in lms:
