@@ -56,6 +56,20 @@ def test_analytic_gradient(kind):
     np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("kind", ["se", "matern52"])
+def test_analytic_gradient_heteroscedastic(kind):
+    from scipy.optimize import approx_fprime
+
+    noise = np.random.default_rng(5).uniform(0.5, 3.0, 80)
+    gp = GaussianProcessRegressor(kind, length_scale=[1.0, 1.0], optimize=False).fit(
+        X[:80], Y[:80], noise=noise
+    )
+    theta = np.log([0.7, 1.3, 1.2, 0.08])
+    _, g = gp._nll(theta, gp._data)
+    num = approx_fprime(theta, lambda t: gp._nll(t, gp._data, grad=False)[0], 1e-6)
+    np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-4)
+
+
 def test_learns_known_hyperparameters():
     rng = np.random.default_rng(3)
     Xs = rng.uniform(0, 10, (600, 2))

@@ -7,11 +7,13 @@ beyond 10^4. scikit-learn contract: ``fit(X, y)`` returns self, ``predict(X, ret
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import cho_solve, lapack, solve_triangular
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
@@ -21,6 +23,10 @@ __all__ = ["GaussianProcessRegressor", "SparseGPRegressor", "kernel_matrix"]
 
 KERNELS = ("se", "matern32", "matern52")
 _LOG_BOUNDS = (-11.5, 11.5)  # e^±11.5 ~ 1e±5
+# Below this many training points the hyperparameter search runs BLAS on one thread: on the
+# 2-core reference machine OpenBLAS's threads cost more than they gain there (n = 1000: 37 ms
+# vs 61 ms median per likelihood evaluation) and make timings erratic; from 2000 on they pay.
+_SINGLE_THREAD_BELOW = 1500
 
 
 def kernel_matrix(
@@ -47,6 +53,13 @@ def kernel_matrix(
         s = np.sqrt(5.0) * r
         return signal_var * (1 + s + s * s / 3) * np.exp(-s)
     raise InvalidInputError(f"kernel: expected one of {', '.join(KERNELS)}, got {kind!r}")
+
+
+def _matern_r(X: np.ndarray, ls: np.ndarray) -> np.ndarray:
+    """Pairwise scaled distances ``(N, N)`` of the rows of ``X``."""
+    Xs = X / ls
+    sq = np.sum(Xs**2, 1)
+    return np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2.0 * Xs @ Xs.T, 0.0))
 
 
 def _chol_with_jitter(K: np.ndarray, jitter: float) -> tuple[np.ndarray, float]:
@@ -156,46 +169,57 @@ class GaussianProcessRegressor:
         ls, sf, sn = np.exp(theta[:d]), np.exp(theta[d]), np.exp(theta[d + 1])
         Kf = kernel_matrix(self.kernel, X, X, ls, sf)
         noise = sn * (data.noise if data.noise is not None else np.ones(n))
-        K = Kf.copy()
-        K.flat[:: n + 1] += noise
+        # the noise goes onto Kf's diagonal for the factorisation (which copies) and comes off
+        # again afterwards: one n x n array fewer than factorising a copy
+        kdiag = Kf.diagonal().copy()
+        Kf.flat[:: n + 1] += noise
         try:
-            L, _ = _chol_with_jitter(K, self.jitter)
+            L, _ = _chol_with_jitter(Kf, self.jitter)
         except np.linalg.LinAlgError:
             return 1e25, np.zeros_like(theta)
-        alpha = cho_solve((L, True), y)
-        nll = 0.5 * y @ alpha + np.sum(np.log(np.diag(L))) + 0.5 * n * np.log(2 * np.pi)
+        finally:
+            Kf.flat[:: n + 1] = kdiag
+        alpha, _ = lapack.dpotrs(L, y[:, None], lower=1)
+        alpha = alpha[:, 0]
+        logdet = np.sum(np.log(np.diag(L)))
+        nll = 0.5 * y @ alpha + logdet + 0.5 * n * np.log(2 * np.pi)
         if not grad:
             return float(nll), np.zeros_like(theta)
-        # K^-1 from the Cholesky factor (LAPACK potri: a third of the work of solving for I)
-        Kinv, info = lapack.dpotri(L, lower=1)
+        # K^-1 from the Cholesky factor (LAPACK potri: a third of the work of solving for I),
+        # in place of the factor. potrf(clean=1) zeroed the upper triangle and potri leaves it
+        # so; the transposed view is C-ordered and upper triangular.
+        Kl, info = lapack.dpotri(L, lower=1, overwrite_c=1)
         if info != 0:
             return 1e25, np.zeros_like(theta)
-        # potrf(clean=1) zeroed the factor's upper triangle and potri leaves it so: mirror the
-        # lower triangle in place instead of building two triangular copies
-        Kinv += Kinv.T
-        Kinv.flat[:: n + 1] *= 0.5
-        W = np.outer(alpha, alpha)
-        W -= Kinv
-        del Kinv
+        U = Kl.T
         g = np.zeros_like(theta)
+        # dK/dtheta = M * (pairwise squared scaled distance terms), with M = Kf for SE
         if self.kernel == "se":
-            F = W * Kf
+            M = Kf
         else:
-            Xs = X / ls
-            sq = np.sum(Xs**2, 1)
-            r = np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2.0 * Xs @ Xs.T, 0.0))
+            r = _matern_r(X, ls)
             if self.kernel == "matern32":
-                F = W * (sf * 3.0 * np.exp(-np.sqrt(3.0) * r))
+                M = sf * 3.0 * np.exp(-np.sqrt(3.0) * r)
             else:
-                F = W * (sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r))
+                M = sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r)
+        # W = alpha alpha^T - K^-1 is never formed: the alpha part is matrix-vector products, the
+        # K^-1 part uses the triangle G = U * M and its transpose (no n x n mirroring)
+        kinv_diag = U.diagonal().copy()
+        kinv_kf = 2.0 * float(np.vdot(U, Kf)) - float(kinv_diag @ kdiag)
+        G = U
+        G *= M
+        gd = G.diagonal().copy()
         # sum_ij F_ij (x_ik - x_jk)^2 = 2 sum_i x_ik^2 (F 1)_i - 2 x_k^T F x_k for symmetric F:
-        # one matrix product instead of d n x n temporaries (X is centred, so no cancellation)
+        # matrix products instead of d n x n temporaries (X is centred, so no cancellation)
         Xc = X - X.mean(axis=0)
-        FX = F @ Xc
-        rs = F.sum(axis=1)
+        aX = alpha[:, None] * Xc
+        FX = alpha[:, None] * (M @ aX) - (G @ Xc + G.T @ Xc - gd[:, None] * Xc)
+        Ma = M @ alpha
+        rs = alpha * Ma - (G.sum(axis=1) + G.sum(axis=0) - gd)
         g[:d] = -(rs @ Xc**2 - np.einsum("ik,ik->k", Xc, FX)) / ls**2
-        g[d] = -0.5 * float(np.vdot(W, Kf))
-        g[d + 1] = -0.5 * np.sum(np.diag(W) * noise)
+        aKa = float(alpha @ Ma) if self.kernel == "se" else float(alpha @ (Kf @ alpha))
+        g[d] = -0.5 * (aKa - kinv_kf)
+        g[d + 1] = -0.5 * float(np.sum((alpha**2 - kinv_diag) * noise))
         return float(nll), g
 
     def log_marginal_likelihood(
@@ -233,18 +257,20 @@ class GaussianProcessRegressor:
                 for _ in range(self.n_restarts)
             ]
             best = None
-            for t0 in starts:
-                res = minimize(
-                    self._nll,
-                    np.clip(t0, *_LOG_BOUNDS),
-                    args=(self._data,),
-                    jac=True,
-                    method="L-BFGS-B",
-                    bounds=[_LOG_BOUNDS] * len(theta),
-                    options={"maxiter": self.max_iter},
-                )
-                if best is None or res.fun < best.fun:
-                    best = res
+            small = len(Xa) < _SINGLE_THREAD_BELOW
+            with threadpool_limits(1, "blas") if small else contextlib.nullcontext():
+                for t0 in starts:
+                    res = minimize(
+                        self._nll,
+                        np.clip(t0, *_LOG_BOUNDS),
+                        args=(self._data,),
+                        jac=True,
+                        method="L-BFGS-B",
+                        bounds=[_LOG_BOUNDS] * len(theta),
+                        options={"maxiter": self.max_iter},
+                    )
+                    if best is None or res.fun < best.fun:
+                        best = res
             theta = best.x
             self.optimizer_status_ = str(best.message)
         self.theta_ = theta
