@@ -55,13 +55,32 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
             assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
 
 
-def test_victoria_park_fastslam2_whole_log() -> None:
+def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
     log = load_victoria_park(need_dataset("victoria_park"))
+    dr, _, _, _ = gps_rms(log.dead_reckoning(), log.gps)
+    assert dr > 80.0  # dead reckoning is ~92 m RMS from GPS
     res = run_slam(log, "fastslam2", n_particles=50, seed=0)
     assert np.all(np.isfinite(res.trajectory.poses))
     assert len(res.landmarks) == 151
     assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
     rms, med, _, _ = gps_rms(res.trajectory, log.gps)
-    dr, _, _, _ = gps_rms(log.dead_reckoning(), log.gps)
-    assert dr > 80.0  # dead reckoning is ~92 m RMS from GPS
-    assert rms < 12.0 and med < 8.0, (rms, med)  # seed 0 reaches 8.1 m RMS, 6.6 m median
+    assert rms < 8.0 and med < 6.0, (rms, med)  # seed 0 reaches 5.8 m RMS, 5.0 m median
+    # batch least squares from there: the reference solution (GPS itself is good to ~5 m)
+    ls = run_slam(log, "least-squares", init=res)
+    rms_ls, med_ls, _, _ = gps_rms(ls.trajectory, log.gps)
+    assert rms_ls < 5.6 and med_ls < 4.5, (rms_ls, med_ls)  # 5.30 / 4.24 m
+    assert ls.counters["iterations"] < 50
+    m, k, _ = landmark_rmse(res.landmarks, ls.landmarks)
+    assert k == 151 and m < 4.0, m  # FastSLAM's map vs the smoothed one after alignment
+
+
+def test_victoria_park_fastslam2_unknown_association() -> None:
+    """Tree ids withheld: the whole log runs, ends far closer to GPS than dead reckoning, but
+    maps duplicates where loops close under drift (about 150 trees exist)."""
+    log = load_victoria_park(need_dataset("victoria_park"))
+    res = run_slam(log, "fastslam2", n_particles=50, seed=0, known_association=False)
+    assert np.all(np.isfinite(res.trajectory.poses))
+    assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
+    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
+    assert rms < 22.0 and med < 18.0, (rms, med)  # seed 0: 17.6 m RMS, 15.7 m median
+    assert 140 <= len(res.landmarks) <= 300, len(res.landmarks)  # seed 0: 269

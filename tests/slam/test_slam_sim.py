@@ -63,6 +63,35 @@ def test_fastslam_within_2x_of_ekf_slam_and_maps_every_landmark(office: SlamLog)
     assert ek.counters["final_cov_repaired"] == 0
 
 
+def test_least_squares_smoothing_beats_the_filters(office: SlamLog) -> None:
+    """Batch smoothing from dead reckoning: better than EKF-SLAM (a filter) on the same log,
+    converged, and the landmark covariances cover the map error."""
+    from robopercept.slam import least_squares_slam
+
+    motion, sensor, _ = default_models(office)
+    ls = least_squares_slam(office, motion, sensor)
+    ek = run_slam(office, "ekf-slam")
+    a_ls = absolute_trajectory_error(ls.trajectory, office.truth, "rigid").rmse
+    a_ek = absolute_trajectory_error(ek.trajectory, office.truth, "rigid").rmse
+    assert a_ls < 0.05 and a_ls < a_ek, (a_ls, a_ek)
+    r, k, _ = landmark_rmse(ls.landmarks, office.landmarks)
+    assert k == len(np.unique(office.meas_id)) and r < 0.05
+    assert ls.counters["iterations"] < 50
+    assert np.all(np.linalg.eigvalsh(ls.landmarks.cov) > 0)
+    # initialised from a filter it reaches the same optimum
+    ls2 = least_squares_slam(office, motion, sensor, init=ek)
+    assert ls2.meta["cost"] == pytest.approx(ls.meta["cost"], rel=1e-6)
+
+
+def test_least_squares_rejects_a_wrong_init(office: SlamLog) -> None:
+    from robopercept.slam import least_squares_slam
+    from robopercept.types import Trajectory
+
+    bad = Trajectory(office.stamp[:10], office.truth.poses[:10])
+    with pytest.raises(InvalidInputError, match="init"):
+        least_squares_slam(office, init=bad)
+
+
 def test_fastslam2_unknown_association_on_simulation(office: SlamLog) -> None:
     fs = run_slam(office, "fastslam2", n_particles=50, known_association=False, init_sightings=1)
     a = absolute_trajectory_error(fs.trajectory, office.truth, "rigid").rmse

@@ -448,7 +448,9 @@ def range_cmd(
 @click.argument("dataset", required=False, type=click.Path(exists=True, path_type=Path))
 @click.option(
     "--method",
-    type=click.Choice(["dead-reckoning", "ekf-loc", "mcl", "ekf-slam", "fastslam1", "fastslam2"]),
+    type=click.Choice(
+        ["dead-reckoning", "ekf-loc", "mcl", "ekf-slam", "fastslam1", "fastslam2", "least-squares"]
+    ),
     default="fastslam2",
     show_default=True,
 )

@@ -1,4 +1,5 @@
-"""Localization and SLAM: EKF localization, MCL, EKF-SLAM, FastSLAM 1.0/2.0."""
+"""Localization and SLAM: EKF localization, MCL, EKF-SLAM, FastSLAM 1.0/2.0, batch
+least-squares smoothing."""
 
 from robopercept.slam.ekf_slam import ekf_slam
 from robopercept.slam.fastslam import FastSlam, fastslam
@@ -12,6 +13,7 @@ from robopercept.slam.models import (
 )
 from robopercept.slam.result import SlamResult
 from robopercept.slam.run import METHODS, default_models, run_slam
+from robopercept.slam.smoothing import least_squares_slam
 
 __all__ = [
     "METHODS",
@@ -26,6 +28,7 @@ __all__ = [
     "ekf_localization",
     "ekf_slam",
     "fastslam",
+    "least_squares_slam",
     "monte_carlo_localization",
     "run_slam",
 ]

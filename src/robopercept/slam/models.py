@@ -60,16 +60,22 @@ class OdometryMotionModel:
             [s[:, 0] + t * np.cos(h), s[:, 1] + t * np.sin(h), wrap_angle(h + r2)]
         )
 
-    def noise_cov(self, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
-        """Diagonal control-space covariance ``(3, 3)`` of ``(rot1, trans, rot2)``."""
+    def noise_var(self, control: np.ndarray, dt: float | np.ndarray = 0.0) -> np.ndarray:
+        """Variances of ``(rot1, trans, rot2)`` for controls ``(..., 3)``, shape ``(..., 3)``."""
         a1, a2, a3, a4 = self.alpha
-        r1, t, r2 = np.abs(np.asarray(control, dtype=np.float64))
-        var = np.array(
-            [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2]
+        u = np.abs(np.asarray(control, dtype=np.float64))
+        r1, t, r2 = u[..., 0], u[..., 1], u[..., 2]
+        var = np.stack(
+            [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2],
+            axis=-1,
         )
         still = r1 + t + r2 < 1e-9  # no commanded motion: the robot is standing still
-        tv = np.asarray(self.time_var) * (self.still_scale if still else 1.0)
-        return np.diag(var + dt * tv)
+        scale = np.where(still, self.still_scale, 1.0) * np.asarray(dt, dtype=np.float64)
+        return var + scale[..., None] * np.asarray(self.time_var)
+
+    def noise_cov(self, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """Diagonal control-space covariance ``(3, 3)`` of ``(rot1, trans, rot2)``."""
+        return np.diag(self.noise_var(np.asarray(control, dtype=np.float64).reshape(3), dt))
 
     def sample(
         self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator

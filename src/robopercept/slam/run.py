@@ -14,10 +14,19 @@ from robopercept.slam.fastslam import fastslam
 from robopercept.slam.localization import ekf_localization, monte_carlo_localization
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
+from robopercept.slam.smoothing import least_squares_slam
 
 __all__ = ["METHODS", "default_models", "run_slam"]
 
-METHODS = ("dead-reckoning", "ekf-loc", "mcl", "ekf-slam", "fastslam1", "fastslam2")
+METHODS = (
+    "dead-reckoning",
+    "ekf-loc",
+    "mcl",
+    "ekf-slam",
+    "fastslam1",
+    "fastslam2",
+    "least-squares",
+)
 
 
 def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel, dict[str, Any]]:
@@ -26,7 +35,13 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
     * MRCLAM: odometry is *commanded* velocity, so most of the error is time-based
       (``time_var``); range errors have heavy tails (MAD 0.09-0.13 m, std 0.14-0.17 m against
       Vicon), hence ``sigma_range`` 0.25 m; bearing 0.03 rad.
-    * Victoria Park: relative-pose odometry of 0.58 m steps, trees at 4.6-20.7 m.
+    * Victoria Park: relative-pose odometry of 0.58 m steps, trees at 4.6-20.7 m. Calibrated
+      from the residuals of a batch least-squares solution of the whole log (known
+      association; 4.9 m RMS from GPS, about the GPS's own error): per step the odometry is
+      off by 1-2 mm in position and 2.3 mrad sd in heading, but the heading error is
+      correlated (lag-1 autocorrelation 0.93) and scales with the turn (4 %), so the heading
+      noise is inflated to ~0.01 rad per step; tree sightings have 0.17 m range and 0.023 rad
+      bearing sd with heavy tails (MAD 0.07 m, 0.006 rad).
     * Simulated runs: the simulator's own alpha and sensor sigmas (from ``meta``).
     """
     src = log.meta.get("source")
@@ -38,8 +53,8 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
         )
     if src == "victoria_park":
         return (
-            OdometryMotionModel((0.05, 0.005, 0.05, 0.005)),
-            RangeBearingModel(1.0, 0.035),
+            OdometryMotionModel((0.0025, 1.5e-4, 3e-4, 1e-4)),
+            RangeBearingModel(0.3, 0.02),
             {"init_sightings": 1},
         )
     if src == "simulated":
@@ -64,7 +79,11 @@ def run_slam(
     progress: Progress = None,
     **options: Any,
 ) -> SlamResult:
-    """Run ``method`` (one of :data:`METHODS`) on ``log`` with :func:`default_models`."""
+    """Run ``method`` (one of :data:`METHODS`) on ``log`` with :func:`default_models`.
+
+    ``least-squares`` is batch smoothing started from ``init=`` (a result or trajectory) or, by
+    default, from a FastSLAM 2.0 run with ``n_particles``; that run is kept in
+    ``result.filtered``."""
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     motion, sensor, extra = default_models(log)
@@ -87,6 +106,17 @@ def run_slam(
             progress=progress,
             **kw,
         )
+    if method == "least-squares":
+        if not known_association:
+            raise InvalidInputError("least-squares: needs known data association")
+        init = kw.pop("init", None)
+        if init is None:  # start from FastSLAM 2.0: dead reckoning can be too far off (92 m)
+            init = fastslam(
+                log, 2, n_particles, True, motion, sensor, seed=seed, progress=progress, **kw
+            )
+        res = least_squares_slam(log, motion, sensor, init=init)
+        res.filtered = init.trajectory if isinstance(init, SlamResult) else None
+        return res
     if method == "ekf-slam":
         if not known_association:
             raise InvalidInputError(
