@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from tests.conftest import need_dataset
 
+from robopercept.eval.association import association_scores
 from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse
 from robopercept.io.datasets.mrclam import load_mrclam
 from robopercept.io.datasets.victoria_park import load_victoria_park
@@ -84,3 +85,7 @@ def test_victoria_park_fastslam2_unknown_association() -> None:
     rms, med, _, _ = gps_rms(res.trajectory, log.gps)
     assert rms < 22.0 and med < 18.0, (rms, med)  # seed 0: 17.6 m RMS, 15.7 m median
     assert 140 <= len(res.landmarks) <= 300, len(res.landmarks)  # seed 0: 269
+    sc = association_scores(res.meta["association"], log.meas_id)
+    # seed 0: 94.6 % of sightings sit with their own tree's majority, 67.8 % in their tree's
+    # main landmark; 84 trees are split (duplicates after long loops), 31 landmarks merged
+    assert sc.purity > 0.92 and sc.completeness > 0.62, sc

@@ -10,9 +10,11 @@ import pytest
 from scipy.stats import chi2
 
 from robopercept.errors import InvalidInputError
+from robopercept.eval.association import association_scores
 from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse, nees
 from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
+from robopercept.pipelines.slam import slam_metrics
 from robopercept.sim.run import SimConfig, simulate
 from robopercept.slam import ekf_localization, ekf_slam, fastslam, run_slam
 from robopercept.slam.run import default_models
@@ -97,6 +99,12 @@ def test_fastslam2_unknown_association_on_simulation(office: SlamLog) -> None:
     a = absolute_trajectory_error(fs.trajectory, office.truth, "rigid").rmse
     assert a < 0.1
     assert len(fs.landmarks) == len(np.unique(office.meas_id))  # no duplicates, none missed
+    sc = association_scores(fs.meta["association"], office.meas_id)
+    assert sc.purity > 0.99 and sc.completeness > 0.99 and sc.split == sc.merged == 0, sc
+    # the report names mapped landmarks by their sightings' true ids and scores the map
+    m = slam_metrics(office, fs)
+    assert m["association_purity"] == sc.purity and m["landmarks_matched"] == sc.n_true
+    assert m["landmark_rmse_m"] < 0.1
 
 
 def test_mcl_localizes(office: SlamLog) -> None:

@@ -11,6 +11,7 @@ import numpy as np
 
 from robopercept.core.atomic import atomic_write_text
 from robopercept.core.errors import InvalidInputError
+from robopercept.eval.association import association_scores, majority_ids
 from robopercept.eval.trajectory import (
     absolute_trajectory_error,
     landmark_rmse,
@@ -28,7 +29,7 @@ from robopercept.io.tum import write_tum
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.slam.result import SlamResult
 from robopercept.slam.run import METHODS, run_slam
-from robopercept.types import Trajectory
+from robopercept.types import Landmarks, Trajectory
 from robopercept.viz import Report, new_figure, save_figure
 
 __all__ = ["SlamRun", "load_slam_dataset", "run_slam_pipeline", "slam_metrics"]
@@ -104,8 +105,23 @@ def slam_metrics(log: SlamLog, res: SlamResult) -> dict[str, float]:
             m["ate_rmse_filtered_m"] = absolute_trajectory_error(
                 res.filtered, log.truth, "rigid" if slam else "none"
             ).rmse
-    if slam and log.landmarks is not None and len(res.landmarks):
-        r, k, _ = landmark_rmse(res.landmarks, log.landmarks)
+    lm = res.landmarks
+    assoc = res.meta.get("association")
+    if assoc is not None and np.any(log.meas_id >= 0):
+        # unknown association: score the labels against the log's ids, and name each mapped
+        # landmark by the true id most of its sightings carry (duplicates left out)
+        sc = association_scores(assoc, log.meas_id)
+        m.update(
+            association_purity=sc.purity,
+            association_completeness=sc.completeness,
+            landmarks_split=sc.split,
+            landmarks_merged=sc.merged,
+        )
+        ids = majority_ids(lm.ids, assoc, log.meas_id)
+        keep = ids >= 0
+        lm = Landmarks(ids[keep], xy=lm.xy[keep], cov=None if lm.cov is None else lm.cov[keep])
+    if slam and log.landmarks is not None and len(lm):
+        r, k, _ = landmark_rmse(lm, log.landmarks)
         m.update(landmark_rmse_m=r, landmarks_matched=k)
     if log.gps is not None and len(log.gps) > 2:
         rms, med, _, _ = gps_rms(res.trajectory, log.gps)

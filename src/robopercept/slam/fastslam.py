@@ -273,9 +273,10 @@ class FastSlam:
         self._sample_if_pending()
 
     # -- unknown association ---------------------------------------------------------------
-    def observe_unknown(self, z: np.ndarray, new_landmark_logp: float) -> None:
+    def observe_unknown(self, z: np.ndarray, new_landmark_logp: float) -> np.ndarray:
         """One sighting without identity: per particle, maximum-likelihood association over its
-        landmarks, or a new landmark when the best log-likelihood is below the threshold."""
+        landmarks, or a new landmark when the best log-likelihood is below the threshold.
+        Returns the landmark column each particle assigned it to ``(M,)``."""
         M = self.M
         C = max(int(self.n_lm.max()), 1)
         if self.version == 2 and self._Xhat is None:  # pose already sampled in this step
@@ -325,7 +326,9 @@ class FastSlam:
             self.reserve(int(cols.max()) + 1)
             self._init_landmarks(newr, cols, np.tile(z, (len(newr), 1)))
             self.counters["new_landmarks"] += len(newr)
+            best[newr] = cols
         self._reweight(ll)
+        return best
 
     # -- weights ---------------------------------------------------------------------------
     def _reweight(self, ll: np.ndarray) -> None:
@@ -431,6 +434,13 @@ def fastslam(
     keep_path = trajectory == "path" and T * n_particles <= max_path_entries
     hist = np.empty((T, n_particles, 3)) if keep_path else None
     anc = np.tile(np.arange(n_particles, dtype=np.int64), (T, 1)) if keep_path else None
+    # unknown association: the column every particle gave every sighting, to trace the final
+    # path's associations back through the resampling
+    assoc = (
+        np.full((len(log.meas_id), n_particles), -1, dtype=np.int32)
+        if keep_path and not known_association
+        else None
+    )
     for k in range(T):
         if k:
             fs.predict(log.odometry[k - 1], log.stamp[k] - log.stamp[k - 1])
@@ -470,7 +480,9 @@ def fastslam(
                     fs.observe_known(c[keep], zz[keep], new[keep])
         elif len(sel):
             for i in sel:
-                fs.observe_unknown(log.meas_z[i], new_landmark_logp)
+                a_i = fs.observe_unknown(log.meas_z[i], new_landmark_logp)
+                if assoc is not None:
+                    assoc[i] = a_i
         fs.end_step()
         parents = fs.maybe_resample(ess_threshold, resample_method)
         poses[k], covs[k] = fs.estimate()
@@ -493,12 +505,18 @@ def fastslam(
     counters["landmarks_mapped"] = len(cols)
     filtered = Trajectory(log.stamp, poses, cov=covs)
     traj = filtered
+    meta_assoc = None
     if hist is not None and anc is not None:
         path = np.empty((T, 3))
+        labels = np.full(len(log.meas_id), -1, dtype=np.int64)
         j = fs.best()
         for k in range(T - 1, -1, -1):
             path[k] = hist[k, j]
-            j = int(anc[k, j])
+            j = int(anc[k, j])  # the particle's index during step k (before its resampling)
+            if assoc is not None:
+                labels[b[k] : b[k + 1]] = assoc[b[k] : b[k + 1], j]
+        if assoc is not None:
+            meta_assoc = labels
         traj = Trajectory(log.stamp, path, cov=covs)
     return SlamResult(
         f"fastslam{version}",
@@ -509,6 +527,9 @@ def fastslam(
             "particles": n_particles,
             "known_association": known_association,
             "trajectory": "path" if hist is not None else "filtered",
+            # unknown association: per sighting, the landmark id it was given on the returned
+            # path (-1: screened out); ids are those of ``landmarks``
+            "association": meta_assoc,
         },
         filtered=filtered,
     )
