@@ -89,3 +89,19 @@ def test_victoria_park_fastslam2_unknown_association() -> None:
     # seed 0: 94.6 % of sightings sit with their own tree's majority, 67.8 % in their tree's
     # main landmark; 84 trees are split (duplicates after long loops), 31 landmarks merged
     assert sc.purity > 0.92 and sc.completeness > 0.62, sc
+
+
+def test_victoria_park_ekf_slam_nearest_neighbour() -> None:
+    """EKF-SLAM's joint covariance widens the association test before loops close: fewer
+    duplicates than FastSLAM (82.6 % of sightings in their tree's main landmark), but the wrong
+    associations it does make bend the trajectory more (deterministic: 21.1 m RMS, 209 trees)."""
+    log = load_victoria_park(need_dataset("victoria_park"))
+    res = run_slam(log, "ekf-slam", known_association=False)
+    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
+    assert rms < 23.0 and med < 16.0, (rms, med)
+    assert len(res.landmarks) <= 220
+    sc = association_scores(res.meta["association"], log.meas_id)
+    assert sc.purity > 0.94 and sc.completeness > 0.8, sc
+    known = run_slam(log, "ekf-slam")
+    rms_k, _, _, _ = gps_rms(known.trajectory, log.gps)
+    assert rms_k < 5.2, rms_k  # known association: 4.84 m, as good as batch least squares

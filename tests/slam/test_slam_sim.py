@@ -107,6 +107,19 @@ def test_fastslam2_unknown_association_on_simulation(office: SlamLog) -> None:
     assert m["landmark_rmse_m"] < 0.1
 
 
+def test_ekf_slam_nearest_neighbour_association_on_simulation(office: SlamLog) -> None:
+    ek = run_slam(office, "ekf-slam", known_association=False)
+    known = run_slam(office, "ekf-slam")
+    a = absolute_trajectory_error(ek.trajectory, office.truth, "rigid").rmse
+    a_known = absolute_trajectory_error(known.trajectory, office.truth, "rigid").rmse
+    assert a < 1.2 * a_known + 0.005, (a, a_known)
+    sc = association_scores(ek.meta["association"], office.meas_id)
+    assert sc.purity > 0.99 and sc.completeness > 0.99 and sc.split == sc.merged == 0, sc
+    assert len(ek.landmarks) == len(np.unique(office.meas_id))
+    with pytest.raises(InvalidInputError, match="range-bearing"):
+        ekf_slam(office, known_association=False, bearing_only=True)
+
+
 def test_mcl_localizes(office: SlamLog) -> None:
     res = run_slam(office, "mcl", n_particles=500)
     assert absolute_trajectory_error(res.trajectory, office.truth).rmse < 0.1
@@ -182,8 +195,8 @@ def test_fastslam_rejects_gross_outliers_and_survives_zero_likelihood(office: Sl
 def test_run_slam_rejects_unknown_methods(office: SlamLog) -> None:
     with pytest.raises(InvalidInputError, match="method: expected one of"):
         run_slam(office, "graph-slam")
-    with pytest.raises(InvalidInputError, match="only known data association"):
-        run_slam(office, "ekf-slam", known_association=False)
+    with pytest.raises(InvalidInputError, match="needs known data association"):
+        run_slam(office, "least-squares", known_association=False)
 
 
 def test_bearing_only_ekf_slam_with_delayed_initialisation(office: SlamLog) -> None:

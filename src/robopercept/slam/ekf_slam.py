@@ -1,4 +1,5 @@
-"""EKF-SLAM with the full joint pose-map covariance (known data association)."""
+"""EKF-SLAM with the full joint pose-map covariance; known data association, or nearest-neighbour
+association under the joint covariance."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from collections import Counter
 import numpy as np
 from scipy.stats import chi2
 
+from robopercept.core.errors import InvalidInputError
 from robopercept.filters.ekf import ekf_update
 from robopercept.filters.gaussian import ensure_pd, symmetrize
 from robopercept.io.datasets.slamlog import SlamLog
@@ -36,6 +38,8 @@ def ekf_slam(
     init_tol: float = 0.3,
     bearing_only: bool = False,
     max_depth_sd: float = 0.1,
+    known_association: bool = True,
+    new_landmark_prob: float = 0.99999,
     progress: Progress = None,
 ) -> SlamResult:
     """EKF-SLAM: state ``(x, y, theta, m1x, m1y, ...)`` grown as landmarks are first seen.
@@ -48,13 +52,29 @@ def ekf_slam(
     ``max_depth_sd`` of the range (weighted least squares over the rays), and updates use
     :class:`BearingOnlyModel`. The prediction
     touches only the pose rows and columns (O(n)); updates use the Joseph form.
+
+    Without ``known_association`` (range-bearing only) every sighting goes to the landmark
+    with the smallest NIS under the joint covariance (``H P H^T + R``, so the pose's growing
+    uncertainty widens the test before a loop closes), if that NIS passes the ``gate_prob``
+    gate and no other sighting of the step took that landmark; a sighting whose smallest NIS
+    exceeds the ``new_landmark_prob`` quantile starts a new landmark, one in between is
+    ambiguous and dropped (``ambiguous_sightings``). ``meta["association"]`` then holds each
+    sighting's landmark id (-1: not used).
     """
     motion = motion or OdometryMotionModel()
     sensor = sensor or RangeBearingModel()
     counters: Counter[str] = Counter()
     ok = screen(log, counters)
-    counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
-    use = ok & (log.meas_id >= 0)
+    if known_association:
+        counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
+        use = ok & (log.meas_id >= 0)
+    else:
+        if bearing_only:
+            raise InvalidInputError("ekf_slam: unknown association needs range-bearing sightings")
+        use = ok
+        init_sightings = 1
+        labels = np.full(len(log.meas_id), -1, dtype=np.int64)
+        new_gate = float(chi2.ppf(new_landmark_prob, 2))
     count_gaps(log, counters)
     streak = GateStreak()
     b = log.burst_bounds()
@@ -81,11 +101,20 @@ def ekf_slam(
             P[3:, :3] = P[:3, 3:].T
             P = symmetrize(P)
             x[:3] = motion.predict(x[:3], u)[0]
+        taken: set[int] = set()
         for i in range(b[k], b[k + 1]):
             if not use[i]:
                 continue
-            lid = int(log.meas_id[i])
             z = log.meas_z[i]
+            if known_association:
+                lid = int(log.meas_id[i])
+            else:
+                lid = _nearest(x, P, z, slot, taken, sensor, gate, new_gate)
+                if lid is None:
+                    counters["ambiguous_sightings"] += 1
+                    continue
+                taken.add(lid)
+                labels[i] = lid
             Rinit = R
             if lid not in slot and bearing_only:
                 # delayed initialisation: collect rays until they intersect at a useful angle,
@@ -135,7 +164,7 @@ def ekf_slam(
                 mm.R,
                 residual=mm.residual,
                 add=pose_add,
-                gate=None if streak.force(lid) else gate,
+                gate=None if streak.force(lid) or not known_association else gate,
             )
             streak.record(lid, r.status == "gated")
             counters[f"update_{r.status}"] += 1
@@ -157,6 +186,44 @@ def ekf_slam(
     )
     counters["gate_overridden"] = streak.overridden
     traj = Trajectory(log.stamp, poses, cov=covs)
-    return SlamResult(
-        "ekf-slam", traj, lm, dict(counters), np.array(nis), meta={"state_dim": len(x)}
-    )
+    meta = {"state_dim": len(x), "known_association": known_association}
+    if not known_association:
+        meta["association"] = labels
+    return SlamResult("ekf-slam", traj, lm, dict(counters), np.array(nis), meta=meta)
+
+
+def _nearest(
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    slot: dict[int, int],
+    taken: set[int],
+    sensor: RangeBearingModel,
+    gate: float | None,
+    new_gate: float,
+) -> int | None:
+    """Nearest-neighbour landmark id for sighting ``z`` under the joint covariance, a new id, or
+    None when the sighting is ambiguous (between the association gate and the new-landmark
+    quantile)."""
+    if not slot:
+        return 0
+    ids = np.fromiter(slot.keys(), dtype=np.int64, count=len(slot))
+    j = np.fromiter(slot.values(), dtype=np.int64, count=len(slot))
+    jj = j[:, None] + np.arange(2)  # (L, 2) state indices of each landmark
+    L = x[jj]
+    Hx, Hm = sensor.jacobians(np.broadcast_to(x[:3], (len(j), 3)), L)
+    Pxm = np.swapaxes(P[:3][:, jj], 0, 1)  # (L, 3, 2)
+    Pmm = P[jj[:, :, None], jj[:, None, :]]  # (L, 2, 2)
+    A = Hx @ Pxm @ np.swapaxes(Hm, 1, 2)
+    S = Hx @ P[:3, :3] @ np.swapaxes(Hx, 1, 2) + A + np.swapaxes(A, 1, 2)
+    S = S + Hm @ Pmm @ np.swapaxes(Hm, 1, 2) + sensor.R
+    y = sensor.residual(np.broadcast_to(z, (len(j), 2)), sensor.predict(x[:3], L))
+    d2 = np.einsum("li,li->l", y, np.linalg.solve(S, y[..., None])[..., 0])
+    if taken:
+        d2[np.isin(ids, list(taken))] = np.inf
+    best = int(np.argmin(d2))
+    if d2[best] <= (gate if gate is not None else new_gate):
+        return int(ids[best])
+    if d2[best] > new_gate:
+        return int(ids.max()) + 1
+    return None

@@ -118,11 +118,14 @@ def run_slam(
         res.filtered = init.trajectory if isinstance(init, SlamResult) else None
         return res
     if method == "ekf-slam":
-        if not known_association:
-            raise InvalidInputError(
-                "ekf-slam: only known data association is implemented; use fastslam2"
-            )
-        return ekf_slam(log, motion=motion, sensor=sensor, progress=progress, **kw)
+        return ekf_slam(
+            log,
+            motion=motion,
+            sensor=sensor,
+            known_association=known_association,
+            progress=progress,
+            **kw,
+        )
     return fastslam(
         log,
         version=1 if method == "fastslam1" else 2,
