@@ -72,7 +72,7 @@ def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
     assert rms_ls < 5.6 and med_ls < 4.5, (rms_ls, med_ls)  # 5.30 / 4.24 m
     assert ls.counters["iterations"] < 50
     m, k, _ = landmark_rmse(res.landmarks, ls.landmarks)
-    assert k == 151 and m < 4.0, m  # FastSLAM's map vs the smoothed one after alignment
+    assert k == 151 and m < 3.0, m  # FastSLAM's map vs the smoothed one: 2.14 m
 
 
 def test_victoria_park_fastslam2_unknown_association() -> None:
