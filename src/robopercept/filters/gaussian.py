@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 
@@ -18,10 +19,11 @@ SINGULAR = "singular_innovation"  # S not positive definite: state unchanged
 REPAIRED = "repaired_covariance"  # update applied, covariance had to be repaired to stay PD
 
 
-@dataclass(frozen=True)
-class UpdateResult:
+class UpdateResult(NamedTuple):
     """Posterior ``x (D,)``, ``P (D, D)`` with the innovation ``y (M,)``, its covariance ``S``,
-    the NIS ``y^T S^-1 y`` and a health ``status`` (``ok`` or why the update was skipped)."""
+    the NIS ``y^T S^-1 y`` and a health ``status`` (``ok`` or why the update was skipped).
+    Immutable; a named tuple because a filter step builds one per update (a frozen dataclass
+    costs 1.5 us to construct)."""
 
     x: np.ndarray
     P: np.ndarray
@@ -42,15 +44,30 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
 def ensure_pd(P: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, bool]:
     """Symmetrise ``P`` and, if it is not (numerically) positive definite, clip its eigenvalues
     to ``floor * largest``. Returns ``(P, repaired)``."""
-    P = (P + P.T) * 0.5 if P.ndim == 2 else symmetrize(P)
-    try:
-        L = np.linalg.cholesky(P)
-        # Cholesky also "succeeds" on matrices whose smallest eigenvalue is round-off (e.g. a
-        # huge prior hit by a near-exact measurement): treat those as not positive definite
-        if L.diagonal().min() ** 2 > floor * P.diagonal().max():
+    if P.ndim == 2:
+        P = P + P.T
+        P *= 0.5
+    else:
+        P = symmetrize(P)
+    # Cholesky also "succeeds" on matrices whose smallest eigenvalue is round-off (e.g. a huge
+    # prior hit by a near-exact measurement): treat those as not positive definite
+    if P.ndim == 2:
+        # LAPACK directly: a tenth of np.linalg.cholesky's overhead on the small matrices of a
+        # filter step (0.4 vs 5.5 us for 4 x 4), and no exception on failure
+        L, info = lapack.dpotrf(P, lower=1, clean=0)
+        # (tolist: Python floats are cheaper than numpy reductions on a handful of values)
+        if info == 0 and min(L.diagonal().tolist()) ** 2 > floor * max(P.diagonal().tolist()):
             return P, False
-    except np.linalg.LinAlgError:
-        pass
+    else:
+        try:
+            L = np.linalg.cholesky(P)
+            if (
+                L.diagonal(axis1=-2, axis2=-1).min() ** 2
+                > floor * P.diagonal(axis1=-2, axis2=-1).max()
+            ):
+                return P, False
+        except np.linalg.LinAlgError:
+            pass
     if not np.all(np.isfinite(P)):
         raise InvalidInputError("covariance contains NaN/Inf and cannot be repaired")
     w, V = np.linalg.eigh(P)
@@ -93,13 +110,15 @@ def spd_inverse(S: np.ndarray) -> np.ndarray | None:
         a = float(S[0, 0])
         return np.array([[1.0 / a]]) if a > 0 else None
     if m == 2:
-        a, b, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 1])
+        (a, b), (_, d) = S.tolist()
         det = a * d - b * b
         if not (a > 0 and det > 1e-300 * max(a * d, 1e-300)):
             return None
-        return np.array([[d, -b], [-b, a]]) / det
-    try:
-        Li = np.linalg.inv(np.linalg.cholesky(S))
-    except np.linalg.LinAlgError:
+        return np.array([[d / det, -b / det], [-b / det, a / det]])
+    L, info = lapack.dpotrf(S, lower=1, clean=1)
+    if info != 0:
         return None
-    return Li.T @ Li
+    Si, info = lapack.dpotri(L, lower=1, overwrite_c=1)
+    if info != 0:
+        return None
+    return Si + np.tril(Si, -1).T

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from robopercept.filters.ekf import ekf_update
+from robopercept.filters.gaussian import check_cov
+
 __all__ = ["KalmanFilter", "kf_predict", "kf_update"]
 
 
@@ -47,8 +50,6 @@ class KalmanFilter:
     """
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
-        from robopercept.filters.gaussian import check_cov
-
         self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
         self.P = check_cov(P, "P", len(self.x))
         self.nis = float("nan")
@@ -56,14 +57,15 @@ class KalmanFilter:
         self.skipped = 0
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
-        Pn = F @ self.P @ F.T + Q
-        self.x, self.P = F @ self.x, (Pn + Pn.T) * 0.5
+        Pn = F.dot(self.P).dot(F.T)
+        Pn += Q
+        Pn += Pn.T
+        Pn *= 0.5
+        self.x, self.P = F.dot(self.x), Pn
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
-        from robopercept.filters.ekf import ekf_update
-
         r = ekf_update(
-            self.x, self.P, np.asarray(z, dtype=np.float64).reshape(-1), H @ self.x, H, R
+            self.x, self.P, np.asarray(z, dtype=np.float64).reshape(-1), H.dot(self.x), H, R
         )
         if not r.applied:
             self.skipped += 1
