@@ -93,8 +93,8 @@ def test_victoria_park_fastslam2_unknown_association() -> None:
 
 def test_victoria_park_ekf_slam_nearest_neighbour() -> None:
     """EKF-SLAM's joint covariance widens the association test before loops close: fewer
-    duplicates than FastSLAM (82.6 % of sightings in their tree's main landmark), but the wrong
-    associations it does make bend the trajectory more (deterministic: 21.1 m RMS, 209 trees)."""
+    duplicates than FastSLAM (82.8 % of sightings in their tree's main landmark), yet it ends
+    farther from GPS (deterministic: 21.2 m RMS, 14.4 m median, 211 trees)."""
     log = load_victoria_park(need_dataset("victoria_park"))
     res = run_slam(log, "ekf-slam", known_association=False)
     rms, med, _, _ = gps_rms(res.trajectory, log.gps)
