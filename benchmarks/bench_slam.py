@@ -1,5 +1,6 @@
 """SLAM and filter speed: FastSLAM 1.0/2.0 per step over particles x landmarks, KF/EKF/UKF
-predict+update per step against FilterPy on the same models, MCL per step.
+predict+update per step against FilterPy on the same models, MCL per step, batch least-squares
+SLAM against scipy.optimize.least_squares on the same residuals.
 Usage: python benchmarks/bench_slam.py"""
 
 from __future__ import annotations
@@ -213,7 +214,86 @@ def bench_mcl() -> None:
     print(f"\nMCL, 1000 particles, 7 sightings per step: {dt * 1000:.2f} ms per step")
 
 
+def bench_least_squares(steps: int = 300) -> None:
+    """Batch least-squares SLAM on a simulated office run: ours (LM on the sparse normal
+    equations with analytic Jacobians) vs scipy.optimize.least_squares (trust region, sparse
+    finite-difference Jacobian: what one writes by hand) on the same residuals, both from dead
+    reckoning."""
+    import tempfile
+
+    import scipy.sparse as sp
+    from scipy.optimize import least_squares
+
+    from robopercept.eval.trajectory import absolute_trajectory_error
+    from robopercept.io.datasets.simulated import slamlog_from_simulated
+    from robopercept.sim.run import SimConfig, simulate
+    from robopercept.slam import default_models, least_squares_slam
+    from robopercept.slam.smoothing import _odometry_blocks
+
+    with tempfile.TemporaryDirectory() as d:
+        simulate("office", d, steps=steps, seed=3, config=SimConfig(image_every=0, pinhole=False))
+        log = slamlog_from_simulated(d)
+    motion, sensor, _ = default_models(log)
+    t = time.perf_counter()
+    ours = least_squares_slam(log, motion, sensor)
+    t_ours = time.perf_counter() - t
+    T = log.steps
+    ids, li = np.unique(log.meas_id, return_inverse=True)
+    K, ms, z = len(ids), log.meas_step, log.meas_z
+    sz = np.array([sensor.sigma_range, sensor.sigma_bearing])
+    odo, dt = log.odometry, np.diff(log.stamp)
+    X0 = log.dead_reckoning().poses
+    pts, _ = sensor.inverse(X0[ms], z)
+    L0 = np.zeros((K, 2))
+    np.add.at(L0, li, pts)
+    L0 /= np.bincount(li, minlength=K)[:, None]
+
+    def fun(v: np.ndarray) -> np.ndarray:
+        X, L = v[: 3 * T].reshape(T, 3), v[3 * T :].reshape(K, 2)
+        ro = _odometry_blocks(X, odo, dt, motion)[0]
+        rl = sensor.residual(z, sensor.predict(X[ms], L[li])) / sz
+        return np.concatenate([(X[0] - log.start) / 1e-3, ro.ravel(), rl.ravel()])
+
+    rows, cols = [np.arange(3)], [np.arange(3)]
+    k = np.arange(T - 1)
+    for a in range(3):
+        for c in range(6):
+            rows.append(3 + 3 * k + a)
+            cols.append(3 * k + c)
+    base = 3 + 3 * (T - 1)
+    for a in range(2):
+        for c in range(3):
+            rows.append(base + 2 * np.arange(len(ms)) + a)
+            cols.append(3 * ms + c)
+        for c in range(2):
+            rows.append(base + 2 * np.arange(len(ms)) + a)
+            cols.append(3 * T + 2 * li + c)
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    pattern = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(base + 2 * len(ms), 3 * T + 2 * K))
+    t = time.perf_counter()
+    peer = least_squares(
+        fun,
+        np.concatenate([X0.ravel(), L0.ravel()]),
+        jac_sparsity=pattern,
+        method="trf",
+        x_scale="jac",
+        max_nfev=200,
+    )
+    t_peer = time.perf_counter() - t
+    from robopercept.types import Trajectory
+
+    a_ours = absolute_trajectory_error(ours.trajectory, log.truth, "rigid").rmse
+    Xp = Trajectory(log.stamp, peer.x[: 3 * T].reshape(T, 3))
+    a_peer = absolute_trajectory_error(Xp, log.truth, "rigid").rmse
+    print(
+        f"\nleast-squares SLAM, {T} poses, {K} landmarks, {len(ms)} sightings: ours {t_ours:.2f} s"
+        f" (cost {ours.meta['cost']:.1f}, ATE {a_ours:.4f} m)  scipy least_squares {t_peer:.2f} s"
+        f" (cost {peer.cost:.1f}, ATE {a_peer:.4f} m)  ratio {t_peer / t_ours:.1f}x"
+    )
+
+
 if __name__ == "__main__":
     bench_gaussian_filters()
     bench_mcl()
+    bench_least_squares()
     bench_fastslam()
