@@ -9,18 +9,28 @@ import numpy as np
 
 from robopercept.core.errors import DatasetFormatError
 
-__all__ = ["read_numeric_csv", "read_numeric_table"]
+__all__ = ["read_numeric_csv", "read_numeric_table", "read_text"]
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """A UTF-8 text file's contents (``.gz`` decompressed); a missing, unreadable or undecodable
+    file raises :class:`DatasetFormatError` naming it."""
+    import gzip
+
+    p = Path(path)
+    try:
+        raw = gzip.decompress(p.read_bytes()) if p.suffix == ".gz" else p.read_bytes()
+        return raw.decode("utf-8")
+    except FileNotFoundError:
+        raise DatasetFormatError("file is missing", p) from None
+    except (OSError, UnicodeDecodeError, EOFError, gzip.BadGzipFile) as exc:
+        raise DatasetFormatError(f"cannot read ({exc})", p) from None
 
 
 def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> np.ndarray:
     """Read a CSV whose header starts with ``columns``; returns ``(N, len(columns))`` float64."""
     p = Path(path)
-    try:
-        lines = p.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise DatasetFormatError("file is missing", p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    lines = read_text(p).splitlines()
     if not lines:
         raise DatasetFormatError(f"empty file, expected a header {','.join(columns)}", p, 1)
     header = [h.strip() for h in lines[0].split(",")]
@@ -48,16 +58,8 @@ def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
     Returns ``(N, ncols)`` float64. A row with the wrong field count or a non-number raises
     :class:`DatasetFormatError` naming the file and line.
     """
-    import gzip
-
     p = Path(path)
-    try:
-        raw = gzip.decompress(p.read_bytes()) if p.suffix == ".gz" else p.read_bytes()
-        text = raw.decode("utf-8")
-    except FileNotFoundError:
-        raise DatasetFormatError("file is missing", p) from None
-    except (OSError, UnicodeDecodeError, EOFError, gzip.BadGzipFile) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    text = read_text(p)
     try:
         out = np.loadtxt(text.splitlines(), comments="#", dtype=np.float64, ndmin=2)
     except ValueError:

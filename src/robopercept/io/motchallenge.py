@@ -16,6 +16,7 @@ import numpy as np
 
 from robopercept.core.atomic import atomic_write_text
 from robopercept.core.errors import DatasetFormatError
+from robopercept.io.csvtable import read_text
 from robopercept.types import Detections, Tracks
 
 __all__ = ["MotTable", "SeqInfo", "read_mot", "read_seqinfo", "write_mot"]
@@ -70,12 +71,7 @@ class MotTable:
 def read_mot(path: str | os.PathLike[str]) -> MotTable:
     """Read a MOTChallenge gt/det/result file. Errors name the file and the line."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetFormatError("file is missing", p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    text = read_text(p)
     rows = []
     for n, line in enumerate(text.splitlines(), 1):
         s = line.strip()

@@ -10,6 +10,7 @@ import numpy as np
 from robopercept.core.atomic import atomic_write_text
 from robopercept.core.errors import DatasetFormatError
 from robopercept.geometry import SO3
+from robopercept.io.csvtable import read_text
 from robopercept.types import Trajectory
 
 __all__ = ["read_tum", "se2_to_tum", "write_tum"]
@@ -45,10 +46,7 @@ def write_tum(path: str | os.PathLike[str], traj: Trajectory) -> Path:
 def read_tum(path: str | os.PathLike[str], planar: bool = False) -> Trajectory:
     """Read a TUM file; with ``planar`` return ``x y yaw`` rows. Errors name the file and line."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    text = read_text(p)
     stamps, rows = [], []
     for n, line in enumerate(text.splitlines(), 1):
         s = line.strip()

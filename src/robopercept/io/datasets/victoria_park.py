@@ -16,6 +16,7 @@ import numpy as np
 
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.geometry.angles import wrap_angle
+from robopercept.io.csvtable import read_text
 from robopercept.io.datasets.slamlog import SlamLog
 
 __all__ = ["load_victoria_park", "read_victoria_gps"]
@@ -28,12 +29,7 @@ def _parse(
 ) -> tuple[list[tuple[int, int, float, float, float]], list[tuple[int, int, float, float]]]:
     odo: list[tuple[int, int, float, float, float]] = []
     lms: list[tuple[int, int, float, float]] = []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetFormatError("file is missing", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", path) from None
+    text = read_text(path)
     for n, line in enumerate(text.splitlines(), 1):
         f = line.split()
         if not f or f[0].startswith("#"):
