@@ -115,8 +115,9 @@ def least_squares_slam(
     def residuals(X: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
         ro, Jk, Jk1 = _odometry_blocks(X, odo, dt, motion) if T > 1 else (np.zeros((0, 3)),) * 3
         rl = sensor.residual(z, sensor.predict(X[ms], L[li])) / sz
-        rp = wrap_angle(X[0] - log.start) / _PRIOR_SD
-        rp[:2] = (X[0, :2] - log.start[:2]) / _PRIOR_SD
+        rp = X[0] - log.start
+        rp[2] = wrap_angle(rp[2])
+        rp /= _PRIOR_SD
         return np.concatenate([rp, ro.ravel(), rl.ravel()]), (Jk, Jk1)
 
     # sparsity pattern (fixed): prior, odometry (3 x 6 blocks), sightings (2 x 5 blocks)
