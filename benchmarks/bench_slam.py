@@ -221,14 +221,13 @@ def bench_least_squares(steps: int = 300) -> None:
     reckoning."""
     import tempfile
 
-    import scipy.sparse as sp
     from scipy.optimize import least_squares
 
     from robopercept.eval.trajectory import absolute_trajectory_error
     from robopercept.io.datasets.simulated import slamlog_from_simulated
     from robopercept.sim.run import SimConfig, simulate
     from robopercept.slam import default_models, least_squares_slam
-    from robopercept.slam.smoothing import _odometry_blocks
+    from robopercept.slam.smoothing import LeastSquaresProblem
 
     with tempfile.TemporaryDirectory() as d:
         simulate("office", d, steps=steps, seed=3, config=SimConfig(image_every=0, pinhole=False))
@@ -237,39 +236,15 @@ def bench_least_squares(steps: int = 300) -> None:
     t = time.perf_counter()
     ours = least_squares_slam(log, motion, sensor)
     t_ours = time.perf_counter() - t
-    T = log.steps
-    ids, li = np.unique(log.meas_id, return_inverse=True)
-    K, ms, z = len(ids), log.meas_step, log.meas_z
-    sz = np.array([sensor.sigma_range, sensor.sigma_bearing])
-    odo, dt = log.odometry, np.diff(log.stamp)
+    prob = LeastSquaresProblem(log, motion, sensor, np.ones(len(log.meas_id), dtype=bool))
+    T, K, ms = prob.T, prob.K, prob.ms
     X0 = log.dead_reckoning().poses
-    pts, _ = sensor.inverse(X0[ms], z)
-    L0 = np.zeros((K, 2))
-    np.add.at(L0, li, pts)
-    L0 /= np.bincount(li, minlength=K)[:, None]
+    L0 = prob.initial_landmarks(X0)
 
     def fun(v: np.ndarray) -> np.ndarray:
-        X, L = v[: 3 * T].reshape(T, 3), v[3 * T :].reshape(K, 2)
-        ro = _odometry_blocks(X, odo, dt, motion)[0]
-        rl = sensor.residual(z, sensor.predict(X[ms], L[li])) / sz
-        return np.concatenate([(X[0] - log.start) / 1e-3, ro.ravel(), rl.ravel()])
+        return prob.residuals(v[: 3 * T].reshape(T, 3), v[3 * T :].reshape(K, 2))[0]
 
-    rows, cols = [np.arange(3)], [np.arange(3)]
-    k = np.arange(T - 1)
-    for a in range(3):
-        for c in range(6):
-            rows.append(3 + 3 * k + a)
-            cols.append(3 * k + c)
-    base = 3 + 3 * (T - 1)
-    for a in range(2):
-        for c in range(3):
-            rows.append(base + 2 * np.arange(len(ms)) + a)
-            cols.append(3 * ms + c)
-        for c in range(2):
-            rows.append(base + 2 * np.arange(len(ms)) + a)
-            cols.append(3 * T + 2 * li + c)
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    pattern = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(base + 2 * len(ms), 3 * T + 2 * K))
+    pattern = prob.sparsity()
     t = time.perf_counter()
     peer = least_squares(
         fun,

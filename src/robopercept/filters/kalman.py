@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robopercept.filters.ekf import ekf_update
+from robopercept.filters.ekf import ekf_predict, ekf_update
 from robopercept.filters.gaussian import check_cov
 
 __all__ = ["KalmanFilter", "kf_predict", "kf_update"]
@@ -57,11 +57,7 @@ class KalmanFilter:
         self.skipped = 0
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
-        Pn = F.dot(self.P).dot(F.T)
-        Pn += Q
-        Pn += Pn.T
-        Pn *= 0.5
-        self.x, self.P = F.dot(self.x), Pn
+        self.x, self.P = ekf_predict(self.x, self.P, F.dot(self.x), F, Q)
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
         r = ekf_update(

@@ -23,7 +23,7 @@ from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
 
-__all__ = ["least_squares_slam"]
+__all__ = ["LeastSquaresProblem", "least_squares_slam"]
 
 _PRIOR_SD = 1e-3  # m / rad on the start pose (fixes the gauge)
 _VAR_FLOOR = (
@@ -64,6 +64,101 @@ def _odometry_blocks(
     return np.einsum("nij,nj->ni", Wi, e), Wi @ Jk, Wi @ Jk1
 
 
+class LeastSquaresProblem:
+    """The whitened residuals of a :class:`SlamLog` (start-pose prior, odometry, sightings of
+    ``log.meas_id`` where ``ok``) over poses ``X (T, 3)`` and landmarks ``L (K, 2)``, their
+    sparse Jacobian and its fixed sparsity pattern. Unknowns are ordered poses then landmarks."""
+
+    def __init__(
+        self,
+        log: SlamLog,
+        motion: OdometryMotionModel,
+        sensor: RangeBearingModel,
+        ok: np.ndarray,
+    ) -> None:
+        self.log, self.motion, self.sensor = log, motion, sensor
+        self.T = T = log.steps
+        ms = log.meas_step[ok]
+        self.ms, self.z = ms, log.meas_z[ok]
+        self.ids, self.li = np.unique(log.meas_id[ok], return_inverse=True)
+        self.K = len(self.ids)
+        self.n = 3 * T + 2 * self.K
+        self.sz = np.array([sensor.sigma_range, sensor.sigma_bearing])
+        self.odo, self.dt = log.odometry, np.diff(log.stamp)
+        li = self.li
+        # sparsity pattern: prior, odometry (3 x 6 blocks), sightings (2 x 5 blocks)
+        k = np.arange(T - 1)
+        ro_rows = 3 + 3 * k[:, None, None] + np.arange(3)[None, :, None]  # (T-1, 3, 1)
+        oc_k = 3 * k[:, None, None] + np.arange(3)[None, None, :]
+        m = np.arange(len(ms))
+        rl_rows = 3 + 3 * (T - 1) + 2 * m[:, None, None] + np.arange(2)[None, :, None]
+        lc_x = 3 * ms[:, None, None] + np.arange(3)[None, None, :]
+        lc_l = 3 * T + 2 * li[:, None, None] + np.arange(2)[None, None, :]
+        self.rows = np.concatenate(
+            [
+                np.arange(3),
+                np.broadcast_to(ro_rows, (T - 1, 3, 3)).ravel(),
+                np.broadcast_to(ro_rows, (T - 1, 3, 3)).ravel(),
+                np.broadcast_to(rl_rows, (len(ms), 2, 3)).ravel(),
+                np.broadcast_to(rl_rows, (len(ms), 2, 2)).ravel(),
+            ]
+        )
+        self.cols = np.concatenate(
+            [
+                np.arange(3),
+                np.broadcast_to(oc_k, (T - 1, 3, 3)).ravel(),
+                np.broadcast_to(oc_k + 3, (T - 1, 3, 3)).ravel(),
+                np.broadcast_to(lc_x, (len(ms), 2, 3)).ravel(),
+                np.broadcast_to(lc_l, (len(ms), 2, 2)).ravel(),
+            ]
+        )
+        self.n_res = 3 + 3 * (T - 1) + 2 * len(ms)
+
+    def initial_landmarks(self, X: np.ndarray) -> np.ndarray:
+        """Each landmark at the mean of its sightings projected from poses ``X``: ``(K, 2)``."""
+        pts, _ = self.sensor.inverse(X[self.ms], self.z)
+        L = np.zeros((self.K, 2))
+        np.add.at(L, self.li, pts)
+        return L / np.bincount(self.li, minlength=self.K)[:, None]
+
+    def residuals(self, X: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """Stacked whitened residuals ``(n_res,)`` and the odometry Jacobian blocks."""
+        if self.T > 1:
+            ro, Jk, Jk1 = _odometry_blocks(X, self.odo, self.dt, self.motion)
+        else:
+            ro, Jk, Jk1 = np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3, 3))
+        s = self.sensor
+        rl = s.residual(self.z, s.predict(X[self.ms], L[self.li])) / self.sz
+        rp = X[0] - self.log.start
+        rp[2] = wrap_angle(rp[2])
+        rp /= _PRIOR_SD
+        return np.concatenate([rp, ro.ravel(), rl.ravel()]), (Jk, Jk1)
+
+    def jacobian(
+        self, X: np.ndarray, L: np.ndarray, blocks: tuple[np.ndarray, ...]
+    ) -> sp.csr_matrix:
+        """Sparse Jacobian ``(n_res, n)`` at ``X, L`` given :meth:`residuals`' blocks."""
+        Jk, Jk1 = blocks
+        Hx, Hm = self.sensor.jacobians(X[self.ms], L[self.li])
+        sz = self.sz[None, :, None]
+        vals = np.concatenate(
+            [
+                np.full(3, 1.0 / _PRIOR_SD),
+                Jk.ravel(),
+                Jk1.ravel(),
+                (-Hx / sz).ravel(),
+                (-Hm / sz).ravel(),
+            ]
+        )
+        return sp.csr_matrix((vals, (self.rows, self.cols)), shape=(self.n_res, self.n))
+
+    def sparsity(self) -> sp.csr_matrix:
+        """The Jacobian's nonzero pattern (ones), e.g. for ``scipy.optimize.least_squares``."""
+        return sp.csr_matrix(
+            (np.ones(len(self.rows)), (self.rows, self.cols)), shape=(self.n_res, self.n)
+        )
+
+
 def least_squares_slam(
     log: SlamLog,
     motion: OdometryMotionModel | None = None,
@@ -101,66 +196,11 @@ def least_squares_slam(
                 f"init: expected a trajectory of shape ({T}, 3) on the log's steps, got {tr.poses.shape}"
             )
         X = np.array(tr.poses, dtype=np.float64)
-    ms, z = log.meas_step[ok], log.meas_z[ok]
-    ids, li = np.unique(log.meas_id[ok], return_inverse=True)
-    K = len(ids)
-    pts, _ = sensor.inverse(X[ms], z)
-    L = np.zeros((K, 2))
-    np.add.at(L, li, pts)
-    L /= np.bincount(li, minlength=K)[:, None]
-    odo, dt = log.odometry, np.diff(log.stamp)
-    sz = np.array([sensor.sigma_range, sensor.sigma_bearing])
-    nP, n = 3 * T, 3 * T + 2 * K
-
-    def residuals(X: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-        ro, Jk, Jk1 = _odometry_blocks(X, odo, dt, motion) if T > 1 else (np.zeros((0, 3)),) * 3
-        rl = sensor.residual(z, sensor.predict(X[ms], L[li])) / sz
-        rp = X[0] - log.start
-        rp[2] = wrap_angle(rp[2])
-        rp /= _PRIOR_SD
-        return np.concatenate([rp, ro.ravel(), rl.ravel()]), (Jk, Jk1)
-
-    # sparsity pattern (fixed): prior, odometry (3 x 6 blocks), sightings (2 x 5 blocks)
-    k = np.arange(T - 1)
-    ro_rows = 3 + 3 * k[:, None, None] + np.arange(3)[None, :, None]  # (T-1, 3, 1)
-    oc_k = 3 * k[:, None, None] + np.arange(3)[None, None, :]
-    m = np.arange(len(ms))
-    rl_rows = 3 + 3 * (T - 1) + 2 * m[:, None, None] + np.arange(2)[None, :, None]
-    lc_x = 3 * ms[:, None, None] + np.arange(3)[None, None, :]
-    lc_l = nP + 2 * li[:, None, None] + np.arange(2)[None, None, :]
-    rows = np.concatenate(
-        [
-            np.arange(3),
-            np.broadcast_to(ro_rows, (T - 1, 3, 3)).ravel(),
-            np.broadcast_to(ro_rows, (T - 1, 3, 3)).ravel(),
-            np.broadcast_to(rl_rows, (len(ms), 2, 3)).ravel(),
-            np.broadcast_to(rl_rows, (len(ms), 2, 2)).ravel(),
-        ]
-    )
-    cols = np.concatenate(
-        [
-            np.arange(3),
-            np.broadcast_to(oc_k, (T - 1, 3, 3)).ravel(),
-            np.broadcast_to(oc_k + 3, (T - 1, 3, 3)).ravel(),
-            np.broadcast_to(lc_x, (len(ms), 2, 3)).ravel(),
-            np.broadcast_to(lc_l, (len(ms), 2, 2)).ravel(),
-        ]
-    )
-    n_res = 3 + 3 * (T - 1) + 2 * len(ms)
-
-    def jacobian(X: np.ndarray, L: np.ndarray, blocks: tuple[np.ndarray, ...]) -> sp.csr_matrix:
-        Jk, Jk1 = blocks
-        Hx, Hm = sensor.jacobians(X[ms], L[li])
-        vals = np.concatenate(
-            [
-                np.full(3, 1.0 / _PRIOR_SD),
-                Jk.ravel(),
-                Jk1.ravel(),
-                (-Hx / sz[None, :, None]).ravel(),
-                (-Hm / sz[None, :, None]).ravel(),
-            ]
-        )
-        return sp.csr_matrix((vals, (rows, cols)), shape=(n_res, n))
+    prob = LeastSquaresProblem(log, motion, sensor, ok)
+    T, K, nP, n = prob.T, prob.K, 3 * prob.T, prob.n
+    L = prob.initial_landmarks(X)
+    residuals, jacobian = prob.residuals, prob.jacobian
+    ids = prob.ids
 
     r, blocks = residuals(X, L)
     cost = 0.5 * float(r @ r)
