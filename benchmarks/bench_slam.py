@@ -90,7 +90,26 @@ def bench_gaussian_filters(n: int = 2000) -> None:
     H = np.eye(2, 4)
     Q, R = np.eye(4) * 1e-3, np.eye(2) * 0.05
     zs = rng.normal(size=(n, 2))
-    print(f"\nper predict+update, {n} steps: ours vs FilterPy (same models)")
+    from robopercept.filters import compiled
+
+    # compile (or load from numba's cache) outside the timed loops: a one-time cost per process
+    t = time.perf_counter()
+    warm = KalmanFilter(np.zeros(4), np.eye(4))
+    warm.predict(F, Q)
+    warm.update(zs[0], H, R)
+    ekf_update(
+        *ekf_predict(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), np.eye(3)),
+        np.ones(2),
+        np.zeros(2),
+        np.eye(2, 3),
+        np.eye(2),
+    )
+    kernels = (
+        f"numba kernels, warm-up {time.perf_counter() - t:.2f} s"
+        if compiled.AVAILABLE
+        else "numpy path: numba off or not installed"
+    )
+    print(f"\nper predict+update, {n} steps: ours ({kernels}) vs FilterPy (same models)")
     # KF: constant velocity, 4-D state, 2-D position measurement
     ours_kf = KalmanFilter(np.zeros(4), np.eye(4))
     t = time.perf_counter()

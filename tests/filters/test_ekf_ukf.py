@@ -11,6 +11,7 @@ from robopercept.filters import (
     KalmanFilter,
     MerweSigmaPoints,
     UnscentedKalmanFilter,
+    compiled,
     ekf_predict,
     ekf_update,
     kf_predict,
@@ -148,9 +149,17 @@ def _pd_sym(P: np.ndarray) -> bool:
     return bool(asym <= 1e-9 and np.all(np.linalg.eigvalsh(P) > 0))
 
 
-def test_soak_ekf_and_ukf_stay_symmetric_positive_definite() -> None:
+@pytest.mark.parametrize("path", ["compiled", "numpy"])
+def test_soak_ekf_and_ukf_stay_symmetric_positive_definite(
+    path: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """10^5 steps each of a nonlinear range-bearing model with NaN/Inf measurements, huge time
-    gaps (process noise 1e8) and near-singular measurement noise (1e-14)."""
+    gaps (process noise 1e8) and near-singular measurement noise (1e-14), through the compiled
+    kernels (when numba is installed) and the numpy path."""
+    if path == "compiled" and not compiled.AVAILABLE:
+        pytest.skip("numba not installed (pip install robopercept[fast])")
+    if path == "numpy":
+        monkeypatch.setattr(compiled, "AVAILABLE", False)
     rng = np.random.default_rng(0)
     lm = np.array([5.0, 3.0])
 

@@ -18,6 +18,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "ble": ("bleak", "serial"),
     "distributed": ("dask", "distributed"),
     "train": ("torch",),
+    "fast": ("numba",),
 }
 
 

@@ -14,9 +14,11 @@ from collections.abc import Callable
 import numpy as np
 
 from robopercept.core.errors import ShapeError
+from robopercept.filters import compiled
 from robopercept.filters.gaussian import (
     GATED,
     OK,
+    PD_FLOOR,
     REPAIRED,
     SINGULAR,
     SKIPPED_NONFINITE,
@@ -39,6 +41,14 @@ def ekf_predict(
     or the already evaluated arrays ``(D,)`` and ``(D, D)``; ``Q (D, D)`` is the process noise in
     state space. Positive definiteness is enforced at the next update."""
     Fx = F(x) if callable(F) else F
+    n = P.shape[0]
+    if Fx.shape != (n, n) or Q.shape != (n, n):
+        raise ShapeError(f"F and Q: expected shape ({n}, {n}), got {Fx.shape} and {Q.shape}")
+    if compiled.AVAILABLE and n <= compiled.MAX_DIM:
+        try:
+            return (f(x) if callable(f) else f), compiled.predict_cov(P, Fx, Q)
+        except compiled.KernelTypeError:
+            pass  # an array type the kernel was not compiled for: numpy below
     Pn = Fx.dot(P).dot(Fx.T)
     Pn += Q
     Pn += Pn.T
@@ -72,9 +82,30 @@ def ekf_update(
         )
     zh = h(x) if callable(h) else h
     Hx = H(x) if callable(H) else H
-    if Hx.shape != (m, len(x)):
-        raise ShapeError(f"H: expected shape ({m}, {len(x)}), got {Hx.shape}")
+    n = len(x)
+    if Hx.shape != (m, n):
+        raise ShapeError(f"H: expected shape ({m}, {n}), got {Hx.shape}")
+    if R.shape != (m, m) or P.shape != (n, n):
+        raise ShapeError(
+            f"R and P: expected shapes ({m}, {m}) and ({n}, {n}), got {R.shape} and {P.shape}"
+        )
     y = residual(z, zh) if residual else z - zh
+    if compiled.AVAILABLE and n <= compiled.MAX_DIM and y.shape == (m,):
+        try:
+            xn, Pn, dx, S, nis, code = compiled.update_step(
+                x, P, y, Hx, R, math.inf if gate is None else gate, PD_FLOOR
+            )
+        except compiled.KernelTypeError:
+            pass  # an array type the kernel was not compiled for: numpy below
+        else:
+            if code == 0:
+                return UpdateResult(add(x, dx) if add else xn, Pn, y, S, nis, OK)
+            if code == 3:  # round-off made the posterior indefinite
+                Pn, repaired = ensure_pd(Pn, PD_FLOOR)
+                return UpdateResult(
+                    add(x, dx) if add else xn, Pn, y, S, nis, REPAIRED if repaired else OK
+                )
+            return UpdateResult(x, P, y, S, nis, compiled.STATUS[code])
     PHt = P.dot(Hx.T)
     S = Hx.dot(PHt)
     S += R
@@ -93,7 +124,7 @@ def ekf_update(
     IKH = eye(len(x)) - K.dot(Hx)
     Pn = IKH.dot(P).dot(IKH.T)
     Pn += K.dot(R).dot(K.T)
-    Pn, repaired = ensure_pd(Pn)
+    Pn, repaired = ensure_pd(Pn, PD_FLOOR)
     return UpdateResult(xn, Pn, y, S, nis, REPAIRED if repaired else OK)
 
 

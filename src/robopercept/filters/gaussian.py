@@ -9,7 +9,7 @@ from scipy.linalg import lapack
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 
-__all__ = ["UpdateResult", "check_cov", "ensure_pd", "symmetrize"]
+__all__ = ["PD_FLOOR", "UpdateResult", "check_cov", "ensure_pd", "symmetrize"]
 
 #: health status of one update
 OK = "ok"
@@ -41,7 +41,11 @@ def symmetrize(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
-def ensure_pd(P: np.ndarray, floor: float = 1e-12) -> tuple[np.ndarray, bool]:
+#: a posterior whose smallest/largest variance ratio is below this counts as not positive definite
+PD_FLOOR = 1e-12
+
+
+def ensure_pd(P: np.ndarray, floor: float = PD_FLOOR) -> tuple[np.ndarray, bool]:
     """Symmetrise ``P`` and, if it is not (numerically) positive definite, clip its eigenvalues
     to ``floor * largest``. Returns ``(P, repaired)``."""
     if P.ndim == 2:

@@ -6,10 +6,13 @@ uses the Joseph form and symmetrises, so covariances stay symmetric positive sem
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from robopercept.filters import compiled
 from robopercept.filters.ekf import ekf_predict, ekf_update
-from robopercept.filters.gaussian import check_cov
+from robopercept.filters.gaussian import OK, PD_FLOOR, REPAIRED, check_cov, ensure_pd
 
 __all__ = ["KalmanFilter", "kf_predict", "kf_update"]
 
@@ -57,12 +60,40 @@ class KalmanFilter:
         self.skipped = 0
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
+        """``x = F x``, ``P = F P F^T + Q`` with ``F, Q (D, D)``."""
+        n = len(self.x)
+        if compiled.AVAILABLE and n <= compiled.MAX_DIM and F.shape == Q.shape == (n, n):
+            try:
+                self.x, self.P = compiled.kf_predict_step(self.x, self.P, F, Q)
+                return
+            except compiled.KernelTypeError:
+                pass  # an array type the kernel was not compiled for: numpy below
         self.x, self.P = ekf_predict(self.x, self.P, F.dot(self.x), F, Q)
 
     def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
-        r = ekf_update(
-            self.x, self.P, np.asarray(z, dtype=np.float64).reshape(-1), H.dot(self.x), H, R
-        )
+        """Update with ``z (M,) = H x + v``, ``H (M, D)``, ``v ~ N(0, R (M, M))``; returns the
+        status (``ok``, ``repaired_covariance``, ``skipped_nonfinite``, ``singular_innovation``)."""
+        if type(z) is not np.ndarray or z.ndim != 1:
+            z = np.asarray(z, dtype=np.float64).reshape(-1)
+        n, m = len(self.x), len(z)
+        if compiled.AVAILABLE and n <= compiled.MAX_DIM and H.shape == (m, n) and R.shape == (m, m):
+            try:
+                xn, Pn, y, _, nis, code = compiled.kf_update_step(
+                    self.x, self.P, z, H, R, math.inf, PD_FLOOR
+                )
+            except compiled.KernelTypeError:
+                pass  # an array type the kernel was not compiled for: numpy below
+            else:
+                status = compiled.STATUS[code]
+                if code == 3:  # round-off made the posterior indefinite
+                    Pn, repaired = ensure_pd(Pn, PD_FLOOR)
+                    status = REPAIRED if repaired else OK
+                elif code != 0:
+                    self.skipped += 1
+                    return status
+                self.x, self.P, self.innovation, self.nis = xn, Pn, y, nis
+                return status
+        r = ekf_update(self.x, self.P, z, H.dot(self.x), H, R)
         if not r.applied:
             self.skipped += 1
             return r.status
