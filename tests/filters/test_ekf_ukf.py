@@ -142,6 +142,12 @@ def test_bad_covariance_shapes_raise() -> None:
         UnscentedKalmanFilter(np.zeros(2), np.array([[1.0, np.nan], [np.nan, 1.0]]))
     with pytest.raises(ShapeError, match="H"):
         ekf_update(np.zeros(2), np.eye(2), np.zeros(1), np.zeros(1), np.eye(2), np.eye(1))
+    # a wrong-shaped R or Q would broadcast into garbage on the numpy path and read out of
+    # bounds in the compiled kernel: both are refused up front
+    with pytest.raises(ShapeError, match="R and P"):
+        ekf_update(np.zeros(2), np.eye(2), np.zeros(1), np.zeros(1), np.eye(1, 2), np.ones(1))
+    with pytest.raises(ShapeError, match="F and Q"):
+        ekf_predict(np.zeros(2), np.eye(2), np.zeros(2), np.eye(2), np.ones(2))
 
 
 def _pd_sym(P: np.ndarray) -> bool:
