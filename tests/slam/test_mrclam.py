@@ -75,11 +75,17 @@ def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
     assert k == 151 and m < 3.0, m  # FastSLAM's map vs the smoothed one: 2.14 m
 
 
-def test_victoria_park_fastslam2_unknown_association() -> None:
+@pytest.fixture(scope="module")
+def vp_unknown():
+    """Victoria Park with the tree ids withheld, and FastSLAM 2.0's run on it (seed 0)."""
+    log = load_victoria_park(need_dataset("victoria_park"))
+    return log, run_slam(log, "fastslam2", n_particles=50, seed=0, known_association=False)
+
+
+def test_victoria_park_fastslam2_unknown_association(vp_unknown) -> None:
     """Tree ids withheld: the whole log runs, ends far closer to GPS than dead reckoning, but
     maps duplicates where loops close under drift (about 150 trees exist)."""
-    log = load_victoria_park(need_dataset("victoria_park"))
-    res = run_slam(log, "fastslam2", n_particles=50, seed=0, known_association=False)
+    log, res = vp_unknown
     assert np.all(np.isfinite(res.trajectory.poses))
     assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
     rms, med, _, _ = gps_rms(res.trajectory, log.gps)
@@ -89,6 +95,20 @@ def test_victoria_park_fastslam2_unknown_association() -> None:
     # seed 0: 94.6 % of sightings sit with their own tree's majority, 67.8 % in their tree's
     # main landmark; 84 trees are split (duplicates after long loops), 31 landmarks merged
     assert sc.purity > 0.92 and sc.completeness > 0.62, sc
+
+
+def test_victoria_park_loop_closure_on_fastslam_association(vp_unknown) -> None:
+    """FastSLAM's duplicates merged by constellation loop closure, then robust smoothing:
+    back at the GPS floor of known association, with far fewer duplicated trees."""
+    log, fs = vp_unknown
+    res = run_slam(log, "least-squares", known_association=False, init=fs)
+    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
+    assert rms < 6.0 and med < 5.2, (rms, med)  # seed 0: 5.37 m RMS, 4.74 m median
+    assert len(res.landmarks) <= 195, len(res.landmarks)  # seed 0: 189 (FastSLAM: 269)
+    assert res.counters["loop_closure_merges"] >= 60  # 80
+    sc = association_scores(res.meta["association"], log.meas_id)
+    # seed 0: purity 0.924, completeness 0.905 (FastSLAM: 0.946 / 0.678)
+    assert sc.purity > 0.90 and sc.completeness > 0.88, sc
 
 
 def test_victoria_park_ekf_slam_nearest_neighbour() -> None:

@@ -195,8 +195,22 @@ def test_fastslam_rejects_gross_outliers_and_survives_zero_likelihood(office: Sl
 def test_run_slam_rejects_unknown_methods(office: SlamLog) -> None:
     with pytest.raises(InvalidInputError, match="method: expected one of"):
         run_slam(office, "graph-slam")
-    with pytest.raises(InvalidInputError, match="needs known data association"):
-        run_slam(office, "least-squares", known_association=False)
+    with pytest.raises(InvalidInputError, match="init must be a SlamResult"):
+        run_slam(office, "least-squares", known_association=False, init=office.truth)
+
+
+def test_least_squares_with_unknown_association_on_simulation(office: SlamLog) -> None:
+    """FastSLAM 2.0's association, loop closure and robust smoothing: as accurate as the
+    known-association smoother, no landmark merged wrongly or mapped twice."""
+    ls = run_slam(
+        office, "least-squares", n_particles=50, known_association=False, init_sightings=1
+    )
+    known = run_slam(office, "least-squares", n_particles=50)
+    ate = absolute_trajectory_error(ls.trajectory, office.truth, "rigid").rmse
+    ate_k = absolute_trajectory_error(known.trajectory, office.truth, "rigid").rmse
+    assert ate < 1.2 * ate_k + 0.005, (ate, ate_k)
+    sc = association_scores(ls.meta["association"], office.meas_id)
+    assert sc.purity == 1.0 and sc.completeness == 1.0, sc
 
 
 def test_bearing_only_ekf_slam_with_delayed_initialisation(office: SlamLog) -> None:

@@ -12,6 +12,7 @@ from robopercept.slam._common import Progress
 from robopercept.slam.ekf_slam import ekf_slam
 from robopercept.slam.fastslam import fastslam
 from robopercept.slam.localization import ekf_localization, monte_carlo_localization
+from robopercept.slam.loop_closure import close_loops
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.slam.smoothing import least_squares_slam
@@ -83,7 +84,9 @@ def run_slam(
 
     ``least-squares`` is batch smoothing started from ``init=`` (a result or trajectory) or, by
     default, from a FastSLAM 2.0 run with ``n_particles``; that run is kept in
-    ``result.filtered``."""
+    ``result.filtered``. With ``known_association=False`` it smooths that run's association
+    after merging the landmarks it mapped twice (:func:`~robopercept.slam.loop_closure.close_loops`,
+    Huber loss on the sightings)."""
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     motion, sensor, extra = default_models(log)
@@ -107,14 +110,27 @@ def run_slam(
             **kw,
         )
     if method == "least-squares":
-        if not known_association:
-            raise InvalidInputError("least-squares: needs known data association")
         init = kw.pop("init", None)
         if init is None:  # start from FastSLAM 2.0: dead reckoning can be too far off (92 m)
             init = fastslam(
-                log, 2, n_particles, True, motion, sensor, seed=seed, progress=progress, **kw
+                log,
+                2,
+                n_particles,
+                known_association,
+                motion,
+                sensor,
+                seed=seed,
+                progress=progress,
+                **kw,
             )
-        res = least_squares_slam(log, motion, sensor, init=init)
+        if known_association:
+            res = least_squares_slam(log, motion, sensor, init=init)
+        elif not isinstance(init, SlamResult):
+            raise InvalidInputError(
+                "least-squares with unknown association: init must be a SlamResult whose meta carries the association"
+            )
+        else:  # FastSLAM's association, then duplicates merged by loop closure
+            res = close_loops(log, init, motion, sensor)
         res.filtered = init.trajectory if isinstance(init, SlamResult) else None
         return res
     if method == "ekf-slam":

@@ -64,6 +64,26 @@ def _odometry_blocks(
     return np.einsum("nij,nj->ni", Wi, e), Wi @ Jk, Wi @ Jk1
 
 
+def _l2(e2: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    return 0.5 * e2, np.ones_like(e2)
+
+
+def _huber(e2: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    e = np.sqrt(e2)
+    big = e > k
+    rho = np.where(big, k * e - 0.5 * k * k, 0.5 * e2)
+    return rho, np.where(big, k / np.maximum(e, 1e-300), 1.0)
+
+
+def _cauchy(e2: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    q = e2 / (k * k)
+    return 0.5 * k * k * np.log1p(q), 1.0 / (1.0 + q)
+
+
+#: robust losses on a sighting's squared whitened residual norm: (rho, IRLS weight)
+_LOSSES = {"l2": _l2, "huber": _huber, "cauchy": _cauchy}
+
+
 class LeastSquaresProblem:
     """The whitened residuals of a :class:`SlamLog` (start-pose prior, odometry, sightings of
     ``log.meas_id`` where ``ok``) over poses ``X (T, 3)`` and landmarks ``L (K, 2)``, their
@@ -168,6 +188,8 @@ def least_squares_slam(
     tol: float = 1e-6,
     ftol: float = 1e-6,
     landmark_cov: bool = True,
+    loss: str = "l2",
+    loss_scale: float = 3.0,
     progress: Progress = None,
 ) -> SlamResult:
     """Jointly optimal poses and landmarks (maximum a posteriori under Gaussian noise).
@@ -177,9 +199,18 @@ def least_squares_slam(
     those poses. Iterates until the largest update is below ``tol`` (m / rad) or the cost falls
     by less than ``ftol`` (relative) in an iteration. With
     ``landmark_cov`` the landmarks carry their marginal covariances from the information matrix.
+    ``loss`` ``"huber"`` or ``"cauchy"`` down-weights sightings whose whitened residual norm
+    exceeds ``loss_scale`` (iteratively reweighted; odometry stays quadratic): wrong
+    associations and the sightings' heavy tails then pull the solution far less.
     Counters: ``iterations``, ``rejected_steps`` (LM steps that raised the cost) and the
-    screened sightings; ``meta["cost"]`` is half the sum of squared whitened residuals.
+    screened sightings; ``meta["cost"]`` is the (robust) cost, half the sum of squared whitened
+    residuals for ``"l2"``; ``meta["sighting_weights"]`` the final robust weight per used
+    sighting.
     """
+    if loss not in _LOSSES:
+        raise InvalidInputError(f"loss: expected one of {sorted(_LOSSES)}, got {loss!r}")
+    if not loss_scale > 0:
+        raise InvalidInputError(f"loss_scale: expected > 0, got {loss_scale!r}")
     motion = motion or OdometryMotionModel()
     sensor = sensor or RangeBearingModel()
     counters: Counter[str] = Counter()
@@ -202,14 +233,30 @@ def least_squares_slam(
     residuals, jacobian = prob.residuals, prob.jacobian
     ids = prob.ids
 
+    n_fixed = 3 + 3 * (T - 1)  # prior and odometry rows: always quadratic
+
+    def robust(r: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and per-row IRLS weights of the residual vector ``r``."""
+        rl = r[n_fixed:].reshape(-1, 2)
+        e2 = np.einsum("ij,ij->i", rl, rl)
+        rho, w = _LOSSES[loss](e2, loss_scale)
+        rf = r[:n_fixed]
+        return 0.5 * float(rf @ rf) + float(rho.sum()), w
+
     r, blocks = residuals(X, L)
-    cost = 0.5 * float(r @ r)
+    cost, w = robust(r)
     lam = 1e-4
     it = 0
     for it in range(1, max_iter + 1):
         J = jacobian(X, L, blocks)
-        A = (J.T @ J).tocsc()
-        g = J.T @ r
+        if loss != "l2":
+            rw = np.concatenate([np.ones(n_fixed), np.repeat(w, 2)])
+            JW = sp.diags(rw) @ J
+            A = (J.T @ JW).tocsc()
+            g = JW.T @ r
+        else:
+            A = (J.T @ J).tocsc()
+            g = J.T @ r
         while True:
             D = sp.diags(lam * (A.diagonal() + 1e-9))
             dx = splu((A + D).tocsc()).solve(-g)
@@ -217,7 +264,7 @@ def least_squares_slam(
             Xn[:, 2] = wrap_angle(Xn[:, 2])
             Ln = L + dx[nP:].reshape(K, 2)
             rn, bn = residuals(Xn, Ln)
-            cn = 0.5 * float(rn @ rn)
+            cn, wn = robust(rn)
             if cn <= cost or lam > 1e8:
                 break
             lam *= 10.0
@@ -226,7 +273,7 @@ def least_squares_slam(
         if cn > cost:  # no decrease even with heavy damping: converged as far as it goes
             break
         small_gain = cost - cn <= ftol * cost
-        X, L, r, blocks, cost = Xn, Ln, rn, bn, cn
+        X, L, r, blocks, cost, w = Xn, Ln, rn, bn, cn, wn
         lam = max(lam / 10.0, 1e-9)
         if progress:
             progress(it, max_iter)
@@ -236,6 +283,8 @@ def least_squares_slam(
     cov = None
     if landmark_cov and K:
         J = jacobian(X, L, blocks)
+        if loss != "l2":
+            J = sp.diags(np.sqrt(np.concatenate([np.ones(n_fixed), np.repeat(w, 2)]))) @ J
         lu = splu((J.T @ J).tocsc())
         E = np.zeros((n, 2 * K))
         E[nP + np.arange(2 * K), np.arange(2 * K)] = 1.0
@@ -243,10 +292,18 @@ def least_squares_slam(
         j = np.arange(K)
         cov = C.reshape(K, 2, K, 2)[j, :, j, :]
         cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+        # a landmark held only by down-weighted sightings is nearly unobserved: round-off in
+        # the solve can leave its 2 x 2 block slightly indefinite; clip it and count it
+        w2, V = np.linalg.eigh(cov)
+        bad = w2[:, 0] <= 0
+        if bad.any():
+            counters["landmark_cov_repaired"] += int(bad.sum())
+            w2 = np.maximum(w2, 1e-12 * np.maximum(w2[:, 1:], 1e-12))
+            cov = np.einsum("kij,kj,klj->kil", V, w2, V)
     return SlamResult(
         "least-squares",
         Trajectory(log.stamp, X),
         Landmarks(ids, xy=L, cov=cov),
         dict(counters),
-        meta={"cost": cost, "landmarks": K},
+        meta={"cost": cost, "landmarks": K, "loss": loss, "sighting_weights": w},
     )
