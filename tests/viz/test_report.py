@@ -20,3 +20,7 @@ def test_report_escapes_and_embeds(tmp_path):
     assert "Run &lt;1&gt;" in html and "&lt;script&gt;" in html and "<script>" not in html
     assert "0.123457" in html and "Metrics &amp; more" in html
     assert base64.b64encode(png).decode()[:40] in html
+    # the figure is also a PNG file beside the page (DESIGN section 6: plots as PNG)
+    assert (tmp_path / "plots" / "01_a_plot.png").read_bytes() == png
+    r.write(tmp_path / "other" / "report.html", plots=False)
+    assert not (tmp_path / "other" / "plots").exists()

@@ -97,5 +97,5 @@ def run_demo(
             "demo", seed=seed, pipelines=["calibration", "sim", "drone", "track", "range", "slam"]
         ),
     )
-    path = report.write(out / "report.html")
+    path = report.write(out / "report.html", plots=False)  # each stage wrote its own plots/
     return DemoRun(out, path, metrics)

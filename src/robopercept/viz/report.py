@@ -1,7 +1,8 @@
 """A small self-contained HTML report: title, metric tables, embedded PNG figures, notes.
 
 No template engine; every value is escaped; figures are embedded as data URIs so one
-``report.html`` file can be mailed or archived alone. Written atomically.
+``report.html`` file can be mailed or archived alone, and also written as PNG files beside it
+(``plots/NN_<caption>.png``, DESIGN section 6). Written atomically.
 """
 
 from __future__ import annotations
@@ -9,11 +10,12 @@ from __future__ import annotations
 import base64
 import html
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from robopercept.core.atomic import atomic_write_text
+from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = ["Report", "Section"]
 
@@ -42,6 +44,7 @@ def _fmt(v: Any) -> tuple[str, bool]:
 class Section:
     title: str
     blocks: list[str] = field(default_factory=list)
+    pngs: list[tuple[str, bytes]] = field(default_factory=list)  # (caption, PNG) per figure
 
     def text(self, text: str, note: bool = False) -> Section:
         cls = ' class="note"' if note else ""
@@ -73,6 +76,7 @@ class Section:
     def figure(self, png: bytes | str | os.PathLike[str], caption: str = "") -> Section:
         """Embed a PNG given as bytes or a file path."""
         data = png if isinstance(png, bytes) else Path(png).read_bytes()
+        self.pngs.append((caption or self.title, data))
         uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
         self.blocks.append(f'<figure><img src="{uri}" alt="{html.escape(caption)}">{cap}</figure>')
@@ -102,7 +106,7 @@ class Report:
     def extend(self, other: Report, prefix: str = "") -> Report:
         """Append another report's sections (used by the combined demo report)."""
         for s in other.sections:
-            self.sections.append(Section(f"{prefix}{s.title}", list(s.blocks)))
+            self.sections.append(Section(f"{prefix}{s.title}", list(s.blocks), list(s.pngs)))
         return self
 
     def html(self) -> str:
@@ -116,5 +120,14 @@ class Report:
             f'<p class="meta">{meta}</p>{body}</body></html>\n'
         )
 
-    def write(self, path: str | os.PathLike[str]) -> Path:
+    def write(self, path: str | os.PathLike[str], plots: bool = True) -> Path:
+        """Write the page to ``path`` and, with ``plots``, every figure as a PNG file under
+        ``plots/`` next to it (numbered in page order, named by caption)."""
+        if plots:
+            n = 0
+            for s in self.sections:
+                for caption, data in s.pngs:
+                    n += 1
+                    slug = re.sub(r"[^a-z0-9]+", "_", caption.lower()).strip("_")[:48] or "figure"
+                    atomic_write_bytes(Path(path).parent / "plots" / f"{n:02d}_{slug}.png", data)
         return atomic_write_text(path, self.html())
