@@ -56,21 +56,48 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
             assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
 
 
+def _gps(log, traj) -> tuple[float, float]:
+    """RMS and median distance to GPS (m), with the antenna's lever arm."""
+    rms, med, _, _ = gps_rms(traj, log.gps, log.meta["gps_antenna_m"])
+    return rms, med
+
+
+def _fit_lever_arm(traj, gps: np.ndarray) -> np.ndarray:
+    """Antenna position in the robot frame (m) and rigid alignment fitted to GPS (robust)."""
+    from scipy.optimize import least_squares
+
+    g = gps[(gps[:, 0] >= traj.stamp[0]) & (gps[:, 0] <= traj.stamp[-1])]
+    P = traj.interpolate(g[:, 0]).poses
+    c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+
+    def res(p: np.ndarray) -> np.ndarray:
+        th, tx, ty, lx, ly = p
+        q = P[:, :2] + np.column_stack([c * lx - s * ly, s * lx + c * ly])
+        ct, st = np.cos(th), np.sin(th)
+        return (q @ np.array([[ct, st], [-st, ct]]) + [tx, ty] - g[:, 1:]).ravel()
+
+    return least_squares(res, np.zeros(5), loss="soft_l1", f_scale=3.0).x[3:]
+
+
 def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
     log = load_victoria_park(need_dataset("victoria_park"))
-    dr, _, _, _ = gps_rms(log.dead_reckoning(), log.gps)
+    dr, _ = _gps(log, log.dead_reckoning())
     assert dr > 80.0  # dead reckoning is ~92 m RMS from GPS
     res = run_slam(log, "fastslam2", n_particles=50, seed=0)
     assert np.all(np.isfinite(res.trajectory.poses))
     assert len(res.landmarks) == 151
     assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
-    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
-    assert rms < 8.0 and med < 6.0, (rms, med)  # seed 0 reaches 5.8 m RMS, 5.0 m median
+    rms, med = _gps(log, res.trajectory)
+    assert rms < 5.0 and med < 3.4, (rms, med)  # seed 0 reaches 4.20 m RMS, 2.82 m median
     # batch least squares from there: the reference solution (GPS itself is good to ~5 m)
     ls = run_slam(log, "least-squares", init=res)
-    rms_ls, med_ls, _, _ = gps_rms(ls.trajectory, log.gps)
-    assert rms_ls < 5.6 and med_ls < 4.5, (rms_ls, med_ls)  # 5.30 / 4.24 m
+    rms_ls, med_ls = _gps(log, ls.trajectory)
+    assert rms_ls < 4.0 and med_ls < 1.8, (rms_ls, med_ls)  # 3.64 / 1.47 m
     assert ls.counters["iterations"] < 50
+    # the antenna's lever arm, fitted jointly with the alignment to the smoothed trajectory,
+    # is where the car's geometry puts it (3.78 m ahead of the rear axle, 0.5 m left): 3.89, 0.69
+    lever = _fit_lever_arm(ls.trajectory, log.gps)
+    assert np.allclose(lever, log.meta["gps_antenna_m"], atol=0.3), lever
     m, k, _ = landmark_rmse(res.landmarks, ls.landmarks)
     assert k == 151 and m < 3.0, m  # FastSLAM's map vs the smoothed one: 2.14 m
 
@@ -88,8 +115,8 @@ def test_victoria_park_fastslam2_unknown_association(vp_unknown) -> None:
     log, res = vp_unknown
     assert np.all(np.isfinite(res.trajectory.poses))
     assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
-    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
-    assert rms < 22.0 and med < 18.0, (rms, med)  # seed 0: 17.6 m RMS, 15.7 m median
+    rms, med = _gps(log, res.trajectory)
+    assert rms < 21.0 and med < 18.0, (rms, med)  # seed 0: 17.2 m RMS, 15.2 m median
     assert 140 <= len(res.landmarks) <= 300, len(res.landmarks)  # seed 0: 269
     sc = association_scores(res.meta["association"], log.meas_id)
     # seed 0: 94.6 % of sightings sit with their own tree's majority, 67.8 % in their tree's
@@ -102,8 +129,8 @@ def test_victoria_park_loop_closure_on_fastslam_association(vp_unknown) -> None:
     back at the GPS floor of known association, with far fewer duplicated trees."""
     log, fs = vp_unknown
     res = run_slam(log, "least-squares", known_association=False, init=fs)
-    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
-    assert rms < 6.0 and med < 5.2, (rms, med)  # seed 0: 5.37 m RMS, 4.74 m median
+    rms, med = _gps(log, res.trajectory)
+    assert rms < 4.2 and med < 3.1, (rms, med)  # seed 0: 3.58 m RMS, 2.55 m median
     assert len(res.landmarks) <= 195, len(res.landmarks)  # seed 0: 189 (FastSLAM: 269)
     assert res.counters["loop_closure_merges"] >= 60  # 80
     sc = association_scores(res.meta["association"], log.meas_id)
@@ -114,14 +141,14 @@ def test_victoria_park_loop_closure_on_fastslam_association(vp_unknown) -> None:
 def test_victoria_park_ekf_slam_nearest_neighbour() -> None:
     """EKF-SLAM's joint covariance widens the association test before loops close: fewer
     duplicates than FastSLAM (82.8 % of sightings in their tree's main landmark), yet it ends
-    farther from GPS (deterministic: 21.2 m RMS, 14.4 m median, 211 trees)."""
+    farther from GPS (deterministic: 20.9 m RMS, 13.8 m median, 211 trees)."""
     log = load_victoria_park(need_dataset("victoria_park"))
     res = run_slam(log, "ekf-slam", known_association=False)
-    rms, med, _, _ = gps_rms(res.trajectory, log.gps)
-    assert rms < 23.0 and med < 16.0, (rms, med)
+    rms, med = _gps(log, res.trajectory)
+    assert rms < 22.5 and med < 15.5, (rms, med)
     assert len(res.landmarks) <= 220
     sc = association_scores(res.meta["association"], log.meas_id)
     assert sc.purity > 0.94 and sc.completeness > 0.8, sc
     known = run_slam(log, "ekf-slam")
-    rms_k, _, _, _ = gps_rms(known.trajectory, log.gps)
-    assert rms_k < 5.2, rms_k  # known association: 4.84 m, as good as batch least squares
+    rms_k, med_k = _gps(log, known.trajectory)
+    assert rms_k < 3.2 and med_k < 2.2, (rms_k, med_k)  # known association: 2.74 / 1.80 m

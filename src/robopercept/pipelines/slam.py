@@ -64,11 +64,18 @@ def load_slam_dataset(path: str | Path, robot: int = 1) -> SlamLog:
     )
 
 
-def gps_rms(traj: Trajectory, gps: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+def gps_rms(
+    traj: Trajectory, gps: np.ndarray, antenna: tuple[float, float] = (0.0, 0.0)
+) -> tuple[float, float, np.ndarray, np.ndarray]:
     """RMS and median distance (m) of GPS fixes ``(K, 3)`` to the trajectory at the same times,
-    after a rigid 2-D alignment; also the aligned positions and the fixes used."""
+    after a rigid 2-D alignment; also the aligned positions and the fixes used. ``antenna`` is
+    the antenna's position in the robot frame (m, forward / left; Victoria Park's loader puts
+    it in ``log.meta["gps_antenna_m"]``)."""
     g = gps[(gps[:, 0] >= traj.stamp[0]) & (gps[:, 0] <= traj.stamp[-1])]
-    p = traj.interpolate(g[:, 0]).poses[:, :2]
+    q = traj.interpolate(g[:, 0]).poses
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    ax, ay = antenna
+    p = q[:, :2] + np.column_stack([c * ax - s * ay, s * ax + c * ay])
     R, t, _ = umeyama(p, g[:, 1:])
     e = np.linalg.norm(p @ R.T + t - g[:, 1:], axis=1)
     return float(np.sqrt(np.mean(e**2))), float(np.median(e)), p @ R.T + t, g
@@ -124,7 +131,7 @@ def slam_metrics(log: SlamLog, res: SlamResult) -> dict[str, float]:
         r, k, _ = landmark_rmse(lm, log.landmarks)
         m.update(landmark_rmse_m=r, landmarks_matched=k)
     if log.gps is not None and len(log.gps) > 2:
-        rms, med, _, _ = gps_rms(res.trajectory, log.gps)
+        rms, med, _, _ = gps_rms(res.trajectory, log.gps, log.meta.get("gps_antenna_m", (0, 0)))
         m.update(gps_rms_m=rms, gps_median_m=med, gps_fixes=len(log.gps))
     m["landmarks_mapped"] = len(res.landmarks) if slam else 0
     for k, v in res.counters.items():
@@ -158,7 +165,7 @@ def _plots(log: SlamLog, res: SlamResult, section: object) -> None:
     if truth is not None:
         ax.plot(truth.xy[:, 0], truth.xy[:, 1], "k-", lw=1.0, label="ground truth")
     elif log.gps is not None and len(log.gps) > 2:
-        _, _, p, g = gps_rms(res.trajectory, log.gps)
+        _, _, p, g = gps_rms(res.trajectory, log.gps, log.meta.get("gps_antenna_m", (0, 0)))
         ax.plot(g[:, 1], g[:, 2], "k.", ms=1.5, label="GPS")
         est = Trajectory(g[:, 0], np.column_stack([p, np.zeros(len(p))]))
     ax.plot(est.xy[:, 0], est.xy[:, 1], "C0-", lw=1.0, label=res.method)

@@ -38,7 +38,7 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
       Vicon), hence ``sigma_range`` 0.25 m; bearing 0.03 rad.
     * Victoria Park: relative-pose odometry of 0.58 m steps, trees at 4.6-20.7 m. Calibrated
       from the residuals of a batch least-squares solution of the whole log (known
-      association; 4.9 m RMS from GPS, about the GPS's own error): per step the odometry is
+      association; 3.6 m RMS from GPS with the antenna lever arm): per step the odometry is
       off by 1-2 mm in position and 2.3 mrad sd in heading, but the heading error is
       correlated (lag-1 autocorrelation 0.93) and scales with the turn (4 %), so the heading
       noise is inflated to ~0.01 rad per step; tree sightings have 0.17 m range and 0.023 rad
