@@ -276,11 +276,10 @@ def run_slam_pipeline(
     s = report.section(f"SLAM: {method} on {log.name}")
     s.text(
         f"{log.steps} steps, {len(log.meas_id)} sightings. Trajectory: "
-        + (
-            "the final best particle's path."
-            if res.meta.get("trajectory") == "path"
-            else "filtered estimate."
-        )
+        + {
+            "path": "the final best particle's path.",
+            "smoothed": "batch least squares over the whole log (smoothed).",
+        }.get(res.meta.get("trajectory", ""), "filtered estimate.")
     )
     keys = [k for k in metrics if not k.startswith("count_")]
     s.table({k: metrics[k] for k in keys})

@@ -305,5 +305,11 @@ def least_squares_slam(
         Trajectory(log.stamp, X),
         Landmarks(ids, xy=L, cov=cov),
         dict(counters),
-        meta={"cost": cost, "landmarks": K, "loss": loss, "sighting_weights": w},
+        meta={
+            "cost": cost,
+            "landmarks": K,
+            "loss": loss,
+            "sighting_weights": w,
+            "trajectory": "smoothed",
+        },
     )
