@@ -12,7 +12,7 @@ from robopercept.eval.association import association_scores
 from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse
 from robopercept.io.datasets.mrclam import load_mrclam
 from robopercept.io.datasets.victoria_park import load_victoria_park
-from robopercept.pipelines.slam import gps_rms
+from robopercept.pipelines.slam import gps_rms, slam_metrics
 from robopercept.slam import run_slam
 
 ROBOTS = (1, 2, 3, 4, 5)
@@ -31,10 +31,13 @@ def test_localization_with_the_known_map(logs, robot: int) -> None:
     assert 1.4 < dr < 6.6
     ekf = absolute_trajectory_error(run_slam(log, "ekf-loc").trajectory, log.truth).rmse
     assert ekf <= (0.15 if robot == 1 else 0.20), ekf
-    mcl = absolute_trajectory_error(
-        run_slam(log, "mcl", n_particles=500).trajectory, log.truth
-    ).rmse
+    res = run_slam(log, "mcl", n_particles=500)
+    mcl = absolute_trajectory_error(res.trajectory, log.truth).rmse
     assert mcl <= 0.20, mcl
+    # roughening keeps the cloud from collapsing: mean NEES 2.7-34 over the robots (expected 3;
+    # without roughening 86 to 4e6)
+    nees_mean = slam_metrics(log, res)["nees_mean"]
+    assert nees_mean < 50.0, nees_mean
 
 
 @pytest.mark.parametrize("robot", ROBOTS)

@@ -120,14 +120,20 @@ def monte_carlo_localization(
     initial_cov: np.ndarray | None = None,
     outlier_prob: float = 0.05,
     ess_threshold: float = 0.5,
-    roughening: float = 0.0,
+    roughening: float = 0.5,
     resample_method: str = "systematic",
     seed: int = 0,
     progress: Progress = None,
 ) -> SlamResult:
     """MCL with a likelihood mixture (Gaussian + ``outlier_prob`` uniform over the sensor range),
     resampling when ESS drops below ``ess_threshold * n_particles``. All sightings of one step are
-    scored jointly, vectorised over particles and sightings."""
+    scored jointly, vectorised over particles and sightings.
+
+    After each resampling the copies are jittered (Gordon roughening, ``roughening`` x the
+    cloud's extent x N^(-1/3)). Without it the cloud collapses on precise sightings: on MRCLAM
+    Dataset1 (500 particles) the mean NEES was 86 to 4e6 over the five robots, with 0.5 it is
+    2.7-34 and the ATE drops on four of them (Robot1 0.133 -> 0.115 m); 0.7 and more widen the
+    cloud past the truth and cost accuracy."""
     lm = known_map(log, landmarks, "monte_carlo_localization")
     if n_particles < 1:
         raise InvalidInputError(f"n_particles: expected >= 1, got {n_particles}")
