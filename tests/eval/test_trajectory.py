@@ -96,6 +96,8 @@ def test_associate_interpolates_the_reference() -> None:
     assert len(a.errors) == len(sub)
     with pytest.raises(InvalidInputError, match="inside the reference span"):
         absolute_trajectory_error(Trajectory(np.array([100.0, 101.0]), np.zeros((2, 3))), ref)
+    with pytest.raises(InvalidInputError, match="without ground truth"):
+        absolute_trajectory_error(est, None)  # type: ignore[arg-type]
 
 
 def test_landmark_rmse_after_alignment_and_nees() -> None:

@@ -58,6 +58,11 @@ def umeyama(
 
 def associate(est: Trajectory, ref: Trajectory) -> tuple[Trajectory, Trajectory]:
     """Restrict ``est`` to the time span of ``ref`` and interpolate ``ref`` at its stamps."""
+    if not isinstance(est, Trajectory) or not isinstance(ref, Trajectory):
+        raise InvalidInputError(
+            f"associate: expected two Trajectory objects, got {type(est).__name__} and {type(ref).__name__}"
+            " (a log without ground truth has truth=None)"
+        )
     if len(est) == 0 or len(ref) == 0:
         raise InvalidInputError("associate: empty trajectory")
     keep = (est.stamp >= ref.stamp[0]) & (est.stamp <= ref.stamp[-1])
