@@ -13,9 +13,11 @@ from robopercept.eval.trajectory import absolute_trajectory_error
 from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.sim.run import simulate
-from robopercept.slam.loop_closure import constellation_merges
+from robopercept.slam.loop_closure import close_loops, constellation_merges
+from robopercept.slam.result import SlamResult
 from robopercept.slam.run import default_models
 from robopercept.slam.smoothing import least_squares_slam
+from robopercept.types import Landmarks
 
 
 def _two_visits(twins: bool, seed: int = 0) -> tuple[SlamLog, np.ndarray, np.ndarray, dict]:
@@ -69,6 +71,13 @@ def test_no_merges_when_the_second_visit_sees_other_trees(seed: int) -> None:
 
 def test_bad_labels_raise() -> None:
     log, ids, xy, _ = _two_visits(True)
+    assert constellation_merges(log, np.full(len(log.meas_id), -1), ids, xy) == ({}, 0)
+    with pytest.raises(InvalidInputError, match="association"):
+        close_loops(
+            log,
+            SlamResult("fastslam2", log.dead_reckoning(), Landmarks.empty(), {}),
+            *default_models(log)[:2],
+        )
     with pytest.raises(InvalidInputError, match="labels"):
         constellation_merges(log, log.meas_id[:-1], ids, xy)
     with pytest.raises(InvalidInputError, match="xy"):
