@@ -13,7 +13,7 @@ from robopercept.eval.trajectory import absolute_trajectory_error
 from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.sim.run import simulate
-from robopercept.slam.loop_closure import close_loops, constellation_merges
+from robopercept.slam.loop_closure import close_loops, constellation_merges, proximity_merges
 from robopercept.slam.result import SlamResult
 from robopercept.slam.run import default_models
 from robopercept.slam.smoothing import least_squares_slam
@@ -67,6 +67,17 @@ def test_no_merges_when_the_second_visit_sees_other_trees(seed: int) -> None:
     log, ids, xy, _ = _two_visits(False, seed)
     merges, _ = constellation_merges(log, log.meas_id, ids, xy)
     assert len(merges) <= 1, merges  # with tol 0.7 one seed in six aliased 6 trees on this grid
+
+
+def test_proximity_merges_join_only_close_landmarks_never_seen_together() -> None:
+    # landmarks 0/1 are 0.3 m apart, seen at different steps: one tree twice; 2/3 are 0.3 m
+    # apart but seen in one step: two trees; 4/5 are 0.8 m apart: two trees
+    xy = np.array([[0, 0], [0.3, 0], [5, 0], [5.3, 0], [10, 0], [10.8, 0]], dtype=float)
+    steps, labels = np.array([0, 5, 7, 7, 8, 9]), np.arange(6)
+    log = SlamLog(
+        "p", np.arange(10.0), np.zeros((9, 3)), steps, labels, np.ones((6, 2)), np.zeros(3)
+    )
+    assert proximity_merges(log, labels, np.arange(6), xy) == {0: 1}
 
 
 def test_bad_labels_raise() -> None:

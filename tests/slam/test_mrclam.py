@@ -133,12 +133,12 @@ def test_victoria_park_loop_closure_on_fastslam_association(vp_unknown) -> None:
     log, fs = vp_unknown
     res = run_slam(log, "least-squares", known_association=False, init=fs)
     rms, med = _gps(log, res.trajectory)
-    assert rms < 4.2 and med < 3.1, (rms, med)  # seed 0: 3.58 m RMS, 2.55 m median
-    assert len(res.landmarks) <= 195, len(res.landmarks)  # seed 0: 189 (FastSLAM: 269)
-    assert res.counters["loop_closure_merges"] >= 60  # 80
+    assert rms < 4.0 and med < 2.9, (rms, med)  # seed 0: 3.38 m RMS, 2.46 m median
+    assert len(res.landmarks) <= 178, len(res.landmarks)  # seed 0: 170 (FastSLAM: 269)
+    assert res.counters["loop_closure_merges"] >= 60  # 80, then 19 by proximity
     sc = association_scores(res.meta["association"], log.meas_id)
-    # seed 0: purity 0.924, completeness 0.905 (FastSLAM: 0.946 / 0.678)
-    assert sc.purity > 0.90 and sc.completeness > 0.88, sc
+    # seed 0: purity 0.923, completeness 0.936 (FastSLAM: 0.946 / 0.678)
+    assert sc.purity > 0.90 and sc.completeness > 0.91, sc
 
 
 def test_victoria_park_ekf_slam_nearest_neighbour() -> None:

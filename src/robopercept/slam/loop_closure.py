@@ -24,7 +24,71 @@ from robopercept.slam.result import SlamResult
 from robopercept.slam.smoothing import least_squares_slam
 from robopercept.types import Trajectory
 
-__all__ = ["close_loops", "constellation_merges"]
+__all__ = ["close_loops", "constellation_merges", "proximity_merges"]
+
+
+class _Landmarks:
+    """Sightings per mapped landmark, first / last sighting times, and a union-find over them
+    that refuses to join landmarks seen in the same step."""
+
+    def __init__(self, log: SlamLog, labels: np.ndarray, ids: np.ndarray, xy: np.ndarray) -> None:
+        labels = np.asarray(labels)
+        self.ids = ids = np.asarray(ids)
+        self.xy = xy = np.asarray(xy, dtype=np.float64)
+        if labels.shape != log.meas_id.shape:
+            raise InvalidInputError(
+                f"labels: expected one per sighting, shape {log.meas_id.shape}, got {labels.shape}"
+            )
+        if xy.shape != (len(ids), 2):
+            raise InvalidInputError(f"xy: expected shape ({len(ids)}, 2), got {xy.shape}")
+        self.K = K = len(ids)
+        pos = {int(i): k for k, i in enumerate(ids)}
+        self.li = li = np.array([pos.get(int(i), -1) for i in labels], dtype=np.int64)
+        self.used = used = li >= 0
+        tm = log.stamp[log.meas_step]
+        self.first, self.last = np.full(K, np.inf), np.full(K, -np.inf)
+        np.minimum.at(self.first, li[used], tm[used])
+        np.maximum.at(self.last, li[used], tm[used])
+        self.steps: list[set[int]] = [set() for _ in range(K)]
+        for k, s in zip(li[used].tolist(), log.meas_step[used].tolist(), strict=True):
+            self.steps[k].add(s)
+        self.parent = list(range(K))
+
+    def find(self, k: int) -> int:
+        p = self.parent
+        while p[k] != k:
+            p[k] = p[p[k]]
+            k = p[k]
+        return k
+
+    def join(self, a: int, b: int) -> bool:
+        """Merge ``a``'s cluster into ``b``'s unless they were seen in one step."""
+        ra, rb = self.find(a), self.find(b)
+        if ra == rb or self.steps[ra] & self.steps[rb]:
+            return False
+        self.parent[ra] = rb
+        self.steps[rb] = self.steps[rb] | self.steps[ra]
+        return True
+
+    def merges(self) -> dict[int, int]:
+        ids = self.ids
+        return {int(ids[k]): int(ids[self.find(k)]) for k in range(self.K) if self.find(k) != k}
+
+
+def proximity_merges(
+    log: SlamLog, labels: np.ndarray, ids: np.ndarray, xy: np.ndarray, max_dist: float = 0.5
+) -> dict[int, int]:
+    """Merges ``{id: id}`` of landmarks closer than ``max_dist`` m that were never seen in the
+    same step: duplicates the smoother has already brought together (tree trunks are farther
+    apart; Victoria Park's own duplicated ids sit 0.14-0.41 m apart)."""
+    g = _Landmarks(log, labels, ids, xy)
+    if g.K < 2:
+        return {}
+    pairs = np.array(sorted(cKDTree(g.xy).query_pairs(max_dist)), dtype=np.int64).reshape(-1, 2)
+    d = np.linalg.norm(g.xy[pairs[:, 0]] - g.xy[pairs[:, 1]], axis=1)
+    for a, b in pairs[np.argsort(d, kind="stable")].tolist():  # closest first
+        g.join(a, b)
+    return g.merges()
 
 
 def constellation_merges(
@@ -50,35 +114,11 @@ def constellation_merges(
     different transform scores within one of it. Landmarks seen in the same step are never
     merged (one tree is one sighting per scan).
     """
-    labels = np.asarray(labels)
-    ids = np.asarray(ids)
-    xy = np.asarray(xy, dtype=np.float64)
-    if labels.shape != log.meas_id.shape:
-        raise InvalidInputError(
-            f"labels: expected one per sighting, shape {log.meas_id.shape}, got {labels.shape}"
-        )
-    if xy.shape != (len(ids), 2):
-        raise InvalidInputError(f"xy: expected shape ({len(ids)}, 2), got {xy.shape}")
-    K = len(ids)
-    pos = {int(i): k for k, i in enumerate(ids)}
-    li = np.array([pos.get(int(i), -1) for i in labels], dtype=np.int64)
-    used = li >= 0
-    if K < 2 or not used.any():
+    g = _Landmarks(log, labels, ids, xy)
+    if g.K < 2 or not g.used.any():
         return {}, 0
+    li, used, first, last, xy = g.li, g.used, g.first, g.last, g.xy
     tm = log.stamp[log.meas_step]
-    first, last = np.full(K, np.inf), np.full(K, -np.inf)
-    np.minimum.at(first, li[used], tm[used])
-    np.maximum.at(last, li[used], tm[used])
-    steps = [set() for _ in range(K)]
-    for k, s in zip(li[used].tolist(), log.meas_step[used].tolist(), strict=True):
-        steps[k].add(s)
-    parent = list(range(K))
-
-    def find(k: int) -> int:
-        while parent[k] != k:
-            parent[k] = parent[parent[k]]
-            k = parent[k]
-        return k
 
     tree = cKDTree(xy)
     ambiguous = 0
@@ -127,14 +167,10 @@ def constellation_merges(
             ambiguous += 1
             continue
         for ci in np.flatnonzero(inl[h]).tolist():
-            c, o = int(C[ci]), int(nn[h, ci])
-            rc, ro = find(c), find(o)
-            if rc == ro or steps[rc] & steps[ro]:
-                continue
-            parent[rc] = ro
-            steps[ro] = steps[ro] | steps[rc]
-            merged.add(c)
-    return {int(ids[k]): int(ids[find(k)]) for k in range(K) if find(k) != k}, ambiguous
+            c = int(C[ci])
+            if g.join(c, int(nn[h, ci])):
+                merged.add(c)
+    return g.merges(), ambiguous
 
 
 def close_loops(
@@ -144,6 +180,7 @@ def close_loops(
     sensor: RangeBearingModel,
     max_rounds: int = 8,
     loss: str = "huber",
+    merge_dist: float = 0.5,
     **match: float,
 ) -> SlamResult:
     """Batch least squares over an unknown-association result with its duplicates merged.
@@ -151,9 +188,11 @@ def close_loops(
     ``init`` is a filter run with unknown association (its ``meta["association"]`` labels every
     sighting; e.g. FastSLAM 2.0 with ``known_association=False``); its trajectory starts the
     smoother. Each round merges what :func:`constellation_merges` (options ``match``) finds
-    and re-solves with the robust ``loss``; it stops when a round finds nothing. The result's
-    ``meta["association"]`` is the final labelling; counters add ``loop_closure_rounds``,
-    ``loop_closure_merges`` and ``loop_closure_ambiguous``.
+    and re-solves with the robust ``loss``; when it finds nothing, landmarks closer than
+    ``merge_dist`` m and never seen in one step are joined (:func:`proximity_merges`; 0 turns
+    it off); it stops when neither finds anything. The result's ``meta["association"]`` is the
+    final labelling; counters add ``loop_closure_rounds``, ``loop_closure_merges``,
+    ``loop_closure_proximity_merges`` and ``loop_closure_ambiguous``.
     """
     labels = init.meta.get("association")
     if labels is None:
@@ -174,10 +213,14 @@ def close_loops(
             log, labels, res.landmarks.ids, res.landmarks.xy, **match
         )
         counters["loop_closure_ambiguous"] += amb
+        counters["loop_closure_merges"] += len(merges)
+        if not merges and merge_dist > 0:
+            # nothing left to match: join what the smoother has already brought together
+            merges = proximity_merges(log, labels, res.landmarks.ids, res.landmarks.xy, merge_dist)
+            counters["loop_closure_proximity_merges"] += len(merges)
         if not merges:
             break
         counters["loop_closure_rounds"] += 1
-        counters["loop_closure_merges"] += len(merges)
         labels = np.array([merges.get(int(i), int(i)) for i in labels], dtype=np.int64)
         res = solve(labels, res.trajectory)
     res.counters.update(counters)
