@@ -62,6 +62,17 @@ def test_duplicates_of_a_missed_loop_closure_are_found(seed: int) -> None:
     assert len(merges) >= 10, merges  # (all 12 here, the drifted ones within 0.5 m)
 
 
+def test_hypothesis_cap_keeps_the_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the per-window hypotheses capped (dense maps), an evenly spread subset still finds
+    the closure and nothing wrong."""
+    import robopercept.slam.loop_closure as lc
+
+    log, ids, xy, truth = _two_visits(True, 0)
+    monkeypatch.setattr(lc, "_MAX_HYPOTHESES", 200)
+    merges, _ = constellation_merges(log, log.meas_id, ids, xy)
+    assert len(merges) >= 10 and all(truth[a] == b for a, b in merges.items()), merges
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_no_merges_when_the_second_visit_sees_other_trees(seed: int) -> None:
     log, ids, xy, _ = _two_visits(False, seed)

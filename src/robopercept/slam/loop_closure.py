@@ -26,6 +26,8 @@ from robopercept.types import Trajectory
 
 __all__ = ["close_loops", "constellation_merges", "proximity_merges"]
 
+_MAX_HYPOTHESES = 20000  # per window; each costs |constellation| nearest-neighbour queries
+
 
 class _Landmarks:
     """Sightings per mapped landmark, first / last sighting times, and a union-find over them
@@ -149,6 +151,9 @@ def constellation_merges(
         i1, i2 = i1[keep], i2[keep]
         if not len(i1):
             continue
+        if len(i1) > _MAX_HYPOTHESES:  # a dense map: score an evenly spread subset (memory)
+            sub = np.linspace(0, len(i1) - 1, _MAX_HYPOTHESES).astype(np.int64)
+            i1, i2 = i1[sub], i2[sub]
         va, vb = A[i2] - A[i1], B[i2] - B[i1]
         th = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
         c_, s_ = np.cos(th), np.sin(th)
