@@ -31,52 +31,75 @@ def _cholesky(A, L):
 
 
 @_jit
-def predict_cov(P, F, Q):
-    n = P.shape[0]
-    FP = np.empty((n, n))
+def _ab(A, B):
+    """``A @ B`` for small matrices."""
+    n, k = A.shape
+    m = B.shape[1]
+    out = np.empty((n, m))
     for i in range(n):
-        for j in range(n):
+        for j in range(m):
             s = 0.0
-            for k in range(n):
-                s += F[i, k] * P[k, j]
-            FP[i, j] = s
-    Pn = np.empty((n, n))
+            for t in range(k):
+                s += A[i, t] * B[t, j]
+            out[i, j] = s
+    return out
+
+
+@_jit
+def _abt(A, B):
+    """``A @ B.T`` for small matrices."""
+    n, k = A.shape
+    m = B.shape[0]
+    out = np.empty((n, m))
     for i in range(n):
-        for j in range(n):
+        for j in range(m):
             s = 0.0
-            for k in range(n):
-                s += FP[i, k] * F[j, k]
-            Pn[i, j] = s + Q[i, j]
+            for t in range(k):
+                s += A[i, t] * B[j, t]
+            out[i, j] = s
+    return out
+
+
+@_jit
+def _av(A, v):
+    """``A @ v`` for a small matrix and vector."""
+    n, k = A.shape
+    out = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for t in range(k):
+            s += A[i, t] * v[t]
+        out[i] = s
+    return out
+
+
+@_jit
+def _symmetrize(M):
+    """``M = (M + M.T) / 2`` in place; returns the largest diagonal entry."""
+    n = M.shape[0]
+    dmax = -np.inf
     for i in range(n):
         for j in range(i + 1, n):
-            v = (Pn[i, j] + Pn[j, i]) * 0.5
-            Pn[i, j] = v
-            Pn[j, i] = v
+            v = (M[i, j] + M[j, i]) * 0.5
+            M[i, j] = v
+            M[j, i] = v
+        dmax = max(dmax, M[i, i])
+    return dmax
+
+
+@_jit
+def predict_cov(P, F, Q):
+    Pn = _abt(_ab(F, P), F) + Q
+    _symmetrize(Pn)
     return Pn
 
 
 @_jit
 def update(x, P, y, H, R, gate, floor):
     n, m = x.shape[0], y.shape[0]
-    PHt = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            s = 0.0
-            for k in range(n):
-                s += P[i, k] * H[j, k]
-            PHt[i, j] = s
-    S = np.empty((m, m))
-    for i in range(m):
-        for j in range(m):
-            s = 0.0
-            for k in range(n):
-                s += H[i, k] * PHt[k, j]
-            S[i, j] = s + R[i, j]
-    for i in range(m):
-        for j in range(i + 1, m):
-            v = (S[i, j] + S[j, i]) * 0.5
-            S[i, j] = v
-            S[j, i] = v
+    PHt = _abt(P, H)
+    S = _ab(H, PHt) + R
+    _symmetrize(S)
     L = np.zeros((m, m))
     if not _cholesky(S, L):
         return x, P, x, S, np.nan, 1
@@ -97,65 +120,20 @@ def update(x, P, y, H, R, gate, floor):
                 s += Li[k, i] * Li[k, j]
             Si[i, j] = s
             Si[j, i] = s
+    Sy = _av(Si, y)
     nis = 0.0
-    Sy = np.empty(m)
     for i in range(m):
-        s = 0.0
-        for k in range(m):
-            s += Si[i, k] * y[k]
-        Sy[i] = s
-        nis += y[i] * s
+        nis += y[i] * Sy[i]
     if nis > gate:
         return x, P, x, S, nis, 2
-    K = np.empty((n, m))
-    dx = np.empty(n)
-    for i in range(n):
-        s = 0.0
-        for j in range(m):
-            t = 0.0
-            for k in range(m):
-                t += PHt[i, k] * Si[k, j]
-            K[i, j] = t
-            s += PHt[i, j] * Sy[j]
-        dx[i] = s
+    K = _ab(PHt, Si)
+    dx = _av(PHt, Sy)
     # Joseph form: (I - K H) P (I - K H)^T + K R K^T
-    A = np.empty((n, n))
+    A = -_ab(K, H)
     for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(m):
-                s += K[i, k] * H[k, j]
-            A[i, j] = (1.0 if i == j else 0.0) - s
-    AP = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += A[i, k] * P[k, j]
-            AP[i, j] = s
-    KR = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            s = 0.0
-            for k in range(m):
-                s += K[i, k] * R[k, j]
-            KR[i, j] = s
-    Pn = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += AP[i, k] * A[j, k]
-            for k in range(m):
-                s += KR[i, k] * K[j, k]
-            Pn[i, j] = s
-    dmax = 0.0
-    for i in range(n):
-        for j in range(i + 1, n):
-            v = (Pn[i, j] + Pn[j, i]) * 0.5
-            Pn[i, j] = v
-            Pn[j, i] = v
-        dmax = max(dmax, Pn[i, i])
+        A[i, i] += 1.0
+    Pn = _abt(_ab(A, P), A) + _abt(_ab(K, R), K)
+    dmax = _symmetrize(Pn)
     xn = x + dx
     Lp = np.zeros((n, n))
     status = 0
@@ -172,29 +150,14 @@ def update(x, P, y, H, R, gate, floor):
 
 @_jit
 def kf_predict(x, P, F, Q):
-    n = x.shape[0]
-    xn = np.empty(n)
-    for i in range(n):
-        s = 0.0
-        for k in range(n):
-            s += F[i, k] * x[k]
-        xn[i] = s
-    return xn, predict_cov(P, F, Q)
+    return _av(F, x), predict_cov(P, F, Q)
 
 
 @_jit
 def kf_update(x, P, z, H, R, gate, floor):
-    m, n = H.shape
-    y = np.empty(m)
-    finite = True
-    for i in range(m):
-        s = z[i]
-        for k in range(n):
-            s -= H[i, k] * x[k]
-        y[i] = s
-        if not np.isfinite(z[i]):
-            finite = False
-    if not finite:
+    m = H.shape[0]
+    y = z - _av(H, x)
+    if not np.all(np.isfinite(z)):
         return x, P, y, np.full((m, m), np.nan), np.nan, 4
     xn, Pn, _, S, nis, status = update(x, P, y, H, R, gate, floor)
     return xn, Pn, y, S, nis, status
