@@ -47,17 +47,8 @@ def _ab(A, B):
 
 @_jit
 def _abt(A, B):
-    """``A @ B.T`` for small matrices."""
-    n, k = A.shape
-    m = B.shape[0]
-    out = np.empty((n, m))
-    for i in range(n):
-        for j in range(m):
-            s = 0.0
-            for t in range(k):
-                s += A[i, t] * B[j, t]
-            out[i, j] = s
-    return out
+    """``A @ B.T`` for small matrices (a transposed view: no copy)."""
+    return _ab(A, B.T)
 
 
 @_jit

@@ -47,7 +47,7 @@ class _Landmarks:
         pos = {int(i): k for k, i in enumerate(ids)}
         self.li = li = np.array([pos.get(int(i), -1) for i in labels], dtype=np.int64)
         self.used = used = li >= 0
-        tm = log.stamp[log.meas_step]
+        self.tm = tm = log.stamp[log.meas_step]
         self.first, self.last = np.full(K, np.inf), np.full(K, -np.inf)
         np.minimum.at(self.first, li[used], tm[used])
         np.maximum.at(self.last, li[used], tm[used])
@@ -119,8 +119,7 @@ def constellation_merges(
     g = _Landmarks(log, labels, ids, xy)
     if g.K < 2 or not g.used.any():
         return {}, 0
-    li, used, first, last, xy = g.li, g.used, g.first, g.last, g.xy
-    tm = log.stamp[log.meas_step]
+    li, used, first, last, xy, tm = g.li, g.used, g.first, g.last, g.xy, g.tm
 
     tree = cKDTree(xy)
     ambiguous = 0
