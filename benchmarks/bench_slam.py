@@ -137,7 +137,7 @@ def bench_gaussian_filters(n: int = 2000) -> None:
     t = time.perf_counter()
     for z in zs_b:
         xb, Pb = kf_predict(xb, Pb, F, Qb)
-        xb, Pb, _, _ = kf_update(xb, Pb, z, H, Rb)
+        xb, Pb = kf_update(xb, Pb, z, H, Rb)[:2]
     ours = time.perf_counter() - t
     fps = []
     for _ in range(N):
@@ -197,7 +197,7 @@ def bench_gaussian_filters(n: int = 2000) -> None:
     t = time.perf_counter()
     for z in z_rb:
         x, P = ukf_predict(x, P, lambda s: s, Qp, pts)
-        r = ukf_update(x, P, z, hs, Rz, pts, z_residual_fn=res)
+        r = ukf_update(x, P, z, hs, Rz, pts, residual=res)
         x, P = r.x, r.P
     ours = time.perf_counter() - t
     uk = FpUKF(

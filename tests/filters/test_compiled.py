@@ -114,7 +114,7 @@ def test_kalman_filter_class_equals_the_numpy_path(numpy_path) -> None:
             z[1] = np.nan
         a.predict(F, Q)
         numpy_path(b.predict, F, Q)
-        statuses.append((a.update(z, H, R), numpy_path(b.update, z, H, R)))
+        statuses.append((a.update(z, H, R).status, numpy_path(b.update, z, H, R).status))
     assert all(s == t for s, t in statuses) and a.skipped == b.skipped == 9
     np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(a.P, b.P, rtol=1e-9)

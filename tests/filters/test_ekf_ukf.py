@@ -71,7 +71,7 @@ def test_classes_agree_with_the_pure_functions() -> None:
         ukf.predict(lambda s: s @ F.T, Q)
         ukf.update(z, lambda s: s @ H.T, R)
         kx, kP = kf_predict(kx, kP, F, Q[None])
-        kx, kP, _, _ = kf_update(kx, kP, z[None], H, R[None])
+        kx, kP = kf_update(kx, kP, z[None], H, R[None])[:2]
         kf.predict(F, Q)
         kf.update(z, H, R)
     assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
@@ -101,9 +101,9 @@ def test_ukf_averages_headings_across_pi() -> None:
         lambda s: s + 0.02,
         np.array([[1e-4]]),
         pts,
-        mean_fn,
-        res,
-        add,
+        state_mean=mean_fn,
+        state_residual=res,
+        add=add,
     )
     assert abs(wrap_angle(x[0] - (np.pi + 0.01))) < 1e-6
     assert abs(P[0, 0] - 0.0401) < 1e-6
@@ -114,10 +114,10 @@ def test_ukf_averages_headings_across_pi() -> None:
         lambda s: s,
         np.array([[0.01]]),
         pts,
-        mean_fn,
-        res,
-        res,
-        add,
+        z_mean=mean_fn,
+        residual=res,
+        state_residual=res,
+        add=add,
     )
     assert r.status == "ok" and abs(r.innovation[0] - 0.01) < 1e-6
 
@@ -209,7 +209,7 @@ def test_soak_ekf_and_ukf_stay_symmetric_positive_definite(
             R = np.diag([1e-14, 1e-14])  # near-singular
         ekf.update(z, h, H, R, residual=res)
         if k % 5 == 0:
-            ukf.update(z, hs, R, z_residual_fn=res)
+            ukf.update(z, hs, R, residual=res)
             bad_u += not _pd_sym(ukf.P)
         bad_e += not _pd_sym(ekf.P)
         assert np.all(np.isfinite(ekf.x))

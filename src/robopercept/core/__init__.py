@@ -18,6 +18,7 @@ from robopercept.core.errors import (
 )
 from robopercept.core.extras import require
 from robopercept.core.rng import make_rng
+from robopercept.core.status import Status
 
 __all__ = [
     "CalibrationError",
@@ -28,6 +29,7 @@ __all__ = [
     "RoboperceptError",
     "SensorError",
     "ShapeError",
+    "Status",
     "atomic_open",
     "atomic_write_bytes",
     "atomic_write_json",

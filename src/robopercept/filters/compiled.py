@@ -16,6 +16,7 @@ import os
 from typing import Any
 
 from robopercept.core.extras import available, require
+from robopercept.core.status import Status
 
 # and, built on first use when numba is installed: predict_cov, update_step, kf_predict_step,
 # kf_update_step, KernelTypeError (numba's typing error: an argument type the kernels reject)
@@ -26,7 +27,13 @@ __all__ = ["AVAILABLE", "MAX_DIM", "STATUS"]
 #: at 24 on the 2-core reference machine)
 MAX_DIM = 16
 #: kernel status codes -> the statuses of :mod:`robopercept.filters.gaussian`
-STATUS = ("ok", "singular_innovation", "gated", "not_pd", "skipped_nonfinite")
+STATUS = (
+    Status.OK,
+    Status.SINGULAR_INNOVATION,
+    Status.GATED,
+    Status.NOT_PD,
+    Status.SKIPPED_NONFINITE,
+)
 
 _KERNELS = ("predict_cov", "update_step", "kf_predict_step", "kf_update_step", "KernelTypeError")
 

@@ -63,6 +63,7 @@ def ekf_update(
     h: ArrayOrFn,
     H: ArrayOrFn,
     R: np.ndarray,
+    *,
     residual: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     add: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     gate: float | None = None,

@@ -8,15 +8,16 @@ import numpy as np
 from scipy.linalg import lapack
 
 from robopercept.core.errors import InvalidInputError, ShapeError
+from robopercept.core.status import Status
 
 __all__ = ["PD_FLOOR", "UpdateResult", "check_cov", "ensure_pd", "symmetrize"]
 
-#: health status of one update
-OK = "ok"
-SKIPPED_NONFINITE = "skipped_nonfinite"  # the measurement had NaN/Inf: state unchanged
-GATED = "gated"  # NIS above the gate: rejected as an outlier, state unchanged
-SINGULAR = "singular_innovation"  # S not positive definite: state unchanged
-REPAIRED = "repaired_covariance"  # update applied, covariance had to be repaired to stay PD
+#: health status of one update (aliases of :class:`robopercept.core.Status`)
+OK = Status.OK
+SKIPPED_NONFINITE = Status.SKIPPED_NONFINITE  # the measurement had NaN/Inf: state unchanged
+GATED = Status.GATED  # NIS above the gate: rejected as an outlier, state unchanged
+SINGULAR = Status.SINGULAR_INNOVATION  # S not positive definite: state unchanged
+REPAIRED = Status.REPAIRED_COVARIANCE  # update applied, covariance had to be repaired to stay PD
 
 
 class UpdateResult(NamedTuple):
@@ -30,10 +31,11 @@ class UpdateResult(NamedTuple):
     innovation: np.ndarray
     S: np.ndarray
     nis: float
-    status: str
+    status: Status
 
     @property
     def applied(self) -> bool:
+        """True when the update changed the state (``ok`` or ``repaired_covariance``)."""
         return self.status in (OK, REPAIRED)
 
 

@@ -10,9 +10,17 @@ import math
 
 import numpy as np
 
+from robopercept.core.status import Status
 from robopercept.filters import compiled
 from robopercept.filters.ekf import ekf_predict, ekf_update
-from robopercept.filters.gaussian import OK, PD_FLOOR, REPAIRED, check_cov, ensure_pd
+from robopercept.filters.gaussian import (
+    OK,
+    PD_FLOOR,
+    REPAIRED,
+    UpdateResult,
+    check_cov,
+    ensure_pd,
+)
 
 __all__ = ["KalmanFilter", "kf_predict", "kf_update"]
 
@@ -28,11 +36,19 @@ def kf_predict(
 
 def kf_update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Update with ``z = H x + v``, ``v ~ N(0, R)``; ``H (M, D)``, ``R (N, M, M)``.
+) -> UpdateResult:
+    """Update with ``z = H x + v``, ``v ~ N(0, R)``; ``x (N, D)``, ``P (N, D, D)``,
+    ``z (N, M)``, ``H (M, D)``, ``R (N, M, M)``.
 
-    Returns the updated ``x, P``, the innovations ``y (N, M)`` and the NIS ``y^T S^-1 y (N,)``.
+    Returns an :class:`~robopercept.filters.gaussian.UpdateResult` with batched fields: the
+    posterior ``x (N, D)``, ``P (N, D, D)``, innovations ``y (N, M)``, their covariances
+    ``S (N, M, M)``, the NIS ``(N,)`` and ``status (N,)`` (object array of
+    :class:`~robopercept.core.Status`). Rows whose measurement has NaN/Inf keep their prior
+    and are marked ``skipped_nonfinite`` (NIS NaN), the batched form of :func:`ekf_update`.
     """
+    bad = ~np.isfinite(z).all(axis=1)
+    if bad.any():
+        z = np.where(bad[:, None], x @ H.T, z)  # zero innovation: the update is a no-op there
     y = z - x @ H.T
     PHt = P @ H.T  # (N, D, M)
     S = H @ PHt + R
@@ -41,8 +57,13 @@ def kf_update(
     xn = x + np.einsum("ndm,nm->nd", K, y)
     I_KH = np.eye(x.shape[1])[None] - K @ H
     Pn = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+    Pn = 0.5 * (Pn + np.swapaxes(Pn, -1, -2))
     nis = np.einsum("nm,nm->n", y, np.linalg.solve(S, y[..., None])[..., 0])
-    return xn, 0.5 * (Pn + np.swapaxes(Pn, -1, -2)), y, nis
+    status = np.full(len(x), Status.OK, dtype=object)
+    if bad.any():
+        xn[bad], Pn[bad], nis[bad] = x[bad], P[bad], np.nan
+        status[bad] = Status.SKIPPED_NONFINITE
+    return UpdateResult(xn, Pn, y, S, nis, status)  # type: ignore[arg-type]
 
 
 class KalmanFilter:
@@ -70,15 +91,18 @@ class KalmanFilter:
                 pass  # an array type the kernel was not compiled for: numpy below
         self.x, self.P = ekf_predict(self.x, self.P, F.dot(self.x), F, Q)
 
-    def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> str:
-        """Update with ``z (M,) = H x + v``, ``H (M, D)``, ``v ~ N(0, R (M, M))``; returns the
-        status (``ok``, ``repaired_covariance``, ``skipped_nonfinite``, ``singular_innovation``)."""
+    def update(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> UpdateResult:
+        """Update with ``z (M,) = H x + v``, ``H (M, D)``, ``v ~ N(0, R (M, M))``.
+
+        Returns the :class:`~robopercept.filters.gaussian.UpdateResult` (as :func:`ekf_update`);
+        its ``status`` is ``ok``, ``repaired_covariance``, ``skipped_nonfinite`` or
+        ``singular_innovation``, and the filter's state changes only when ``applied``."""
         if type(z) is not np.ndarray or z.ndim != 1:
             z = np.asarray(z, dtype=np.float64).reshape(-1)
         n, m = len(self.x), len(z)
         if compiled.AVAILABLE and n <= compiled.MAX_DIM and H.shape == (m, n) and R.shape == (m, m):
             try:
-                xn, Pn, y, _, nis, code = compiled.kf_update_step(
+                xn, Pn, y, S, nis, code = compiled.kf_update_step(
                     self.x, self.P, z, H, R, math.inf, PD_FLOOR
                 )
             except compiled.KernelTypeError:
@@ -90,12 +114,12 @@ class KalmanFilter:
                     status = REPAIRED if repaired else OK
                 elif code != 0:
                     self.skipped += 1
-                    return status
+                    return UpdateResult(self.x, self.P, y, S, nis, status)
                 self.x, self.P, self.innovation, self.nis = xn, Pn, y, nis
-                return status
+                return UpdateResult(xn, Pn, y, S, nis, status)
         r = ekf_update(self.x, self.P, z, H.dot(self.x), H, R)
         if not r.applied:
             self.skipped += 1
-            return r.status
+            return r
         self.x, self.P, self.innovation, self.nis = r.x, r.P, r.innovation, r.nis
-        return r.status
+        return r

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.special import logsumexp
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.status import Status
 
 __all__ = [
     "ParticleFilter",
@@ -98,14 +99,14 @@ def roughen(states: np.ndarray, rng: np.random.Generator, k: float = 0.2) -> np.
     return states + rng.normal(size=states.shape) * (k * e * m ** (-1.0 / d))
 
 
-def pf_update(lw: np.ndarray, loglik: np.ndarray) -> tuple[np.ndarray, str]:
+def pf_update(lw: np.ndarray, loglik: np.ndarray) -> tuple[np.ndarray, Status]:
     """Add per-particle log-likelihoods. NaN likelihoods count as zero. If every particle gets
     zero likelihood the measurement is ignored (weights unchanged) and the status says so."""
     ll = np.where(np.isnan(loglik), -np.inf, loglik)
     new = lw + ll
     if not np.any(np.isfinite(new)):
-        return lw, "all_zero_likelihood"
-    return normalize_log_weights(new), "ok"
+        return lw, Status.ALL_ZERO_LIKELIHOOD
+    return normalize_log_weights(new), Status.OK
 
 
 class ParticleFilter:
@@ -130,7 +131,7 @@ class ParticleFilter:
     def predict(self, sample: Callable[[np.ndarray, np.random.Generator], np.ndarray]) -> None:
         self.states = sample(self.states, self.rng)
 
-    def update(self, loglik: Callable[[np.ndarray], np.ndarray]) -> str:
+    def update(self, loglik: Callable[[np.ndarray], np.ndarray]) -> Status:
         self.log_weights, st = pf_update(self.log_weights, loglik(self.states))
         self.status[st] += 1
         if effective_sample_size(self.log_weights) < self.ess_threshold * len(self.states):

@@ -1,6 +1,8 @@
 """Unscented Kalman filter with scaled (van der Merwe) sigma points.
 
-User ``mean_fn`` / ``residual_fn`` make angles average and subtract correctly. The matrix square
+User ``mean`` / ``residual`` / ``add`` hooks make angles average, subtract and add correctly;
+they are named as in :func:`~robopercept.filters.ekf_update` (``residual`` is the measurement
+residual there and in :func:`ukf_update`; ``state_residual`` / ``state_mean`` act on states). The matrix square
 root escalates jitter when Cholesky fails instead of raising (a known failure of peers' UKFs).
 """
 
@@ -101,15 +103,19 @@ def ukf_predict(
     fx: Callable[[np.ndarray], np.ndarray],
     Q: np.ndarray,
     points: MerweSigmaPoints,
-    mean_fn: MeanFn | None = None,
-    residual_fn: ResFn | None = None,
-    add_fn: ResFn | None = None,
+    *,
+    state_mean: MeanFn | None = None,
+    state_residual: ResFn | None = None,
+    add: ResFn | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Propagate sigma points through ``fx`` (a function of ``(2n+1, n)`` rows)."""
+    """Propagate sigma points through ``fx`` (a function of ``(2n+1, n)`` rows).
+
+    ``state_mean(sigmas, weights)``, ``state_residual(a, b)`` and ``add(x, dx)`` replace the
+    weighted mean, subtraction and addition of states (e.g. for headings)."""
     Wm, Wc = points.weights()
-    sf = np.asarray(fx(points.points(x, P, add_fn)), dtype=np.float64)
-    xm = (mean_fn or _wmean)(sf, Wm)
-    d = residual_fn(sf, xm) if residual_fn else sf - xm
+    sf = np.asarray(fx(points.points(x, P, add)), dtype=np.float64)
+    xm = (state_mean or _wmean)(sf, Wm)
+    d = state_residual(sf, xm) if state_residual else sf - xm
     Pn = (d * Wc[:, None]).T @ d + Q
     return xm, (Pn + Pn.T) * 0.5
 
@@ -121,13 +127,17 @@ def ukf_update(
     hx: Callable[[np.ndarray], np.ndarray],
     R: np.ndarray,
     points: MerweSigmaPoints,
-    z_mean_fn: MeanFn | None = None,
-    z_residual_fn: ResFn | None = None,
-    x_residual_fn: ResFn | None = None,
-    add_fn: ResFn | None = None,
+    *,
+    z_mean: MeanFn | None = None,
+    residual: ResFn | None = None,
+    state_residual: ResFn | None = None,
+    add: ResFn | None = None,
     gate: float | None = None,
 ) -> UpdateResult:
-    """Update with ``z = h(x) + v``; ``hx`` maps ``(2n+1, n)`` sigma points to ``(2n+1, m)``."""
+    """Update with ``z = h(x) + v``; ``hx`` maps ``(2n+1, n)`` sigma points to ``(2n+1, m)``.
+
+    ``residual(z, z_hat)``, ``add(x, dx)`` and ``gate`` as in :func:`ekf_update`;
+    ``z_mean(sigmas, weights)`` and ``state_residual(a, b)`` for angular measurements/states."""
     z = np.asarray(z, dtype=np.float64)
     m = len(z)
     if not np.isfinite(z.sum()):
@@ -135,14 +145,14 @@ def ukf_update(
             x, P, np.full(m, np.nan), np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE
         )
     Wm, Wc = points.weights()
-    sig = points.points(x, P, add_fn)
+    sig = points.points(x, P, add)
     sz = np.asarray(hx(sig), dtype=np.float64)
-    zm = (z_mean_fn or _wmean)(sz, Wm)
-    dz = z_residual_fn(sz, zm) if z_residual_fn else sz - zm
-    dx = x_residual_fn(sig, x) if x_residual_fn else sig - x
+    zm = (z_mean or _wmean)(sz, Wm)
+    dz = residual(sz, zm) if residual else sz - zm
+    dx = state_residual(sig, x) if state_residual else sig - x
     S = symmetrize((dz * Wc[:, None]).T @ dz + R)
     Pxz = (dx * Wc[:, None]).T @ dz
-    y = z_residual_fn(z[None], zm)[0] if z_residual_fn else z - zm
+    y = residual(z[None], zm)[0] if residual else z - zm
     Si = spd_inverse(S)
     if Si is None:
         return UpdateResult(x, P, y, S, np.nan, SINGULAR)
@@ -151,7 +161,7 @@ def ukf_update(
         return UpdateResult(x, P, y, S, nis, GATED)
     K = Pxz @ Si
     step = K @ y
-    xn = add_fn(x[None], step[None])[0] if add_fn else x + step
+    xn = add(x[None], step[None])[0] if add else x + step
     Pn, repaired = ensure_pd(P - K @ S @ K.T)
     return UpdateResult(xn, Pn, y, S, nis, REPAIRED if repaired else OK)
 
@@ -164,20 +174,28 @@ class UnscentedKalmanFilter:
         x: np.ndarray,
         P: np.ndarray,
         points: MerweSigmaPoints | None = None,
-        mean_fn: MeanFn | None = None,
-        residual_fn: ResFn | None = None,
-        add_fn: ResFn | None = None,
+        *,
+        state_mean: MeanFn | None = None,
+        state_residual: ResFn | None = None,
+        add: ResFn | None = None,
     ) -> None:
         self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
         self.P = check_cov(P, "P", len(self.x))
         self.points = points or MerweSigmaPoints(len(self.x))
-        self.mean_fn, self.residual_fn, self.add_fn = mean_fn, residual_fn, add_fn
+        self.state_mean, self.state_residual, self.add = state_mean, state_residual, add
         self.status: Counter[str] = Counter()
         self.last: UpdateResult | None = None
 
     def predict(self, fx: Callable[[np.ndarray], np.ndarray], Q: np.ndarray) -> None:
         self.x, self.P = ukf_predict(
-            self.x, self.P, fx, Q, self.points, self.mean_fn, self.residual_fn, self.add_fn
+            self.x,
+            self.P,
+            fx,
+            Q,
+            self.points,
+            state_mean=self.state_mean,
+            state_residual=self.state_residual,
+            add=self.add,
         )
 
     def update(
@@ -190,8 +208,8 @@ class UnscentedKalmanFilter:
             hx,
             R,
             self.points,
-            x_residual_fn=self.residual_fn,
-            add_fn=self.add_fn,
+            state_residual=self.state_residual,
+            add=self.add,
             **kw,  # type: ignore[arg-type]
         )
         self.status[r.status] += 1

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from robopercept.core.status import Status
 from robopercept.types import Landmarks, Trajectory
 
 __all__ = ["SlamResult"]
@@ -25,3 +26,15 @@ class SlamResult:
     nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
     meta: dict[str, Any] = field(default_factory=dict)
     filtered: Trajectory | None = None  # per-step filtered estimate when `trajectory` is smoothed
+    #: ``failed`` when the estimate has NaN/Inf poses, ``repaired_covariance`` when covariances
+    #: had to be repaired, else ``ok`` (computed when not given)
+    status: Status | None = None
+
+    def __post_init__(self) -> None:
+        if self.status is None:
+            if not np.all(np.isfinite(self.trajectory.poses)):
+                self.status = Status.FAILED
+            elif any(v for k, v in self.counters.items() if k.endswith("repaired_covariance")):
+                self.status = Status.REPAIRED_COVARIANCE
+            else:
+                self.status = Status.OK

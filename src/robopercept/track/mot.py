@@ -267,9 +267,8 @@ class MultiObjectTracker:
         if len(m):
             dk = trk_matched[m]
             z = _xyxy_to_z(det_box[dk])
-            s.mean[m], s.cov[m], _, _ = kf_update(
-                s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False)
-            )
+            r = kf_update(s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False))
+            s.mean[m], s.cov[m] = r.x, r.P
             s.hits[m] += 1
             s.misses[m] = 0
             s.score[m] = det_score[dk]
