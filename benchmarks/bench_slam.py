@@ -73,7 +73,15 @@ def bench_fastslam() -> None:
             out = []
             for v in (1, 2):
                 t = time.perf_counter()
-                fastslam(log, v, m, motion=mm, sensor=sm, init_sightings=1, trajectory="filtered")
+                fastslam(
+                    log,
+                    version=v,
+                    n_particles=m,
+                    motion=mm,
+                    sensor=sm,
+                    init_sightings=1,
+                    trajectory="filtered",
+                )
                 out.append((time.perf_counter() - t) / steps * 1000)
             print(f"{m:>10}{n:>10}{out[0]:>10.1f}{out[1]:>10.1f}{1000 / out[1]:>12.0f}")
 
@@ -253,7 +261,7 @@ def bench_least_squares(steps: int = 300) -> None:
         log = slamlog_from_simulated(d)
     motion, sensor, _ = default_models(log)
     t = time.perf_counter()
-    ours = least_squares_slam(log, motion, sensor)
+    ours = least_squares_slam(log, motion=motion, sensor=sensor)
     t_ours = time.perf_counter() - t
     prob = LeastSquaresProblem(log, motion, sensor, np.ones(len(log.meas_id), dtype=bool))
     T, K, ms = prob.T, prob.K, prob.ms

@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 from tests.conftest import need_dataset
 
-from robopercept.eval.mot import box_iou, evaluate_mot
+from robopercept.eval.mot import evaluate_mot
 from robopercept.io.motchallenge import MotTable, read_mot
 from robopercept.testing.peers import table_from_rows as _table
+from robopercept.types.boxes import box_iou
 
 
 def test_hand_computed_id_switch():

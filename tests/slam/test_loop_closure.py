@@ -97,8 +97,9 @@ def test_bad_labels_raise() -> None:
     with pytest.raises(InvalidInputError, match="association"):
         close_loops(
             log,
-            SlamResult("fastslam2", log.dead_reckoning(), Landmarks.empty(), {}),
-            *default_models(log)[:2],
+            init=SlamResult("fastslam2", log.dead_reckoning(), Landmarks.empty(), {}),
+            motion=default_models(log)[0],
+            sensor=default_models(log)[1],
         )
     with pytest.raises(InvalidInputError, match="labels"):
         constellation_merges(log, log.meas_id[:-1], ids, xy)
@@ -112,14 +113,14 @@ def test_huber_loss_resists_wrong_associations(tmp_path: Path) -> None:
     simulate("office", tmp_path, steps=600, seed=4)
     log = slamlog_from_simulated(tmp_path)
     mm, sm, _ = default_models(log)
-    clean = least_squares_slam(log, mm, sm, init=log.truth)
+    clean = least_squares_slam(log, motion=mm, sensor=sm, init=log.truth)
     rng = np.random.default_rng(0)
     ids = log.meas_id.copy()
     bad = rng.random(len(ids)) < 0.05
     ids[bad] = rng.choice(np.unique(log.meas_id), bad.sum())
     wrong = dataclasses.replace(log, meas_id=ids)
-    l2 = least_squares_slam(wrong, mm, sm, init=log.truth)
-    hub = least_squares_slam(wrong, mm, sm, init=log.truth, loss="huber")
+    l2 = least_squares_slam(wrong, motion=mm, sensor=sm, init=log.truth)
+    hub = least_squares_slam(wrong, motion=mm, sensor=sm, init=log.truth, loss="huber")
     ate = [
         absolute_trajectory_error(r.trajectory, log.truth, "rigid").rmse for r in (clean, l2, hub)
     ]
@@ -127,4 +128,4 @@ def test_huber_loss_resists_wrong_associations(tmp_path: Path) -> None:
     w = hub.meta["sighting_weights"]
     assert np.median(w[bad[log.meas_id >= 0]]) < 0.5 < np.median(w[~bad[log.meas_id >= 0]])
     with pytest.raises(InvalidInputError, match="loss"):
-        least_squares_slam(log, mm, sm, loss="tukey")
+        least_squares_slam(log, motion=mm, sensor=sm, loss="tukey")

@@ -29,9 +29,9 @@ def test_localization_with_the_known_map(logs, robot: int) -> None:
     log = logs[robot]
     dr = absolute_trajectory_error(log.dead_reckoning(), log.truth).rmse
     assert 1.4 < dr < 6.6
-    ekf = absolute_trajectory_error(run_slam(log, "ekf-loc").trajectory, log.truth).rmse
+    ekf = absolute_trajectory_error(run_slam(log, method="ekf-loc").trajectory, log.truth).rmse
     assert ekf <= (0.15 if robot == 1 else 0.20), ekf
-    res = run_slam(log, "mcl", n_particles=500)
+    res = run_slam(log, method="mcl", n_particles=500)
     mcl = absolute_trajectory_error(res.trajectory, log.truth).rmse
     assert mcl <= 0.20, mcl
     # roughening keeps the cloud from collapsing: mean NEES 2.7-34 over the robots (expected 3;
@@ -45,7 +45,7 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
     log = logs[robot]
     bound = 0.30 if robot == 1 else 0.40
     for method, n in (("ekf-slam", 1), ("fastslam2", 300), ("fastslam1", 300)):
-        res = run_slam(log, method, n_particles=n)
+        res = run_slam(log, method=method, n_particles=n)
         ate = absolute_trajectory_error(res.trajectory, log.truth, "rigid").rmse
         lm, k, _ = landmark_rmse(res.landmarks, log.landmarks)
         assert k == 15, (method, k)
@@ -86,14 +86,14 @@ def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
     log = load_victoria_park(need_dataset("victoria_park"))
     dr, _ = _gps(log, log.dead_reckoning())
     assert dr > 80.0  # dead reckoning is ~92 m RMS from GPS
-    res = run_slam(log, "fastslam2", n_particles=50, seed=0)
+    res = run_slam(log, method="fastslam2", n_particles=50, seed=0)
     assert np.all(np.isfinite(res.trajectory.poses))
     assert len(res.landmarks) == 151
     assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
     rms, med = _gps(log, res.trajectory)
     assert rms < 5.0 and med < 3.4, (rms, med)  # seed 0 reaches 4.20 m RMS, 2.82 m median
     # batch least squares from there: the reference solution (GPS itself is good to ~5 m)
-    ls = run_slam(log, "least-squares", init=res)
+    ls = run_slam(log, method="least-squares", init=res)
     rms_ls, med_ls = _gps(log, ls.trajectory)
     assert rms_ls < 4.0 and med_ls < 1.8, (rms_ls, med_ls)  # 3.64 / 1.47 m
     assert ls.counters["iterations"] < 50
@@ -109,7 +109,7 @@ def test_victoria_park_fastslam2_and_least_squares_whole_log() -> None:
 def vp_unknown():
     """Victoria Park with the tree ids withheld, and FastSLAM 2.0's run on it (seed 0)."""
     log = load_victoria_park(need_dataset("victoria_park"))
-    return log, run_slam(log, "fastslam2", n_particles=50, seed=0, known_association=False)
+    return log, run_slam(log, method="fastslam2", n_particles=50, seed=0, known_association=False)
 
 
 def test_victoria_park_fastslam2_unknown_association(vp_unknown) -> None:
@@ -131,7 +131,7 @@ def test_victoria_park_loop_closure_on_fastslam_association(vp_unknown) -> None:
     """FastSLAM's duplicates merged by constellation loop closure, then robust smoothing:
     back at the GPS floor of known association, with far fewer duplicated trees."""
     log, fs = vp_unknown
-    res = run_slam(log, "least-squares", known_association=False, init=fs)
+    res = run_slam(log, method="least-squares", known_association=False, init=fs)
     rms, med = _gps(log, res.trajectory)
     assert rms < 4.0 and med < 2.9, (rms, med)  # seed 0: 3.38 m RMS, 2.46 m median
     assert len(res.landmarks) <= 178, len(res.landmarks)  # seed 0: 170 (FastSLAM: 269)
@@ -146,12 +146,12 @@ def test_victoria_park_ekf_slam_nearest_neighbour() -> None:
     duplicates than FastSLAM (82.8 % of sightings in their tree's main landmark), yet it ends
     farther from GPS (deterministic: 20.9 m RMS, 13.8 m median, 211 trees)."""
     log = load_victoria_park(need_dataset("victoria_park"))
-    res = run_slam(log, "ekf-slam", known_association=False)
+    res = run_slam(log, method="ekf-slam", known_association=False)
     rms, med = _gps(log, res.trajectory)
     assert rms < 22.5 and med < 15.5, (rms, med)
     assert len(res.landmarks) <= 220
     sc = association_scores(res.meta["association"], log.meas_id)
     assert sc.purity > 0.94 and sc.completeness > 0.8, sc
-    known = run_slam(log, "ekf-slam")
+    known = run_slam(log, method="ekf-slam")
     rms_k, med_k = _gps(log, known.trajectory)
     assert rms_k < 3.2 and med_k < 2.2, (rms_k, med_k)  # known association: 2.74 / 1.80 m

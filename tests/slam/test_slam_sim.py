@@ -50,10 +50,10 @@ def test_ekf_localization_is_consistent_monte_carlo(tmp_path: Path) -> None:
 
 
 def test_fastslam_within_2x_of_ekf_slam_and_maps_every_landmark(office: SlamLog) -> None:
-    ek = run_slam(office, "ekf-slam")
+    ek = run_slam(office, method="ekf-slam")
     a_ek = absolute_trajectory_error(ek.trajectory, office.truth, "rigid").rmse
     for method in ("fastslam1", "fastslam2"):
-        fs = run_slam(office, method, n_particles=100)
+        fs = run_slam(office, method=method, n_particles=100)
         a = absolute_trajectory_error(fs.trajectory, office.truth, "rigid").rmse
         assert a <= 2.0 * a_ek + 0.01, (method, a, a_ek)
         r, k, _ = landmark_rmse(fs.landmarks, office.landmarks)
@@ -71,8 +71,8 @@ def test_least_squares_smoothing_beats_the_filters(office: SlamLog) -> None:
     from robopercept.slam import least_squares_slam
 
     motion, sensor, _ = default_models(office)
-    ls = least_squares_slam(office, motion, sensor)
-    ek = run_slam(office, "ekf-slam")
+    ls = least_squares_slam(office, motion=motion, sensor=sensor)
+    ek = run_slam(office, method="ekf-slam")
     a_ls = absolute_trajectory_error(ls.trajectory, office.truth, "rigid").rmse
     a_ek = absolute_trajectory_error(ek.trajectory, office.truth, "rigid").rmse
     assert a_ls < 0.05 and a_ls < a_ek, (a_ls, a_ek)
@@ -81,7 +81,7 @@ def test_least_squares_smoothing_beats_the_filters(office: SlamLog) -> None:
     assert ls.counters["iterations"] < 50
     assert np.all(np.linalg.eigvalsh(ls.landmarks.cov) > 0)
     # initialised from a filter it reaches the same optimum
-    ls2 = least_squares_slam(office, motion, sensor, init=ek)
+    ls2 = least_squares_slam(office, motion=motion, sensor=sensor, init=ek)
     assert ls2.meta["cost"] == pytest.approx(ls.meta["cost"], rel=1e-6)
 
 
@@ -95,7 +95,9 @@ def test_least_squares_rejects_a_wrong_init(office: SlamLog) -> None:
 
 
 def test_fastslam2_unknown_association_on_simulation(office: SlamLog) -> None:
-    fs = run_slam(office, "fastslam2", n_particles=50, known_association=False, init_sightings=1)
+    fs = run_slam(
+        office, method="fastslam2", n_particles=50, known_association=False, init_sightings=1
+    )
     a = absolute_trajectory_error(fs.trajectory, office.truth, "rigid").rmse
     assert a < 0.1
     assert len(fs.landmarks) == len(np.unique(office.meas_id))  # no duplicates, none missed
@@ -108,8 +110,8 @@ def test_fastslam2_unknown_association_on_simulation(office: SlamLog) -> None:
 
 
 def test_ekf_slam_nearest_neighbour_association_on_simulation(office: SlamLog) -> None:
-    ek = run_slam(office, "ekf-slam", known_association=False)
-    known = run_slam(office, "ekf-slam")
+    ek = run_slam(office, method="ekf-slam", known_association=False)
+    known = run_slam(office, method="ekf-slam")
     a = absolute_trajectory_error(ek.trajectory, office.truth, "rigid").rmse
     a_known = absolute_trajectory_error(known.trajectory, office.truth, "rigid").rmse
     assert a < 1.2 * a_known + 0.005, (a, a_known)
@@ -121,7 +123,7 @@ def test_ekf_slam_nearest_neighbour_association_on_simulation(office: SlamLog) -
 
 
 def test_mcl_localizes(office: SlamLog) -> None:
-    res = run_slam(office, "mcl", n_particles=500)
+    res = run_slam(office, method="mcl", n_particles=500)
     assert absolute_trajectory_error(res.trajectory, office.truth).rmse < 0.1
     assert absolute_trajectory_error(office.dead_reckoning(), office.truth).rmse > 0.5
 
@@ -152,11 +154,11 @@ def test_bad_sightings_and_gaps_are_counted_not_fatal(office: SlamLog) -> None:
     bad = _corrupt(office)
     n_nan = int((~np.isfinite(bad.meas_z).all(axis=1)).sum())
     for method in ("ekf-loc", "ekf-slam", "fastslam2", "mcl"):
-        res = run_slam(bad, method, n_particles=100)
+        res = run_slam(bad, method=method, n_particles=100)
         assert res.counters["nonfinite_measurements"] == n_nan
         assert res.counters["large_time_gaps"] == 1
         assert np.all(np.isfinite(res.trajectory.poses))
-    res = run_slam(bad, "ekf-loc")
+    res = run_slam(bad, method="ekf-loc")
     assert res.counters["unknown_landmark_ids"] == int(np.sum(bad.meas_id == 999))
 
 
@@ -177,7 +179,7 @@ def test_fastslam_rejects_gross_outliers_and_survives_zero_likelihood(office: Sl
         meta=office.meta,
     )
     motion, sensor, _ = default_models(log)
-    res = fastslam(log, 2, 50, motion=motion, sensor=sensor)
+    res = fastslam(log, version=2, n_particles=50, motion=motion, sensor=sensor)
     assert res.counters["gated"] >= 50 * int(bad.sum())
     assert absolute_trajectory_error(res.trajectory, office.truth, "rigid").rmse < 0.1
     # an update in which every particle has zero likelihood leaves the weights alone
@@ -194,18 +196,18 @@ def test_fastslam_rejects_gross_outliers_and_survives_zero_likelihood(office: Sl
 
 def test_run_slam_rejects_unknown_methods(office: SlamLog) -> None:
     with pytest.raises(InvalidInputError, match="method: expected one of"):
-        run_slam(office, "graph-slam")
+        run_slam(office, method="graph-slam")
     with pytest.raises(InvalidInputError, match="init must be a SlamResult"):
-        run_slam(office, "least-squares", known_association=False, init=office.truth)
+        run_slam(office, method="least-squares", known_association=False, init=office.truth)
 
 
 def test_least_squares_with_unknown_association_on_simulation(office: SlamLog) -> None:
     """FastSLAM 2.0's association, loop closure and robust smoothing: as accurate as the
     known-association smoother, no landmark merged wrongly or mapped twice."""
     ls = run_slam(
-        office, "least-squares", n_particles=50, known_association=False, init_sightings=1
+        office, method="least-squares", n_particles=50, known_association=False, init_sightings=1
     )
-    known = run_slam(office, "least-squares", n_particles=50)
+    known = run_slam(office, method="least-squares", n_particles=50)
     ate = absolute_trajectory_error(ls.trajectory, office.truth, "rigid").rmse
     ate_k = absolute_trajectory_error(known.trajectory, office.truth, "rigid").rmse
     assert ate < 1.2 * ate_k + 0.005, (ate, ate_k)

@@ -84,7 +84,7 @@ def test_background_models_on_pets():
         recalls[method] = hit / total
     print({k: round(v, 3) for k, v in recalls.items()})
     # blobs of the MOG2 mask matched to the people boxes (IoU >= 0.3; groups of people merge)
-    from robopercept.eval.mot import box_iou
+    from robopercept.types.boxes import box_iou
     from robopercept.vision.blobs import BlobFilter
 
     bg = BackgroundModel("mog2", n=200, threshold=9.0)

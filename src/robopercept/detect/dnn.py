@@ -26,6 +26,7 @@ from robopercept.core.errors import InvalidInputError, ModelFileError
 from robopercept.core.extras import available
 from robopercept.core.validate import check_image
 from robopercept.types import Detections, Frame
+from robopercept.types.boxes import nms
 
 __all__ = ["COCO80", "VOC_CLASSES", "OnnxDetector", "decode_ssd", "decode_yolo"]
 
@@ -323,16 +324,6 @@ class OnnxDetector:
         )
         xyxy, score, cid, label = xyxy[keep], score[keep], cid[keep], label[keep]
         if len(xyxy):
-            wh = xyxy[:, 2:] - xyxy[:, :2]
-            idx = np.asarray(
-                cv2.dnn.NMSBoxesBatched(
-                    np.column_stack([xyxy[:, :2], wh]).tolist(),
-                    score.tolist(),
-                    cid.tolist(),
-                    0.0,
-                    self.nms_iou,
-                ),
-                dtype=np.int64,
-            ).reshape(-1)
+            idx = nms(xyxy, score, self.nms_iou, class_id=cid)
             xyxy, score, cid, label = xyxy[idx], score[idx], cid[idx], label[idx]
         return Detections(xyxy, score=score, class_id=cid, data={"class_name": label.astype(str)})

@@ -13,27 +13,15 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError, ModelFileError
 from robopercept.core.validate import check_image
 from robopercept.types import Detections, Frame
+from robopercept.types.boxes import nms
 
-__all__ = ["HAAR_CASCADES", "HaarDetector", "HogPersonDetector", "nms"]
+__all__ = ["HAAR_CASCADES", "HaarDetector", "HogPersonDetector"]
 
 HAAR_CASCADES = {
     "fullbody": "haarcascade_fullbody.xml",
     "upperbody": "haarcascade_upperbody.xml",
     "face": "haarcascade_frontalface_default.xml",
 }
-
-
-def nms(xyxy: np.ndarray, score: np.ndarray, iou: float = 0.45) -> np.ndarray:
-    """Indices kept by greedy non-maximum suppression (OpenCV's ``NMSBoxes``)."""
-    import cv2
-
-    if len(xyxy) == 0:
-        return np.zeros(0, dtype=np.int64)
-    wh = xyxy[:, 2:] - xyxy[:, :2]
-    idx = cv2.dnn.NMSBoxes(
-        np.column_stack([xyxy[:, :2], wh]).tolist(), score.astype(float).tolist(), 0.0, iou
-    )
-    return np.asarray(idx, dtype=np.int64).reshape(-1)
 
 
 def _image(frame: Frame | np.ndarray) -> np.ndarray:

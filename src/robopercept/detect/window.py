@@ -11,8 +11,8 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import check_image
-from robopercept.eval.mot import box_iou
 from robopercept.types import Detections, Frame
+from robopercept.types.boxes import box_iou
 
 __all__ = ["WindowDetector"]
 

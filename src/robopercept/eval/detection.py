@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robopercept.eval.mot import box_iou
+from robopercept.types.boxes import box_iou
 
 __all__ = ["average_precision", "match_detections"]
 

@@ -14,27 +14,12 @@ from scipy.optimize import linear_sum_assignment
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.io.motchallenge import MotTable
+from robopercept.types.boxes import box_iou
 
-__all__ = ["MotSequence", "box_iou", "evaluate_mot", "sequence_from_tables"]
+__all__ = ["MotSequence", "evaluate_mot", "sequence_from_tables"]
 
 _EPS = np.finfo("float").eps
 ALPHAS = np.arange(0.05, 0.99, 0.05)
-
-
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU matrix ``(N, M)`` of ``xyxy`` boxes ``a (N, 4)`` and ``b (M, 4)``."""
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
-    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    wh = np.clip(rb - lt, 0, None)
-    inter = wh[..., 0] * wh[..., 1]
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    union = area_a[:, None] + area_b[None, :] - inter
-    out = np.zeros_like(inter)
-    np.divide(inter, union, out=out, where=union > 0 + _EPS)
-    return out
 
 
 @dataclass

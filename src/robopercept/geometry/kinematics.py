@@ -7,7 +7,7 @@ import numpy as np
 from robopercept.core.validate import as_array
 from robopercept.geometry.angles import wrap_angle
 
-__all__ = ["arc_displacement", "odometry_from_poses", "unicycle_step"]
+__all__ = ["arc_displacement", "compose_odometry", "odometry_from_poses", "unicycle_step"]
 
 
 def unicycle_step(
@@ -61,3 +61,16 @@ def odometry_from_poses(prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
     trans = np.where(back, -trans, trans)
     rot2 = wrap_angle(b[:, 2] - a[:, 2] - rot1)
     return np.stack([rot1, trans, rot2], axis=1)
+
+
+def compose_odometry(start: np.ndarray, odometry: np.ndarray) -> np.ndarray:
+    """Dead reckoning: poses ``(T, 3)`` from ``start (3,)`` and ``(T-1, 3)`` odometry increments
+    ``(rot1, trans, rot2)`` (rad, m, rad; the inverse of :func:`odometry_from_poses`), headings
+    wrapped to (-pi, pi]. The one dead-reckoning function of the package."""
+    start = as_array(start, "start", shape=(3,), finite=False)
+    od = as_array(odometry, "odometry", finite=False).reshape(-1, 3)
+    th = start[2] + np.concatenate([[0.0], np.cumsum(od[:, 0] + od[:, 2])])
+    heading = th[:-1] + od[:, 0]
+    x = start[0] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.cos(heading))])
+    y = start[1] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.sin(heading))])
+    return np.column_stack([x, y, wrap_angle(th)])

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +16,18 @@ from robopercept.calib import (
 )
 from robopercept.calib.synthetic import SyntheticBoardViews
 from robopercept.camera import save_camera
-from robopercept.pipelines._common import check_outputs_not_inputs, run_meta, write_metrics
+from robopercept.core.status import Status
+from robopercept.pipelines._common import (
+    PipelineRun,
+    Progress,
+    check_outputs_not_inputs,
+    run_meta,
+    stage_progress,
+    write_metrics,
+)
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["CalibrationRun", "run_calibration"]
+__all__ = ["run_calibration"]
 
 OUTPUT_FILES = (
     "camera.yaml",
@@ -30,16 +37,6 @@ OUTPUT_FILES = (
     "undistorted.png",
     "report.html",
 )
-
-
-@dataclass
-class CalibrationRun:
-    result: CalibrationResult
-    metrics: dict[str, float]
-    report: Report
-    out: Path
-    truth: SyntheticBoardViews | None = None
-    files: dict[str, Path] = field(default_factory=dict)
 
 
 def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[str, float]:
@@ -123,30 +120,51 @@ def _undistort_figure(res: CalibrationResult, image: np.ndarray) -> bytes:
 
 
 def run_calibration(
-    inputs: Sequence[str | Path] | None,
+    source: Sequence[str | Path] | str | Path | None = None,
+    *,
     out: str | Path,
+    seed: int = 0,
+    progress: Progress | None = None,
     board: tuple[int, int] | str = (9, 6),
     square: float = 0.025,
-    seed: int = 0,
     n_views: int = 20,
-    progress: Callable[[int, int], None] | None = None,
-) -> CalibrationRun:
-    """Calibrate from ``inputs`` (files/directories) or, when None, from ``n_views`` rendered boards."""
+) -> PipelineRun[CalibrationResult]:
+    """Calibrate a camera and write ``camera.yaml``, ``metrics.json``, plots and ``report.html``.
+
+    Parameters
+    ----------
+    source : image files / folders, or None
+        Chessboard photos; None renders ``n_views`` boards with known truth (``run.truth``).
+    out : path
+        Run directory.
+    seed : int
+        Seed of the rendered default views.
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    board : (cols, rows) or "COLSxROWS"
+        Inner corners of the board.
+    square : float
+        Square size in m.
+    n_views : int
+        Rendered views when ``source`` is None.
+    """
     import cv2
 
     out = Path(out)
+    inputs = [source] if isinstance(source, (str, Path)) else source
+    on_board = stage_progress(progress, "detecting boards")
     board = parse_board(board)
     truth = None
     if inputs:
         paths = resolve_images(inputs)
         check_outputs_not_inputs([out / f for f in OUTPUT_FILES], paths)
-        res = calibrate_chessboard([str(p) for p in paths], board, square, progress=progress)
+        res = calibrate_chessboard([str(p) for p in paths], board, square, progress=on_board)
         first = cv2.imread(res.used[0], cv2.IMREAD_UNCHANGED)
         source = [str(p) for p in paths]
     else:
         truth = render_board_views(n_views, board=board, square=square, seed=seed)
         res = calibrate_chessboard(
-            truth.images, board, square, names=truth.names, progress=progress
+            truth.images, board, square, names=truth.names, progress=on_board
         )
         first = truth.images[truth.names.index(res.used[0])]
         source = f"rendered: {n_views} synthetic views, seed {seed}"
@@ -231,4 +249,5 @@ def run_calibration(
     for png, cap in figs.values():
         s.figure(png, cap)
     files["report"] = report.write(out / "report.html")
-    return CalibrationRun(res, metrics, report, out, truth, files)
+    status = Status.OK if res.ok else Status.QUESTIONABLE
+    return PipelineRun(out, metrics, files["report"], files, res, report, status, truth, meta)

@@ -27,9 +27,9 @@ from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 from robopercept.core.errors import InvalidInputError
 from robopercept.detect.person import HaarDetector, HogPersonDetector
 from robopercept.detect.window import WindowDetector
-from robopercept.eval.mot import box_iou
 from robopercept.pipelines._common import run_meta, write_metrics
 from robopercept.types import Detections
+from robopercept.types.boxes import box_iou
 from robopercept.viz import Report, new_figure, save_figure
 
 __all__ = ["DroneRun", "run_drone", "simulated_flyby"]

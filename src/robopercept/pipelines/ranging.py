@@ -4,7 +4,6 @@ predictions beside the map from the true ranges."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,21 +13,25 @@ from robopercept.core.atomic import atomic_write_npz
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE2
 from robopercept.mapping import integrate_beams
-from robopercept.pipelines._common import run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
 from robopercept.ranging.dataset import RangeDataset, make_range_dataset, vary_world
 from robopercept.ranging.features import edge_features
 from robopercept.ranging.model import RangeModel, SingleFeatureBaseline
 from robopercept.types import GridMap, RangeScan
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["RangingRun", "load_range_dataset", "run_ranging"]
+__all__ = ["RangingResult", "load_range_dataset", "run_ranging"]
 
 
 @dataclass
-class RangingRun:
-    metrics: dict[str, float]
-    report: Report
-    report_path: Path
+class RangingResult:
+    """The best configuration's predicted scans on the test images and the two reflection maps
+    (from the predictions, from the true ranges)."""
+
+    best: str
+    scans: list[RangeScan]
+    map_predicted: GridMap
+    map_true: GridMap
 
 
 def load_range_dataset(run_dir: str | Path) -> RangeDataset:
@@ -74,8 +77,11 @@ def _evaluate(
 
 
 def run_ranging(
+    source: str | Path | None = None,
+    *,
     out: str | Path,
-    test_run: str | Path | None = None,
+    seed: int = 0,
+    progress: Progress | None = None,
     train_run: str | Path | None = None,
     features: tuple[str, ...] = ("feature", "pca", "lda"),
     gbp: bool = True,
@@ -83,13 +89,29 @@ def run_ranging(
     n_test: int = 8,
     max_train: int | None = None,
     max_range: float = 10.0,
-    seed: int = 0,
-    progress: Callable[[int, int], None] | None = None,
-) -> RangingRun:
-    """Train on ``train_run`` (default: random poses in the simulated office) and test on
-    ``test_run`` (default: the office with moved furniture and other lighting). ``max_train``
-    columns train each first GP (default 1500 for the 4-D Feature-GP, 600 for PCA/LDA)."""
+) -> PipelineRun[RangingResult]:
+    """Train GP range models on panoramas with true ranges and predict scans on other ones.
+
+    Parameters
+    ----------
+    source : path, optional
+        The test run (a ``robopercept sim`` output); None means the simulated office with
+        moved furniture and other lighting (``n_test`` images).
+    out : path
+        Run directory (``predicted_scans.npz``, ``metrics.json``, plots, ``report.html``).
+    seed : int
+        Seed of the default runs and of the models' subsampling.
+    progress : callable, optional
+        ``progress(stage, done, total)``, once per trained configuration.
+    train_run : path, optional
+        Training run; None means ``n_train`` random poses in the simulated office.
+    features, gbp, max_train, max_range
+        Configurations (``feature``, ``pca``, ``lda``; each also with GP smoothing over bearing
+        when ``gbp``), columns training each first GP (default 1500 for the 4-D Feature-GP,
+        600 for PCA/LDA) and the range cap in m.
+    """
     out = Path(out)
+    test_run = source
     from robopercept.sim.world import load_scenario
 
     office = load_scenario("office")
@@ -139,7 +161,7 @@ def run_ranging(
         if m["rmse_m"] < best:
             best, best_scans, best_name = m["rmse_m"], scans, name
         if progress:
-            progress(i + 1, total)
+            progress("training", i + 1, total)
     atomic_write_npz(
         out / "predicted_scans.npz",
         bearing=test.bearing,
@@ -168,17 +190,14 @@ def run_ranging(
         if seen.any()
         else float("nan")
     )
-    write_metrics(
-        out / "metrics.json",
-        metrics,
-        run_meta(
-            "range",
-            train=str(train_run or "simulated office"),
-            test=str(test_run or "simulated office, moved furniture and lighting"),
-            best=best_name,
-            seed=seed,
-        ),
+    meta = run_meta(
+        "range",
+        train=str(train_run or "simulated office"),
+        test=str(test_run or "simulated office, moved furniture and lighting"),
+        best=best_name,
+        seed=seed,
     )
+    write_metrics(out / "metrics.json", metrics, meta)
 
     report = Report(
         "robopercept range",
@@ -222,4 +241,10 @@ def run_ranging(
         ax.axis("off")
     s.figure(save_figure(fig), "Reflection probability maps")
     path = report.write(out / "report.html")
-    return RangingRun(metrics, report, path)
+    files = {
+        "predicted_scans": out / "predicted_scans.npz",
+        "metrics": out / "metrics.json",
+        "report": path,
+    }
+    result = RangingResult(best_name, best_scans, maps[0], maps[1])
+    return PipelineRun(out, metrics, path, files, result, report, meta=meta, truth=test)

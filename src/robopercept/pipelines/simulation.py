@@ -3,37 +3,24 @@ figure, sample images, metrics.json and report.html describing it."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from robopercept.geometry.kinematics import compose_odometry
 from robopercept.io.datasets.simulated import SimulatedRun, load_simulated
-from robopercept.pipelines._common import run_meta, write_metrics
+from robopercept.pipelines._common import (
+    PipelineRun,
+    Progress,
+    run_meta,
+    stage_progress,
+    write_metrics,
+)
 from robopercept.sim.run import SimConfig, simulate
 from robopercept.sim.world import World
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["SimulationRun", "dead_reckoning", "run_simulation"]
-
-
-@dataclass
-class SimulationRun:
-    data: SimulatedRun
-    metrics: dict[str, float]
-    report: Report
-    report_path: Path
-
-
-def dead_reckoning(start: np.ndarray, odometry: np.ndarray) -> np.ndarray:
-    """Integrate ``rot1 trans rot2`` increments (``odometry.csv`` columns 3..5) from ``start``."""
-    poses = [np.asarray(start, dtype=np.float64)]
-    for r1, tr, r2 in odometry[:, 3:6]:
-        x, y, th = poses[-1]
-        th1 = th + r1
-        poses.append(np.array([x + tr * np.cos(th1), y + tr * np.sin(th1), th1 + r2]))
-    return np.array(poses)
+__all__ = ["run_simulation"]
 
 
 def _map_figure(world: World, run: SimulatedRun) -> bytes:
@@ -46,7 +33,7 @@ def _map_figure(world: World, run: SimulatedRun) -> bytes:
     lm = run.landmarks
     ax.scatter(lm.xy[:, 0], lm.xy[:, 1], c="tab:red", marker="^", s=30, label="landmarks")
     gt = run.truth.poses
-    dr = dead_reckoning(gt[0], run.odometry)
+    dr = compose_odometry(gt[0], run.odometry[:, 3:6])
     ax.plot(gt[:, 0], gt[:, 1], "g-", lw=1.5, label="ground truth")
     ax.plot(dr[:, 0], dr[:, 1], "r--", lw=1, label="odometry (dead reckoning)")
     ax.set_aspect("equal")
@@ -58,15 +45,37 @@ def _map_figure(world: World, run: SimulatedRun) -> bytes:
 
 
 def run_simulation(
-    scenario: str = "office",
-    out: str | Path = "out/sim",
-    steps: int = 300,
+    source: str | Path | None = None,
+    *,
+    out: str | Path,
     seed: int = 0,
+    progress: Progress | None = None,
+    steps: int = 300,
     config: SimConfig | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> SimulationRun:
+) -> PipelineRun[SimulatedRun]:
+    """Simulate a scenario and write a dataset with ground truth plus metrics and a report.
+
+    Parameters
+    ----------
+    source : str or path, optional
+        A packaged scenario (``office``, ``store``, ``facade``) or a world YAML file;
+        None means ``office``.
+    out : path
+        Run directory (the dataset is written there, loadable with ``load_simulated``).
+    seed : int
+        Seed of every simulated noise source.
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+    steps : int
+        Time steps at ``config.rate``.
+    config : SimConfig, optional
+        Sensor rates and image options.
+    """
     out = Path(out)
-    sim = simulate(scenario, out, steps, seed, config, progress=progress)
+    scenario = "office" if source is None else str(source)
+    sim = simulate(
+        scenario, out, steps, seed, config, progress=stage_progress(progress, "simulating")
+    )
     data = load_simulated(out)
     report = Report(
         "robopercept sim", meta={"scenario": sim.world.name, "seed": seed, "steps": steps}
@@ -76,7 +85,7 @@ def run_simulation(
     if data.meta["kind"] == "robot":
         gt = data.truth.poses
         path = float(np.sum(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1)))
-        dr = dead_reckoning(gt[0], data.odometry)
+        dr = compose_odometry(gt[0], data.odometry[:, 3:6])
         per_step = np.bincount(
             np.searchsorted(data.truth.stamp, data.measurements["t"]), minlength=len(gt)
         )
@@ -101,10 +110,8 @@ def run_simulation(
         if imgs:
             mid = imgs[len(imgs) // 2]
             s.figure(mid, f"{kind} image {mid.name}")
-    write_metrics(
-        out / "metrics.json",
-        metrics,
-        run_meta("sim", scenario=sim.world.name, seed=seed, steps=steps),
-    )
+    meta = run_meta("sim", scenario=sim.world.name, seed=seed, steps=steps)
+    write_metrics(out / "metrics.json", metrics, meta)
     path = report.write(out / "report.html")
-    return SimulationRun(data, metrics, report, path)
+    files = {"metrics": out / "metrics.json", "report": path, "meta": out / "meta.json"}
+    return PipelineRun(out, metrics, path, files, data, report, meta=meta, truth=data.truth)

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,25 +24,21 @@ from robopercept.io.datasets.simulated import slamlog_from_simulated
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.io.datasets.victoria_park import load_victoria_park
 from robopercept.io.tum import write_tum
-from robopercept.pipelines._common import run_meta, write_metrics
+from robopercept.pipelines._common import (
+    PipelineRun,
+    Progress,
+    run_meta,
+    stage_progress,
+    write_metrics,
+)
 from robopercept.slam.result import SlamResult
 from robopercept.slam.run import METHODS, run_slam
 from robopercept.types import Landmarks, Trajectory
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["SlamRun", "load_slam_dataset", "run_slam_pipeline", "slam_metrics"]
+__all__ = ["load_slam_dataset", "run_slam_pipeline", "slam_metrics"]
 
 LOCALIZATION = ("dead-reckoning", "ekf-loc", "mcl")
-
-
-@dataclass
-class SlamRun:
-    log: SlamLog
-    result: SlamResult
-    metrics: dict[str, float]
-    report: Report
-    report_path: Path
-    files: dict[str, Path] = field(default_factory=dict)
 
 
 def load_slam_dataset(path: str | Path, robot: int = 1) -> SlamLog:
@@ -225,17 +219,37 @@ def _landmarks_csv(res: SlamResult) -> str:
 
 
 def run_slam_pipeline(
-    dataset: str | Path | None,
+    source: str | Path | None = None,
+    *,
     out: str | Path,
+    seed: int = 0,
+    progress: Progress | None = None,
     method: str = "fastslam2",
     particles: int = 100,
     robot: int = 1,
     steps: int = 1500,
     known_association: bool = True,
-    seed: int = 0,
-    progress: Callable[[int, int], None] | None = None,
-) -> SlamRun:
-    """Run ``method`` on ``dataset`` (default: a freshly simulated ``office`` run of ``steps``)."""
+) -> PipelineRun[SlamResult]:
+    """Localize or run SLAM and write ``trajectory.tum``, ``landmarks.csv``, metrics and a report.
+
+    Parameters
+    ----------
+    source : path, optional
+        An MRCLAM folder, the Victoria Park folder or a ``robopercept sim`` run; None simulates
+        the ``office`` for ``steps`` steps. ``run.truth`` is the loaded :class:`SlamLog`.
+    out : path
+        Run directory.
+    seed : int
+        Seed of the default run and of the particle filters.
+    progress : callable, optional
+        ``progress(stage, done, total)``, per step.
+    method : str
+        One of :data:`robopercept.slam.METHODS`.
+    particles, robot, steps, known_association
+        MCL/FastSLAM particle count, MRCLAM robot number, steps of the default run, and whether
+        landmark ids are used (False: maximum-likelihood association).
+    """
+    dataset = source
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     out = Path(out)
@@ -253,7 +267,14 @@ def run_slam_pipeline(
         log = slamlog_from_simulated(out / "sim")
     else:
         log = load_slam_dataset(dataset, robot)
-    res = run_slam(log, method, particles, known_association, seed, progress)
+    res = run_slam(
+        log,
+        method=method,
+        n_particles=particles,
+        known_association=known_association,
+        seed=seed,
+        progress=stage_progress(progress, method),
+    )
     metrics = slam_metrics(log, res)
     files = {
         "trajectory": write_tum(out / "trajectory.tum", res.trajectory),
@@ -287,4 +308,4 @@ def run_slam_pipeline(
     _plots(log, res, s)
     path = report.write(out / "report.html")
     files["report"] = path
-    return SlamRun(log, res, metrics, report, path, files)
+    return PipelineRun(out, metrics, path, files, res, report, res.status, log, meta)

@@ -30,6 +30,7 @@ __all__ = ["ekf_slam"]
 
 def ekf_slam(
     log: SlamLog,
+    *,
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
     initial_cov: np.ndarray | None = None,

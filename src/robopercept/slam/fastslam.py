@@ -378,11 +378,12 @@ class FastSlam:
 
 def fastslam(
     log: SlamLog,
+    *,
+    motion: OdometryMotionModel | None = None,
+    sensor: RangeBearingModel | None = None,
     version: int = 2,
     n_particles: int = 100,
     known_association: bool = True,
-    motion: OdometryMotionModel | None = None,
-    sensor: RangeBearingModel | None = None,
     new_landmark_logp: float = -12.0,
     new_landmark_nis: float = np.inf,
     ess_threshold: float = 0.5,

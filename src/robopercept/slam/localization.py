@@ -41,9 +41,10 @@ def _map_index(log: SlamLog, landmarks: Landmarks, counters: Counter[str]) -> np
 
 def ekf_localization(
     log: SlamLog,
-    landmarks: Landmarks | None = None,
+    *,
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
+    landmarks: Landmarks | None = None,
     initial_cov: np.ndarray | None = None,
     gate_prob: float = 0.999,
     progress: Progress = None,
@@ -113,10 +114,11 @@ def ekf_localization(
 
 def monte_carlo_localization(
     log: SlamLog,
-    landmarks: Landmarks | None = None,
-    n_particles: int = 1000,
+    *,
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
+    landmarks: Landmarks | None = None,
+    n_particles: int = 1000,
     initial_cov: np.ndarray | None = None,
     outlier_prob: float = 0.05,
     ess_threshold: float = 0.5,

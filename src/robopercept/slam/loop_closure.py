@@ -179,6 +179,7 @@ def constellation_merges(
 
 def close_loops(
     log: SlamLog,
+    *,
     init: SlamResult,
     motion: OdometryMotionModel,
     sensor: RangeBearingModel,
@@ -207,7 +208,12 @@ def close_loops(
 
     def solve(lab: np.ndarray, X: Trajectory) -> SlamResult:
         return least_squares_slam(
-            dataclasses.replace(log, meas_id=lab), motion, sensor, init=X, loss=loss, max_iter=100
+            dataclasses.replace(log, meas_id=lab),
+            motion=motion,
+            sensor=sensor,
+            init=X,
+            loss=loss,
+            max_iter=100,
         )
 
     res = solve(labels, init.trajectory)

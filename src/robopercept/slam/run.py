@@ -73,6 +73,7 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
 
 def run_slam(
     log: SlamLog,
+    *,
     method: str = "fastslam2",
     n_particles: int = 100,
     known_association: bool = True,
@@ -114,23 +115,23 @@ def run_slam(
         if init is None:  # start from FastSLAM 2.0: dead reckoning can be too far off (92 m)
             init = fastslam(
                 log,
-                2,
-                n_particles,
-                known_association,
-                motion,
-                sensor,
+                motion=motion,
+                sensor=sensor,
+                version=2,
+                n_particles=n_particles,
+                known_association=known_association,
                 seed=seed,
                 progress=progress,
                 **kw,
             )
         if known_association:
-            res = least_squares_slam(log, motion, sensor, init=init)
+            res = least_squares_slam(log, motion=motion, sensor=sensor, init=init)
         elif not isinstance(init, SlamResult):
             raise InvalidInputError(
                 "least-squares with unknown association: init must be a SlamResult whose meta carries the association"
             )
         else:  # FastSLAM's association, then duplicates merged by loop closure
-            res = close_loops(log, init, motion, sensor)
+            res = close_loops(log, init=init, motion=motion, sensor=sensor)
         res.filtered = init.trajectory if isinstance(init, SlamResult) else None
         return res
     if method == "ekf-slam":

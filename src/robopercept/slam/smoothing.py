@@ -181,6 +181,7 @@ class LeastSquaresProblem:
 
 def least_squares_slam(
     log: SlamLog,
+    *,
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
     init: SlamResult | Trajectory | None = None,

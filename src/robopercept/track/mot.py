@@ -27,9 +27,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.eval.mot import box_iou
 from robopercept.filters.kalman import kf_predict, kf_update
 from robopercept.types import Detections, Tracks
+from robopercept.types.boxes import box_iou, cxcywh_to_xyxy, xyxy_to_cxcywh
 
 __all__ = ["MultiObjectTracker", "TrackerConfig"]
 
@@ -89,15 +89,12 @@ class _State:
             self.hist = self.hist[keep]
 
 
-def _xyxy_to_z(b: np.ndarray) -> np.ndarray:
-    return np.column_stack(
-        [(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2, b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]]
-    )
+_xyxy_to_z = xyxy_to_cxcywh  # the Kalman measurement is the box centre and size
 
 
 def _z_to_xyxy(z: np.ndarray) -> np.ndarray:
-    w, h = np.maximum(z[:, 2], 1e-3), np.maximum(z[:, 3], 1e-3)
-    return np.column_stack([z[:, 0] - w / 2, z[:, 1] - h / 2, z[:, 0] + w / 2, z[:, 1] + h / 2])
+    """Boxes of states ``(cx, cy, w, h, ...)``, sizes floored at 1e-3 px."""
+    return cxcywh_to_xyxy(np.column_stack([z[:, :2], np.maximum(z[:, 2:4], 1e-3)]))
 
 
 def colour_histograms(

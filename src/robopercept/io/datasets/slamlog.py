@@ -14,7 +14,11 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.geometry.angles import wrap_angle
-from robopercept.geometry.kinematics import arc_displacement, odometry_from_poses
+from robopercept.geometry.kinematics import (
+    arc_displacement,
+    compose_odometry,
+    odometry_from_poses,
+)
 from robopercept.types import Landmarks, Trajectory
 
 __all__ = ["SlamLog", "compose_odometry", "integrate_velocity", "odometry_between"]
@@ -79,16 +83,6 @@ class SlamLog:
     def dead_reckoning(self) -> Trajectory:
         """Odometry integrated from ``start`` (SE(2) poses at every step)."""
         return Trajectory(self.stamp, compose_odometry(self.start, self.odometry))
-
-
-def compose_odometry(start: np.ndarray, odometry: np.ndarray) -> np.ndarray:
-    """Poses ``(T, 3)`` from ``start (3,)`` and ``(T-1, 3)`` increments ``(rot1, trans, rot2)``."""
-    od = np.asarray(odometry, dtype=np.float64).reshape(-1, 3)
-    th = start[2] + np.concatenate([[0.0], np.cumsum(od[:, 0] + od[:, 2])])
-    heading = th[:-1] + od[:, 0]
-    x = start[0] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.cos(heading))])
-    y = start[1] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.sin(heading))])
-    return np.column_stack([x, y, wrap_angle(th)])
 
 
 def odometry_between(poses: np.ndarray) -> np.ndarray:
