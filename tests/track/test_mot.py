@@ -1,3 +1,4 @@
+import pickle
 import tracemalloc
 
 import cv2
@@ -109,6 +110,9 @@ def test_identity_survives_occlusion_gap():
 
 
 def test_bounded_memory_over_1e5_frames():
+    """Everything the tracker retains (its pickled state) stays the same size from frame 2000 to
+    frame 100000, and the last 3000 frames allocate nothing that survives (tracemalloc only
+    there: tracing all 1e5 frames cost 5 minutes)."""
     trk = MultiObjectTracker(TrackerConfig(max_age=10))
     # 200 distinct frames (objects sweeping, appearing and disappearing), replayed cyclically
     pool = []
@@ -118,14 +122,20 @@ def test_bounded_memory_over_1e5_frames():
             [[100 + 2 * k + 100 * i, 100 + 50 * i] for i in range(n)], dtype=float
         ).reshape(-1, 2)
         pool.append(Detections(np.column_stack([xy, xy + 30]), score=np.full(n, 0.9)))
+    state = []
+    for f in range(97_000):
+        if f in (2000, 50_000):
+            state.append(len(pickle.dumps(trk)))
+        trk.update(pool[f % 200])
+    state.append(len(pickle.dumps(trk)))
     tracemalloc.start()
-    for f in range(100_000):
-        if f == 2000:
-            base, _ = tracemalloc.get_traced_memory()
+    base, _ = tracemalloc.get_traced_memory()
+    for f in range(97_000, 100_000):
         trk.update(pool[f % 200])
     now, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert now - base < 5 * 1024 * 1024
+    assert max(state) - min(state) < 64 * 1024, state  # no growth of retained state
+    assert now - base < 256 * 1024
     assert trk.num_live < 50 and trk._next_pid > 1000  # identities keep being created and deleted
 
 

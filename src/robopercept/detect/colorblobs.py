@@ -8,17 +8,18 @@ blobs. The fuller blob-detection toolbox (priors, watershed splitting) belongs t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
-from robopercept.core.validate import check_image
-from robopercept.types import Detections, Frame
+from robopercept.detect.base import DetectorBase
+from robopercept.types import Detections
 
 __all__ = ["ColorBlobDetector"]
 
 
 @dataclass(frozen=True)
-class ColorBlobDetector:
+class ColorBlobDetector(DetectorBase):
     """Blobs of pixels with saturation >= ``min_saturation`` and value >= ``min_value`` (0..255),
     split by ``hue_bins`` hue ranges; blobs smaller than ``min_area`` px are dropped. The score
     grows with the blob area (``0.5`` at ``min_area``, ``1`` at ``4 * min_area`` and above)."""
@@ -29,12 +30,14 @@ class ColorBlobDetector:
     min_area: int = 60
     open_px: int = 1
 
-    def detect(self, frame: Frame | np.ndarray) -> Detections:
+    columns: ClassVar[dict[str, Any]] = {"area": np.float64, "hue_bin": np.int64}
+    what: ClassVar[str] = "colour blob detection"
+
+    def _detect(self, image: np.ndarray) -> Detections:
         import cv2
 
-        image = frame.image if isinstance(frame, Frame) else check_image(frame)
-        if image.ndim == 2:
-            return Detections.empty()
+        if image.ndim == 2:  # documented: a grey image has no saturated colour
+            return self.empty()
         hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
         sat = (hsv[..., 1] >= self.min_saturation) & (hsv[..., 2] >= self.min_value)
         # shift so that red (hue ~0 / ~180) falls in one bin
@@ -58,12 +61,12 @@ class ColorBlobDetector:
                 areas.append(st[:, cv2.CC_STAT_AREA].astype(np.float64))
                 bins.append(np.full(len(st), int(b)))
         if not boxes:
-            return Detections.empty()
+            return self.empty()
         area = np.concatenate(areas)
         score = np.clip(0.5 + 0.5 * (area - self.min_area) / (3.0 * self.min_area), 0.5, 1.0)
         return Detections(
             np.concatenate(boxes),
             score=score,
             class_id=np.zeros(len(area), dtype=np.int64),
-            data={"area": area, "hue_bin": np.concatenate(bins)},
+            data={"area": area, "hue_bin": np.concatenate(bins).astype(np.int64)},
         )

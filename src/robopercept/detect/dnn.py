@@ -18,14 +18,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError, ModelFileError
 from robopercept.core.extras import available
-from robopercept.core.validate import check_image
-from robopercept.types import Detections, Frame
+from robopercept.detect.base import DetectorBase
+from robopercept.types import Detections
 from robopercept.types.boxes import nms
 
 __all__ = ["COCO80", "VOC_CLASSES", "OnnxDetector", "decode_ssd", "decode_yolo"]
@@ -174,7 +174,7 @@ def decode_yolo(
 
 
 @dataclass
-class OnnxDetector:
+class OnnxDetector(DetectorBase):
     """Detector from an ONNX model (or a Caffe ``.prototxt``/``.caffemodel`` pair where the
     installed OpenCV can read it). ``layout``: ``auto`` (from the output shape), ``ssd``,
     ``yolov5``, ``yolov8``. ``backend``: ``auto`` (onnxruntime if installed), ``onnxruntime``,
@@ -268,15 +268,13 @@ class OnnxDetector:
             return "yolov8" if shape[1] < shape[2] else "yolov5"  # anchors outnumber channels
         return ""
 
-    def detect(self, frame: Frame | np.ndarray) -> Detections:
+    columns: ClassVar[dict[str, Any]] = {"class_name": "<U1"}
+    needs_color: ClassVar[bool] = True
+    what: ClassVar[str] = "DNN detection"
+
+    def _detect(self, img: np.ndarray) -> Detections:
         import cv2
 
-        img = frame.image if isinstance(frame, Frame) else frame
-        check_image(img)
-        if img.ndim != 3:
-            raise InvalidInputError(
-                f"image: DNN detectors need a BGR (H, W, 3) image, got {img.shape}"
-            )
         if self._net is None:
             self._load()
         H, W = img.shape[:2]

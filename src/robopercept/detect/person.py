@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError, ModelFileError
-from robopercept.core.validate import check_image
-from robopercept.types import Detections, Frame
+from robopercept.detect.base import DetectorBase
+from robopercept.types import Detections
 from robopercept.types.boxes import nms
 
 __all__ = ["HAAR_CASCADES", "HaarDetector", "HogPersonDetector"]
@@ -24,18 +24,8 @@ HAAR_CASCADES = {
 }
 
 
-def _image(frame: Frame | np.ndarray) -> np.ndarray:
-    img = frame.image if isinstance(frame, Frame) else frame
-    check_image(img)
-    if min(img.shape[:2]) < 16:
-        raise InvalidInputError(
-            f"image: {img.shape[1]}x{img.shape[0]} px is too small for person detection"
-        )
-    return img
-
-
 @dataclass
-class HogPersonDetector:
+class HogPersonDetector(DetectorBase):
     """``cv2.HOGDescriptor`` default people detector (64x128 window). ``score`` is the SVM
     margin squashed to (0, 1) by a logistic; ``upscale`` enlarges small images first."""
 
@@ -46,10 +36,13 @@ class HogPersonDetector:
     nms_iou: float = 0.45
     _hog: Any = field(default=None, init=False, repr=False)
 
-    def detect(self, frame: Frame | np.ndarray) -> Detections:
+    columns: ClassVar[dict[str, Any]] = {"class_name": "<U6"}
+    min_side: ClassVar[int] = 16
+    what: ClassVar[str] = "person detection"
+
+    def _detect(self, img: np.ndarray) -> Detections:
         import cv2
 
-        img = _image(frame)
         if self._hog is None:
             self._hog = cv2.HOGDescriptor()
             self._hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
@@ -60,7 +53,7 @@ class HogPersonDetector:
             src, hitThreshold=self.hit_threshold, winStride=self.win_stride, scale=self.scale
         )
         if len(rects) == 0:
-            return Detections(np.zeros((0, 4)), data={"class_name": np.zeros(0, dtype="<U6")})
+            return self.empty()
         r = np.asarray(rects, dtype=np.float64) / self.upscale
         xyxy = np.column_stack([r[:, :2], r[:, :2] + r[:, 2:]])
         score = 1.0 / (1.0 + np.exp(-np.asarray(weights, dtype=np.float64).ravel()))
@@ -71,7 +64,7 @@ class HogPersonDetector:
 
 
 @dataclass
-class HaarDetector:
+class HaarDetector(DetectorBase):
     """Haar cascade ``kind`` (fullbody, upperbody, face) or a cascade XML ``path``. Scores come
     from the cascade's level weights (logistic), so thresholds and AP are meaningful."""
 
@@ -105,10 +98,13 @@ class HaarDetector:
             raise ModelFileError(f"{p}: not a valid Haar cascade XML")
         return cc
 
-    def detect(self, frame: Frame | np.ndarray) -> Detections:
+    columns: ClassVar[dict[str, Any]] = {"class_name": "<U6"}
+    min_side: ClassVar[int] = 16
+    what: ClassVar[str] = "person detection"
+
+    def _detect(self, img: np.ndarray) -> Detections:
         import cv2
 
-        img = _image(frame)
         if self._cc is None:
             self._cc = self._load()
         gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
@@ -121,7 +117,7 @@ class HaarDetector:
         )
         name = "face" if self.kind == "face" and self.path is None else "person"
         if len(rects) == 0:
-            return Detections(np.zeros((0, 4)), data={"class_name": np.zeros(0, dtype="<U6")})
+            return self.empty()
         r = np.asarray(rects, dtype=np.float64)
         xyxy = np.column_stack([r[:, :2], r[:, :2] + r[:, 2:]])
         score = 1.0 / (1.0 + np.exp(-np.asarray(weights, dtype=np.float64).ravel()))

@@ -6,19 +6,22 @@ aspect ratio, convexity, not touching the border) -> polygon, centre, pixel area
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
-from robopercept.core.errors import InvalidInputError
-from robopercept.core.validate import check_image
-from robopercept.types import Detections, Frame
+from robopercept.detect.base import DetectorBase
+from robopercept.types import Detections
 from robopercept.types.boxes import box_iou
 
 __all__ = ["WindowDetector"]
 
 
 @dataclass(frozen=True)
-class WindowDetector:
+class WindowDetector(DetectorBase):
+    """Window-like quadrilaterals (and up to 6-gons) from Canny contours; ``polygon`` per window,
+    ``data['area_px']`` and ``data['centre']`` (px)."""
+
     blur: int = 5
     canny: tuple[int, int] | None = None  # None: 0.67 and 1.33 x the median grey level
     dilate: int = 3
@@ -54,15 +57,19 @@ class WindowDetector:
         moved = np.linalg.norm(ref - quad, axis=1)
         return np.where((moved < max(3.0, 0.05 * perimeter))[:, None], ref, quad)
 
-    def detect(self, frame: Frame | np.ndarray) -> Detections:
+    columns: ClassVar[dict[str, Any]] = {"area_px": np.float64, "centre": (np.float64, (2,))}
+    min_side: ClassVar[int] = 8
+    what: ClassVar[str] = "window detection"
+
+    def empty(self) -> Detections:
+        """No windows (an empty ``polygon`` list and the ``data`` columns)."""
+        d = super().empty()
+        d.polygon = []
+        return d
+
+    def _detect(self, image: np.ndarray) -> Detections:
         import cv2
 
-        image = frame.image if isinstance(frame, Frame) else frame
-        check_image(image)
-        if min(image.shape[:2]) < 8:
-            raise InvalidInputError(
-                f"image: {image.shape[1]}x{image.shape[0]} px is too small for window detection"
-            )
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         gray_raw = gray
         if self.blur > 1:
@@ -116,11 +123,7 @@ class WindowDetector:
             areas.append(a_poly)
             scores.append(min(1.0, a_poly / max(rect[1][0] * rect[1][1], 1e-9)))
         if not boxes:
-            return Detections(
-                np.zeros((0, 4)),
-                polygon=[],
-                data={"area_px": np.zeros(0), "centre": np.zeros((0, 2))},
-            )
+            return self.empty()
         boxes_a, scores_a, areas_a = np.array(boxes, float), np.array(scores), np.array(areas)
         # dilated edges give an outer and an inner contour per window: keep the inner (tighter)
         # one, i.e. suppress overlapping larger contours, then classic NMS by score

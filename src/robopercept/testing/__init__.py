@@ -2,5 +2,6 @@
 usable by plug-in authors in theirs)."""
 
 from robopercept.testing.camera_contract import check_camera_model
+from robopercept.testing.detector_contract import check_detector
 
-__all__ = ["check_camera_model"]
+__all__ = ["check_camera_model", "check_detector"]

@@ -83,8 +83,19 @@ class Detections(ItemContainer):
         self._check_lengths()
 
     @classmethod
-    def empty(cls) -> Self:
-        return cls(np.zeros((0, 4)))
+    def empty(cls, **columns: Any) -> Self:
+        """No detections, with empty ``data`` columns so that it concatenates with full results.
+
+        Each keyword names a column and gives its dtype, or ``(dtype, trailing_shape)`` for
+        per-item vectors: ``Detections.empty(area_px=np.float64, centre=(np.float64, (2,)))``.
+        """
+        data = {}
+        for name, spec in columns.items():
+            dtype, shape = spec if isinstance(spec, tuple) else (spec, ())
+            data[name] = np.zeros(
+                (0, *np.atleast_1d(shape).astype(int).tolist()) if shape else 0, dtype=dtype
+            )
+        return cls(np.zeros((0, 4)), data=data)
 
     @classmethod
     def _trusted(cls, **fields: Any) -> Self:
