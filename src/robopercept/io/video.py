@@ -1,0 +1,274 @@
+"""``open_source``: the one way in for images (DESIGN.md section 8).
+
+A source is a video file, a folder of photos, a glob pattern, a camera index or a
+MOTChallenge sequence folder. Iterating it yields :class:`~robopercept.types.Frame`s:
+
+- folder / glob / MOTChallenge: one frame per image file, sorted naturally (``img2`` before
+  ``img10``), each at its own size, ``frame_id`` = the file name, ``index`` = its 1-based
+  position among the files (so MOTChallenge ``det.txt`` frame numbers line up even when a
+  file is unreadable);
+- video / camera: ``frame_id`` = ``frame_000001`` ..., ``index`` 1-based.
+
+Unreadable images, undecodable video frames and non-regular files (FIFOs, sockets) are never
+silently dropped: they are skipped, counted and named in :attr:`ImageSource.bad`. Files are read
+as bytes and decoded in memory, so any file name works (including names that are not valid
+UTF-8).
+"""
+
+from __future__ import annotations
+
+import glob as _glob
+import os
+import re
+import stat
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.types import Frame
+
+if TYPE_CHECKING:
+    from robopercept.io.motchallenge import MotTable
+
+__all__ = ["IMAGE_EXT", "VIDEO_EXT", "ImageSource", "natural_key", "open_source", "read_image"]
+
+IMAGE_EXT = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm", ".pnm")
+VIDEO_EXT = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".mpg", ".mpeg", ".m4v", ".wmv")
+#: consecutive unreadable video frames after which a stream counts as ended
+MAX_VIDEO_MISSES = 30
+
+
+def natural_key(name: str) -> list[Any]:
+    """Sort key that orders embedded numbers numerically: ``img2`` < ``img10``."""
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
+
+
+def read_image(path: str | os.PathLike[str]) -> tuple[np.ndarray | None, str]:
+    """``(image, "")`` for a readable image file (BGR or grey uint8), else ``(None, reason)``.
+
+    Reads the bytes and decodes them in memory: no path-encoding problems, and a FIFO or
+    device is refused before anything blocks on it.
+    """
+    import cv2
+
+    p = os.fspath(path)
+    try:
+        st = os.stat(p)
+    except OSError as exc:
+        return None, f"cannot stat ({exc.strerror})"
+    if not stat.S_ISREG(st.st_mode):
+        return None, "not a regular file"
+    try:
+        with open(p, "rb") as fh:
+            buf = np.frombuffer(fh.read(), np.uint8)
+    except OSError as exc:
+        return None, f"cannot read ({exc.strerror})"
+    if buf.size == 0:
+        return None, "empty file"
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        return None, "not a decodable image (or larger than OpenCV's pixel limit)"
+    if img.dtype == np.uint16:  # 16-bit PNG/TIFF: keep the top 8 bits
+        img = (img >> 8).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        return None, f"unsupported pixel type {img.dtype}"
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    elif img.ndim == 3 and img.shape[2] == 1:
+        img = img[..., 0]
+    return np.ascontiguousarray(img), ""
+
+
+@dataclass
+class ImageSource:
+    """An iterable of :class:`Frame`s and what is known about where they come from.
+
+    Attributes
+    ----------
+    name : str
+        Human-readable name (file, folder, sequence name).
+    kind : str
+        ``video``, ``folder``, ``glob``, ``camera``, ``mot`` or ``frames``.
+    n_frames : int
+        Expected number of frames (0 when unknown, e.g. a camera).
+    frame_rate : float
+        Frames per second (stamps are ``(index - 1) / frame_rate``).
+    bad : list of (name, reason)
+        Every skipped image or frame, filled while iterating.
+    gt, det : MotTable or None
+        A MOTChallenge folder's ground truth and public detections.
+    camera : CameraModel or None
+        From a ``camera.yaml`` beside the images.
+    size : (width, height) or None
+        Known frame size (MOTChallenge ``seqinfo.ini``, a video header), else None.
+    """
+
+    name: str
+    kind: str
+    n_frames: int
+    frame_rate: float
+    _frames: Callable[[ImageSource], Iterator[Frame]] = field(repr=False)
+    bad: list[tuple[str, str]] = field(default_factory=list)
+    gt: MotTable | None = None
+    det: MotTable | None = None
+    camera: Any = None
+    size: tuple[int, int] | None = None
+
+    def __iter__(self) -> Iterator[Frame]:
+        self.bad.clear()
+        return self._frames(self)
+
+    @property
+    def bad_frames(self) -> int:
+        """Number of images or frames skipped so far."""
+        return len(self.bad)
+
+    def first_size(self) -> tuple[int, int]:
+        """``(width, height)`` of the first readable frame (read once and remembered)."""
+        if self.size is None:
+            for fr in self:
+                self.size = fr.size
+                break
+            else:
+                raise InvalidInputError(f"{self.name}: no readable frame")
+        return self.size
+
+    @classmethod
+    def from_frames(
+        cls,
+        name: str,
+        frames: Callable[[], Iterable[Frame]],
+        n_frames: int,
+        frame_rate: float,
+        **known: Any,
+    ) -> ImageSource:
+        """A source over frames made in memory (e.g. a simulator's), same interface."""
+        return cls(name, "frames", n_frames, frame_rate, lambda _s: iter(frames()), **known)
+
+
+def _file_source(name: str, kind: str, files: list[str], rate: float, **known: Any) -> ImageSource:
+    def frames(src: ImageSource) -> Iterator[Frame]:
+        for k, f in enumerate(files, 1):
+            img, why = read_image(f)
+            label = os.path.basename(f)
+            if img is None:
+                src.bad.append((label, why))
+                continue
+            cam = src.camera
+            if cam is not None and tuple(cam.size) != (img.shape[1], img.shape[0]):
+                cam = None  # the camera model describes other images
+            yield Frame(img, (k - 1) / rate, label, cam, k)
+
+    return ImageSource(name, kind, len(files), rate, frames, **known)
+
+
+def _images_in(folder: Path) -> list[str]:
+    names = [e.name for e in os.scandir(folder) if os.path.splitext(e.name)[1].lower() in IMAGE_EXT]
+    return [os.path.join(folder, n) for n in sorted(names, key=natural_key)]
+
+
+def _video_source(target: str | int, name: str) -> ImageSource:
+    import cv2
+
+    cap = cv2.VideoCapture(target)
+    if not cap.isOpened():
+        raise InvalidInputError(f"{name}: cannot open as a video or camera")
+    n = max(0, int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0))
+    rate = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+    rate = rate if np.isfinite(rate) and 0 < rate < 1e4 else 25.0
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    cap.release()
+    is_camera = isinstance(target, int)
+
+    def frames(src: ImageSource) -> Iterator[Frame]:
+        c = cv2.VideoCapture(target)
+        k = misses = 0
+        try:
+            while misses < MAX_VIDEO_MISSES:
+                ok, img = c.read()
+                k += 1
+                if not ok:
+                    if not is_camera and (n == 0 or c.get(cv2.CAP_PROP_POS_FRAMES) >= n):
+                        break  # the end of the file
+                    misses += 1
+                    src.bad.append((f"frame_{k:06d}", "undecodable video frame"))
+                    continue
+                misses = 0
+                yield Frame(img, (k - 1) / rate, f"frame_{k:06d}", src.camera, k)
+            if not is_camera and n and k - 1 < n:
+                src.bad.append((name, f"stream ended after {k - 1} of {n} frames"))
+        finally:
+            c.release()
+
+    size = (w, h) if w > 0 and h > 0 else None
+    return ImageSource(name, "camera" if is_camera else "video", n, rate, frames, size=size)
+
+
+def _mot_source(p: Path) -> ImageSource:
+    from robopercept.io.motchallenge import read_mot, read_seqinfo
+
+    info = read_seqinfo(p / "seqinfo.ini")
+    img_dir = next(
+        (d for d in (p / (info.img_dir if info else "img1"), p / "img1", p / "img") if d.is_dir()),
+        p,
+    )
+    files = _images_in(img_dir)
+    if not files:
+        raise InvalidInputError(f"{p}: no images found (looked in {img_dir})")
+    gt_file = p / "gt" / "gt.txt"
+    det_file = next((f for f in (p / "det" / "det.txt", img_dir / "det.txt") if f.exists()), None)
+    src = _file_source(
+        info.name if info else p.name,
+        "mot" if (info or gt_file.exists() or det_file) else "folder",
+        files,
+        info.frame_rate if info else 25.0,
+        gt=read_mot(gt_file) if gt_file.exists() else None,
+        det=read_mot(det_file) if det_file else None,
+        size=(info.width, info.height) if info and info.width > 0 and info.height > 0 else None,
+    )
+    if (p / "camera.yaml").exists():
+        from robopercept.camera import load_camera
+
+        src.camera = load_camera(p / "camera.yaml")
+    return src
+
+
+def open_source(source: str | os.PathLike[str] | int | ImageSource) -> ImageSource:
+    """Open ``source`` as an :class:`ImageSource` (see the module docstring for the kinds).
+
+    Raises :class:`~robopercept.errors.InvalidInputError` naming the source when it does not
+    exist, is of an unknown kind or holds no images.
+    """
+    if isinstance(source, ImageSource):
+        return source
+    if isinstance(source, (int, np.integer)) and not isinstance(source, bool):
+        return _video_source(int(source), f"camera {int(source)}")
+    if not isinstance(source, (str, os.PathLike)):
+        raise InvalidInputError(
+            f"source: expected a path, glob, camera index or ImageSource, got {type(source).__name__}"
+        )
+    s = os.fspath(source)
+    if s.isdigit() and not os.path.exists(s):
+        return _video_source(int(s), f"camera {s}")
+    p = Path(s)
+    if p.is_dir():
+        return _mot_source(p)
+    if p.exists():
+        if not p.is_file():
+            raise InvalidInputError(f"{p}: not a regular file or folder")
+        if p.suffix.lower() in IMAGE_EXT:
+            return _file_source(p.name, "folder", [s], 25.0)
+        return _video_source(s, p.name)
+    if any(ch in s for ch in "*?["):
+        files = sorted(
+            (f for f in _glob.glob(s) if os.path.splitext(f)[1].lower() in IMAGE_EXT),
+            key=lambda f: natural_key(os.path.basename(f)),
+        )
+        if not files:
+            raise InvalidInputError(f"{s}: the pattern matches no image files")
+        return _file_source(s, "glob", files, 25.0)
+    raise InvalidInputError(f"{s}: no such file or folder")
