@@ -51,7 +51,7 @@ def flood_fill_blobs(mask: np.ndarray) -> list[tuple[int, int, int, int, int]]:
 
 def main() -> None:
     _, frames = simulated_flyby(3)
-    base = [f.image for f in frames][1]
+    base = [f.frame.image for f in frames][1]
     print(f"{'stage':<34}{'640x480 [ms]':>14}{'1280x720 [ms]':>15}")
     sizes = [(640, 480), (1280, 720)]
     imgs = [cv2.resize(base, s) for s in sizes]

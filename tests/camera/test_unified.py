@@ -31,8 +31,18 @@ def test_projection_matches_opencv_and_bearing_inverts_it() -> None:
     rays = CAM.bearing(uv[ok])
     unit = P[ok] / np.linalg.norm(P[ok], axis=1)[:, None]
     assert np.max(np.abs(rays - unit)) < 1e-9
-    back, _ = CAM.project(CAM.unproject(uv[ok], 3.0))
-    assert np.max(np.abs(back - uv[ok])) < 1e-8
+    fwd = rays[:, 2] > 0  # unproject takes z depth: defined for forward rays only
+    back, _ = CAM.project(CAM.unproject(uv[ok][fwd], 3.0))
+    assert np.max(np.abs(back - uv[ok][fwd])) < 1e-8
+    side = CAM.project(np.array([[1.0, 0.0, -0.1]]))  # a point 96 deg off the axis is imaged
+    assert side[1][0] and np.isnan(CAM.unproject(side[0], 3.0)).all()
+
+
+def test_unified_camera_contract() -> None:
+    """The camera contract (z-depth unproject, round trips, analytic Jacobians) on the mirror."""
+    from robopercept.testing import check_camera_model
+
+    check_camera_model(CAM, n=1000)
 
 
 def test_invalid_parameters_raise() -> None:

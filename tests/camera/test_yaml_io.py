@@ -63,11 +63,11 @@ def test_malformed_files(tmp_path):
     nok.write_text("image_width: 640\nimage_height: 480\n")
     with pytest.raises(DatasetFormatError, match="no camera matrix"):
         load_camera(nok)
-    fish = tmp_path / "fish.yaml"
+    fish = tmp_path / "fish.yaml"  # equidistant is a FisheyeCamera; unknown models are errors
     fish.write_text(
-        "image_width: 640\nimage_height: 480\ndistortion_model: equidistant\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1,0,0,0,1]}\n"
+        "image_width: 640\nimage_height: 480\ndistortion_model: kannala_brandt8\ncamera_matrix: {rows: 3, cols: 3, data: [1,0,0,0,1,0,0,0,1]}\n"
     )
-    with pytest.raises(DatasetFormatError, match="equidistant"):
+    with pytest.raises(DatasetFormatError, match="kannala_brandt8"):
         load_camera(fish)
     wrong = tmp_path / "wrong.yaml"
     wrong.write_text(

@@ -27,7 +27,7 @@ def test_window_contract() -> None:
     from robopercept.pipelines.drone import simulated_flyby
 
     _, frames = simulated_flyby(1)
-    check_detector(WindowDetector(), next(iter(frames)).image)
+    check_detector(WindowDetector(), next(iter(frames)).frame.image)
 
 
 @pytest.mark.parametrize(

@@ -4,8 +4,8 @@ import pytest
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE2
 from robopercept.mapping import integrate_beams
-from robopercept.ranging.dataset import make_range_dataset, vary_world
 from robopercept.ranging.model import RangeModel
+from robopercept.sim.range_dataset import make_range_dataset, vary_world
 from robopercept.sim.world import load_scenario
 from robopercept.types import GridMap, RangeScan
 

@@ -5,7 +5,7 @@ from robopercept.pipelines.demo import run_demo
 
 
 def test_demo_writes_combined_report(tmp_path):
-    run = run_demo(tmp_path / "demo", seed=0)
+    run = run_demo(out=tmp_path / "demo", seed=0)
     html = run.report_path.read_text()
     assert "Camera calibration" in html and "data:image/png;base64," in html
     m = json.loads((tmp_path / "demo" / "metrics.json").read_text())
@@ -23,8 +23,8 @@ def test_demo_writes_combined_report(tmp_path):
 
 
 def test_default_calibration_is_reproducible(tmp_path):
-    a = run_calibration(None, tmp_path / "a", seed=4, n_views=8)
-    b = run_calibration(None, tmp_path / "b", seed=4, n_views=8)
+    a = run_calibration(out=tmp_path / "a", seed=4, n_views=8)
+    b = run_calibration(out=tmp_path / "b", seed=4, n_views=8)
     assert (tmp_path / "a" / "metrics.json").read_bytes() == (
         tmp_path / "b" / "metrics.json"
     ).read_bytes()

@@ -16,7 +16,7 @@ from robopercept.pipelines.slam import load_slam_dataset, run_slam_pipeline
 
 
 def test_default_run_writes_every_output(tmp_path: Path) -> None:
-    run = run_slam_pipeline(None, tmp_path, "fastslam2", 50, steps=600)
+    run = run_slam_pipeline(out=tmp_path, method="fastslam2", particles=50, steps=600)
     for f in ("trajectory.tum", "landmarks.csv", "metrics.json", "report.html"):
         assert (tmp_path / f).stat().st_size > 0
     m = json.loads((tmp_path / "metrics.json").read_text())
@@ -29,7 +29,7 @@ def test_default_run_writes_every_output(tmp_path: Path) -> None:
 
 
 def test_localization_metrics_are_unaligned(tmp_path: Path) -> None:
-    run = run_slam_pipeline(None, tmp_path, "ekf-loc", steps=400)
+    run = run_slam_pipeline(out=tmp_path, method="ekf-loc", steps=400)
     m = run.metrics
     assert m["ate_rmse_m"] == m["ate_rmse_unaligned_m"] and m["ate_rmse_m"] < 0.05
     assert m["nees_lo95"] < 3.0 < m["nees_hi95"]

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.ranging.dataset import make_range_dataset, vary_world
 from robopercept.ranging.features import edge_features, hsv_columns, step_row
 from robopercept.ranging.model import RangeModel, SingleFeatureBaseline
+from robopercept.sim.range_dataset import make_range_dataset, vary_world
 from robopercept.sim.world import load_scenario
 
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from robopercept.calib.synthetic import board_object_points
+from robopercept.camera.fisheye import FisheyeCamera
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import CalibrationError, InvalidInputError
 from robopercept.core.validate import check_positive
@@ -48,7 +49,9 @@ IMAGE_EXTENSIONS = (
     ".webp",
     ".jp2",
 )
-INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+INTRINSIC_NAMES = PinholeCamera.intrinsic_names
+#: camera models :func:`calibrate_chessboard` fits
+MODELS = ("pinhole", "fisheye")
 
 
 def parse_board(board: object) -> tuple[int, int]:
@@ -189,7 +192,7 @@ class CalibrationResult:
     """Calibrated camera with diagnostics. ``ok`` is False (with ``reason``) when the calibration ran
     but should not be trusted (high RMS, poorly constrained intrinsics)."""
 
-    camera: PinholeCamera
+    camera: PinholeCamera | FisheyeCamera
     rms_px: float
     per_view_rms_px: np.ndarray
     std: dict[str, float]
@@ -230,7 +233,8 @@ class CalibrationResult:
             "cx": c.cx,
             "cy": c.cy,
         }
-        m.update({k: float(v) for k, v in zip(("k1", "k2", "p1", "p2", "k3"), c.dist, strict=True)})
+        names = c.intrinsic_names
+        m.update({k: float(v) for k, v in zip(names[4:], c.intrinsics[4:], strict=True)})
         m.update({f"std_{k}": v for k, v in self.std.items()})
         m["views_used"] = len(self.used)
         m["views_rejected"] = len(self.rejected)
@@ -251,13 +255,20 @@ def calibrate_from_points(
     outlier_min_px: float = 1.0,
     min_views: int = 3,
     max_rms_px: float = 1.0,
+    model: str = "pinhole",
 ) -> CalibrationResult:
     """Calibrate from corresponding board points ``(K, 3)`` m and image points ``(K, 2)`` px per view.
 
-    With ``reject_outliers`` a view whose RMS exceeds ``max(outlier_factor * median,
+    ``model``: ``pinhole`` (Brown–Conrady, ``cv2.calibrateCameraExtended``) or ``fisheye``
+    (Kannala–Brandt equidistant, ``cv2.fisheye.calibrate``; ``flags`` are then
+    ``cv2.fisheye.CALIB_*`` flags added to recompute-extrinsic and fixed skew). With
+    ``reject_outliers`` a view whose RMS exceeds ``max(outlier_factor * median,
     outlier_min_px)`` is dropped (once) and the camera re-estimated.
     """
     import cv2
+
+    if model not in MODELS:
+        raise InvalidInputError(f"model: expected one of {', '.join(MODELS)}, got {model!r}")
 
     names = [f"view[{i}]" for i in range(len(image_points))] if names is None else list(names)
     if len(names) != len(image_points):
@@ -277,9 +288,33 @@ def calibrate_from_points(
         obj_pts = [obj.astype(np.float32)] * len(keep)
         img_pts = [imgs[i].astype(np.float32).reshape(-1, 1, 2) for i in keep]
         try:
-            rms, K, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(
-                obj_pts, img_pts, tuple(image_size), None, None, flags=flags
-            )
+            if model == "pinhole":
+                rms, K, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(
+                    obj_pts, img_pts, tuple(image_size), None, None, flags=flags
+                )
+                cam: PinholeCamera | FisheyeCamera = PinholeCamera(K, dist.ravel()[:5], image_size)
+            else:
+                rms, K, dist, rvecs, tvecs = cv2.fisheye.calibrate(
+                    [o.reshape(1, -1, 3).astype(np.float64) for o in obj_pts],
+                    [p.reshape(1, -1, 2).astype(np.float64) for p in img_pts],
+                    tuple(image_size),
+                    None,
+                    None,
+                    flags=flags
+                    | cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
+                    | cv2.fisheye.CALIB_FIX_SKEW,
+                    criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12),
+                )
+                K[0, 1] = 0.0
+                cam = FisheyeCamera(K, dist.ravel()[:4], image_size)
+                poses = [SE3.from_rt(r, t) for r, t in zip(rvecs, tvecs, strict=True)]
+                per_view = np.array(
+                    [
+                        np.sqrt(np.mean(np.sum((imgs[i] - cam.project(T.act(obj))[0]) ** 2, 1)))
+                        for i, T in zip(keep, poses, strict=True)
+                    ]
+                )
+                rms = float(np.sqrt(np.mean(per_view**2)))
         except cv2.error as exc:
             raise CalibrationError(
                 f"OpenCV calibration failed: {str(exc).strip().splitlines()[-1]}"
@@ -300,8 +335,13 @@ def calibrate_from_points(
                 )
             )
         keep = [i for k, i in enumerate(keep) if k not in bad]
-    cam = PinholeCamera(K, dist.ravel()[:5], image_size)
-    std = {k: float(v) for k, v in zip(INTRINSIC_NAMES, std_int.ravel()[:9], strict=True)}
+    camera_T_board = [SE3.from_rt(r, t) for r, t in zip(rvecs, tvecs, strict=True)]
+    if model == "pinhole":
+        std = {k: float(v) for k, v in zip(INTRINSIC_NAMES, std_int.ravel()[:9], strict=True)}
+    else:  # cv2.fisheye gives none: from our analytic Jacobians (equal to OpenCV's for pinhole)
+        from robopercept.calib.uncertainty import intrinsics_std
+
+        std = intrinsics_std(cam, camera_T_board, obj, [imgs[i] for i in keep])
     result = CalibrationResult(
         camera=cam,
         rms_px=float(rms),
@@ -309,7 +349,7 @@ def calibrate_from_points(
         std=std,
         used=[names[i] for i in keep],
         rejected=rejected,
-        camera_T_board=[SE3.from_rt(r, t) for r, t in zip(rvecs, tvecs, strict=True)],
+        camera_T_board=camera_T_board,
         image_points=[imgs[i] for i in keep],
         object_points=obj,
     )
@@ -339,8 +379,9 @@ def calibrate_chessboard(
     reject_outliers: bool = True,
     progress: Callable[[int, int], None] | None = None,
     workers: int | None = None,
+    model: str = "pinhole",
 ) -> CalibrationResult:
-    """Calibrate a pinhole camera from chessboard views.
+    """Calibrate a pinhole (default) or ``model="fisheye"`` camera from chessboard views.
 
     ``images``: a directory, file paths, or uint8 arrays (grey or BGR). ``board``: inner corners
     ``(cols, rows)`` or ``"9x6"``. ``square``: square size in m (sets the unit of the board poses).
@@ -399,6 +440,7 @@ def calibrate_chessboard(
         flags=flags,
         reject_outliers=reject_outliers,
         min_views=min_views,
+        model=model,
     )
     result.rejected = rejected + result.rejected
     result.board, result.square, result.detections = board, square, dets

@@ -8,7 +8,6 @@ where the camera model says, to a small fraction of a pixel.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
@@ -16,6 +15,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.geometry import SE3, SO3
+from robopercept.types.protocols import CameraModel
 
 __all__ = [
     "SyntheticBoardViews",
@@ -45,7 +45,7 @@ class SyntheticBoardViews:
     """Rendered views and their truth: ``camera_T_board`` poses and projected ``corners (K, 2)`` px."""
 
     images: list[np.ndarray]
-    camera: PinholeCamera
+    camera: CameraModel
     board: tuple[int, int]
     square: float
     camera_T_board: list[SE3] = field(default_factory=list)
@@ -57,7 +57,7 @@ class SyntheticBoardViews:
 
 
 def sample_board_pose(
-    camera: PinholeCamera,
+    camera: CameraModel,
     board: tuple[int, int],
     square: float,
     rng: np.random.Generator,
@@ -99,21 +99,30 @@ def sample_board_pose(
     )
 
 
-@lru_cache(maxsize=4)
-def _rays(camera_key: tuple, supersample: int) -> np.ndarray:
-    K, dist, size = np.array(camera_key[0]).reshape(3, 3), np.array(camera_key[1]), camera_key[2]
-    cam = PinholeCamera(K, dist, size)
-    w, h = size
-    off = (np.arange(supersample) + 0.5) / supersample - 0.5
-    us = (np.arange(w)[:, None] + off[None, :]).ravel()
-    vs = (np.arange(h)[:, None] + off[None, :]).ravel()
-    uu, vv = np.meshgrid(us, vs)
-    xy = cam.normalize(np.stack([uu.ravel(), vv.ravel()], axis=1))
-    return xy.reshape(h * supersample, w * supersample, 2)
+_RAYS: dict[tuple, np.ndarray] = {}
+
+
+def _rays(camera: CameraModel, supersample: int) -> np.ndarray:
+    """Normalised ``(x, y)`` of every sub-pixel's ray on the z = 1 plane (NaN for rays that do
+    not point forward), cached for the last few cameras."""
+    key = (type(camera).__name__, tuple(camera.intrinsics.tolist()), camera.size, supersample)  # type: ignore[attr-defined]
+    if key not in _RAYS:
+        w, h = camera.size
+        off = (np.arange(supersample) + 0.5) / supersample - 0.5
+        us = (np.arange(w)[:, None] + off[None, :]).ravel()
+        vs = (np.arange(h)[:, None] + off[None, :]).ravel()
+        uu, vv = np.meshgrid(us, vs)
+        r = camera.bearing(np.stack([uu.ravel(), vv.ravel()], axis=1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = np.where(r[:, 2:] > 1e-9, r[:, :2] / r[:, 2:], np.nan)
+        if len(_RAYS) >= 4:
+            _RAYS.pop(next(iter(_RAYS)))
+        _RAYS[key] = xy.reshape(h * supersample, w * supersample, 2)
+    return _RAYS[key]
 
 
 def render_board(
-    camera: PinholeCamera,
+    camera: CameraModel,
     camera_T_board: SE3,
     board: tuple[int, int] = (9, 6),
     square: float = 0.025,
@@ -127,8 +136,7 @@ def render_board(
 
     rng = make_rng(0) if rng is None else rng
     cols, rows = board
-    key = (tuple(camera.K.ravel()), tuple(camera.dist), camera.size)
-    xy = _rays(key, supersample)
+    xy = _rays(camera, supersample)
     R = camera_T_board.rotation.matrix
     t = camera_T_board.translation
     n = R[:, 2]
@@ -142,6 +150,7 @@ def render_board(
         bx = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
         by = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
     hit = np.isfinite(lam) & (lam > 0)
+    bx, by = np.where(hit, bx, 0.0), np.where(hit, by, 0.0)  # no ray (fisheye edge): background
     ix = np.floor(bx / square).astype(np.int64) + 1
     iy = np.floor(by / square).astype(np.int64) + 1
     on_squares = hit & (ix >= 0) & (ix <= cols) & (iy >= 0) & (iy <= rows)
@@ -171,7 +180,7 @@ def render_board(
 
 def render_board_views(
     n_views: int = 20,
-    camera: PinholeCamera | None = None,
+    camera: CameraModel | None = None,
     board: tuple[int, int] = (9, 6),
     square: float = 0.025,
     seed: int | np.random.Generator = 0,

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["distort", "max_valid_radius2", "undistort"]
+__all__ = ["distort", "distort_jacobians", "max_valid_radius2", "undistort"]
 
 #: points per block: temporaries stay in cache (about 2.5x faster than whole-array numpy)
 CHUNK = 16384
@@ -35,6 +35,31 @@ def _distort(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray
     xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + p2 * xy2
     return xd, yd
+
+
+def distort_jacobians(
+    x: np.ndarray, y: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Distorted ``xd, yd (N,)`` with their Jacobians: ``J (N, 2, 2)`` = d(xd, yd)/d(x, y) and
+    ``Jd (N, 2, 5)`` = d(xd, yd)/d(k1, k2, p1, p2, k3). The one Brown–Conrady polynomial the
+    cameras share (pinhole, unified; the Newton inverse below uses the same J)."""
+    xd, yd = _distort(x, y, dist)
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    J = np.empty((len(x), 2, 2))
+    J[:, 0, 0] = radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x
+    J[:, 1, 1] = radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x
+    J[:, 0, 1] = J[:, 1, 0] = 2.0 * x * y * dr + 2.0 * p1 * x + 2.0 * p2 * y
+    r4 = r2 * r2
+    Jd = np.empty((len(x), 2, 5))
+    Jd[:, 0, 0], Jd[:, 1, 0] = x * r2, y * r2
+    Jd[:, 0, 1], Jd[:, 1, 1] = x * r4, y * r4
+    Jd[:, 0, 2], Jd[:, 1, 2] = 2.0 * x * y, r2 + 2.0 * y * y
+    Jd[:, 0, 3], Jd[:, 1, 3] = r2 + 2.0 * x * x, 2.0 * x * y
+    Jd[:, 0, 4], Jd[:, 1, 4] = x * r4 * r2, y * r4 * r2
+    return xd, yd, J, Jd
 
 
 def max_valid_radius2(dist: np.ndarray) -> float:

@@ -12,7 +12,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robopercept.camera.distortion import distort, max_valid_radius2, undistort
+from robopercept.camera.distortion import (
+    distort,
+    distort_jacobians,
+    max_valid_radius2,
+    undistort,
+)
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array, as_points, check_image
 
@@ -49,6 +54,9 @@ class PinholeCamera:
     distortion polynomial stops being monotonic (where a far-off point would wrongly fold back
     into the image).
     """
+
+    intrinsic_names = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+    distortion_model = "plumb_bob"
 
     def __init__(
         self,
@@ -109,6 +117,18 @@ class PinholeCamera:
         return float(self._K[1, 2])
 
     @property
+    def intrinsics(self) -> np.ndarray:
+        """``(fx, fy, cx, cy, k1, k2, p1, p2, k3)`` (the order of :attr:`intrinsic_names`)."""
+        return np.r_[self.fx, self.fy, self.cx, self.cy, self._dist]
+
+    def with_intrinsics(self, values: ArrayLike) -> PinholeCamera:
+        """The same camera with :attr:`intrinsics` replaced by ``values`` (9,)."""
+        v = as_array(values, "values", shape=(9,))
+        return PinholeCamera(
+            [[v[0], 0.0, v[2]], [0.0, v[1], v[3]], [0.0, 0.0, 1.0]], v[4:], self._size, self.name
+        )
+
+    @property
     def has_distortion(self) -> bool:
         return bool(np.any(self._dist))
 
@@ -143,27 +163,32 @@ class PinholeCamera:
             valid = front & (x * x + y * y <= self._r2max) & self.in_image(uv)
         return uv, valid
 
-    def project_jacobian(self, points_cam: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Like :meth:`project`, plus ``J (N, 2, 3)``: d uv / d point (px/m), distortion included."""
+    def project_jacobians(
+        self, points_cam: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Like :meth:`project`, plus the analytic ``J_point (N, 2, 3)`` (d uv / d point, px/m)
+        and ``J_intrinsics (N, 2, 9)`` (d uv / d (fx, fy, cx, cy, k1, k2, p1, p2, k3))."""
         uv, valid = self.project(points_cam)
         p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
-        z = np.where(p[:, 2] > 0, p[:, 2], np.nan)
-        x, y = p[:, 0] / z, p[:, 1] / z
-        k1, k2, p1, p2, k3 = self._dist
-        r2 = x * x + y * y
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-        j11 = radial + 2.0 * x * x * dr + 2.0 * p1 * y + 6.0 * p2 * x
-        j22 = radial + 2.0 * y * y * dr + 6.0 * p1 * y + 2.0 * p2 * x
-        j12 = 2.0 * x * y * dr + 2.0 * p1 * x + 2.0 * p2 * y
-        Jd = np.stack([np.stack([j11, j12], -1), np.stack([j12, j22], -1)], -2)  # d xd / d (x, y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(p[:, 2] > 0, p[:, 2], np.nan)
+            x, y = p[:, 0] / z, p[:, 1] / z
+        xd, yd, Jd, Jk = distort_jacobians(x, y, self._dist)
         Jn = np.zeros((len(p), 2, 3))  # d (x, y) / d point
-        Jn[:, 0, 0] = 1.0 / z
-        Jn[:, 1, 1] = 1.0 / z
+        Jn[:, 0, 0] = Jn[:, 1, 1] = 1.0 / z
         Jn[:, 0, 2] = -x / z
         Jn[:, 1, 2] = -y / z
-        F = np.diag([self._K[0, 0], self._K[1, 1]])
-        return uv, valid, F @ Jd @ Jn
+        f = np.array([self._K[0, 0], self._K[1, 1]])[None, :, None]
+        Ji = np.zeros((len(p), 2, 9))
+        Ji[:, 0, 0], Ji[:, 1, 1] = xd, yd
+        Ji[:, 0, 2] = Ji[:, 1, 3] = 1.0
+        Ji[:, :, 4:] = f * Jk
+        return uv, valid, f * (Jd @ Jn), Ji
+
+    def project_jacobian(self, points_cam: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``uv``, ``valid`` and ``J_point (N, 2, 3)`` of :meth:`project_jacobians`."""
+        uv, valid, Jp, _ = self.project_jacobians(points_cam)
+        return uv, valid, Jp
 
     def _to_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         uv = np.empty((len(x), 2))

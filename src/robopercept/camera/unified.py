@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from robopercept.camera.distortion import undistort
+from robopercept.camera.distortion import distort_jacobians, undistort
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_points
 
@@ -21,6 +21,8 @@ __all__ = ["UnifiedCamera"]
 class UnifiedCamera:
     """``K (3, 3)`` (with skew), mirror parameter ``xi`` >= 0, ``D = (k1, k2, p1, p2)``,
     ``size = (width, height)`` px."""
+
+    intrinsic_names = ("fx", "fy", "s", "cx", "cy", "xi", "k1", "k2", "p1", "p2")
 
     def __init__(self, K: Any, xi: float, D: Any, size: tuple[int, int]) -> None:
         self.K = np.asarray(K, dtype=np.float64).reshape(3, 3)
@@ -33,27 +35,57 @@ class UnifiedCamera:
         self.size = (int(size[0]), int(size[1]))
         self._dist5 = np.r_[self.D, 0.0]
 
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """``(fx, fy, s, cx, cy, xi, k1, k2, p1, p2)`` (the order of :attr:`intrinsic_names`)."""
+        K = self.K
+        return np.r_[K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2], self.xi, self.D]
+
+    def with_intrinsics(self, values: Any) -> UnifiedCamera:
+        """The same camera with :attr:`intrinsics` replaced by ``values`` (10,)."""
+        v = np.asarray(values, dtype=np.float64).reshape(10)
+        K = [[v[0], v[2], v[3]], [0.0, v[1], v[4]], [0.0, 0.0, 1.0]]
+        return UnifiedCamera(K, v[5], v[6:], self.size)
+
     def project(self, points_cam: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(N, 3)`` camera-frame points -> ``uv (N, 2)`` px and ``valid (N,)`` (in front of the
         shifted centre and inside the image)."""
+        uv, valid, _, _ = self.project_jacobians(points_cam)
+        return uv, valid
+
+    def project_jacobians(
+        self, points_cam: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``uv``, ``valid``, ``J_point (N, 2, 3)`` and ``J_intrinsics (N, 2, 10)``
+        (d uv / d (fx, fy, s, cx, cy, xi, k1, k2, p1, p2)), analytic."""
         p = as_points(points_cam, "points_cam", 3)
         n = np.linalg.norm(p, axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = p / n[:, None]
             zs = s[:, 2] + self.xi
             x, y = s[:, 0] / zs, s[:, 1] / zs
-        k1, k2, p1, p2 = self.D
-        r2 = x * x + y * y
-        rad = 1 + k1 * r2 + k2 * r2 * r2
-        xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+            xd, yd, Jd, Jk = distort_jacobians(x, y, self._dist5)
         K = self.K
         uv = np.column_stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]])
         w, h = self.size
         with np.errstate(invalid="ignore"):
             valid = (n > 0) & (zs > 1e-9) & (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5)
             valid &= (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
-        return uv, valid
+        m = len(p)
+        A = np.array([[K[0, 0], K[0, 1]], [0.0, K[1, 1]]])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ds = (np.eye(3)[None] - s[:, :, None] * s[:, None, :]) / n[:, None, None]
+            Jxs = np.zeros((m, 2, 3))  # d (x, y) / d s
+            Jxs[:, 0, 0] = Jxs[:, 1, 1] = 1.0 / zs
+            Jxs[:, 0, 2], Jxs[:, 1, 2] = -x / zs, -y / zs
+            Jp = A @ Jd @ Jxs @ ds
+            Ji = np.zeros((m, 2, 10))
+            Ji[:, 0, 0], Ji[:, 0, 2], Ji[:, 0, 3] = xd, yd, 1.0
+            Ji[:, 1, 1], Ji[:, 1, 4] = yd, 1.0
+            dxi = np.stack([-x / zs, -y / zs], -1)[..., None]  # d (x, y) / d xi
+            Ji[:, :, 5] = (A @ Jd @ dxi)[..., 0]
+            Ji[:, :, 6:] = A @ Jk[:, :, :4]
+        return uv, valid, Jp, Ji
 
     def bearing(self, uv: Any) -> np.ndarray:
         """``uv (N, 2)`` px -> unit rays ``(N, 3)`` (NaN where the pixel has no ray)."""
@@ -71,8 +103,14 @@ class UnifiedCamera:
         return rays
 
     def unproject(self, uv: Any, depth: Any) -> np.ndarray:
-        """Points at distance ``depth`` (m, along the ray from the sphere centre)."""
-        return self.bearing(uv) * np.reshape(np.asarray(depth, dtype=np.float64), (-1, 1))
+        """Pixels ``uv (N, 2)`` and depth along the optical axis ``z`` (m, scalar or ``(N,)``)
+        -> points ``(N, 3)``, as for every camera model; NaN for rays with ``z <= 0`` (a
+        catadioptric camera sees those too: scale :meth:`bearing` by a range instead)."""
+        rays = self.bearing(uv)
+        d = np.broadcast_to(np.asarray(depth, dtype=np.float64).reshape(-1), (len(rays),))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(rays[:, 2] > 0, d / rays[:, 2], np.nan)
+        return rays * s[:, None]
 
     def panorama_maps(
         self, width: int = 720, elevations: Any = None, height: int = 120

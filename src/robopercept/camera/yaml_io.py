@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from robopercept.camera.fisheye import FisheyeCamera
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.atomic import atomic_write_text
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
@@ -66,7 +67,7 @@ def _first(d: dict[str, Any], keys: tuple[str, ...]) -> tuple[str, Any] | None:
     return None
 
 
-def camera_from_dict(d: dict[str, Any], path: object = "<dict>") -> PinholeCamera:
+def camera_from_dict(d: dict[str, Any], path: object = "<dict>") -> PinholeCamera | FisheyeCamera:
     """Build a camera from a parsed ROS ``camera_info`` or OpenCV calibration mapping."""
     if not isinstance(d, dict):
         raise DatasetFormatError(
@@ -82,9 +83,9 @@ def camera_from_dict(d: dict[str, Any], path: object = "<dict>") -> PinholeCamer
         raise DatasetFormatError(f"{kk[0]!r}: expected 9 values (3x3), got {K.size}", path)
     K = K.reshape(3, 3)
     model = str(d.get("distortion_model", "plumb_bob"))
-    if model not in ("plumb_bob", "rational_polynomial", "radtan"):
+    if model not in ("plumb_bob", "rational_polynomial", "radtan", "equidistant", "fisheye"):
         raise DatasetFormatError(
-            f"distortion_model {model!r} is not supported (plumb_bob, rational_polynomial with k4..k6 = 0)",
+            f"distortion_model {model!r} is not supported (plumb_bob, rational_polynomial with k4..k6 = 0, equidistant)",
             path,
         )
     dd = _first(d, _D_KEYS)
@@ -100,12 +101,14 @@ def camera_from_dict(d: dict[str, Any], path: object = "<dict>") -> PinholeCamer
         size = (int(w[1]), int(h[1]))
     name = str(d.get("camera_name", Path(str(path)).stem if path != "<dict>" else "camera"))
     try:
+        if model in ("equidistant", "fisheye"):
+            return FisheyeCamera(K, dist if dd is not None else np.zeros(4), size, name=name)
         return PinholeCamera(K, dist, size, name=name)
     except InvalidInputError as exc:
         raise DatasetFormatError(str(exc), path) from None
 
 
-def load_camera(path: str | os.PathLike[str]) -> PinholeCamera:
+def load_camera(path: str | os.PathLike[str]) -> PinholeCamera | FisheyeCamera:
     """Read a ROS ``camera_info`` YAML or an OpenCV FileStorage YAML (``%YAML:1.0``, ``!!opencv-matrix``)."""
     p = Path(path)
     try:
@@ -131,7 +134,7 @@ def load_camera(path: str | os.PathLike[str]) -> PinholeCamera:
     return camera_from_dict(d, p)
 
 
-def save_camera(camera: PinholeCamera, path: str | os.PathLike[str]) -> Path:
+def save_camera(camera: PinholeCamera | FisheyeCamera, path: str | os.PathLike[str]) -> Path:
     """Write ``camera`` as ROS ``camera_info`` YAML (atomically)."""
     text = yaml.safe_dump(camera.to_dict(), sort_keys=False, default_flow_style=None)
     return atomic_write_text(path, text)

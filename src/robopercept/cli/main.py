@@ -132,12 +132,20 @@ def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tu
     type=int,
     help="Rendered views when no IMAGES are given.",
 )
+@click.option(
+    "--model",
+    type=click.Choice(["pinhole", "fisheye"]),
+    default="pinhole",
+    show_default=True,
+    help="Camera model: pinhole (Brown-Conrady) or fisheye (Kannala-Brandt equidistant).",
+)
 @run_options("out/calibrate")
 def calibrate(
     images: tuple[Path, ...],
     board: tuple[int, int],
     square: float,
     views: int,
+    model: str,
     out: Path,
     seed: int,
     quiet: bool,
@@ -153,12 +161,13 @@ def calibrate(
     with progress_bar(quiet) as update:
         run = run_calibration(
             list(images) or None,
-            out,
-            board,
-            square,
-            seed,
-            views,
-            None if update is None else (lambda i, n: update("detecting boards", i, n)),
+            out=out,
+            seed=seed,
+            progress=update,
+            board=board,
+            square=square,
+            n_views=views,
+            model=model,
         )
     r = run.result
     if not quiet:
@@ -170,7 +179,7 @@ def calibrate(
             click.echo(f"  rejected {name}: {reason}")
         if not r.ok:
             click.echo(f"warning: {r.reason}", err=True)
-    _echo_done(out, run.files["report"], quiet)
+    _echo_done(out, run.report_path, quiet)
 
 
 @cli.command()
@@ -207,14 +216,7 @@ def sim(
 
     cfg = SimConfig(rate=rate, image_every=image_every, pinhole=not no_pinhole)
     with progress_bar(quiet) as update:
-        run = run_simulation(
-            scenario,
-            out,
-            steps,
-            seed,
-            cfg,
-            progress=None if update is None else (lambda i, n: update("simulating", i, n)),
-        )
+        run = run_simulation(scenario, out=out, seed=seed, progress=update, steps=steps, config=cfg)
     if not quiet:
         for k, v in run.metrics.items():
             click.echo(f"  {k}: {v:.4g}")
@@ -280,14 +282,14 @@ def track(
     with progress_bar(quiet) as update:
         run = run_tracking(
             source,
-            out,
-            detector,
-            seed,
-            miss,
-            jitter,
-            false_positives,
+            out=out,
+            seed=seed,
+            progress=update,
+            detector=detector,
+            miss=miss,
+            jitter=jitter,
+            false_positives=false_positives,
             frame_every=frame_every,
-            progress=None if update is None else (lambda i, n: update("tracking", i, n)),
         )
     if not quiet:
         for k in ("mota", "idf1", "hota", "id_switches", "tracks"):
@@ -364,15 +366,15 @@ def drone(
 
     with progress_bar(quiet) as update:
         run = run_drone(
-            out,
-            frames,
-            seed,
-            person,
-            person_threshold,
-            k_consecutive,
-            references,
-            progress=None if update is None else (lambda i, n: update("frames", i, n)),
-            source=source,
+            source,
+            out=out,
+            seed=seed,
+            progress=update,
+            n_frames=frames,
+            person=person,
+            person_threshold=person_threshold,
+            k_consecutive=k_consecutive,
+            reference_images=references,
             camera=None if camera_file is None else _load_camera(camera_file),
             distance=distance,
         )
@@ -429,13 +431,13 @@ def range_cmd(
     feats = tuple(f.strip() for f in features.split(",") if f.strip())
     with progress_bar(quiet) as update:
         res = run_ranging(
-            out,
             run,
-            train_run,
-            feats,
-            gbp,
+            out=out,
             seed=seed,
-            progress=None if update is None else (lambda i, n: update("training", i, n)),
+            progress=update,
+            train_run=train_run,
+            features=feats,
+            gbp=gbp,
         )
     if not quiet:
         for k, v in res.metrics.items():
@@ -487,14 +489,14 @@ def slam(
     with progress_bar(quiet) as update:
         res = run_slam_pipeline(
             dataset,
-            out,
-            method,
-            particles,
-            robot,
-            steps,
-            not unknown_association,
+            out=out,
             seed=seed,
-            progress=None if update is None else (lambda i, n: update(method, i, n)),
+            progress=update,
+            method=method,
+            particles=particles,
+            robot=robot,
+            steps=steps,
+            known_association=not unknown_association,
         )
     if not quiet:
         for k in ("ate_rmse_m", "landmark_rmse_m", "gps_rms_m", "nees_mean", "landmarks_mapped"):
@@ -511,7 +513,7 @@ def demo(out: Path, seed: int, quiet: bool) -> None:
     from robopercept.pipelines.demo import run_demo
 
     with progress_bar(quiet) as update:
-        run = run_demo(out, seed, update)
+        run = run_demo(out=out, seed=seed, progress=update)
     if not quiet:
         for k, v in run.metrics.items():
             if k.endswith(("rms_px", "err_pct", "err_px")):

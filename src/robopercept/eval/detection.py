@@ -6,7 +6,40 @@ import numpy as np
 
 from robopercept.types.boxes import box_iou
 
-__all__ = ["average_precision", "match_detections"]
+__all__ = ["assign_detections", "average_precision", "match_detections"]
+
+
+def assign_detections(
+    det_xyxy: np.ndarray,
+    det_score: np.ndarray,
+    gt_xyxy: np.ndarray,
+    iou: float = 0.5,
+    gt_ignore: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy matching by descending score (the PASCAL/COCO rule): each detection takes the
+    unmatched, not-ignored ground-truth box it overlaps most with IoU >= ``iou``.
+
+    Returns ``gt_index (N,)`` (the matched ground-truth row, -1 for none) and ``ignored (N,)``
+    bool (unmatched but overlapping an ignored box, such as a COCO crowd or a clipped window,
+    by ``iou``: neither a true nor a false positive).
+    """
+    n = len(det_xyxy)
+    match = np.full(n, -1, dtype=np.int64)
+    ignored = np.zeros(n, dtype=bool)
+    if n == 0:
+        return match, ignored
+    ign = np.zeros(len(gt_xyxy), dtype=bool) if gt_ignore is None else np.asarray(gt_ignore, bool)
+    ious = box_iou(det_xyxy, gt_xyxy)
+    used = np.zeros(len(gt_xyxy), dtype=bool)
+    for i in np.argsort(-np.asarray(det_score), kind="stable"):
+        cand = np.flatnonzero(~used & ~ign & (ious[i] >= iou))
+        if cand.size:
+            j = cand[np.argmax(ious[i, cand])]
+            used[j] = True
+            match[i] = j
+        elif np.any(ign & (ious[i] >= iou)):
+            ignored[i] = True
+    return match, ignored
 
 
 def match_detections(
@@ -16,25 +49,9 @@ def match_detections(
     iou: float = 0.5,
     gt_ignore: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Greedy matching by descending score (the PASCAL/COCO rule). Returns per detection
-    ``tp (N,)`` bool and ``ignored (N,)`` bool (matched to an ignored box such as a COCO crowd)."""
-    n = len(det_xyxy)
-    tp = np.zeros(n, dtype=bool)
-    ignored = np.zeros(n, dtype=bool)
-    if n == 0:
-        return tp, ignored
-    ign = np.zeros(len(gt_xyxy), dtype=bool) if gt_ignore is None else np.asarray(gt_ignore, bool)
-    ious = box_iou(det_xyxy, gt_xyxy)
-    used = np.zeros(len(gt_xyxy), dtype=bool)
-    for i in np.argsort(-det_score, kind="stable"):
-        cand = np.flatnonzero(~used & ~ign & (ious[i] >= iou))
-        if cand.size:
-            j = cand[np.argmax(ious[i, cand])]
-            used[j] = True
-            tp[i] = True
-        elif np.any(ign & (ious[i] >= iou)):
-            ignored[i] = True
-    return tp, ignored
+    """:func:`assign_detections` as per detection ``tp (N,)`` bool and ``ignored (N,)`` bool."""
+    match, ignored = assign_detections(det_xyxy, det_score, gt_xyxy, iou, gt_ignore)
+    return match >= 0, ignored
 
 
 def average_precision(

@@ -119,6 +119,16 @@ def _undistort_figure(res: CalibrationResult, image: np.ndarray) -> bytes:
     return save_figure(fig)
 
 
+def _default_camera(model: str):
+    from robopercept.calib.synthetic import default_camera
+    from robopercept.camera import FisheyeCamera
+
+    if model == "fisheye":
+        K = [[300.0, 0.0, 322.0], [0.0, 300.6, 237.5], [0.0, 0.0, 1.0]]
+        return FisheyeCamera(K, [0.02, -0.01, 0.003, -0.0005], (640, 480), name="synthetic_fisheye")
+    return default_camera()
+
+
 def run_calibration(
     source: Sequence[str | Path] | str | Path | None = None,
     *,
@@ -128,6 +138,7 @@ def run_calibration(
     board: tuple[int, int] | str = (9, 6),
     square: float = 0.025,
     n_views: int = 20,
+    model: str = "pinhole",
 ) -> PipelineRun[CalibrationResult]:
     """Calibrate a camera and write ``camera.yaml``, ``metrics.json``, plots and ``report.html``.
 
@@ -147,6 +158,9 @@ def run_calibration(
         Square size in m.
     n_views : int
         Rendered views when ``source`` is None.
+    model : str
+        ``pinhole`` (Brown–Conrady) or ``fisheye`` (Kannala–Brandt); the rendered default for
+        ``fisheye`` is a 640x480 fisheye lens with known truth.
     """
     import cv2
 
@@ -158,13 +172,17 @@ def run_calibration(
     if inputs:
         paths = resolve_images(inputs)
         check_outputs_not_inputs([out / f for f in OUTPUT_FILES], paths)
-        res = calibrate_chessboard([str(p) for p in paths], board, square, progress=on_board)
+        res = calibrate_chessboard(
+            [str(p) for p in paths], board, square, progress=on_board, model=model
+        )
         first = cv2.imread(res.used[0], cv2.IMREAD_UNCHANGED)
         source = [str(p) for p in paths]
     else:
-        truth = render_board_views(n_views, board=board, square=square, seed=seed)
+        truth = render_board_views(
+            n_views, camera=_default_camera(model), board=board, square=square, seed=seed
+        )
         res = calibrate_chessboard(
-            truth.images, board, square, names=truth.names, progress=on_board
+            truth.images, board, square, names=truth.names, progress=on_board, model=model
         )
         first = truth.images[truth.names.index(res.used[0])]
         source = f"rendered: {n_views} synthetic views, seed {seed}"
@@ -177,6 +195,7 @@ def run_calibration(
         inputs=source,
         board=f"{board[0]}x{board[1]}",
         square_m=square,
+        model=model,
         seed=seed,
         ok=res.ok,
         reason=res.reason,
@@ -214,36 +233,14 @@ def run_calibration(
         f"Input: {source if isinstance(source, str) else f'{len(source)} image(s)'}. "
         f"{len(res.used)} view(s) used, {len(res.rejected)} rejected."
     )
-    intr = [
-        ["fx", res.camera.fx, res.std["fx"]],
-        ["fy", res.camera.fy, res.std["fy"]],
-        ["cx", res.camera.cx, res.std["cx"]],
-        ["cy", res.camera.cy, res.std["cy"]],
-    ]
-    intr += [
-        [k, float(v), res.std[k]]
-        for k, v in zip(("k1", "k2", "p1", "p2", "k3"), res.camera.dist, strict=True)
-    ]
-    if truth is not None:
-        tv = [
-            truth.camera.fx,
-            truth.camera.fy,
-            truth.camera.cx,
-            truth.camera.cy,
-            *truth.camera.dist,
-        ]
-        intr = [[*row, float(t)] for row, t in zip(intr, tv, strict=True)]
+    names = res.camera.intrinsic_names
+    intr = [[k, float(v), res.std[k]] for k, v in zip(names, res.camera.intrinsics, strict=True)]
+    if truth is not None and truth.camera.intrinsic_names == names:
+        intr = [[*row, float(t)] for row, t in zip(intr, truth.camera.intrinsics, strict=True)]
         s.table(intr, ["parameter", "estimate", "std (OpenCV)", "truth"])
     else:
         s.table(intr, ["parameter", "estimate", "std (OpenCV)"])
-    s.table(
-        {
-            k: v
-            for k, v in metrics.items()
-            if not k.startswith("std_")
-            and k not in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-        }
-    )
+    s.table({k: v for k, v in metrics.items() if not k.startswith("std_") and k not in names})
     if res.rejected:
         s.table([[Path(n).name, r] for n, r in res.rejected], ["rejected image", "reason"])
     for png, cap in figs.values():

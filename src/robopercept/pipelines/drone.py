@@ -1,15 +1,17 @@
 """Drone vision pipeline: windows to fly through (centre, polygon, metric area, distance) and
 people (a ``proceed`` signal once a person is seen for ``k`` consecutive frames).
 
-Default input: a rendered fly-by of the simulator's ``facade`` scenario (distances 3–9 m, yaw up
-to ±25°) with range-sensor distances and ground truth from the renderer's instance masks.
+Default input: a rendered fly-by of the simulator's ``facade`` scenario (distances 2–10 m, yaw up
+to ±30°) with range-sensor distances and ground truth from the renderer's instance masks. Real
+input: anything :func:`~robopercept.io.video.open_source` opens (every photo of a folder at its
+own size); ground-truth metrics only when there is ground truth.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,32 +27,48 @@ from robopercept.calib.metric_area import (
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 from robopercept.core.errors import InvalidInputError
-from robopercept.detect.person import HaarDetector, HogPersonDetector
+from robopercept.detect.factory import make_detector
+from robopercept.detect.proceed import ProceedGate
 from robopercept.detect.window import WindowDetector
-from robopercept.pipelines._common import run_meta, write_metrics
-from robopercept.types import Detections
+from robopercept.eval.detection import assign_detections
+from robopercept.io.video import ImageSource, open_source
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.types import Detections, Frame
 from robopercept.types.boxes import box_iou
 from robopercept.viz import Report, new_figure, save_figure
+from robopercept.viz.annotate import draw_boxes, draw_polygons
 
-__all__ = ["DroneRun", "run_drone", "simulated_flyby"]
+__all__ = ["DroneResult", "run_drone", "simulated_flyby"]
+
+#: person detectors the pipeline accepts (``none``: no detector, so never ``proceed``)
+PERSON_DETECTORS = ("hog", "haar", "haar-fullbody", "haar-upperbody", "none")
 
 
 @dataclass
-class _Frame:
-    image: np.ndarray
-    distance: float
-    gt_windows: np.ndarray  # (G, 4) xyxy of fully visible windows
-    gt_areas: np.ndarray  # (G,) m²
-    gt_person: bool
+class _Truth:
+    windows: np.ndarray  # (G, 4) xyxy of fully visible windows
+    areas: np.ndarray  # (G,) m²
+    person: bool
     ignore: np.ndarray  # (I, 4) visible boxes of clipped or occluded windows
 
 
 @dataclass
-class DroneRun:
-    metrics: dict[str, float]
-    report_path: Path
-    report: Report
+class _Frame:
+    frame: Frame
+    distance: float  # m to the facade (NaN: unknown)
+    truth: _Truth | None
+
+
+@dataclass
+class DroneResult:
+    """What the drone pipeline decided: ``proceed`` (and from which frame), and per frame the
+    windows found (``Detections`` with polygons and ``data['area_m2']``) and strong persons."""
+
     proceed: bool
+    proceed_frame: int
+    frame_ids: list[str] = field(default_factory=list)
+    windows: list[Detections] = field(default_factory=list)
+    persons: list[Detections] = field(default_factory=list)
 
 
 def simulated_flyby(
@@ -70,7 +88,7 @@ def simulated_flyby(
     rng = np.random.default_rng(seed)
 
     def frames() -> Iterator[_Frame]:
-        for T in poses:
+        for k, T in enumerate(poses):
             res = render(scene, cam, T, noise_std=1.5, rng=rng)
             ids = {v: k for k, v in res.labels.items()}
             boxes, areas, ignore = [], [], []
@@ -103,297 +121,299 @@ def simulated_flyby(
                 res.labels[int(i)].startswith("person") for i in np.unique(res.instance) if i
             )
             yield _Frame(
-                res.image,
+                Frame(res.image, k / 10.0, f"frame_{k + 1:06d}", cam, k + 1),
                 facade_range(world, T),
-                np.array(boxes, dtype=np.float64).reshape(-1, 4),
-                np.array(areas),
-                person,
-                np.array(ignore, dtype=np.float64).reshape(-1, 4),
+                _Truth(
+                    np.array(boxes, dtype=np.float64).reshape(-1, 4),
+                    np.array(areas),
+                    person,
+                    np.array(ignore, dtype=np.float64).reshape(-1, 4),
+                ),
             )
 
     return cam, frames()
 
 
-def _real_source(
-    source: str | Path, camera: PinholeCamera | None, distance: float | None, bad: list[int]
-) -> tuple[PinholeCamera, Iterator[_Frame], int]:
-    import cv2
-
-    src = str(source)
-    p = Path(src)
-    if p.is_dir():
-        files = sorted(
-            f for f in p.iterdir() if f.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp")
-        )
-        if not files:
-            raise InvalidInputError(f"{p}: no images found")
-        first = cv2.imread(str(files[0]))
-        n = len(files)
-
-        def read() -> Iterator[np.ndarray | None]:
-            for f in files:
-                yield cv2.imread(str(f))
-
-    else:
-        cap = cv2.VideoCapture(int(src) if src.isdigit() else src)
-        if not cap.isOpened():
-            raise InvalidInputError(f"{src}: cannot open as a video or camera")
-        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or 0
-        ok, first = cap.read()
-        cap.release()
-        if not ok:
-            raise InvalidInputError(f"{src}: the video has no readable frame")
-
-        def read() -> Iterator[np.ndarray | None]:
-            c = cv2.VideoCapture(int(src) if src.isdigit() else src)
-            misses = 0
-            while misses < 30:
-                ok, img = c.read()
-                if not ok:
-                    if c.get(cv2.CAP_PROP_POS_FRAMES) >= n > 0:
-                        break
-                    misses += 1
-                    yield None
-                    continue
-                misses = 0
-                yield img
-            c.release()
-
-    if first is None:
-        raise InvalidInputError(f"{src}: first frame is not readable")
-    h, w = first.shape[:2]
-    f_px = 0.5 * w / np.tan(np.deg2rad(30))
-    cam = camera or PinholeCamera(
-        [[f_px, 0, (w - 1) / 2], [0, f_px, (h - 1) / 2], [0, 0, 1]], np.zeros(5), (w, h)
-    )
-    empty = np.zeros((0, 4))
-
-    def frames() -> Iterator[_Frame]:
-        for img in read():
-            if img is None or img.shape[:2] != (h, w):
-                bad[0] += 1
+def _real_frames(
+    src: ImageSource, camera: PinholeCamera | None, distance: float | None
+) -> Iterator[tuple[_Frame, PinholeCamera]]:
+    """Frames of a real source with their camera: ``camera`` when it matches the image size,
+    else a 60° field-of-view guess for that size (photos of a folder differ)."""
+    guesses: dict[tuple[int, int], PinholeCamera] = {}
+    d = float("nan") if distance is None else float(distance)
+    for fr in src:
+        w, h = fr.size
+        if camera is not None and tuple(camera.size) == (w, h):
+            cam = camera
+        else:
+            if camera is not None:
+                src.bad.append(
+                    (
+                        fr.frame_id,
+                        f"{w}x{h} px, but the camera model is {camera.size[0]}x{camera.size[1]}",
+                    )
+                )
                 continue
-            yield _Frame(
-                img,
-                float("nan") if distance is None else float(distance),
-                empty,
-                np.zeros(0),
-                False,
-                empty,
-            )
-
-    return cam, frames(), n
+            cam = guesses.get((w, h))
+            if cam is None:
+                f_px = 0.5 * w / np.tan(np.deg2rad(30))
+                cam = guesses[(w, h)] = PinholeCamera(
+                    [[f_px, 0, (w - 1) / 2], [0, f_px, (h - 1) / 2], [0, 0, 1]], np.zeros(5), (w, h)
+                )
+        yield _Frame(fr, d, None), cam
 
 
 def _person_detector(name: str) -> Any:
-    if name == "hog":
-        return HogPersonDetector()
-    if name in ("haar", "haar-fullbody"):
-        return HaarDetector("fullbody")
-    if name == "haar-upperbody":
-        return HaarDetector("upperbody")
     if name == "none":
         return None
-    if name.startswith("onnx:"):
-        from robopercept.detect.dnn import OnnxDetector
-
-        return OnnxDetector(name[5:], ignore=())
+    if name in PERSON_DETECTORS or name.startswith("onnx:"):
+        return make_detector(name, what="person detector")
     raise InvalidInputError(
-        f"person detector: expected hog, haar, haar-upperbody or none, got {name!r} (or onnx:MODEL.onnx)"
+        f"person detector: expected {', '.join(PERSON_DETECTORS)} or onnx:MODEL.onnx, got {name!r}"
     )
 
 
+def _window_areas(wins: Detections, cam: PinholeCamera, distance: float) -> np.ndarray | None:
+    """Metric area (m²) of each window (NaN without a distance) and the facade normal."""
+    normal = common_normal(wins.polygon or [], cam)
+    areas = np.full(len(wins), np.nan)
+    for k, poly in enumerate(wins.polygon or []):
+        if np.isfinite(distance) and normal is not None:
+            areas[k] = area_on_plane(poly, cam, distance, normal)
+        elif np.isfinite(distance):
+            areas[k] = float(area_fronto(float(wins.data["area_px"][k]), distance, cam.fx, cam.fy))
+    wins.data["area_m2"] = areas
+    return normal
+
+
+def _num(v: float, nd: int) -> float | None:
+    """A rounded JSON number, or null when not finite (strict JSON)."""
+    return round(float(v), nd) if np.isfinite(v) else None
+
+
+def _record(fr: _Frame, wins: Detections, strong: Detections, proceed: bool) -> str:
+    rec = [
+        {
+            "centre": [round(float(v), 2) for v in wins.data["centre"][k]],
+            "polygon": np.round(wins.polygon[k], 2).tolist(),  # type: ignore[index]
+            "area_px": round(float(wins.data["area_px"][k]), 1),
+            "area_m2": _num(wins.data["area_m2"][k], 5),
+            "distance_m": _num(fr.distance, 4),
+            "score": round(float(wins.score[k]), 4),
+        }
+        for k in range(len(wins))
+    ]
+    return json.dumps(
+        {
+            "frame": fr.frame.index,
+            "frame_id": fr.frame.frame_id,
+            "windows": rec,
+            "persons": [
+                {"xyxy": np.round(b, 1).tolist(), "score": round(float(s), 4)}
+                for b, s in zip(strong.xyxy, strong.score, strict=True)
+            ],
+            "proceed": proceed,
+        },
+        allow_nan=False,
+    )
+
+
+@dataclass
+class _WindowScore:
+    """Window detection and area errors against ground truth, accumulated over frames."""
+
+    tp: int = 0
+    fp: int = 0
+    fn: int = 0
+    err_plane: list[float] = field(default_factory=list)
+    err_fronto: list[float] = field(default_factory=list)
+    #: per matched window: pixel area, distance, true area, foreshortening-corrected area
+    refs: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    def add(
+        self,
+        truth: _Truth,
+        wins: Detections,
+        cam: PinholeCamera,
+        distance: float,
+        normal: np.ndarray | None,
+    ) -> None:
+        gt_of, _ = assign_detections(wins.xyxy, wins.score, truth.windows, 0.5)
+        self.tp += int((gt_of >= 0).sum())
+        self.fn += len(truth.windows) - int((gt_of >= 0).sum())
+        # unmatched detections on clipped/occluded windows are neither right nor wrong
+        near_ignored = box_iou(wins.xyxy, truth.ignore).max(axis=1, initial=0.0) >= 0.3
+        self.fp += int(((gt_of < 0) & ~near_ignored).sum())
+        for j in np.flatnonzero(gt_of >= 0):
+            true_area = truth.areas[gt_of[j]]
+            a_px = float(wins.data["area_px"][j])
+            self.err_plane.append(100 * (wins.data["area_m2"][j] - true_area) / true_area)
+            fronto = float(area_fronto(a_px, distance, cam.fx, cam.fy))
+            self.err_fronto.append(100 * (fronto - true_area) / true_area)
+            # the polygon's area on its plane at 1 m in px² at the camera's focal lengths, so
+            # the fronto-parallel formula applies to it
+            a_corr = (
+                area_on_plane(wins.polygon[j], cam, 1.0, normal) * cam.fx * cam.fy  # type: ignore[index]
+                if normal is not None
+                else a_px
+            )
+            self.refs.append((a_px, distance, true_area, a_corr))
+
+    def metrics(self) -> dict[str, float]:
+        def med(e: list[float]) -> float:
+            return float(np.median(np.abs(e))) if e else float("nan")
+
+        return {
+            "window_recall": self.tp / max(1, self.tp + self.fn),
+            "window_precision": self.tp / max(1, self.tp + self.fp),
+            "window_tp": self.tp,
+            "window_fp": self.fp,
+            "window_fn": self.fn,
+            "area_err_median_pct": med(self.err_plane),
+            "area_err_p90_pct": float(np.percentile(np.abs(self.err_plane), 90))
+            if self.err_plane
+            else float("nan"),
+            "area_err_fronto_median_pct": med(self.err_fronto),
+        }
+
+    def reference_errors(self) -> dict[str, dict[int, float]]:
+        """Median area error when ``r`` = 1..5 matched windows calibrate a scale ``k``
+        (foreshortening corrected ``k A Z²``, fronto ``k A_px Z²``, the seed's ``k A_px Z``)."""
+        refs = np.array(self.refs).reshape(-1, 4)
+        out: dict[str, dict[int, float]] = {"plane": {}, "fronto": {}, "linear": {}}
+
+        def med_err(pred: np.ndarray, truth: np.ndarray) -> float:
+            return float(np.median(np.abs(100 * (pred - truth) / truth)))
+
+        for r in range(1, 6):
+            if len(refs) > r:
+                ref, rest = refs[:r], refs[r:]
+                k = fit_reference_scale(ref[:, 3], ref[:, 1], ref[:, 2])
+                kf = fit_reference_scale(ref[:, 0], ref[:, 1], ref[:, 2])
+                kl = fit_reference_scale(ref[:, 0], ref[:, 1], ref[:, 2], linear=True)
+                out["plane"][r] = med_err(k * rest[:, 3] * rest[:, 1] ** 2, rest[:, 2])
+                out["fronto"][r] = med_err(kf * rest[:, 0] * rest[:, 1] ** 2, rest[:, 2])
+                out["linear"][r] = med_err(kl * rest[:, 0] * rest[:, 1], rest[:, 2])
+        return out
+
+
+def _annotated(fr: _Frame, wins: Detections, strong: Detections) -> bytes:
+    import cv2
+
+    labels = [f"{a:.2f} m2" if np.isfinite(a) else "? m2" for a in wins.data["area_m2"]]
+    vis = draw_polygons(fr.frame.image, wins.polygon or [], labels, wins.data["centre"])
+    vis = draw_boxes(vis, strong.xyxy)
+    return cv2.imencode(".png", vis)[1].tobytes()
+
+
 def run_drone(
+    source: str | Path | int | ImageSource | None = None,
+    *,
     out: str | Path,
-    n_frames: int = 40,
     seed: int = 0,
+    progress: Progress | None = None,
+    n_frames: int = 40,
     person: str = "hog",
     person_threshold: float = 0.6,
     k_consecutive: int = 3,
     reference_images: int = 2,
     frame_every: int = 5,
-    progress: Callable[[int, int], None] | None = None,
-    source: str | Path | None = None,
     camera: PinholeCamera | None = None,
     distance: float | None = None,
-) -> DroneRun:
-    """Run the window/person pipeline and write ``detections.jsonl``, ``frames/``,
-    ``metrics.json`` and ``report.html``. ``source``: None (the simulated fly-by), a video file,
-    an image folder or a camera index; real sources have no ground truth, take the window
-    distance from ``distance`` (m, constant; metric areas are NaN without it) and the intrinsics
-    from ``camera`` (default: a 60° field-of-view guess). Unreadable frames are counted and skipped."""
-    import cv2
+) -> PipelineRun[DroneResult]:
+    """Find windows (centre, polygon, metric area) and people with a proceed signal.
 
+    Writes ``detections.jsonl`` (one strict-JSON object per frame, with ``frame_id`` = the file
+    name for photo folders), ``frames/``, ``metrics.json`` and ``report.html``.
+
+    Parameters
+    ----------
+    source : path, camera index or ImageSource, optional
+        Anything :func:`~robopercept.io.video.open_source` opens; None means the simulated
+        fly-by of ``n_frames`` frames with ground truth. Real sources have no ground truth.
+    out : path
+        Run directory.
+    seed : int
+        Seed of the simulated fly-by (image noise).
+    progress : callable, optional
+        ``progress(stage, done, total)`` per frame.
+    person, person_threshold, k_consecutive
+        Person detector (``hog``, ``haar``, ``haar-upperbody``, ``onnx:MODEL.onnx`` or ``none``),
+        the score and the run of frames that set ``proceed`` (never set with ``none``).
+    reference_images : int
+        Matched windows that calibrate the reference-scale area mode (simulated source).
+    frame_every : int
+        Write an annotated frame every N frames (0: none).
+    camera, distance
+        Intrinsics of a real source (default: a 60° field-of-view guess per image size) and the
+        distance to the facade in m (metric areas are null without it).
+    """
     out = Path(out)
-    bad_frames = [0]
-    if source is None:
-        cam, frames = simulated_flyby(n_frames, seed)
-        source_name = f"simulated facade fly-by, {n_frames} frames, seed {seed}"
-    else:
-        cam, frames, n_frames = _real_source(source, camera, distance, bad_frames)
-        source_name = str(source)
     wdet = WindowDetector()
     pdet = _person_detector(person)
+    gate = ProceedGate(person_threshold, k_consecutive)
+    src: ImageSource | None = None
+    if source is None:
+        cam, sim_frames = simulated_flyby(n_frames, seed)
+        frames: Iterator[tuple[_Frame, PinholeCamera]] = ((f, cam) for f in sim_frames)
+        source_name = f"simulated facade fly-by, {n_frames} frames, seed {seed}"
+    else:
+        src = open_source(source)
+        n_frames = src.n_frames
+        frames = _real_frames(src, camera, distance)
+        source_name = src.name
     lines: list[str] = []
-    tp = fp = fn = 0
-    err_plane, err_fronto, ref_rows = [], [], []
-    streak, proceed, proceed_frame = 0, False, -1
+    score = _WindowScore()
+    result = DroneResult(False, -1)
     person_frames = person_hits = 0
     samples: list[tuple[int, bytes]] = []
-    for f, fr in enumerate(frames, 1):
-        wins = wdet.detect(fr.image)
-        normal = common_normal(wins.polygon or [], cam)
-        rec = []
-        for k in range(len(wins)):
-            poly = wins.polygon[k]  # type: ignore[index]
-            a_px = float(wins.data["area_px"][k])
-            if np.isfinite(fr.distance) and normal is not None:
-                a_m2 = area_on_plane(poly, cam, fr.distance, normal)
-            elif np.isfinite(fr.distance):
-                a_m2 = float(area_fronto(a_px, fr.distance, cam.fx, cam.fy))
-            else:
-                a_m2 = float("nan")
-            rec.append(
-                {
-                    "centre": [round(float(v), 2) for v in wins.data["centre"][k]],
-                    "polygon": np.round(poly, 2).tolist(),
-                    "area_px": round(a_px, 1),
-                    "area_m2": round(a_m2, 5),
-                    "distance_m": round(float(fr.distance), 4),
-                    "score": round(float(wins.score[k]), 4),
-                }
-            )
-        iou = box_iou(fr.gt_windows, wins.xyxy)
-        matched_det = set()
-        for g in range(len(fr.gt_windows)):
-            j = int(np.argmax(iou[g])) if iou.shape[1] else -1
-            if j >= 0 and iou[g, j] >= 0.5 and j not in matched_det:
-                matched_det.add(j)
-                tp += 1
-                truth = fr.gt_areas[g]
-                err_plane.append(100 * (rec[j]["area_m2"] - truth) / truth)
-                err_fronto.append(
-                    100
-                    * (float(area_fronto(rec[j]["area_px"], fr.distance, cam.fx, cam.fy)) - truth)
-                    / truth
-                )
-                # foreshortening-corrected "pixel" area: the polygon's area on its plane at 1 m,
-                # in px² at the camera's focal lengths (so the fronto formula applies to it)
-                a_corr = (
-                    area_on_plane(wins.polygon[j], cam, 1.0, normal) * cam.fx * cam.fy
-                    if normal is not None
-                    else rec[j]["area_px"]
-                )  # type: ignore[index]
-                ref_rows.append((rec[j]["area_px"], fr.distance, truth, a_corr))
-            else:
-                fn += 1
-        ign = box_iou(fr.ignore, wins.xyxy).max(axis=0, initial=0.0) if len(wins) else np.zeros(0)
-        fp += sum(1 for j in range(len(wins)) if j not in matched_det and ign[j] < 0.3)
-        persons = pdet.detect(fr.image) if pdet is not None else Detections.empty()
-        strong = persons[persons.score >= person_threshold]
-        streak = streak + 1 if len(strong) else 0
-        if streak >= k_consecutive and not proceed:
-            proceed, proceed_frame = True, f
-        person_frames += int(fr.gt_person)
-        person_hits += int(fr.gt_person and len(strong) > 0)
-        lines.append(
-            json.dumps(
-                {
-                    "frame": f,
-                    "windows": rec,
-                    "persons": [
-                        {"xyxy": np.round(b, 1).tolist(), "score": round(float(s), 4)}
-                        for b, s in zip(strong.xyxy, strong.score, strict=True)
-                    ],
-                    "proceed": proceed,
-                }
-            )
-        )
+    has_truth = False
+    for f, (fr, cam) in enumerate(frames, 1):
+        wins = wdet(fr.frame)
+        normal = _window_areas(wins, cam, fr.distance)
+        persons = pdet(fr.frame) if pdet is not None else Detections.empty()
+        strong = gate.strong(persons)
+        proceed = gate.update(persons) if pdet is not None else False
+        if fr.truth is not None:
+            has_truth = True
+            score.add(fr.truth, wins, cam, fr.distance, normal)
+            person_frames += int(fr.truth.person)
+            person_hits += int(fr.truth.person and len(strong) > 0)
+        lines.append(_record(fr, wins, strong, proceed))
+        result.frame_ids.append(fr.frame.frame_id)
+        result.windows.append(wins)
+        result.persons.append(strong)
         if frame_every > 0 and (f - 1) % frame_every == 0:
-            vis = fr.image.copy()
-            for r in rec:
-                cv2.polylines(
-                    vis, [np.round(np.array(r["polygon"])).astype(np.int32)], True, (0, 255, 0), 2
-                )
-                cv2.putText(
-                    vis,
-                    f"{r['area_m2']:.2f} m2",
-                    tuple(int(v) for v in r["centre"]),
-                    cv2.FONT_HERSHEY_SIMPLEX,
-                    0.45,
-                    (0, 255, 255),
-                    1,
-                    cv2.LINE_AA,
-                )
-            for b in strong.xyxy:
-                cv2.rectangle(
-                    vis, tuple(int(v) for v in b[:2]), tuple(int(v) for v in b[2:]), (0, 0, 255), 2
-                )
-            _, buf = cv2.imencode(".png", vis)
-            atomic_write_bytes(out / "frames" / f"frame_{f:05d}.png", buf.tobytes())
+            png = _annotated(fr, wins, strong)
+            atomic_write_bytes(out / "frames" / f"frame_{f:05d}.png", png)
             if len(samples) < 3:
-                samples.append((f, buf.tobytes()))
+                samples.append((f, png))
         if progress:
-            progress(f, n_frames)
+            progress("frames", f, n_frames)
+    if not lines:
+        bad = src.bad if src is not None else []
+        raise InvalidInputError(
+            f"{source_name}: no readable frame"
+            + (f" ({len(bad)} skipped, first: {bad[0][0]}: {bad[0][1]})" if bad else "")
+        )
+    result.proceed, result.proceed_frame = gate.proceed, gate.first_frame
     atomic_write_text(out / "detections.jsonl", "\n".join(lines) + "\n")
 
-    refs = np.array(ref_rows).reshape(-1, 4)
-    ref_err: dict[int, float] = {}
-    fronto_ref_err: dict[int, float] = {}
-    lin_err: dict[int, float] = {}
-
-    def med_err(pred: np.ndarray, truth: np.ndarray) -> float:
-        return float(np.median(np.abs(100 * (pred - truth) / truth)))
-
-    for r in range(1, 6):
-        if len(refs) > r:
-            ref, rest = refs[:r], refs[r:]
-            k = fit_reference_scale(ref[:, 3], ref[:, 1], ref[:, 2])
-            kf = fit_reference_scale(ref[:, 0], ref[:, 1], ref[:, 2])
-            kl = fit_reference_scale(ref[:, 0], ref[:, 1], ref[:, 2], linear=True)
-            ref_err[r] = med_err(k * rest[:, 3] * rest[:, 1] ** 2, rest[:, 2])
-            fronto_ref_err[r] = med_err(kf * rest[:, 0] * rest[:, 1] ** 2, rest[:, 2])
-            lin_err[r] = med_err(kl * rest[:, 0] * rest[:, 1], rest[:, 2])
     metrics: dict[str, float] = {
-        "frames": n_frames,
-        "bad_frames": bad_frames[0],
-        "window_recall": tp / max(1, tp + fn),
-        "window_precision": tp / max(1, tp + fp),
-        "window_tp": tp,
-        "window_fp": fp,
-        "window_fn": fn,
-        "area_err_median_pct": float(np.median(np.abs(err_plane))) if err_plane else float("nan"),
-        "area_err_p90_pct": float(np.percentile(np.abs(err_plane), 90))
-        if err_plane
-        else float("nan"),
-        "area_err_fronto_median_pct": float(np.median(np.abs(err_fronto)))
-        if err_fronto
-        else float("nan"),
-        "proceed": int(proceed),
-        "proceed_frame": proceed_frame,
-        "person_frame_recall": person_hits / max(1, person_frames),
+        "frames": len(lines),
+        "bad_frames": src.bad_frames if src is not None else 0,
+        "windows_detected": sum(len(w) for w in result.windows),
+        "proceed": int(result.proceed),
+        "proceed_frame": result.proceed_frame,
     }
-    if tp + fn == 0:  # no ground truth (real footage): only what was detected
-        for k in [
-            k
-            for k in metrics
-            if k.startswith(
-                (
-                    "window_recall",
-                    "window_precision",
-                    "window_tp",
-                    "window_fn",
-                    "area_err",
-                    "person_frame",
-                )
-            )
-        ]:
-            del metrics[k]
-        metrics["windows_detected"] = sum(len(json.loads(line)["windows"]) for line in lines)
-    if reference_images in ref_err:
-        metrics["area_err_reference_median_pct"] = ref_err[reference_images]
-        metrics["area_err_reference_fronto_median_pct"] = fronto_ref_err[reference_images]
-        metrics["area_err_reference_linear_median_pct"] = lin_err[reference_images]
+    ref = score.reference_errors()
+    if has_truth:  # ground-truth metrics only where there is ground truth
+        metrics.update(score.metrics())
+        metrics["person_frame_recall"] = person_hits / max(1, person_frames)
+        if reference_images in ref["plane"]:
+            metrics["area_err_reference_median_pct"] = ref["plane"][reference_images]
+            metrics["area_err_reference_fronto_median_pct"] = ref["fronto"][reference_images]
+            metrics["area_err_reference_linear_median_pct"] = ref["linear"][reference_images]
     meta = run_meta(
         "drone",
         source=source_name,
@@ -401,46 +421,60 @@ def run_drone(
         person_threshold=person_threshold,
         k_consecutive=k_consecutive,
         reference_images=reference_images,
+        bad_frames=[{"name": n, "reason": r} for n, r in (src.bad if src is not None else [])],
     )
-    write_metrics(out / "metrics.json", metrics, meta)
+    files = {
+        "detections": out / "detections.jsonl",
+        "metrics": write_metrics(out / "metrics.json", metrics, meta),
+    }
+    report = _report(metrics, result, score, ref, samples, len(lines), seed, pdet is not None)
+    path = report.write(out / "report.html")
+    files["report"] = path
+    return PipelineRun(out, metrics, path, files, result, report, meta=meta)
 
+
+def _report(
+    metrics: dict[str, float],
+    result: DroneResult,
+    score: _WindowScore,
+    ref: dict[str, dict[int, float]],
+    samples: list[tuple[int, bytes]],
+    n_frames: int,
+    seed: int,
+    has_person_detector: bool,
+) -> Report:
     report = Report("robopercept drone", meta={"frames": n_frames, "seed": seed})
     s = report.section("Drone vision: windows and people")
-    s.status(
-        bool(proceed),
-        f"proceed = {proceed}"
-        + (
-            f" (from frame {proceed_frame})"
-            if proceed
-            else " (no person seen for k consecutive frames)"
-        ),
-    )
+    if not has_person_detector:
+        why = " (no person detector: the signal is never given)"
+    elif result.proceed:
+        why = f" (from frame {result.proceed_frame})"
+    else:
+        why = " (no person seen for k consecutive frames)"
+    s.status(result.proceed, f"proceed = {result.proceed}{why}")
     s.table(metrics)
-    if err_plane:
+    if score.err_plane:
         fig, ax = new_figure(size=(6.4, 3.6))
-        d = refs[:, 1]
-        ax.scatter(d, err_plane, s=10, label="plane + range (ours)")
-        ax.scatter(d, err_fronto, s=10, marker="x", label="fronto-parallel A_px Z²/(fx fy)")
+        d = np.array(score.refs)[:, 1]
+        ax.scatter(d, score.err_plane, s=10, label="plane + range (ours)")
+        ax.scatter(d, score.err_fronto, s=10, marker="x", label="fronto-parallel A_px Z²/(fx fy)")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel("distance [m]")
         ax.set_ylabel("area error [%]")
         ax.legend(fontsize=8)
         s.figure(save_figure(fig), "Window area error vs distance")
-    if ref_err:
+    if ref["plane"]:
         fig, ax = new_figure(size=(6.4, 3.6))
-        ax.plot(
-            list(ref_err),
-            list(ref_err.values()),
-            "o-",
-            label="A = k A_plane Z² (foreshortening corrected)",
-        )
-        ax.plot(list(fronto_ref_err), list(fronto_ref_err.values()), "^-", label="A = k A_px Z²")
-        ax.plot(list(lin_err), list(lin_err.values()), "s--", label="seed: A = k A_px Z")
+        for key, style, label in (
+            ("plane", "o-", "A = k A_plane Z² (foreshortening corrected)"),
+            ("fronto", "^-", "A = k A_px Z²"),
+            ("linear", "s--", "seed: A = k A_px Z"),
+        ):
+            ax.plot(list(ref[key]), list(ref[key].values()), style, label=label)
         ax.set_xlabel("reference images")
         ax.set_ylabel("median |area error| [%]")
         ax.legend(fontsize=8)
         s.figure(save_figure(fig), "Reference-image calibration: error vs number of references")
     for f, png in samples:
         s.figure(png, f"frame {f}")
-    path = report.write(out / "report.html")
-    return DroneRun(metrics, path, report, proceed)
+    return report

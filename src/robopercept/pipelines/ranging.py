@@ -14,9 +14,9 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE2
 from robopercept.mapping import integrate_beams
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
-from robopercept.ranging.dataset import RangeDataset, make_range_dataset, vary_world
 from robopercept.ranging.features import edge_features
 from robopercept.ranging.model import RangeModel, SingleFeatureBaseline
+from robopercept.sim.range_dataset import RangeDataset, make_range_dataset, vary_world
 from robopercept.types import GridMap, RangeScan
 from robopercept.viz import Report, new_figure, save_figure
 

@@ -1,0 +1,42 @@
+"""``make_detector``: detectors by name, for the CLI and the pipelines (one factory)."""
+
+from __future__ import annotations
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.detect.base import DetectorBase
+
+__all__ = ["DETECTOR_NAMES", "make_detector"]
+
+#: names accepted by :func:`make_detector` (plus ``onnx:MODEL.onnx``)
+DETECTOR_NAMES = ("blobs", "windows", "hog", "haar", "haar-fullbody", "haar-upperbody", "face")
+
+
+def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
+    """The detector called ``name``: ``blobs`` (colour blobs), ``windows``, ``hog`` (HOG
+    people), ``haar`` / ``haar-fullbody`` / ``haar-upperbody`` / ``face`` (Haar cascades) or
+    ``onnx:MODEL.onnx`` (an ONNX SSD/YOLO model, every class). ``what`` names the option
+    in the error message."""
+    if name == "blobs":
+        from robopercept.detect.colorblobs import ColorBlobDetector
+
+        return ColorBlobDetector()
+    if name == "windows":
+        from robopercept.detect.window import WindowDetector
+
+        return WindowDetector()
+    if name == "hog":
+        from robopercept.detect.person import HogPersonDetector
+
+        return HogPersonDetector()
+    if name in ("haar", "haar-fullbody", "haar-upperbody", "face"):
+        from robopercept.detect.person import HaarDetector
+
+        kind = {"haar": "fullbody", "face": "face"}.get(name, name.removeprefix("haar-"))
+        return HaarDetector(kind)
+    if name.startswith("onnx:") and len(name) > 5:
+        from robopercept.detect.dnn import OnnxDetector
+
+        return OnnxDetector(name[5:], ignore=())
+    raise InvalidInputError(
+        f"{what}: expected one of {', '.join(DETECTOR_NAMES)} or onnx:MODEL.onnx, got {name!r}"
+    )
