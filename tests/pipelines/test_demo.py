@@ -20,6 +20,26 @@ def test_demo_writes_combined_report(tmp_path):
     assert m["slam_ate_rmse_m"] < 0.1 and m["slam_landmark_rmse_m"] < 0.1
     assert "SLAM: fastslam2" in html
     assert (tmp_path / "demo" / "calibration" / "camera.yaml").exists()
+    assert set(run.result) == set(m["meta"]["pipelines"])
+    _assert_strict_json(tmp_path / "demo")
+
+
+def _reject(token: str) -> None:
+    raise ValueError(f"non-finite number {token} in JSON")
+
+
+def _assert_strict_json(root) -> None:
+    """Every JSON / JSON-lines file a run wrote parses as strict JSON (NaN/Infinity rejected)."""
+    files = [*root.rglob("*.json"), *root.rglob("*.jsonl")]
+    assert any(f.suffix == ".jsonl" for f in files) and len(files) >= 7, files
+    for f in files:
+        text = f.read_text()
+        docs = text.splitlines() if f.suffix == ".jsonl" else [text]
+        for k, doc in enumerate(docs, 1):
+            try:
+                json.loads(doc, parse_constant=_reject)
+            except ValueError as exc:
+                raise AssertionError(f"{f}:{k}: {exc}") from None
 
 
 def test_default_calibration_is_reproducible(tmp_path):

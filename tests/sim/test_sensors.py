@@ -34,7 +34,9 @@ def test_visibility_fov_range_occlusion():
 
 def test_noise_statistics_and_clutter():
     w = _world()
-    sensor = RangeBearingSensor(max_range=6.0, sigma_r=0.1, sigma_b=0.02, p_detect=0.7, clutter=1.5)
+    sensor = RangeBearingSensor(
+        max_range=6.0, sigma_range=0.1, sigma_bearing=0.02, p_detect=0.7, clutter=1.5
+    )
     rng = np.random.default_rng(0)
     dr, db, det, nclutter, n = [], [], 0, 0, 4000
     for _ in range(n):

@@ -1,7 +1,6 @@
 import pickle
 import tracemalloc
 
-import cv2
 import numpy as np
 import pytest
 from tests.conftest import need_dataset
@@ -145,4 +144,20 @@ def test_appearance_image_path():
     d = ColorBlobDetector().detect(img)
     trk = MultiObjectTracker(TrackerConfig(min_hits=1))
     out = trk.update(d, img)
-    assert len(out) == len(d) and cv2.cvtColor(img, cv2.COLOR_BGR2HSV).shape == img.shape
+    assert len(out) == len(d) >= 3
+    # the image path keeps one L1-normalised colour histogram per track, and the objects
+    # (different colours) have clearly different ones
+    from robopercept.track.mot import _hist_distance, colour_histograms
+
+    h = colour_histograms(img, d.xyxy, (16, 4))
+    np.testing.assert_allclose(h.sum(axis=1), 1.0, atol=1e-9)
+    dist = _hist_distance(h, h)
+    assert (
+        np.allclose(np.diag(dist), 0.0, atol=1e-6) and dist[~np.eye(len(h), dtype=bool)].min() > 0.3
+    )
+
+
+def test_tracker_config_rejects_bad_thresholds():
+    for bad in ({"high_score": -1.0}, {"low_score": 0.6, "high_score": 0.5}, {"min_hits": 0}):
+        with pytest.raises(InvalidInputError, match="TrackerConfig"):
+            TrackerConfig(**bad)

@@ -102,12 +102,17 @@ def test_background_models_on_pets():
     # fraction of ground-truth people (frames 40+) with >= 15 % foreground in their box
     assert recalls["mean"] >= 0.95 and recalls["median"] >= 0.95 and recalls["cnt"] >= 0.95
     assert recalls["mog2"] >= 0.9 and recalls["mog"] >= 0.7
+
+
+def test_background_model_errors() -> None:
+    """Error paths need no dataset."""
+    frame = np.full((48, 64, 3), 90, np.uint8)
     with pytest.raises(InvalidInputError, match="method"):
         BackgroundModel("vibe")
     bg = BackgroundModel("mean")
-    bg.apply(frames[0])
+    bg.apply(frame)
     with pytest.raises(InvalidInputError, match="like the previous frames"):
-        bg.apply(frames[0][:100])
+        bg.apply(frame[:20])
     with pytest.raises(ShapeError):
         bg.apply(np.zeros((10, 10, 4), np.uint8))
     with pytest.raises(InvalidInputError, match="0x0"):

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from robopercept.calib.chessboard import detect_board, parse_board, resolve_images
+from robopercept.calib.synthetic import board_object_points
 from robopercept.camera.unified import UnifiedCamera
 from robopercept.core.errors import CalibrationError, InvalidInputError
 from robopercept.core.validate import check_positive
@@ -26,13 +27,6 @@ class OmniCalibrationResult:
     rvecs: list[np.ndarray] = field(default_factory=list)
     tvecs: list[np.ndarray] = field(default_factory=list)
     per_view_rms_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-
-def _board_points(board: tuple[int, int], square: float) -> np.ndarray:
-    cols, rows = board
-    obj = np.zeros((cols * rows, 3))
-    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
-    return obj
 
 
 def calibrate_omnidir_from_points(
@@ -105,7 +99,7 @@ def calibrate_omnidir(
         names = [f"image[{i}]" for i in range(len(items))]
     if not items:
         raise InvalidInputError("images: expected at least one image, got none")
-    obj = _board_points(board, square)
+    obj = board_object_points(board, square)
     obj_pts, img_pts, used, rejected, size = [], [], [], [], None
     for it, n in zip(items, names, strict=True):
         d = detect_board(it, board, n, max_blur_px=float("inf"))

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robopercept.camera._base import KCamera, check_K, check_size
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array, as_points
 
@@ -37,7 +38,7 @@ def _max_theta(D: np.ndarray) -> float:
     return float(min(np.pi, np.sqrt(s.min()))) if s.size else float(np.pi)
 
 
-class FisheyeCamera:
+class FisheyeCamera(KCamera):
     """``K (3, 3)`` (no skew), ``D = (k1, k2, k3, k4)``, ``size = (width, height)`` px.
 
     Same model and parameter order as ``cv2.fisheye`` (projection equal to
@@ -54,59 +55,19 @@ class FisheyeCamera:
         size: ArrayLike = (640, 480),
         name: str = "fisheye",
     ) -> None:
-        K = as_array(K, "K", shape=(3, 3))
-        if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise InvalidInputError(
-                f"K: expected positive focal lengths fx, fy, got fx={K[0, 0]}, fy={K[1, 1]}"
-            )
-        if abs(K[0, 1]) > 1e-12 or abs(K[1, 0]) > 1e-12 or np.any(np.abs(K[2] - [0, 0, 1]) > 1e-12):
-            raise InvalidInputError(
-                f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}"
-            )
         D = as_array(np.ravel(np.asarray(D, dtype=np.float64)), "D")
         if D.shape != (4,):
             raise InvalidInputError(f"D: expected (k1, k2, k3, k4), got {len(D)} coefficients")
-        try:
-            w, h = (int(v) for v in size)  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"size: expected (width, height) in px, got {size!r}") from None
-        if w <= 0 or h <= 0:
-            raise InvalidInputError(f"size: expected positive (width, height), got {size!r}")
-        self._K, self._D, self._size, self.name = K.copy(), D.copy(), (w, h), str(name)
+        self._K, self._D, self._size, self.name = check_K(K), D.copy(), check_size(size), str(name)
         self._theta_max = _max_theta(self._D)
 
     # properties -----------------------------------------------------------------------------
-    @property
-    def K(self) -> np.ndarray:
-        return self._K.copy()
-
     @property
     def D(self) -> np.ndarray:
         """``(k1, k2, k3, k4)``."""
         return self._D.copy()
 
     dist = D
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)`` px."""
-        return self._size
-
-    @property
-    def fx(self) -> float:
-        return float(self._K[0, 0])
-
-    @property
-    def fy(self) -> float:
-        return float(self._K[1, 1])
-
-    @property
-    def cx(self) -> float:
-        return float(self._K[0, 2])
-
-    @property
-    def cy(self) -> float:
-        return float(self._K[1, 2])
 
     @property
     def intrinsics(self) -> np.ndarray:
@@ -124,11 +85,6 @@ class FisheyeCamera:
     def theta_max(self) -> float:
         """Largest angle from the optical axis (rad) that projects validly."""
         return self._theta_max
-
-    def in_image(self, uv: np.ndarray) -> np.ndarray:
-        """``(N,)`` mask of pixels inside ``[-0.5, w - 0.5) x [-0.5, h - 0.5)``."""
-        w, h = self._size
-        return (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
 
     # projection -----------------------------------------------------------------------------
     def _theta_d(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -262,23 +218,7 @@ class FisheyeCamera:
     # persistence ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """ROS ``camera_info`` layout with ``distortion_model: equidistant``."""
-        w, h = self._size
-        P = np.zeros((3, 4))
-        P[:, :3] = self._K
-        return {
-            "image_width": w,
-            "image_height": h,
-            "camera_name": self.name,
-            "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in self._K.ravel()]},
-            "distortion_model": "equidistant",
-            "distortion_coefficients": {"rows": 1, "cols": 4, "data": [float(v) for v in self._D]},
-            "rectification_matrix": {
-                "rows": 3,
-                "cols": 3,
-                "data": [float(v) for v in np.eye(3).ravel()],
-            },
-            "projection_matrix": {"rows": 3, "cols": 4, "data": [float(v) for v in P.ravel()]},
-        }
+        return self._ros_dict("equidistant", self._D)
 
     def allclose(self, other: FisheyeCamera, atol: float = 1e-9) -> bool:
         return self._size == other._size and bool(

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robopercept.camera._base import KCamera, check_K, check_size
 from robopercept.camera.distortion import (
     distort,
     distort_jacobians,
@@ -22,16 +23,6 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array, as_points, check_image
 
 __all__ = ["PinholeCamera"]
-
-
-def _check_size(size: object) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in size)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"size: expected (width, height) in px, got {size!r}") from None
-    if w <= 0 or h <= 0:
-        raise InvalidInputError(f"size: expected positive (width, height), got {size!r}")
-    return w, h
 
 
 def _check_dist(dist: object) -> np.ndarray:
@@ -46,7 +37,7 @@ def _check_dist(dist: object) -> np.ndarray:
     )
 
 
-class PinholeCamera:
+class PinholeCamera(KCamera):
     """Calibrated pinhole camera ``K (3, 3)``, ``dist = (k1, k2, p1, p2, k3)``, ``size = (w, h)`` px.
 
     Methods are vectorised over ``(N, ...)`` rows. ``project`` returns a validity mask that is
@@ -65,56 +56,18 @@ class PinholeCamera:
         size: ArrayLike = (640, 480),
         name: str = "camera",
     ) -> None:
-        K = as_array(K, "K", shape=(3, 3))
-        if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise InvalidInputError(
-                f"K: expected positive focal lengths fx, fy, got fx={K[0, 0]}, fy={K[1, 1]}"
-            )
-        if (
-            abs(K[0, 1]) > 1e-12
-            or np.any(np.abs(K[2] - [0.0, 0.0, 1.0]) > 1e-12)
-            or abs(K[1, 0]) > 1e-12
-        ):
-            raise InvalidInputError(
-                f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}"
-            )
-        self._K = K.copy()
+        self._K = check_K(K)
         self._dist = _check_dist(dist)
-        self._size = _check_size(size)
+        self._size = check_size(size)
         self.name = str(name)
         self._r2max = max_valid_radius2(self._dist)
         self._remap_cache: dict[Any, tuple[np.ndarray, np.ndarray, PinholeCamera]] = {}
 
     # properties -----------------------------------------------------------------------------
     @property
-    def K(self) -> np.ndarray:
-        return self._K.copy()
-
-    @property
     def dist(self) -> np.ndarray:
         """``(k1, k2, p1, p2, k3)``."""
         return self._dist.copy()
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)`` px."""
-        return self._size
-
-    @property
-    def fx(self) -> float:
-        return float(self._K[0, 0])
-
-    @property
-    def fy(self) -> float:
-        return float(self._K[1, 1])
-
-    @property
-    def cx(self) -> float:
-        return float(self._K[0, 2])
-
-    @property
-    def cy(self) -> float:
-        return float(self._K[1, 2])
 
     @property
     def intrinsics(self) -> np.ndarray:
@@ -142,11 +95,6 @@ class PinholeCamera:
         )
 
     # projection -----------------------------------------------------------------------------
-    def in_image(self, uv: np.ndarray) -> np.ndarray:
-        """``(N,)`` mask of pixels inside the image area ``[-0.5, w - 0.5) x [-0.5, h - 0.5)``."""
-        w, h = self._size
-        return (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
-
     def project(self, points_cam: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame points ``(N, 3)`` m -> ``uv (N, 2)`` px and ``valid (N,)``.
 
@@ -286,27 +234,7 @@ class PinholeCamera:
     # persistence ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """ROS ``camera_info`` layout (plumb_bob)."""
-        w, h = self._size
-        P = np.zeros((3, 4))
-        P[:, :3] = self._K
-        return {
-            "image_width": w,
-            "image_height": h,
-            "camera_name": self.name,
-            "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in self._K.ravel()]},
-            "distortion_model": "plumb_bob",
-            "distortion_coefficients": {
-                "rows": 1,
-                "cols": 5,
-                "data": [float(v) for v in self._dist],
-            },
-            "rectification_matrix": {
-                "rows": 3,
-                "cols": 3,
-                "data": [float(v) for v in np.eye(3).ravel()],
-            },
-            "projection_matrix": {"rows": 3, "cols": 4, "data": [float(v) for v in P.ravel()]},
-        }
+        return self._ros_dict("plumb_bob", self._dist)
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write a ROS ``camera_info`` YAML file atomically (readable by ROS and :meth:`load`)."""

@@ -9,6 +9,7 @@ from scipy.linalg import lapack
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.status import Status
+from robopercept.types._checks import covariance
 
 __all__ = ["PD_FLOOR", "UpdateResult", "check_cov", "ensure_pd", "symmetrize"]
 
@@ -82,15 +83,12 @@ def ensure_pd(P: np.ndarray, floor: float = PD_FLOOR) -> tuple[np.ndarray, bool]
 
 
 def check_cov(P: object, name: str, n: int) -> np.ndarray:
-    """A finite symmetric ``(n, n)`` covariance, else ShapeError / InvalidInputError."""
+    """A finite, symmetric, positive semi-definite ``(n, n)`` covariance (symmetrised), else
+    ShapeError / InvalidInputError: the check the shared types use, at filter tolerance."""
     a = np.asarray(P, dtype=np.float64)
     if a.shape != (n, n):
         raise ShapeError(f"{name}: expected shape ({n}, {n}), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidInputError(f"{name}: contains NaN or Inf")
-    if not np.allclose(a, a.T, rtol=1e-6, atol=1e-12 * max(1.0, float(np.abs(a).max()))):
-        raise InvalidInputError(f"{name}: expected a symmetric matrix")
-    return symmetrize(a)
+    return symmetrize(covariance(a, name, n, tol=1e-6))
 
 
 _EYE: dict[int, np.ndarray] = {}

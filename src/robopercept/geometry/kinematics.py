@@ -7,7 +7,13 @@ import numpy as np
 from robopercept.core.validate import as_array
 from robopercept.geometry.angles import wrap_angle
 
-__all__ = ["arc_displacement", "compose_odometry", "odometry_from_poses", "unicycle_step"]
+__all__ = [
+    "arc_displacement",
+    "compose_odometry",
+    "odometry_from_poses",
+    "odometry_noise_var",
+    "unicycle_step",
+]
 
 
 def unicycle_step(
@@ -74,3 +80,17 @@ def compose_odometry(start: np.ndarray, odometry: np.ndarray) -> np.ndarray:
     x = start[0] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.cos(heading))])
     y = start[1] + np.concatenate([[0.0], np.cumsum(od[:, 1] * np.sin(heading))])
     return np.column_stack([x, y, wrap_angle(th)])
+
+
+def odometry_noise_var(odometry: np.ndarray, alpha: np.ndarray | tuple[float, ...]) -> np.ndarray:
+    """Variances ``(..., 3)`` of odometry ``(rot1, trans, rot2)`` rows ``(..., 3)`` under the
+    alpha1..4 model (Thrun et al., table 5.6): ``a1 rot² + a2 trans²`` for each rotation and
+    ``a3 trans² + a4 (rot1² + rot2²)`` for the translation. The alphas are variances per unit²
+    (rad²/rad², rad²/m², m²/m², m²/rad²). The one odometry noise model (simulator and filters)."""
+    a1, a2, a3, a4 = (float(v) for v in np.ravel(alpha))
+    u = np.abs(np.asarray(odometry, dtype=np.float64))
+    r1, t, r2 = u[..., 0], u[..., 1], u[..., 2]
+    return np.stack(
+        [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2],
+        axis=-1,
+    )

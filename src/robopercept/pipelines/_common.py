@@ -11,7 +11,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from robopercept.core.atomic import atomic_write_json
+from robopercept.core.atomic import atomic_write_json, json_safe
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.viz.report import Report
@@ -96,7 +96,7 @@ def write_metrics(path: Path, metrics: dict[str, float], meta: dict[str, Any]) -
         flat[k] = (
             int(v) if isinstance(v, (bool, int, np.integer)) else (fv if np.isfinite(fv) else None)
         )
-    flat["meta"] = meta
+    flat["meta"] = json_safe(meta)
     return atomic_write_json(path, flat)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array
 from robopercept.geometry.angles import wrap_angle
-from robopercept.geometry.kinematics import odometry_from_poses, unicycle_step
+from robopercept.geometry.kinematics import odometry_from_poses, odometry_noise_var, unicycle_step
 
 __all__ = ["odometry_from_poses", "sample_odometry", "unicycle_step"]
 
@@ -24,16 +24,7 @@ def _check_alpha(alpha: object) -> np.ndarray:
 
 def odometry_noise_std(odom: np.ndarray, alpha: object) -> np.ndarray:
     """Standard deviations ``(N, 3)`` of ``(rot1, trans, rot2)`` under the alpha model."""
-    a1, a2, a3, a4 = _check_alpha(alpha)
-    r1, t, r2 = np.abs(odom[:, 0]), odom[:, 1], np.abs(odom[:, 2])
-    return np.stack(
-        [
-            np.sqrt(a1 * r1**2 + a2 * t**2),
-            np.sqrt(a3 * t**2 + a4 * (r1**2 + r2**2)),
-            np.sqrt(a1 * r2**2 + a2 * t**2),
-        ],
-        axis=1,
-    )
+    return np.sqrt(odometry_noise_var(odom, _check_alpha(alpha)))
 
 
 def sample_odometry(odom: np.ndarray, alpha: object, rng: np.random.Generator) -> np.ndarray:

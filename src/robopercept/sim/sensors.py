@@ -99,15 +99,15 @@ class LandmarkMeasurements:
 
 @dataclass(frozen=True)
 class RangeBearingSensor:
-    """Point-landmark sensor: field of view ``fov`` rad, ``max_range`` m, noise ``sigma_r`` m and
-    ``sigma_b`` rad, detection probability ``p_detect``, Poisson ``clutter`` false detections per
+    """Point-landmark sensor: field of view ``fov`` rad, ``max_range`` m, noise ``sigma_range`` m and
+    ``sigma_bearing`` rad, detection probability ``p_detect``, Poisson ``clutter`` false detections per
     scan (uniform in the field of view), identities reported or not. Landmarks hidden behind
     walls or furniture taller than ``mount_height`` are not seen."""
 
     fov: float = 2 * np.pi
     max_range: float = 8.0
-    sigma_r: float = 0.05
-    sigma_b: float = np.deg2rad(1.0)
+    sigma_range: float = 0.05
+    sigma_bearing: float = np.deg2rad(1.0)
     p_detect: float = 0.95
     clutter: float = 0.0
     identities: bool = True
@@ -118,7 +118,7 @@ class RangeBearingSensor:
             raise InvalidInputError(
                 f"RangeBearingSensor.fov: expected 0 < fov <= 2 pi rad, got {self.fov}"
             )
-        if not self.max_range > 0 or self.sigma_r < 0 or self.sigma_b < 0:
+        if not self.max_range > 0 or self.sigma_range < 0 or self.sigma_bearing < 0:
             raise InvalidInputError("RangeBearingSensor: expected max_range > 0 and sigmas >= 0")
         if not 0 <= self.p_detect <= 1 or self.clutter < 0:
             raise InvalidInputError(
@@ -159,8 +159,8 @@ class RangeBearingSensor:
         idx, r, b = self.visible(pose, world, table)
         keep = rng.random(len(idx)) < self.p_detect
         idx, r, b = idx[keep], r[keep], b[keep]
-        r = np.maximum(r + rng.normal(0.0, self.sigma_r, len(r)), 0.0)
-        b = wrap_angle(b + rng.normal(0.0, self.sigma_b, len(b)))
+        r = np.maximum(r + rng.normal(0.0, self.sigma_range, len(r)), 0.0)
+        b = wrap_angle(b + rng.normal(0.0, self.sigma_bearing, len(b)))
         true_ids = world.landmarks.ids[idx]
         nc = rng.poisson(self.clutter) if self.clutter > 0 else 0
         cr = rng.uniform(0.0, self.max_range, nc)

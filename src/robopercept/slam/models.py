@@ -15,7 +15,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
 from robopercept.geometry.angles import wrap_angle
-from robopercept.geometry.kinematics import unicycle_step
+from robopercept.geometry.kinematics import odometry_noise_var, unicycle_step
 
 __all__ = [
     "BearingOnlyModel",
@@ -62,14 +62,9 @@ class OdometryMotionModel:
 
     def noise_var(self, control: np.ndarray, dt: float | np.ndarray = 0.0) -> np.ndarray:
         """Variances of ``(rot1, trans, rot2)`` for controls ``(..., 3)``, shape ``(..., 3)``."""
-        a1, a2, a3, a4 = self.alpha
         u = np.abs(np.asarray(control, dtype=np.float64))
-        r1, t, r2 = u[..., 0], u[..., 1], u[..., 2]
-        var = np.stack(
-            [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2],
-            axis=-1,
-        )
-        still = r1 + t + r2 < 1e-9  # no commanded motion: the robot is standing still
+        var = odometry_noise_var(u, self.alpha)
+        still = u[..., 0] + u[..., 1] + u[..., 2] < 1e-9  # no commanded motion: standing still
         scale = np.where(still, self.still_scale, 1.0) * np.asarray(dt, dtype=np.float64)
         return var + scale[..., None] * np.asarray(self.time_var)
 

@@ -64,7 +64,9 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
         return (
             OdometryMotionModel(alpha),  # type: ignore[arg-type]
             RangeBearingModel(
-                float(ls.get("sigma_r", 0.05)), float(ls.get("sigma_b", np.deg2rad(1.0)))
+                # runs written before 0.1.0's renaming say sigma_r / sigma_b
+                float(ls.get("sigma_range", ls.get("sigma_r", 0.05))),
+                float(ls.get("sigma_bearing", ls.get("sigma_b", np.deg2rad(1.0)))),
             ),
             {},
         )

@@ -56,7 +56,7 @@ class TrackerConfig:
     hist_bins: tuple[int, int] = (16, 4)
 
     def __post_init__(self) -> None:
-        if not 0 <= self.low_score <= self.high_score <= 1 + 1e-9 and self.high_score > 0:
+        if not (0 <= self.low_score <= self.high_score <= 1 + 1e-9 and self.high_score > 0):
             raise InvalidInputError(
                 f"TrackerConfig: expected 0 <= low_score <= high_score, got {self.low_score}, {self.high_score}"
             )
