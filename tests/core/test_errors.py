@@ -54,6 +54,6 @@ def test_shape_error_message():
     with pytest.raises(ShapeError, match=r"uv: expected shape \(\*, 2\), got \(3, 3\)"):
         as_points(np.zeros((3, 3)), "uv", 2)
     with pytest.raises(
-        InvalidInputError, match=r"expected finite values, got .*nan.* at index \(1, 0\)"
+        InvalidInputError, match=r"expected finite values, got NaN at index \(1, 0\)"
     ):
         as_points([[0, 0], [np.nan, 1]], "uv", 2)

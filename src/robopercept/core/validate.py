@@ -44,8 +44,14 @@ def check_finite(a: np.ndarray, name: str) -> None:
     if a.dtype.kind in "fc" and not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
         idx = tuple(int(i) for i in bad)
+        v = complex(a[idx]) if a.dtype.kind == "c" else float(a[idx])
+        shown = (
+            "NaN"
+            if v != v
+            else ("Inf" if v == float("inf") else "-Inf" if v == -float("inf") else repr(v))
+        )
         raise InvalidInputError(
-            f"{name}: expected finite values, got {a[idx]!r} at index {idx if len(idx) > 1 else idx[0]}"
+            f"{name}: expected finite values, got {shown} at index {idx if len(idx) > 1 else idx[0]}"
         )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.status import Status
 from robopercept.filters.ekf import ekf_update
 from robopercept.filters.gaussian import ensure_pd, symmetrize
 from robopercept.io.datasets.slamlog import SlamLog
@@ -16,11 +17,10 @@ from robopercept.slam._common import (
     DelayedInit,
     GateStreak,
     Progress,
-    count_gaps,
     initial_covariance,
     pose_add,
-    screen,
 )
+from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import BearingOnlyModel, OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -62,122 +62,30 @@ def ekf_slam(
     ambiguous and dropped (``ambiguous_sightings``). ``meta["association"]`` then holds each
     sighting's landmark id (-1: not used).
     """
-    motion = motion or OdometryMotionModel()
-    sensor = sensor or RangeBearingModel()
     counters: Counter[str] = Counter()
-    ok = screen(log, counters)
-    if known_association:
-        counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
-        use = ok & (log.meas_id >= 0)
-    else:
-        if bearing_only:
-            raise InvalidInputError("ekf_slam: unknown association needs range-bearing sightings")
-        use = ok
-        init_sightings = 1
-        labels = np.full(len(log.meas_id), -1, dtype=np.int64)
-        new_gate = float(chi2.ppf(new_landmark_prob, 2))
-    count_gaps(log, counters)
-    streak = GateStreak()
-    b = log.burst_bounds()
-    x = log.start.copy()
-    P = initial_covariance(initial_cov)
-    slot: dict[int, int] = {}
-    delayed = DelayedInit(init_sightings, init_tol)
-    pending: dict[int, list[tuple[np.ndarray, float]]] = {}
-    bo = BearingOnlyModel(sensor.sigma_bearing)
-    gate = float(chi2.ppf(gate_prob, 1 if bearing_only else 2)) if gate_prob < 1 else None
-    R = sensor.R
-    T = log.steps
-    poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
-    nis: list[float] = []
-
-    for k in range(T):
-        if k:
-            u = log.odometry[k - 1]
-            dt = log.stamp[k] - log.stamp[k - 1]
-            G, V = motion.jacobians(x[:3], u, dt)
-            G, V = G[0], V[0]
-            P[:3, :3] = G @ P[:3, :3] @ G.T + V @ motion.noise_cov(u, dt) @ V.T
-            P[:3, 3:] = G @ P[:3, 3:]
-            P[3:, :3] = P[:3, 3:].T
-            P = symmetrize(P)
-            x[:3] = motion.predict(x[:3], u)[0]
-        taken: set[int] = set()
-        for i in range(b[k], b[k + 1]):
-            if not use[i]:
-                continue
-            z = log.meas_z[i]
-            if known_association:
-                lid = int(log.meas_id[i])
-            else:
-                lid = _nearest(x, P, z, slot, taken, sensor, gate, new_gate)
-                if lid is None:
-                    counters["ambiguous_sightings"] += 1
-                    continue
-                taken.add(lid)
-                labels[i] = lid
-            Rinit = R
-            if lid not in slot and bearing_only:
-                # delayed initialisation: collect rays until they intersect at a useful angle,
-                # then start the landmark with a pseudo-range whose variance is the depth
-                # uncertainty of that intersection
-                rays = pending.setdefault(lid, [])
-                rays.append((x[:3].copy(), z[1]))
-                if len(rays) < 3:
-                    continue
-                pts, brg = np.array([r[0] for r in rays]), np.array([r[1] for r in rays])
-                pt, C = bo.triangulate(pts, brg)
-                rng_ = float(np.hypot(*(pt - x[:2]))) if np.all(np.isfinite(pt)) else np.inf
-                sd = float(np.sqrt(np.max(np.linalg.eigvalsh(C)))) if np.isfinite(rng_) else np.inf
-                if not (np.isfinite(rng_) and sd <= max_depth_sd * rng_):
-                    if len(rays) > 200:
-                        rays.pop(0)
-                    continue
-                del pending[lid]
-                z = np.array([rng_, z[1]])
-                Rinit = np.diag([sd**2, bo.sigma_bearing**2])
-            if lid not in slot:
-                m, Jz = sensor.inverse(x[:3], z)
-                if not bearing_only and not delayed.offer(lid, m[0]):
-                    continue
-                a = x[2] + z[1]
-                Gx = np.array([[1.0, 0.0, -z[0] * np.sin(a)], [0.0, 1.0, z[0] * np.cos(a)]])
-                n = len(x)
-                PmX = Gx @ P[:3, :]
-                Pmm = Gx @ P[:3, :3] @ Gx.T + Jz[0] @ Rinit @ Jz[0].T
-                P = np.block([[P, PmX.T], [PmX, Pmm]])
-                x = np.concatenate([x, m[0]])
-                slot[lid] = n
-                counters["landmarks_initialised"] += 1
-                continue
-            j = slot[lid]
-            mm = bo if bearing_only else sensor
-            zh = mm.predict(x[:3], x[j : j + 2])[0]
-            Hx, Hm = mm.jacobians(x[:3], x[j : j + 2])
-            H = np.zeros((mm.dim, len(x)))
-            H[:, :3], H[:, j : j + 2] = Hx[0], Hm[0]
-            r = ekf_update(
-                x,
-                P,
-                z[1:] if bearing_only else z,
-                zh,
-                H,
-                mm.R,
-                residual=mm.residual,
-                add=pose_add,
-                gate=None if streak.force(lid) or not known_association else gate,
-            )
-            streak.record(lid, r.status == "gated")
-            counters[f"update_{r.status}"] += 1
-            if r.applied:
-                x, P = r.x, r.P
-                nis.append(r.nis)
-        poses[k], covs[k] = x[:3], P[:3, :3]
-        if progress and k % 500 == 0:
-            progress(k, T)
-    counters["sightings_held_for_init"] = delayed.held
-    P, rep = ensure_pd(P)
+    if not known_association and bearing_only:
+        raise InvalidInputError("ekf_slam: unknown association needs range-bearing sightings")
+    use = usable_sightings(log, counters, need_id=known_association)
+    step = _EkfSlam(
+        log,
+        motion or OdometryMotionModel(),
+        sensor or RangeBearingModel(),
+        initial_covariance(initial_cov),
+        counters,
+        known_association=known_association,
+        bearing_only=bearing_only,
+        init_sightings=init_sightings if known_association else 1,
+        init_tol=init_tol,
+        max_depth_sd=max_depth_sd,
+        gate=float(chi2.ppf(gate_prob, 1 if bearing_only else 2)) if gate_prob < 1 else None,
+        new_gate=float(chi2.ppf(new_landmark_prob, 2)),
+    )
+    poses, covs = drive(log, step, use, progress=progress)
+    x = step.x
+    counters["sightings_held_for_init"] = step.delayed.held
+    P, rep = ensure_pd(step.P)
     counters["final_cov_repaired"] = int(rep)
+    slot = step.slot
     ids = np.array(sorted(slot, key=slot.get), dtype=np.int64)  # type: ignore[arg-type]
     idx = np.array([slot[i] for i in ids], dtype=np.int64)
     lm = Landmarks(
@@ -185,12 +93,140 @@ def ekf_slam(
         xy=np.stack([x[idx], x[idx + 1]], axis=1) if len(ids) else np.zeros((0, 2)),
         cov=np.stack([P[j : j + 2, j : j + 2] for j in idx]) if len(ids) else None,
     )
-    counters["gate_overridden"] = streak.overridden
+    counters["gate_overridden"] = step.streak.overridden
     traj = Trajectory(log.stamp, poses, cov=covs)
     meta = {"state_dim": len(x), "known_association": known_association}
     if not known_association:
-        meta["association"] = labels
-    return SlamResult("ekf-slam", traj, lm, dict(counters), np.array(nis), meta=meta)
+        meta["association"] = step.labels
+    return SlamResult("ekf-slam", traj, lm, dict(counters), np.array(step.nis), meta=meta)
+
+
+class _EkfSlam:
+    """The EKF-SLAM step: pose-only prediction (O(n)), per sighting association, delayed
+    landmark initialisation with full cross-covariance, Joseph-form update."""
+
+    def __init__(
+        self,
+        log: SlamLog,
+        motion: OdometryMotionModel,
+        sensor: RangeBearingModel,
+        P0: np.ndarray,
+        counters: Counter[str],
+        *,
+        known_association: bool,
+        bearing_only: bool,
+        init_sightings: int,
+        init_tol: float,
+        max_depth_sd: float,
+        gate: float | None,
+        new_gate: float,
+    ) -> None:
+        self.log, self.motion, self.sensor, self.counters = log, motion, sensor, counters
+        self.known, self.bearing_only = known_association, bearing_only
+        self.max_depth_sd, self.gate, self.new_gate = max_depth_sd, gate, new_gate
+        self.x, self.P = log.start.copy(), P0
+        self.slot: dict[int, int] = {}
+        self.delayed = DelayedInit(init_sightings, init_tol)
+        self.pending: dict[int, list[tuple[np.ndarray, float]]] = {}
+        self.bo = BearingOnlyModel(sensor.sigma_bearing)
+        self.streak = GateStreak()
+        self.nis: list[float] = []
+        self.labels = np.full(len(log.meas_id), -1, dtype=np.int64)
+
+    def predict(self, u: np.ndarray, dt: float) -> None:
+        x, P = self.x, self.P
+        G, V = self.motion.jacobians(x[:3], u, dt)
+        G, V = G[0], V[0]
+        P[:3, :3] = G @ P[:3, :3] @ G.T + V @ self.motion.noise_cov(u, dt) @ V.T
+        P[:3, 3:] = G @ P[:3, 3:]
+        P[3:, :3] = P[:3, 3:].T
+        self.P = symmetrize(P)
+        x[:3] = self.motion.predict(x[:3], u)[0]
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.x[:3], self.P[:3, :3]
+
+    def _bearing_only_init(self, lid: int, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Delayed initialisation from bearings: collect rays until they intersect at a useful
+        angle, then a pseudo-range whose variance is the depth uncertainty (None: not yet)."""
+        x, bo = self.x, self.bo
+        rays = self.pending.setdefault(lid, [])
+        rays.append((x[:3].copy(), z[1]))
+        if len(rays) < 3:
+            return None
+        pts, brg = np.array([r[0] for r in rays]), np.array([r[1] for r in rays])
+        pt, C = bo.triangulate(pts, brg)
+        rng_ = float(np.hypot(*(pt - x[:2]))) if np.all(np.isfinite(pt)) else np.inf
+        sd = float(np.sqrt(np.max(np.linalg.eigvalsh(C)))) if np.isfinite(rng_) else np.inf
+        if not (np.isfinite(rng_) and sd <= self.max_depth_sd * rng_):
+            if len(rays) > 200:
+                rays.pop(0)
+            return None
+        del self.pending[lid]
+        return np.array([rng_, z[1]]), np.diag([sd**2, bo.sigma_bearing**2])
+
+    def _add_landmark(self, lid: int, z: np.ndarray, Rinit: np.ndarray) -> None:
+        x, P = self.x, self.P
+        m, Jz = self.sensor.inverse(x[:3], z)
+        if not self.bearing_only and not self.delayed.offer(lid, m[0]):
+            return
+        a = x[2] + z[1]
+        Gx = np.array([[1.0, 0.0, -z[0] * np.sin(a)], [0.0, 1.0, z[0] * np.cos(a)]])
+        n = len(x)
+        PmX = Gx @ P[:3, :]
+        Pmm = Gx @ P[:3, :3] @ Gx.T + Jz[0] @ Rinit @ Jz[0].T
+        self.P = np.block([[P, PmX.T], [PmX, Pmm]])
+        self.x = np.concatenate([x, m[0]])
+        self.slot[lid] = n
+        self.counters["landmarks_initialised"] += 1
+
+    def update(self, k: int, sightings: np.ndarray) -> None:
+        taken: set[int] = set()
+        for i in sightings:
+            z = self.log.meas_z[i]
+            if self.known:
+                lid = int(self.log.meas_id[i])
+            else:
+                lid = _nearest(
+                    self.x, self.P, z, self.slot, taken, self.sensor, self.gate, self.new_gate
+                )
+                if lid is None:
+                    self.counters["ambiguous_sightings"] += 1
+                    continue
+                taken.add(lid)
+                self.labels[i] = lid
+            if lid not in self.slot:
+                Rinit = self.sensor.R
+                if self.bearing_only:
+                    init = self._bearing_only_init(lid, z)
+                    if init is None:
+                        continue
+                    z, Rinit = init
+                self._add_landmark(lid, z, Rinit)
+                continue
+            j = self.slot[lid]
+            x = self.x
+            mm = self.bo if self.bearing_only else self.sensor
+            zh = mm.predict(x[:3], x[j : j + 2])[0]
+            Hx, Hm = mm.jacobians(x[:3], x[j : j + 2])
+            H = np.zeros((mm.dim, len(x)))
+            H[:, :3], H[:, j : j + 2] = Hx[0], Hm[0]
+            r = ekf_update(
+                x,
+                self.P,
+                z[1:] if self.bearing_only else z,
+                zh,
+                H,
+                mm.R,
+                residual=mm.residual,
+                add=pose_add,
+                gate=None if self.streak.force(lid) or not self.known else self.gate,
+            )
+            self.streak.record(lid, r.status == Status.GATED)
+            self.counters[f"update_{r.status}"] += 1
+            if r.applied:
+                self.x, self.P = r.x, r.P
+                self.nis.append(r.nis)
 
 
 def _nearest(

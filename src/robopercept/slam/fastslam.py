@@ -33,10 +33,9 @@ from robopercept.slam._common import (
     DelayedInit,
     Progress,
     circular_mean_pose,
-    count_gaps,
     initial_covariance,
-    screen,
 )
+from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -376,6 +375,86 @@ class FastSlam:
         return int(np.argmax(self.lw))
 
 
+class _FastSlamStep:
+    """The FastSLAM step over a :class:`FastSlam` particle set: known-association batches
+    (duplicates of a landmark in one step in successive batches, delayed initialisation) or
+    per-sighting maximum-likelihood association, then resampling; optionally the particles'
+    history and ancestry, to trace the final best particle's path."""
+
+    new_landmark_logp = -12.0
+    ess_threshold = 0.5
+    resample_method = "systematic"
+
+    def __init__(
+        self, log: SlamLog, fs: FastSlam, ids: np.ndarray, delayed: DelayedInit, known: bool
+    ) -> None:
+        self.log, self.fs, self.delayed, self.known = log, fs, delayed, known
+        self.col_of = {int(i): c for c, i in enumerate(ids)}
+        self.started = np.zeros(max(len(ids), 16), dtype=bool)  # the map's initial capacity
+        self.hist: np.ndarray | None = None
+        self.anc: np.ndarray | None = None
+        self.assoc: np.ndarray | None = None
+
+    def keep_path(self, T: int, n: int) -> None:
+        """Store every step's particles and parents (and, for unknown association, the column
+        every particle gave every sighting, to trace the path's associations back)."""
+        self.hist = np.empty((T, n, 3))
+        self.anc = np.tile(np.arange(n, dtype=np.int64), (T, 1))
+        if not self.known:
+            self.assoc = np.full((len(self.log.meas_id), n), -1, dtype=np.int32)
+
+    def predict(self, u: np.ndarray, dt: float) -> None:
+        self.fs.predict(u, dt)
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.fs.estimate()
+
+    def _observe_known(self, sel: np.ndarray) -> None:
+        fs, log, started = self.fs, self.log, self.started
+        cols = np.array([self.col_of[int(i)] for i in log.meas_id[sel]], dtype=np.int64)
+        z = log.meas_z[sel]
+        # duplicates of one landmark in a step are processed in successive batches
+        rank = np.zeros(len(cols), dtype=np.int64)
+        seen: dict[int, int] = {}
+        for n, c in enumerate(cols):
+            rank[n] = seen.get(int(c), 0)
+            seen[int(c)] = rank[n] + 1
+        for r in range(int(rank.max()) + 1):
+            bi = np.flatnonzero(rank == r)
+            c, zz = cols[bi], z[bi]
+            new = ~started[c]
+            keep = np.ones(len(c), dtype=bool)
+            if new.any():
+                if fs.version == 1 or fs._Xhat is None:
+                    mean = fs.estimate()[0]
+                else:
+                    mean = fs._Xhat[np.argmax(fs.lw)]
+                for n in np.flatnonzero(new):
+                    pt, _ = fs.sensor.inverse(mean, zz[n])
+                    if self.delayed.offer(int(c[n]), pt[0]):
+                        started[c[n]] = True
+                    else:
+                        keep[n] = False
+            if keep.any():
+                fs.observe_known(c[keep], zz[keep], new[keep])
+
+    def update(self, k: int, sightings: np.ndarray) -> None:
+        fs = self.fs
+        if len(sightings) and self.known:
+            self._observe_known(sightings)
+        elif len(sightings):
+            for i in sightings:
+                a_i = fs.observe_unknown(self.log.meas_z[i], self.new_landmark_logp)
+                if self.assoc is not None:
+                    self.assoc[i] = a_i
+        fs.end_step()
+        parents = fs.maybe_resample(self.ess_threshold, self.resample_method)
+        if self.hist is not None and self.anc is not None:
+            self.hist[k] = fs.X
+            if parents is not None:
+                self.anc[k] = parents
+
+
 def fastslam(
     log: SlamLog,
     *,
@@ -413,13 +492,8 @@ def fastslam(
     sensor = sensor or RangeBearingModel()
     rng = make_rng(seed)
     counters: Counter[str] = Counter()
-    ok = screen(log, counters)
-    count_gaps(log, counters)
-    if known_association:
-        counters["unidentified_measurements"] += int(np.sum(log.meas_id < 0))
-        ok &= log.meas_id >= 0
+    ok = usable_sightings(log, counters, need_id=known_association)
     ids = np.unique(log.meas_id[ok]) if known_association else np.zeros(0, dtype=np.int64)
-    col_of = {int(i): c for c, i in enumerate(ids)}
     cap = max(len(ids), 16)
     fs = FastSlam(
         log.start, n_particles, version, motion, sensor, rng, capacity=cap, initial_cov=initial_cov
@@ -427,72 +501,16 @@ def fastslam(
     fs.gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else np.inf
     fs.landmark_var = landmark_var
     fs.new_d2 = new_landmark_nis
-    started = np.zeros(cap, dtype=bool)
-    delayed = DelayedInit(init_sightings, init_tol)
-    b = log.burst_bounds()
     T = log.steps
-    poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
     keep_path = trajectory == "path" and T * n_particles <= max_path_entries
-    hist = np.empty((T, n_particles, 3)) if keep_path else None
-    anc = np.tile(np.arange(n_particles, dtype=np.int64), (T, 1)) if keep_path else None
-    # unknown association: the column every particle gave every sighting, to trace the final
-    # path's associations back through the resampling
-    assoc = (
-        np.full((len(log.meas_id), n_particles), -1, dtype=np.int32)
-        if keep_path and not known_association
-        else None
-    )
-    for k in range(T):
-        if k:
-            fs.predict(log.odometry[k - 1], log.stamp[k] - log.stamp[k - 1])
-        sel = np.flatnonzero(ok[b[k] : b[k + 1]]) + b[k]
-        if len(sel) and known_association:
-            cols = np.array([col_of[int(i)] for i in log.meas_id[sel]], dtype=np.int64)
-            z = log.meas_z[sel]
-            # duplicates of one landmark in a step are processed in successive batches
-            rank = np.zeros(len(cols), dtype=np.int64)
-            seen: dict[int, int] = {}
-            for n, c in enumerate(cols):
-                rank[n] = seen.get(int(c), 0)
-                seen[int(c)] = rank[n] + 1
-            for r in range(int(rank.max()) + 1):
-                bi = np.flatnonzero(rank == r)
-                c, zz = cols[bi], z[bi]
-                new = ~started[c]
-                keep = np.ones(len(c), dtype=bool)
-                if new.any():
-                    mean, _ = (
-                        fs.estimate()
-                        if version == 1
-                        else (
-                            fs._Xhat[np.argmax(fs.lw)]
-                            if fs._Xhat is not None
-                            else fs.estimate()[0],
-                            None,
-                        )
-                    )
-                    for n in np.flatnonzero(new):
-                        pt, _ = sensor.inverse(mean, zz[n])
-                        if delayed.offer(int(c[n]), pt[0]):
-                            started[c[n]] = True
-                        else:
-                            keep[n] = False
-                if keep.any():
-                    fs.observe_known(c[keep], zz[keep], new[keep])
-        elif len(sel):
-            for i in sel:
-                a_i = fs.observe_unknown(log.meas_z[i], new_landmark_logp)
-                if assoc is not None:
-                    assoc[i] = a_i
-        fs.end_step()
-        parents = fs.maybe_resample(ess_threshold, resample_method)
-        poses[k], covs[k] = fs.estimate()
-        if hist is not None:
-            hist[k] = fs.X
-            if parents is not None:
-                anc[k] = parents
-        if progress and k % 200 == 0:
-            progress(k, T)
+    step = _FastSlamStep(log, fs, ids, DelayedInit(init_sightings, init_tol), known_association)
+    step.new_landmark_logp, step.ess_threshold = new_landmark_logp, ess_threshold
+    step.resample_method = resample_method
+    if keep_path:
+        step.keep_path(T, n_particles)
+    poses, covs = drive(log, step, ok, progress=progress, every=200)
+    delayed, hist, anc, assoc = step.delayed, step.hist, step.anc, step.assoc
+    b = log.burst_bounds()
     counters.update(fs.counters)
     counters["sightings_held_for_init"] = delayed.held
     if known_association:

@@ -9,6 +9,7 @@ from scipy.stats import chi2
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
+from robopercept.core.status import Status
 from robopercept.filters.ekf import ekf_predict, ekf_update
 from robopercept.filters.particle import effective_sample_size, pf_update, resample, roughen
 from robopercept.geometry.angles import wrap_angle
@@ -17,12 +18,11 @@ from robopercept.slam._common import (
     GateStreak,
     Progress,
     circular_mean_pose,
-    count_gaps,
     initial_covariance,
     known_map,
     pose_add,
-    screen,
 )
+from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, Trajectory
@@ -55,61 +55,78 @@ def ekf_localization(
     Sightings with NIS beyond the ``gate_prob`` chi-square quantile are rejected and counted.
     """
     lm = known_map(log, landmarks, "ekf_localization")
-    motion = motion or OdometryMotionModel()
-    sensor = sensor or RangeBearingModel()
     counters: Counter[str] = Counter()
-    ok = screen(log, counters)
     col = _map_index(log, lm, counters)
-    use = ok & (col >= 0)
-    count_gaps(log, counters)
-    b = log.burst_bounds()
-    x = log.start.copy()
-    P = initial_covariance(initial_cov)
-    gate = float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None
-    streak = GateStreak()
-    T = log.steps
-    poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
-    nis: list[float] = []
-    lcov = lm.cov if lm.cov is not None else np.zeros((len(lm), 2, 2))
-    R = sensor.R
+    use = usable_sightings(log, counters) & (col >= 0)
+    step = _EkfLocalization(
+        log,
+        lm,
+        col,
+        motion or OdometryMotionModel(),
+        sensor or RangeBearingModel(),
+        initial_covariance(initial_cov),
+        float(chi2.ppf(gate_prob, 2)) if gate_prob < 1 else None,
+        counters,
+    )
+    poses, covs = drive(log, step, use, progress=progress)
+    counters["gate_overridden"] = step.streak.overridden
+    traj = Trajectory(log.stamp, poses, cov=covs)
+    return SlamResult("ekf-loc", traj, lm, dict(counters), np.array(step.nis))
 
-    for k in range(T):
-        if k:
-            u = log.odometry[k - 1]
-            dt = log.stamp[k] - log.stamp[k - 1]
-            G, V = motion.jacobians(x, u, dt)
-            x, P = ekf_predict(
-                x, P, motion.predict(x, u)[0], G[0], V[0] @ motion.noise_cov(u, dt) @ V[0].T
-            )
-        for i in range(b[k], b[k + 1]):
-            if not use[i]:
-                continue
-            m = lm.pos[col[i]]
-            zh = sensor.predict(x, m)[0]
-            Hx, Hm = sensor.jacobians(x, m)
-            Ri = R + Hm[0] @ lcov[col[i]] @ Hm[0].T
+
+class _EkfLocalization:
+    """The EKF localization step: odometry prediction, one gated update per sighting (landmark
+    position uncertainty added to the measurement noise)."""
+
+    def __init__(
+        self,
+        log: SlamLog,
+        lm: Landmarks,
+        col: np.ndarray,
+        motion: OdometryMotionModel,
+        sensor: RangeBearingModel,
+        P0: np.ndarray,
+        gate: float | None,
+        counters: Counter[str],
+    ) -> None:
+        self.log, self.lm, self.col, self.motion, self.sensor = log, lm, col, motion, sensor
+        self.x, self.P, self.gate, self.counters = log.start.copy(), P0, gate, counters
+        self.lcov = lm.cov if lm.cov is not None else np.zeros((len(lm), 2, 2))
+        self.streak = GateStreak()
+        self.nis: list[float] = []
+
+    def predict(self, u: np.ndarray, dt: float) -> None:
+        G, V = self.motion.jacobians(self.x, u, dt)
+        Q = V[0] @ self.motion.noise_cov(u, dt) @ V[0].T
+        self.x, self.P = ekf_predict(self.x, self.P, self.motion.predict(self.x, u)[0], G[0], Q)
+
+    def update(self, k: int, sightings: np.ndarray) -> None:
+        sensor = self.sensor
+        for i in sightings:
+            c = int(self.col[i])
+            m = self.lm.pos[c]
+            zh = sensor.predict(self.x, m)[0]
+            Hx, Hm = sensor.jacobians(self.x, m)
+            Ri = sensor.R + Hm[0] @ self.lcov[c] @ Hm[0].T
             r = ekf_update(
-                x,
-                P,
-                log.meas_z[i],
+                self.x,
+                self.P,
+                self.log.meas_z[i],
                 zh,
                 Hx[0],
                 Ri,
                 residual=sensor.residual,
                 add=pose_add,
-                gate=None if streak.force(int(col[i])) else gate,
+                gate=None if self.streak.force(c) else self.gate,
             )
-            streak.record(int(col[i]), r.status == "gated")
-            counters[f"update_{r.status}"] += 1
+            self.streak.record(c, r.status == Status.GATED)
+            self.counters[f"update_{r.status}"] += 1
             if r.applied:
-                x, P = r.x, r.P
-                nis.append(r.nis)
-        poses[k], covs[k] = x, P
-        if progress and k % 500 == 0:
-            progress(k, T)
-    counters["gate_overridden"] = streak.overridden
-    traj = Trajectory(log.stamp, poses, cov=covs)
-    return SlamResult("ekf-loc", traj, lm, dict(counters), np.array(nis))
+                self.x, self.P = r.x, r.P
+                self.nis.append(r.nis)
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.x, self.P
 
 
 def monte_carlo_localization(
@@ -139,48 +156,82 @@ def monte_carlo_localization(
     lm = known_map(log, landmarks, "monte_carlo_localization")
     if n_particles < 1:
         raise InvalidInputError(f"n_particles: expected >= 1, got {n_particles}")
-    motion = motion or OdometryMotionModel()
-    sensor = sensor or RangeBearingModel()
     rng = make_rng(seed)
     counters: Counter[str] = Counter()
-    ok = screen(log, counters)
     col = _map_index(log, lm, counters)
-    use = ok & (col >= 0)
-    count_gaps(log, counters)
-    b = log.burst_bounds()
+    use = usable_sightings(log, counters) & (col >= 0)
     X = rng.multivariate_normal(
         log.start, initial_covariance(initial_cov), size=n_particles, method="eigh"
     )
-    lw = np.full(n_particles, -np.log(n_particles))
-    sr, sb = sensor.sigma_range, sensor.sigma_bearing
-    zmax = float(np.nanmax(log.meas_z[:, 0])) if len(log.meas_z) else 10.0
-    log_out = np.log(outlier_prob / (zmax * 2 * np.pi)) if outlier_prob > 0 else -np.inf
-    log_in = np.log1p(-outlier_prob) - np.log(2 * np.pi * sr * sb)
-    T = log.steps
-    poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
-    for k in range(T):
-        if k:
-            X = motion.sample(X, log.odometry[k - 1], log.stamp[k] - log.stamp[k - 1], rng)
-        sel = np.flatnonzero(use[b[k] : b[k + 1]]) + b[k]
-        if len(sel):
-            m = lm.pos[col[sel]]  # (K, 2)
-            d = m[None] - X[:, None, :2]  # (M, K, 2)
-            rh = np.hypot(d[..., 0], d[..., 1])
-            bh = np.arctan2(d[..., 1], d[..., 0]) - X[:, 2:3]
-            er = (log.meas_z[sel, 0][None] - rh) / sr
-            eb = wrap_angle(log.meas_z[sel, 1][None] - bh) / sb
-            g = log_in - 0.5 * (er * er + eb * eb)
-            ll = np.logaddexp(g, log_out).sum(axis=1)
-            lw, st = pf_update(lw, ll)
-            counters[f"update_{st}"] += 1
-            if effective_sample_size(lw) < ess_threshold * n_particles:
-                X = X[resample(lw, rng, resample_method)]
-                if roughening > 0:
-                    X = roughen(X, rng, roughening)
-                lw = np.full(n_particles, -np.log(n_particles))
-                counters["resampled"] += 1
-        poses[k], covs[k] = circular_mean_pose(X, np.exp(lw))
-        if progress and k % 500 == 0:
-            progress(k, T)
+    step = _Mcl(
+        log,
+        lm,
+        col,
+        X,
+        motion or OdometryMotionModel(),
+        sensor or RangeBearingModel(),
+        rng,
+        counters,
+    )
+    step.outlier_prob, step.ess_threshold = outlier_prob, ess_threshold
+    step.roughening, step.resample_method = roughening, resample_method
+    poses, covs = drive(log, step, use, progress=progress)
     traj = Trajectory(log.stamp, poses, cov=covs)
     return SlamResult("mcl", traj, lm, dict(counters), meta={"particles": n_particles})
+
+
+class _Mcl:
+    """The MCL step: sampled odometry, all sightings of a step scored jointly (vectorised over
+    particles and sightings, Gaussian + uniform-outlier mixture), resampling with roughening."""
+
+    outlier_prob = 0.05
+    ess_threshold = 0.5
+    roughening = 0.5
+    resample_method = "systematic"
+
+    def __init__(
+        self,
+        log: SlamLog,
+        lm: Landmarks,
+        col: np.ndarray,
+        X: np.ndarray,
+        motion: OdometryMotionModel,
+        sensor: RangeBearingModel,
+        rng: np.random.Generator,
+        counters: Counter[str],
+    ) -> None:
+        self.log, self.lm, self.col, self.X = log, lm, col, X
+        self.motion, self.sensor, self.rng, self.counters = motion, sensor, rng, counters
+        self.lw = np.full(len(X), -np.log(len(X)))
+        self.zmax = float(np.nanmax(log.meas_z[:, 0])) if len(log.meas_z) else 10.0
+
+    def predict(self, u: np.ndarray, dt: float) -> None:
+        self.X = self.motion.sample(self.X, u, dt, self.rng)
+
+    def update(self, k: int, sightings: np.ndarray) -> None:
+        if not len(sightings):
+            return
+        sr, sb, p_out = self.sensor.sigma_range, self.sensor.sigma_bearing, self.outlier_prob
+        log_out = np.log(p_out / (self.zmax * 2 * np.pi)) if p_out > 0 else -np.inf
+        log_in = np.log1p(-p_out) - np.log(2 * np.pi * sr * sb)
+        X, z = self.X, self.log.meas_z[sightings]
+        m = self.lm.pos[self.col[sightings]]  # (K, 2)
+        d = m[None] - X[:, None, :2]  # (M, K, 2)
+        rh = np.hypot(d[..., 0], d[..., 1])
+        bh = np.arctan2(d[..., 1], d[..., 0]) - X[:, 2:3]
+        er = (z[:, 0][None] - rh) / sr
+        eb = wrap_angle(z[:, 1][None] - bh) / sb
+        g = log_in - 0.5 * (er * er + eb * eb)
+        ll = np.logaddexp(g, log_out).sum(axis=1)
+        self.lw, st = pf_update(self.lw, ll)
+        self.counters[f"update_{st}"] += 1
+        n = len(X)
+        if effective_sample_size(self.lw) < self.ess_threshold * n:
+            self.X = X[resample(self.lw, self.rng, self.resample_method)]
+            if self.roughening > 0:
+                self.X = roughen(self.X, self.rng, self.roughening)
+            self.lw = np.full(n, -np.log(n))
+            self.counters["resampled"] += 1
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        return circular_mean_pose(self.X, np.exp(self.lw))

@@ -21,6 +21,7 @@ The input detections are never modified.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -169,23 +170,41 @@ class MultiObjectTracker:
         c = self.config
         s = self._s
         self.frame += 1
-        # 1. predict
-        if len(s.uid):
+        if len(s.uid):  # 1. predict
             s.mean, s.cov = kf_predict(s.mean, s.cov, self._F, self._noise(s.mean[:, 3], True))
             s.mean[:, 2:4] = np.maximum(s.mean[:, 2:4], 1e-3)
         s.age += 1
-        det_box = detections.xyxy
-        det_score = detections.score
-        det_cls = detections.class_id
+        det_box, det_score = detections.xyxy, detections.score
         nd = len(det_box)
         det_hist = (
             colour_histograms(image, det_box, c.hist_bins) if (image is not None and nd) else None
         )
         if det_hist is not None and s.hist is None:
             s.hist = np.zeros((len(s.uid), det_hist.shape[1]))
+        ctx = self._context(detections, det_hist)
+        det_used = np.zeros(nd, dtype=bool)
+        trk_matched = np.full(len(s.uid), -1, dtype=np.int64)
+        pools = {
+            "high": det_score >= c.high_score,
+            "low": (det_score >= c.low_score) & (det_score < c.high_score),
+        }
+        for stage in STAGES:  # 2.-4. the association cascade
+            trk = np.flatnonzero(stage.tracks(s, trk_matched))
+            det = np.flatnonzero(pools[stage.detections] & ~det_used)
+            if len(trk) and len(det):
+                cost, limit = stage.cost(self, ctx, trk, det)
+                r, k = associate(cost, limit)
+                trk_matched[trk[r]] = det[k]
+                det_used[det[k]] = True
+        self._correct(trk_matched, det_box, det_score, det_hist)
+        out = self._age_out(trk_matched)
+        return self._spawn(out, ~det_used, detections, det_hist)  # 5. new tracks
+
+    def _context(self, detections: Detections, det_hist: np.ndarray | None) -> _Context:
+        """IoU, class agreement and appearance distance between every track and detection."""
+        s = self._s
+        det_box = detections.xyxy
         track_box = _z_to_xyxy(s.mean[:, :4]) if len(s.uid) else np.zeros((0, 4))
-        iou = box_iou(track_box, det_box)
-        same_cls = s.cls[:, None] == det_cls[None, :]
         app = (
             _hist_distance(s.hist, det_hist)
             if (det_hist is not None and s.hist is not None and len(s.uid))
@@ -197,94 +216,50 @@ class MultiObjectTracker:
             dz = _xyxy_to_z(det_box)
             ar_d = dz[:, 2] / np.maximum(dz[:, 3], 1e-6)
             app = 0.8 * app + 0.2 * np.minimum(np.abs(np.log(ar_t[:, None] / ar_d[None, :])), 1.0)
+        return _Context(
+            box_iou(track_box, det_box),
+            s.cls[:, None] == detections.class_id[None, :],
+            app,
+            det_box,
+        )
 
-        det_used = np.zeros(nd, dtype=bool)
-        trk_matched = np.full(len(s.uid), -1, dtype=np.int64)
-        high = det_score >= c.high_score
-        low = (det_score >= c.low_score) & ~high
-
-        def assign(trk: np.ndarray, det: np.ndarray, cost: np.ndarray, limit: float) -> None:
-            if len(trk) == 0 or len(det) == 0:
-                return
-            cst = np.where(np.isfinite(cost), cost, _BIG)
-            r, k = linear_sum_assignment(cst)
-            ok = cst[r, k] <= limit
-            trk_matched[trk[r[ok]]] = det[k[ok]]
-            det_used[det[k[ok]]] = True
-
-        # 2. high-score detections vs confirmed + lost tracks
-        trk = np.flatnonzero(s.state != TENTATIVE)
-        det = np.flatnonzero(high)
-        if len(trk) and len(det):
-            sub_iou = iou[np.ix_(trk, det)]
-            cost = 1.0 - sub_iou
-            if app is not None:
-                sub_app = app[np.ix_(trk, det)]
-                cost = (1 - c.appearance_weight) * cost + c.appearance_weight * sub_app
-                # re-identification of lost tracks: appearance alone, near the prediction
-                lost = (s.state[trk] == LOST)[:, None]
-                ctr_t = s.mean[trk, :2]
-                ctr_d = _xyxy_to_z(det_box[det])[:, :2]
-                dist = np.linalg.norm(ctr_t[:, None] - ctr_d[None], axis=2) / np.maximum(
-                    s.mean[trk, 3:4], 1.0
-                )
-                reid = (
-                    lost
-                    & (sub_iou < c.match_iou)
-                    & (sub_app < c.reid_distance)
-                    & (dist < c.reid_gate)
-                )
-                cost = np.where(reid, 0.5 + sub_app, cost)
-                gate = (sub_iou >= c.match_iou) | reid
-            else:
-                gate = sub_iou >= c.match_iou
-            cost = np.where(gate & same_cls[np.ix_(trk, det)], cost, np.inf)
-            assign(trk, det, cost, 1.0)
-        # 3. low-score detections vs unmatched confirmed tracks
-        trk = np.flatnonzero((s.state == CONFIRMED) & (trk_matched < 0))
-        det = np.flatnonzero(low & ~det_used)
-        if len(trk) and len(det):
-            sub = iou[np.ix_(trk, det)]
-            cost = np.where(
-                (sub >= c.low_match_iou) & same_cls[np.ix_(trk, det)], 1.0 - sub, np.inf
-            )
-            assign(trk, det, cost, 1.0 - c.low_match_iou)
-        # 4. remaining high-score detections vs tentative tracks
-        trk = np.flatnonzero(s.state == TENTATIVE)
-        det = np.flatnonzero(high & ~det_used)
-        if len(trk) and len(det):
-            sub = iou[np.ix_(trk, det)]
-            cost = np.where(
-                (sub >= c.tentative_iou) & same_cls[np.ix_(trk, det)], 1.0 - sub, np.inf
-            )
-            assign(trk, det, cost, 1.0 - c.tentative_iou)
-
-        # update matched tracks
+    def _correct(
+        self,
+        trk_matched: np.ndarray,
+        det_box: np.ndarray,
+        det_score: np.ndarray,
+        det_hist: np.ndarray | None,
+    ) -> None:
+        """Kalman update of the matched tracks; tentative ones with enough hits are confirmed."""
+        c, s = self.config, self._s
         m = np.flatnonzero(trk_matched >= 0)
-        if len(m):
-            dk = trk_matched[m]
-            z = _xyxy_to_z(det_box[dk])
-            r = kf_update(s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False))
-            s.mean[m], s.cov[m] = r.x, r.P
-            s.hits[m] += 1
-            s.misses[m] = 0
-            s.score[m] = det_score[dk]
-            s.state[m] = np.where(s.state[m] == LOST, CONFIRMED, s.state[m])
-            if det_hist is not None and s.hist is not None:
-                s.hist[m] = 0.8 * s.hist[m] + 0.2 * det_hist[dk]
-                s.hist[m] /= np.maximum(s.hist[m].sum(1, keepdims=True), 1e-12)
-            promote = m[(s.state[m] == TENTATIVE) & (s.hits[m] >= c.min_hits)]
-            s.state[promote] = CONFIRMED
-            s.pid[promote] = np.arange(self._next_pid, self._next_pid + len(promote))
-            self._next_pid += len(promote)
-        # misses and deletion
+        if not len(m):
+            return
+        dk = trk_matched[m]
+        z = _xyxy_to_z(det_box[dk])
+        r = kf_update(s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False))
+        s.mean[m], s.cov[m] = r.x, r.P
+        s.hits[m] += 1
+        s.misses[m] = 0
+        s.score[m] = det_score[dk]
+        s.state[m] = np.where(s.state[m] == LOST, CONFIRMED, s.state[m])
+        if det_hist is not None and s.hist is not None:
+            s.hist[m] = 0.8 * s.hist[m] + 0.2 * det_hist[dk]
+            s.hist[m] /= np.maximum(s.hist[m].sum(1, keepdims=True), 1e-12)
+        promote = m[(s.state[m] == TENTATIVE) & (s.hits[m] >= c.min_hits)]
+        s.state[promote] = CONFIRMED
+        s.pid[promote] = np.arange(self._next_pid, self._next_pid + len(promote))
+        self._next_pid += len(promote)
+
+    def _age_out(self, trk_matched: np.ndarray) -> Tracks:
+        """Count misses, lose/delete tracks; returns the confirmed tracks matched this frame."""
+        c, s = self.config, self._s
         miss = trk_matched < 0
         s.misses[miss] += 1
         s.hits[miss] = 0
         s.state[miss & (s.state == CONFIRMED)] = LOST
         keep = ~((miss & (s.state == TENTATIVE)) | (s.misses > c.max_age))
-        matched_now = (trk_matched >= 0) & keep
-        out_idx = np.flatnonzero(matched_now & (s.state == CONFIRMED))
+        out_idx = np.flatnonzero((trk_matched >= 0) & keep & (s.state == CONFIRMED))
         out = Tracks._trusted(
             xyxy=_z_to_xyxy(s.mean[out_idx, :4]),
             score=s.score[out_idx],
@@ -296,56 +271,141 @@ class MultiObjectTracker:
             data={"detection": trk_matched[out_idx]},
         )
         s.select(keep)
-        # 5. new tentative tracks
-        new = np.flatnonzero(~det_used & (det_score >= c.new_track_score))
-        if len(new):
-            z = _xyxy_to_z(det_box[new])
-            mean = np.hstack([z, np.zeros((len(new), 4))])
-            std = np.column_stack(
-                [2 * c.std_position * z[:, 3]] * 4 + [10 * c.std_velocity * z[:, 3]] * 4
-            )
-            cov = np.einsum("ni,ij->nij", np.maximum(std, 1e-3) ** 2, np.eye(8))
-            n0 = len(s.uid)
-            s.mean = np.vstack([s.mean, mean])
-            s.cov = np.concatenate([s.cov, cov])
-            s.uid = np.concatenate([s.uid, np.arange(self._next_uid, self._next_uid + len(new))])
-            self._next_uid += len(new)
-            s.pid = np.concatenate([s.pid, np.full(len(new), -1)])
-            s.cls = np.concatenate([s.cls, det_cls[new]])
-            first = c.min_hits <= 1
-            s.state = np.concatenate(
-                [s.state, np.full(len(new), CONFIRMED if first else TENTATIVE)]
-            )
-            s.hits = np.concatenate([s.hits, np.ones(len(new), dtype=np.int64)])
-            s.age = np.concatenate([s.age, np.ones(len(new), dtype=np.int64)])
-            s.misses = np.concatenate([s.misses, np.zeros(len(new), dtype=np.int64)])
-            s.score = np.concatenate([s.score, det_score[new]])
-            if s.hist is not None:
-                s.hist = np.vstack(
-                    [
-                        s.hist,
-                        det_hist[new]
-                        if det_hist is not None
-                        else np.zeros((len(new), s.hist.shape[1])),
-                    ]
-                )
-            if first:
-                s.pid[n0:] = np.arange(self._next_pid, self._next_pid + len(new))
-                self._next_pid += len(new)
-                add = np.arange(n0, n0 + len(new))
-                out = Tracks.concat(
-                    [
-                        out,
-                        Tracks._trusted(
-                            xyxy=det_box[new].copy(),
-                            score=det_score[new],
-                            class_id=det_cls[new],
-                            track_id=s.pid[add],
-                            age=s.age[add],
-                            hits=s.hits[add],
-                            misses=s.misses[add],
-                            data={"detection": new},
-                        ),
-                    ]
-                )
         return out
+
+    def _spawn(
+        self,
+        out: Tracks,
+        unused: np.ndarray,
+        detections: Detections,
+        det_hist: np.ndarray | None,
+    ) -> Tracks:
+        """Start tracks from unused detections with ``score >= new_track_score``; with
+        ``min_hits <= 1`` they are confirmed (and output) at once."""
+        c, s = self.config, self._s
+        det_box, det_score, det_cls = detections.xyxy, detections.score, detections.class_id
+        new = np.flatnonzero(unused & (det_score >= c.new_track_score))
+        if not len(new):
+            return out
+        z = _xyxy_to_z(det_box[new])
+        mean = np.hstack([z, np.zeros((len(new), 4))])
+        std = np.column_stack(
+            [2 * c.std_position * z[:, 3]] * 4 + [10 * c.std_velocity * z[:, 3]] * 4
+        )
+        cov = np.einsum("ni,ij->nij", np.maximum(std, 1e-3) ** 2, np.eye(8))
+        n0 = len(s.uid)
+        s.mean = np.vstack([s.mean, mean])
+        s.cov = np.concatenate([s.cov, cov])
+        s.uid = np.concatenate([s.uid, np.arange(self._next_uid, self._next_uid + len(new))])
+        self._next_uid += len(new)
+        s.pid = np.concatenate([s.pid, np.full(len(new), -1)])
+        s.cls = np.concatenate([s.cls, det_cls[new]])
+        first = c.min_hits <= 1
+        s.state = np.concatenate([s.state, np.full(len(new), CONFIRMED if first else TENTATIVE)])
+        s.hits = np.concatenate([s.hits, np.ones(len(new), dtype=np.int64)])
+        s.age = np.concatenate([s.age, np.ones(len(new), dtype=np.int64)])
+        s.misses = np.concatenate([s.misses, np.zeros(len(new), dtype=np.int64)])
+        s.score = np.concatenate([s.score, det_score[new]])
+        if s.hist is not None:
+            extra = det_hist[new] if det_hist is not None else np.zeros((len(new), s.hist.shape[1]))
+            s.hist = np.vstack([s.hist, extra])
+        if not first:
+            return out
+        s.pid[n0:] = np.arange(self._next_pid, self._next_pid + len(new))
+        self._next_pid += len(new)
+        add = np.arange(n0, n0 + len(new))
+        born = Tracks._trusted(
+            xyxy=det_box[new].copy(),
+            score=det_score[new],
+            class_id=det_cls[new],
+            track_id=s.pid[add],
+            age=s.age[add],
+            hits=s.hits[add],
+            misses=s.misses[add],
+            data={"detection": new},
+        )
+        return Tracks.concat([out, born])
+
+
+@dataclass
+class _Context:
+    """Per-frame similarity between tracks (rows) and detections (columns)."""
+
+    iou: np.ndarray
+    same_cls: np.ndarray
+    app: np.ndarray | None
+    det_box: np.ndarray
+
+
+def associate(cost: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-cost one-to-one assignment (Hungarian, SciPy) of rows to columns of ``cost``
+    (``inf`` = forbidden); returns the matched ``(rows, cols)`` whose cost is at most ``limit``."""
+    cst = np.where(np.isfinite(cost), cost, _BIG)
+    r, k = linear_sum_assignment(cst)
+    ok = cst[r, k] <= limit
+    return r[ok], k[ok]
+
+
+def _iou_cost(
+    trk: MultiObjectTracker, ctx: _Context, t: np.ndarray, d: np.ndarray, min_iou: float
+) -> tuple[np.ndarray, float]:
+    sub = ctx.iou[np.ix_(t, d)]
+    cost = np.where((sub >= min_iou) & ctx.same_cls[np.ix_(t, d)], 1.0 - sub, np.inf)
+    return cost, 1.0 - min_iou
+
+
+def _main_cost(
+    trk: MultiObjectTracker, ctx: _Context, t: np.ndarray, d: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """``1 - IoU`` blended with appearance; lost tracks may be re-identified by appearance
+    alone near their prediction."""
+    c, s = trk.config, trk._s
+    sub_iou = ctx.iou[np.ix_(t, d)]
+    cost = 1.0 - sub_iou
+    if ctx.app is not None:
+        sub_app = ctx.app[np.ix_(t, d)]
+        cost = (1 - c.appearance_weight) * cost + c.appearance_weight * sub_app
+        lost = (s.state[t] == LOST)[:, None]
+        ctr_d = _xyxy_to_z(ctx.det_box[d])[:, :2]
+        dist = np.linalg.norm(s.mean[t, :2][:, None] - ctr_d[None], axis=2) / np.maximum(
+            s.mean[t, 3:4], 1.0
+        )
+        reid = lost & (sub_iou < c.match_iou) & (sub_app < c.reid_distance) & (dist < c.reid_gate)
+        cost = np.where(reid, 0.5 + sub_app, cost)
+        gate = (sub_iou >= c.match_iou) | reid
+    else:
+        gate = sub_iou >= c.match_iou
+    return np.where(gate & ctx.same_cls[np.ix_(t, d)], cost, np.inf), 1.0
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """One association stage: which tracks, which detection pool, how the cost is built."""
+
+    name: str
+    tracks: Callable[[_State, np.ndarray], np.ndarray]
+    detections: str  # "high" or "low"
+    cost: Callable[[MultiObjectTracker, _Context, np.ndarray, np.ndarray], tuple[np.ndarray, float]]
+
+
+#: the association cascade, in order (ByteTrack-style, with appearance in the first stage)
+STAGES = (
+    _Stage(
+        "high-score detections vs confirmed and lost tracks",
+        lambda s, m: s.state != TENTATIVE,
+        "high",
+        _main_cost,
+    ),
+    _Stage(
+        "low-score detections vs unmatched confirmed tracks",
+        lambda s, m: (s.state == CONFIRMED) & (m < 0),
+        "low",
+        lambda trk, ctx, t, d: _iou_cost(trk, ctx, t, d, trk.config.low_match_iou),
+    ),
+    _Stage(
+        "remaining high-score detections vs tentative tracks",
+        lambda s, m: s.state == TENTATIVE,
+        "high",
+        lambda trk, ctx, t, d: _iou_cost(trk, ctx, t, d, trk.config.tentative_iou),
+    ),
+)
