@@ -9,6 +9,24 @@ export MPLBACKEND := Agg
 
 .PHONY: demo test lint bench venv clean
 
+# modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
+# D401 is off): every new module joins this list, the rest of the package moves onto it over time
+NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/io/video.py \
+	src/robopercept/types/boxes.py \
+	src/robopercept/detect/base.py \
+	src/robopercept/detect/proceed.py \
+	src/robopercept/detect/factory.py \
+	src/robopercept/core/status.py \
+	src/robopercept/slam/_driver.py \
+	src/robopercept/calib/uncertainty.py \
+	src/robopercept/camera/fisheye.py \
+	src/robopercept/camera/_base.py \
+	src/robopercept/testing/camera_contract.py \
+	src/robopercept/testing/detector_contract.py \
+	src/robopercept/viz/annotate.py
+
+
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.
 # trackeval and evo (GPL) are test oracles only, installed without their dependencies.
 $(STAMP): pyproject.toml
@@ -26,6 +44,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check --select D --ignore D401,D105,D107 --config 'lint.pydocstyle.convention="numpy"' $(NUMPYDOC)
 	$(VENV)/bin/lint-imports --no-cache
 
 test: lint

@@ -1,5 +1,7 @@
-"""What the pinhole-family camera models share: ``K`` without skew, the image size, the
-in-image test and the ROS ``camera_info`` layout."""
+"""What the pinhole-family camera models share.
+
+``K`` without skew, the image size, the in-image test and the ROS ``camera_info`` layout.
+"""
 
 from __future__ import annotations
 

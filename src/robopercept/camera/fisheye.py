@@ -103,8 +103,17 @@ class FisheyeCamera(KCamera):
     def project_jacobians(
         self, points_cam: ArrayLike
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``uv``, ``valid``, ``J_point (N, 2, 3)`` px/m and ``J_intrinsics (N, 2, 8)``
-        (d uv / d (fx, fy, cx, cy, k1..k4)), analytic."""
+        """Project with the analytic Jacobians.
+
+        Returns
+        -------
+        uv, valid : ndarray
+            As :meth:`project`.
+        J_point : ndarray, shape (N, 2, 3)
+            d uv / d point, px/m.
+        J_intrinsics : ndarray, shape (N, 2, 8)
+            d uv / d (fx, fy, cx, cy, k1, k2, k3, k4).
+        """
         uv, valid, Jp, Ji = self._project(as_points(points_cam, "points_cam", 3), True)
         return uv, valid, Jp, Ji  # type: ignore[return-value]
 
@@ -155,8 +164,10 @@ class FisheyeCamera(KCamera):
         return uv, valid, Jp, Ji
 
     def bearing(self, uv: ArrayLike) -> np.ndarray:
-        """Pixels ``uv (N, 2)`` -> unit rays ``(N, 3)`` (NaN where ``theta_d`` has no inverse
-        below :attr:`theta_max`)."""
+        """Map pixels ``uv (N, 2)`` to unit rays ``(N, 3)`` in the optical frame.
+
+        NaN where ``theta_d`` has no inverse below :attr:`theta_max`.
+        """
         q = as_points(uv, "uv", 2)
         xd = (q[:, 0] - self._K[0, 2]) / self._K[0, 0]
         yd = (q[:, 1] - self._K[1, 2]) / self._K[1, 1]
@@ -178,8 +189,10 @@ class FisheyeCamera(KCamera):
         return rays
 
     def unproject(self, uv: ArrayLike, depth: ArrayLike) -> np.ndarray:
-        """Pixels ``uv (N, 2)`` and depth along the optical axis ``z`` m (scalar or ``(N,)``)
-        -> camera-frame points ``(N, 3)``; NaN for rays at or beyond 90° (no such depth)."""
+        """Map pixels ``uv (N, 2)`` and depths ``z`` (m, scalar or ``(N,)``) to points ``(N, 3)``.
+
+        The depth is along the optical axis; rays at or beyond 90° have no such depth (NaN).
+        """
         rays = self.bearing(uv)
         d = as_array(depth, "depth")
         if d.ndim > 1 or (d.ndim == 1 and len(d) != len(rays)):
@@ -193,8 +206,10 @@ class FisheyeCamera(KCamera):
 
     # images ---------------------------------------------------------------------------------
     def undistort_image(self, image: np.ndarray, balance: float = 0.0) -> np.ndarray:
-        """A pinhole rendering of an image of this camera (``cv2.fisheye`` remap; ``balance``
-        0 keeps the focal length, 1 keeps every source pixel). Remap tables are cached."""
+        """Render an image of this camera as a pinhole image (``cv2.fisheye`` remap).
+
+        ``balance`` 0 keeps the focal length, 1 keeps every source pixel. Remap tables are cached.
+        """
         import cv2
 
         from robopercept.core.validate import check_image
@@ -221,6 +236,7 @@ class FisheyeCamera(KCamera):
         return self._ros_dict("equidistant", self._D)
 
     def allclose(self, other: FisheyeCamera, atol: float = 1e-9) -> bool:
+        """True when size, ``K`` and ``D`` agree to ``atol``."""
         return self._size == other._size and bool(
             np.allclose(self._K, other._K, atol=atol) and np.allclose(self._D, other._D, atol=atol)
         )

@@ -18,8 +18,7 @@ __all__ = ["DetectorBase", "as_frame"]
 
 
 def as_frame(frame: Frame | np.ndarray) -> Frame:
-    """``frame`` itself, or a bare ``(H, W[, 3])`` uint8 image wrapped in a :class:`Frame`
-    (which validates it)."""
+    """Return ``frame``, or a bare ``(H, W[, 3])`` uint8 image wrapped in a validated Frame."""
     return frame if isinstance(frame, Frame) else Frame(np.asarray(frame))
 
 

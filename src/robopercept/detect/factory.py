@@ -12,10 +12,17 @@ DETECTOR_NAMES = ("blobs", "windows", "hog", "haar", "haar-fullbody", "haar-uppe
 
 
 def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
-    """The detector called ``name``: ``blobs`` (colour blobs), ``windows``, ``hog`` (HOG
-    people), ``haar`` / ``haar-fullbody`` / ``haar-upperbody`` / ``face`` (Haar cascades) or
-    ``onnx:MODEL.onnx`` (an ONNX SSD/YOLO model, every class). ``what`` names the option
-    in the error message."""
+    """Build the detector called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        ``blobs`` (colour blobs), ``windows``, ``hog`` (HOG people), ``haar`` /
+        ``haar-fullbody`` / ``haar-upperbody`` / ``face`` (Haar cascades) or
+        ``onnx:MODEL.onnx`` (an ONNX SSD/YOLO model, every class).
+    what : str
+        The option's name in the error message.
+    """
     if name == "blobs":
         from robopercept.detect.colorblobs import ColorBlobDetector
 

@@ -37,8 +37,11 @@ class StepFilter(Protocol):
 
 
 def usable_sightings(log: SlamLog, counters: Counter[str], *, need_id: bool = False) -> np.ndarray:
-    """Mask ``(M,)`` of the sightings a filter may use: finite, positive range (and with a
-    landmark id when ``need_id``); what is dropped is counted, as are large time gaps."""
+    """Return the mask ``(M,)`` of the sightings a filter may use.
+
+    Usable: finite, positive range (and a landmark id when ``need_id``). What is dropped is
+    counted in ``counters``, as are large time gaps.
+    """
     ok = screen(log, counters)
     count_gaps(log, counters)
     if need_id:
@@ -55,8 +58,11 @@ def drive(
     progress: Callable[[int, int], None] | None = None,
     every: int = 500,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run ``step`` over every step of ``log``; returns the estimated poses ``(T, 3)`` and their
-    covariances ``(T, 3, 3)``. ``progress(done, total)`` is called every ``every`` steps."""
+    """Run ``step`` over every step of ``log``.
+
+    Returns the estimated poses ``(T, 3)`` and their covariances ``(T, 3, 3)``;
+    ``progress(done, total)`` is called every ``every`` steps and at the end.
+    """
     b = log.burst_bounds()
     T = log.steps
     poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))

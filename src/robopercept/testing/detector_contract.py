@@ -12,8 +12,10 @@ __all__ = ["check_detector"]
 
 
 def check_detector(detector: Detector, image: np.ndarray, blank: np.ndarray | None = None) -> None:
-    """Assert the detector contract on ``image`` (which should contain detections) and ``blank``
-    (which should not; default: a mid-grey image of the same size).
+    """Assert the detector contract.
+
+    ``image`` should contain detections, ``blank`` should not (default: a mid-grey image of the
+    same size). Checked:
 
     - a :class:`Frame` and its bare image give the same result; ``detector(frame)`` equals
       ``detector.detect(frame)``;

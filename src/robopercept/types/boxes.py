@@ -43,8 +43,7 @@ def _inter_union(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU matrix ``(N, M)`` of ``xyxy`` boxes ``a (N, 4)`` and ``b (M, 4)``; 0 where the union
-    is empty."""
+    """IoU matrix ``(N, M)`` of ``xyxy`` boxes ``a (N, 4)`` and ``b (M, 4)`` (0: empty union)."""
     a, b = _rows(a), _rows(b)
     inter, union = _inter_union(a, b)
     out = np.zeros_like(inter)
@@ -53,8 +52,10 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def box_giou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Generalised IoU ``(N, M)`` in [-1, 1] (Rezatofighi et al. 2019): IoU minus the fraction of
-    the smallest enclosing box not covered by the union."""
+    """Generalised IoU ``(N, M)`` in [-1, 1] (Rezatofighi et al. 2019).
+
+    IoU minus the fraction of the smallest enclosing box not covered by the union.
+    """
     a, b = _rows(a), _rows(b)
     inter, union = _inter_union(a, b)
     iou = np.zeros_like(inter)

@@ -52,8 +52,10 @@ def draw_polygons(
     label_colour: tuple[int, int, int] = (0, 255, 255),
     thickness: int = 2,
 ) -> np.ndarray:
-    """A copy of ``image`` with closed ``(K, 2)`` px polygons and optional text at ``anchors``
-    (``(N, 2)`` px; default: each polygon's first vertex)."""
+    """Return a copy of ``image`` with closed ``(K, 2)`` px polygons and optional labels.
+
+    Labels are drawn at ``anchors`` (``(N, 2)`` px; default: each polygon's first vertex).
+    """
     import cv2
 
     out = image.copy()
