@@ -69,6 +69,23 @@ def test_drone_on_a_folder_of_photos_of_different_sizes(tmp_path, flyby_images):
     assert meta["bad_frames"] == [
         {"name": "f99.png", "reason": "not a decodable image (or larger than OpenCV's pixel limit)"}
     ]
+    # the CLI on a glob of the user's photos (as a user would type it)
+    assert (
+        main(
+            [
+                "drone",
+                str(folder / "f*.png"),
+                "--person",
+                "none",
+                "--out",
+                str(tmp_path / "g"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    g = json.loads((tmp_path / "g" / "metrics.json").read_text())
+    assert g["frames"] == 5 and g["bad_frames"] == 1
     # without a distance the metric areas are null (strict JSON), not NaN
     run2 = run_drone(folder, out=tmp_path / "n", person="none")
     text = (tmp_path / "n" / "detections.jsonl").read_text()

@@ -160,3 +160,22 @@ def test_fastslam2_proposal_equals_the_dense_joint_gaussian() -> None:
         assert ll[m] == pytest.approx(multivariate_normal(np.zeros(2 * k), S).logpdf(yy), abs=1e-9)
         assert np.allclose(fs._Xhat[m], Xh[m] + Kg @ yy, atol=1e-12)
         assert np.allclose(fs._Pm[m], P[m] - Kg @ S @ Kg.T, atol=1e-12)
+
+
+def test_models_implement_the_protocols() -> None:
+    """The plug-in protocols of types/ are what the estimators use: our models implement them."""
+    from robopercept.slam.models import (
+        BearingOnlyModel,
+        OdometryMotionModel,
+        PinholePixelModel,
+        RangeBearingModel,
+        VelocityMotionModel,
+    )
+    from robopercept.types import MeasurementModel, MotionModel
+
+    assert isinstance(OdometryMotionModel(), MotionModel)
+    assert isinstance(VelocityMotionModel(), MotionModel)
+    assert isinstance(RangeBearingModel(), MeasurementModel)
+    assert isinstance(BearingOnlyModel(), MeasurementModel)
+    cam = PinholeCamera([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]], np.zeros(5), (640, 480))
+    assert isinstance(PinholePixelModel(cam), MeasurementModel)

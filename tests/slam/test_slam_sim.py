@@ -126,6 +126,11 @@ def test_mcl_localizes(office: SlamLog) -> None:
     res = run_slam(office, method="mcl", n_particles=500)
     assert absolute_trajectory_error(res.trajectory, office.truth).rmse < 0.1
     assert absolute_trajectory_error(office.dead_reckoning(), office.truth).rmse > 0.5
+    # the final particle cloud is returned, and its weighted mean is the last estimate
+    ps = res.particles
+    assert ps is not None and ps.states.shape == (500, 3) and res.status == "ok"
+    w = ps.weights
+    np.testing.assert_allclose(w @ ps.states[:, :2], res.trajectory.poses[-1, :2], atol=1e-9)
 
 
 def _corrupt(log: SlamLog) -> SlamLog:

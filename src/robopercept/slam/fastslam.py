@@ -38,7 +38,7 @@ from robopercept.slam._common import (
 from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
-from robopercept.types import Landmarks, Trajectory
+from robopercept.types import Landmarks, ParticleSet, Trajectory
 
 __all__ = ["FastSlam", "fastslam"]
 
@@ -551,4 +551,5 @@ def fastslam(
             "association": meta_assoc,
         },
         filtered=filtered,
+        particles=ParticleSet(fs.X.copy(), fs.lw.copy()),
     )

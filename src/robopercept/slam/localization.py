@@ -25,7 +25,7 @@ from robopercept.slam._common import (
 from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
-from robopercept.types import Landmarks, Trajectory
+from robopercept.types import Landmarks, ParticleSet, Trajectory
 
 __all__ = ["ekf_localization", "monte_carlo_localization"]
 
@@ -177,7 +177,14 @@ def monte_carlo_localization(
     step.roughening, step.resample_method = roughening, resample_method
     poses, covs = drive(log, step, use, progress=progress)
     traj = Trajectory(log.stamp, poses, cov=covs)
-    return SlamResult("mcl", traj, lm, dict(counters), meta={"particles": n_particles})
+    return SlamResult(
+        "mcl",
+        traj,
+        lm,
+        dict(counters),
+        meta={"particles": n_particles},
+        particles=ParticleSet(step.X.copy(), step.lw.copy()),
+    )
 
 
 class _Mcl:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from robopercept.core.status import Status
-from robopercept.types import Landmarks, Trajectory
+from robopercept.types import Landmarks, ParticleSet, Trajectory
 
 __all__ = ["SlamResult"]
 
@@ -26,6 +26,8 @@ class SlamResult:
     nis: np.ndarray = field(default_factory=lambda: np.zeros(0))
     meta: dict[str, Any] = field(default_factory=dict)
     filtered: Trajectory | None = None  # per-step filtered estimate when `trajectory` is smoothed
+    #: the final pose particles of a particle filter (MCL, FastSLAM), else None
+    particles: ParticleSet | None = None
     #: ``failed`` when the estimate has NaN/Inf poses, ``repaired_covariance`` when covariances
     #: had to be repaired, else ``ok`` (computed when not given)
     status: Status | None = None

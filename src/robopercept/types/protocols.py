@@ -88,3 +88,8 @@ class MeasurementModel(Protocol):
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         """``z - z_hat`` with angles wrapped."""
         ...
+
+    @property
+    def R(self) -> np.ndarray:
+        """Measurement noise covariance ``(dim, dim)``."""
+        ...
