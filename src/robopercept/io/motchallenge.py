@@ -18,6 +18,7 @@ from robopercept.core.atomic import atomic_write_text
 from robopercept.core.errors import DatasetFormatError
 from robopercept.io.csvtable import read_text
 from robopercept.types import Detections, Tracks
+from robopercept.types.boxes import xywh_to_xyxy, xyxy_to_xywh
 
 __all__ = ["MotTable", "SeqInfo", "read_mot", "read_seqinfo", "write_mot"]
 
@@ -51,6 +52,28 @@ class MotTable:
             self.xyxy[i],
             score=self.conf[i],
             class_id=self.cls[i] - 1 if len(i) else np.zeros(0, dtype=np.int64),
+        )
+
+    @classmethod
+    def from_tracks(cls, frames: list[int], tracks: list[Tracks]) -> MotTable:
+        """The table of tracker output: ``tracks[k]`` seen in frame ``frames[k]`` (1-based);
+        ``conf`` is the track score, class and visibility 1 (MOTChallenge result files)."""
+        n = [len(t) for t in tracks]
+        if not tracks or sum(n) == 0:
+            z = np.zeros(0)
+            return cls(
+                z.astype(np.int64), z.astype(np.int64), np.zeros((0, 4)), z, z.astype(np.int64), z
+            )
+        frame = np.repeat(np.asarray(frames, dtype=np.int64), n)
+        both = Tracks.concat(tracks)
+        ones = np.ones(len(frame))
+        return cls(
+            frame,
+            both.track_id.astype(np.int64),
+            both.xyxy,
+            both.score,
+            ones.astype(np.int64),
+            ones,
         )
 
     def by_frame(self) -> dict[int, np.ndarray]:
@@ -103,7 +126,7 @@ def read_mot(path: str | os.PathLike[str]) -> MotTable:
             vals[8] = 1.0
         rows.append(vals[:9])
     a = np.array(rows, dtype=np.float64).reshape(-1, 9)
-    xyxy = np.column_stack([a[:, 2], a[:, 3], a[:, 2] + a[:, 4], a[:, 3] + a[:, 5]])
+    xyxy = xywh_to_xyxy(a[:, 2:6])
     return MotTable(
         a[:, 0].astype(np.int64),
         a[:, 1].astype(np.int64),
@@ -118,10 +141,9 @@ def write_mot(path: str | os.PathLike[str], frames: list[int], tracks: list[Trac
     """Write tracker results (``frame, id, left, top, width, height, score, -1, -1, -1``) atomically."""
     lines = []
     for f, t in zip(frames, tracks, strict=True):
-        for k in range(len(t)):
-            x1, y1, x2, y2 = t.xyxy[k]
+        for k, (x, y, w, h) in enumerate(xyxy_to_xywh(t.xyxy).tolist()):
             lines.append(
-                f"{int(f)},{int(t.track_id[k])},{x1:.3f},{y1:.3f},{x2 - x1:.3f},{y2 - y1:.3f},{t.score[k]:.4f},-1,-1,-1"
+                f"{int(f)},{int(t.track_id[k])},{x:.3f},{y:.3f},{w:.3f},{h:.3f},{t.score[k]:.4f},-1,-1,-1"
             )
     return atomic_write_text(path, "\n".join(lines) + ("\n" if lines else ""))
 

@@ -155,7 +155,7 @@ def run_tracking(
     det_fn = _detections(src, detector, seed, miss, jitter, false_positives)
     tracker = MultiObjectTracker(config, frame_rate=src.frame_rate)
     table = LandmarkTable(src.camera)
-    frames_out, tracks_out, rows, frame_ids = [], [], [], []
+    frames_out, tracks_out, frame_ids = [], [], []
     files: dict[str, Path] = {}
     samples: list[tuple[int, bytes]] = []
     n_live_max = 0
@@ -170,7 +170,6 @@ def run_tracking(
         frames_out.append(f)
         tracks_out.append(tr)
         table.add(f, (f - 1) / src.frame_rate, tr)
-        rows += [(f, int(tr.track_id[k]), *tr.xyxy[k]) for k in range(len(tr))]
         if frame_every > 0 and (f - 1) % frame_every == 0:
             _, buf = cv2.imencode(".png", _annotate(img, tr))
             files[f"frame{f}"] = atomic_write_bytes(
@@ -192,15 +191,7 @@ def run_tracking(
     files["tracks"] = write_mot(out / "tracks.txt", frames_out, tracks_out)
     files["frame_ids"] = atomic_write_text(out / "frame_ids.txt", "\n".join(frame_ids) + "\n")
     files["landmarks"] = table.write(out / "landmarks.csv")
-    r = np.array(rows, dtype=np.float64).reshape(-1, 6)
-    result = MotTable(
-        r[:, 0].astype(np.int64),
-        r[:, 1].astype(np.int64),
-        r[:, 2:6],
-        np.ones(len(r)),
-        np.ones(len(r), dtype=np.int64),
-        np.ones(len(r)),
-    )
+    result = MotTable.from_tracks(frames_out, tracks_out)
     metrics: dict[str, float] = {
         "frames": len(frames_out),
         "bad_frames": src.bad_frames,
