@@ -12,7 +12,7 @@ import numpy as np
 
 from robopercept.detect.base import DetectorBase
 from robopercept.types import Detections
-from robopercept.types.boxes import box_iou
+from robopercept.types.boxes import nms
 
 __all__ = ["WindowDetector"]
 
@@ -67,11 +67,10 @@ class WindowDetector(DetectorBase):
         d.polygon = []
         return d
 
-    def _detect(self, image: np.ndarray) -> Detections:
+    def _edges(self, gray: np.ndarray) -> np.ndarray:
+        """Dilated Canny edges (thresholds 0.67 / 1.33 x the median grey level by default)."""
         import cv2
 
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        gray_raw = gray
         if self.blur > 1:
             gray = cv2.GaussianBlur(gray, (self.blur | 1, self.blur | 1), 0)
         if self.canny is None:
@@ -82,63 +81,65 @@ class WindowDetector(DetectorBase):
         edges = cv2.Canny(gray, lo, hi)
         if self.dilate > 1:
             edges = cv2.dilate(edges, np.ones((self.dilate, self.dilate), np.uint8))
-        contours, _ = cv2.findContours(edges, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        return edges
+
+    def _window(
+        self, contour: np.ndarray, gray: np.ndarray
+    ) -> tuple[np.ndarray, list[int], float, float] | None:
+        """``(polygon, box, area, score)`` of a contour that passes every shape test, else None.
+
+        Tests: area, vertex count, circularity, convexity, not touching the border, smallest
+        side and aspect ratio; quadrilaterals get sub-pixel corners.
+        """
+        import cv2
+
         H, W = gray.shape
-        polys, boxes, areas, scores = [], [], [], []
-        for c in contours:
-            area = cv2.contourArea(c)
-            if area < self.min_area_px or area > self.max_area_frac * H * W:
-                continue
-            peri = cv2.arcLength(c, True)
-            approx = cv2.approxPolyDP(c, self.epsilon_frac * peri, True).reshape(-1, 2)
-            if not self.vertices[0] <= len(approx) <= self.vertices[1]:
-                continue
+        area = cv2.contourArea(contour)
+        if area < self.min_area_px or area > self.max_area_frac * H * W:
+            return None
+        peri = cv2.arcLength(contour, True)
+        approx = cv2.approxPolyDP(contour, self.epsilon_frac * peri, True).reshape(-1, 2)
+        if not self.vertices[0] <= len(approx) <= self.vertices[1]:
+            return None
+        a_poly = cv2.contourArea(approx.astype(np.float32))
+        p_poly = cv2.arcLength(approx.astype(np.float32), True)
+        if a_poly <= 0 or 4 * np.pi * a_poly / p_poly**2 > self.max_circularity:
+            return None
+        hull = cv2.convexHull(approx.astype(np.float32))
+        if a_poly / max(cv2.contourArea(hull), 1e-9) < self.min_convexity:
+            return None
+        x, y, w, h = cv2.boundingRect(approx.astype(np.int32))
+        b = self.border_px
+        if x <= b or y <= b or x + w >= W - b or y + h >= H - b:
+            return None
+        if len(approx) == 4 and self.refine:
+            approx = self._refine_quad(gray, approx.astype(np.float64), peri)
             a_poly = cv2.contourArea(approx.astype(np.float32))
-            p_poly = cv2.arcLength(approx.astype(np.float32), True)
-            if a_poly <= 0 or 4 * np.pi * a_poly / p_poly**2 > self.max_circularity:
-                continue
-            hull = cv2.convexHull(approx.astype(np.float32))
-            if a_poly / max(cv2.contourArea(hull), 1e-9) < self.min_convexity:
-                continue
-            x, y, w, h = cv2.boundingRect(approx.astype(np.int32))
-            if (
-                x <= self.border_px
-                or y <= self.border_px
-                or x + w >= W - self.border_px
-                or y + h >= H - self.border_px
-            ):
-                continue
-            if len(approx) == 4 and self.refine:
-                approx = self._refine_quad(gray_raw, approx.astype(np.float64), peri)
-                a_poly = cv2.contourArea(approx.astype(np.float32))
-            rect = cv2.minAreaRect(approx.astype(np.float32))
-            rw, rh = rect[1]
-            if min(rw, rh) < self.min_side_px:
-                continue
-            ar = w / max(h, 1)
-            if not self.aspect[0] <= ar <= self.aspect[1]:
-                continue
-            polys.append(approx.astype(np.float64))
-            boxes.append([x, y, x + w, y + h])
-            areas.append(a_poly)
-            scores.append(min(1.0, a_poly / max(rect[1][0] * rect[1][1], 1e-9)))
-        if not boxes:
+        rect = cv2.minAreaRect(approx.astype(np.float32))
+        if min(rect[1]) < self.min_side_px or not self.aspect[0] <= w / max(h, 1) <= self.aspect[1]:
+            return None
+        score = min(1.0, a_poly / max(rect[1][0] * rect[1][1], 1e-9))
+        return approx.astype(np.float64), [x, y, x + w, y + h], a_poly, score
+
+    def _detect(self, image: np.ndarray) -> Detections:
+        import cv2
+
+        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        contours, _ = cv2.findContours(self._edges(gray), cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        found = [w for w in (self._window(c, gray) for c in contours) if w is not None]
+        if not found:
             return self.empty()
-        boxes_a, scores_a, areas_a = np.array(boxes, float), np.array(scores), np.array(areas)
+        polys = [f[0] for f in found]
+        boxes = np.array([f[1] for f in found], float)
+        areas = np.array([f[2] for f in found])
+        scores = np.array([f[3] for f in found])
         # dilated edges give an outer and an inner contour per window: keep the inner (tighter)
-        # one, i.e. suppress overlapping larger contours, then classic NMS by score
-        order = np.argsort(areas_a)
-        keep: list[int] = []
-        iou = box_iou(boxes_a, boxes_a)
-        for i in order:
-            if all(iou[i, j] < self.nms_iou for j in keep):
-                keep.append(int(i))
-        keep_arr = np.array(sorted(keep))
-        polys_k = [polys[i] for i in keep_arr]
-        centres = np.array([p.mean(axis=0) for p in polys_k])
+        # one, i.e. NMS that prefers the smaller of overlapping contours
+        keep = np.sort(nms(boxes, -areas, self.nms_iou))
+        polys_k = [polys[i] for i in keep]
         return Detections(
-            boxes_a[keep_arr],
-            score=scores_a[keep_arr],
+            boxes[keep],
+            score=scores[keep],
             polygon=polys_k,
-            data={"area_px": areas_a[keep_arr], "centre": centres},
+            data={"area_px": areas[keep], "centre": np.array([p.mean(axis=0) for p in polys_k])},
         )
