@@ -38,7 +38,7 @@ def test_cli_drone_errors(tmp_path, capsys):
     assert "onnx:MODEL" in capsys.readouterr().err
     # a safety signal with no detector cannot be configured to fire (reliability D7)
     assert main(["drone", "--frames", "3", "--k", "0", "--out", str(tmp_path / "z")]) == 2
-    assert "at least 1" in capsys.readouterr().err
+    assert "expected a value >= 1" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

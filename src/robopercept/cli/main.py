@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 
 import click
 
+from robopercept.cli._types import Number
 from robopercept.core.errors import RoboperceptError
 
 __all__ = ["cli", "main"]
@@ -43,7 +44,7 @@ def run_options(default_out: str) -> Callable[[F], F]:
             "--seed",
             default=0,
             show_default=True,
-            type=int,
+            type=Number(int, 0, 2**63 - 1),
             help="Seed of the embedded default input and of any randomness.",
         )(f)
         return click.option(
@@ -124,12 +125,18 @@ def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tu
     callback=_parse_board,
     help="Inner corners COLSxROWS.",
 )
-@click.option("--square", default=0.025, show_default=True, type=float, help="Square size in m.")
+@click.option(
+    "--square",
+    default=0.025,
+    show_default=True,
+    type=Number(float, 0, low_open=True),
+    help="Square size in m.",
+)
 @click.option(
     "--views",
     default=20,
     show_default=True,
-    type=int,
+    type=Number(int, 3, 1000),
     help="Rendered views when no IMAGES are given.",
 )
 @click.option(
@@ -185,14 +192,24 @@ def calibrate(
 @cli.command()
 @click.argument("scenario", default="office")
 @click.option(
-    "--steps", default=300, show_default=True, type=int, help="Time steps (at --rate Hz)."
+    "--steps",
+    default=300,
+    show_default=True,
+    type=Number(int, 1, 1_000_000),
+    help="Time steps (at --rate Hz).",
 )
-@click.option("--rate", default=10.0, show_default=True, type=float, help="Step rate in Hz.")
+@click.option(
+    "--rate",
+    default=10.0,
+    show_default=True,
+    type=Number(float, 0, 1000, low_open=True),
+    help="Step rate in Hz.",
+)
 @click.option(
     "--image-every",
     default=20,
     show_default=True,
-    type=int,
+    type=Number(int, 0),
     help="Write panorama/donut/pinhole images every N steps (0: none).",
 )
 @click.option("--no-pinhole", is_flag=True, help="Skip the (slower) pinhole frames.")
@@ -235,14 +252,14 @@ def sim(
     "--miss",
     default=0.05,
     show_default=True,
-    type=float,
+    type=Number(float, 0, 1),
     help="gt-noise: fraction of missed boxes.",
 )
 @click.option(
     "--jitter",
     default=2.0,
     show_default=True,
-    type=float,
+    type=Number(float, 0, 1000),
     help="gt-noise: box corner jitter in px.",
 )
 @click.option(
@@ -250,14 +267,14 @@ def sim(
     "false_positives",
     default=2.0,
     show_default=True,
-    type=float,
+    type=Number(float, 0, 1000),
     help="gt-noise: false positives per frame.",
 )
 @click.option(
     "--frame-every",
     default=25,
     show_default=True,
-    type=int,
+    type=Number(int, 0),
     help="Write an annotated frame every N frames (0: none).",
 )
 @run_options("out/track")
@@ -302,7 +319,7 @@ def track(
 @click.argument("source", required=False)
 @click.option(
     "--distance",
-    type=float,
+    type=Number(float, 0, low_open=True),
     default=None,
     help="Distance to the facade in m for real sources (metric areas).",
 )
@@ -314,7 +331,11 @@ def track(
     help="camera.yaml of a real source.",
 )
 @click.option(
-    "--frames", default=40, show_default=True, type=int, help="Frames of the simulated fly-by."
+    "--frames",
+    default=40,
+    show_default=True,
+    type=Number(int, 1, 100_000),
+    help="Frames of the simulated fly-by.",
 )
 @click.option(
     "--person",
@@ -326,7 +347,7 @@ def track(
     "--person-threshold",
     default=0.6,
     show_default=True,
-    type=float,
+    type=Number(float),
     help="Minimum person score for the proceed signal.",
 )
 @click.option(
@@ -334,14 +355,14 @@ def track(
     "k_consecutive",
     default=3,
     show_default=True,
-    type=int,
+    type=Number(int, 1),
     help="Consecutive frames with a person before proceed.",
 )
 @click.option(
     "--references",
     default=2,
     show_default=True,
-    type=int,
+    type=Number(int, 1, 100),
     help="Reference images for the reference-scale area mode.",
 )
 @run_options("out/drone")
@@ -457,11 +478,21 @@ def range_cmd(
     show_default=True,
 )
 @click.option(
-    "--particles", type=int, default=100, show_default=True, help="MCL / FastSLAM particles."
+    "--particles",
+    type=Number(int, 1, 1_000_000),
+    default=100,
+    show_default=True,
+    help="MCL / FastSLAM particles.",
 )
-@click.option("--robot", type=int, default=1, show_default=True, help="MRCLAM robot number.")
 @click.option(
-    "--steps", type=int, default=1500, show_default=True, help="Steps of the default simulated run."
+    "--robot", type=Number(int, 1), default=1, show_default=True, help="MRCLAM robot number."
+)
+@click.option(
+    "--steps",
+    type=Number(int, 10, 1_000_000),
+    default=1500,
+    show_default=True,
+    help="Steps of the default simulated run.",
 )
 @click.option(
     "--unknown-association",
@@ -539,6 +570,12 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         click.echo(f"error: {exc}", err=True)
+        return 2
+    except OSError as exc:  # disk full, read-only or vanished output: the environment, not a bug
+        if debug:
+            raise
+        where = f": {exc.filename}" if exc.filename else ""
+        click.echo(f"error: {exc.strerror or exc}{where}", err=True)
         return 2
     return 0
 

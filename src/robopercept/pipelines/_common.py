@@ -20,8 +20,10 @@ __all__ = [
     "PipelineRun",
     "Progress",
     "check_outputs_not_inputs",
+    "input_paths",
     "run_meta",
     "stage_progress",
+    "staged",
     "write_metrics",
 ]
 
@@ -64,6 +66,65 @@ class PipelineRun(Generic[R]):
     status: Status = Status.OK
     truth: Any = None
     meta: dict[str, Any] = field(default_factory=dict)
+
+    def relocated(self, old: Path, new: Path) -> PipelineRun[R]:
+        """The same run with every path under ``old`` moved to ``new`` (after the staging
+        directory was swapped into place, see :func:`robopercept.core.rundir.run_directory`)."""
+
+        def move(p: Path) -> Path:
+            try:
+                return Path(new) / Path(p).relative_to(old)
+            except ValueError:
+                return Path(p)
+
+        self.out = move(self.out)
+        self.report_path = move(self.report_path)
+        self.files = {k: move(v) for k, v in self.files.items()}
+        if isinstance(self.result, dict):  # the demo: its stages' runs
+            for run in self.result.values():
+                if isinstance(run, PipelineRun):
+                    run.relocated(old, new)
+        elif isinstance(getattr(self.result, "path", None), Path):  # e.g. a SimulatedRun
+            self.result.path = move(self.result.path)  # type: ignore[union-attr]
+        return self
+
+
+def staged(
+    *input_options: str,
+) -> Callable[[Callable[..., PipelineRun]], Callable[..., PipelineRun]]:
+    """Make a pipeline write into a staging directory swapped into ``out`` when it completes.
+
+    ``input_options`` name the keyword options that hold input paths (besides ``source``): an
+    ``out`` that contains any input is refused (see :func:`robopercept.core.rundir.run_directory`).
+    """
+    import functools
+
+    from robopercept.core.rundir import run_directory
+
+    def deco(fn: Callable[..., PipelineRun]) -> Callable[..., PipelineRun]:
+        @functools.wraps(fn)
+        def wrapper(source: Any = None, *, out: str | Path, **options: Any) -> PipelineRun:
+            inputs = input_paths(source, *(options.get(k) for k in input_options))
+            target = Path(os.path.abspath(out))
+            with run_directory(target, inputs) as staging:
+                run = fn(source, out=staging, **options)
+            return run.relocated(staging, target)
+
+        return wrapper
+
+    return deco
+
+
+def input_paths(*sources: object) -> list[Path]:
+    """The existing files/folders among ``sources`` (strings, paths or lists of them), which an
+    output directory must not contain."""
+    out: list[Path] = []
+    for s in sources:
+        items = s if isinstance(s, (list, tuple)) else [s]
+        for it in items:
+            if isinstance(it, (str, os.PathLike)) and os.path.exists(it):
+                out.append(Path(it))
+    return out
 
 
 def stage_progress(progress: Progress | None, stage: str) -> Callable[[int, int], None] | None:

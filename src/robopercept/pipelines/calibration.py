@@ -23,6 +23,7 @@ from robopercept.pipelines._common import (
     check_outputs_not_inputs,
     run_meta,
     stage_progress,
+    staged,
     write_metrics,
 )
 from robopercept.viz import Report, new_figure, save_figure
@@ -129,6 +130,7 @@ def _default_camera(model: str):
     return default_camera()
 
 
+@staged()
 def run_calibration(
     source: Sequence[str | Path] | str | Path | None = None,
     *,

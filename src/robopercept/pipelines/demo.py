@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.ranging import run_ranging
@@ -21,6 +21,7 @@ __all__ = ["run_demo"]
 PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam")
 
 
+@staged()
 def run_demo(
     source: None = None,
     *,

@@ -32,7 +32,7 @@ from robopercept.detect.proceed import ProceedGate
 from robopercept.detect.window import WindowDetector
 from robopercept.eval.detection import assign_detections
 from robopercept.io.video import ImageSource, open_source
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.types import Detections, Frame
 from robopercept.types.boxes import box_iou
 from robopercept.viz import Report, new_figure, save_figure
@@ -306,6 +306,7 @@ def _annotated(fr: _Frame, wins: Detections, strong: Detections) -> bytes:
     return cv2.imencode(".png", vis)[1].tobytes()
 
 
+@staged()
 def run_drone(
     source: str | Path | int | ImageSource | None = None,
     *,

@@ -13,7 +13,7 @@ from robopercept.core.atomic import atomic_write_npz
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE2
 from robopercept.mapping import integrate_beams
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.ranging.features import edge_features
 from robopercept.ranging.model import RangeModel, SingleFeatureBaseline
 from robopercept.sim.range_dataset import RangeDataset, make_range_dataset, vary_world
@@ -76,6 +76,7 @@ def _evaluate(
     }, scans
 
 
+@staged("train_run")
 def run_ranging(
     source: str | Path | None = None,
     *,

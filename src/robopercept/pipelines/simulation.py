@@ -14,6 +14,7 @@ from robopercept.pipelines._common import (
     Progress,
     run_meta,
     stage_progress,
+    staged,
     write_metrics,
 )
 from robopercept.sim.run import SimConfig, simulate
@@ -44,6 +45,7 @@ def _map_figure(world: World, run: SimulatedRun) -> bytes:
     return save_figure(fig)
 
 
+@staged()
 def run_simulation(
     source: str | Path | None = None,
     *,

@@ -29,6 +29,7 @@ from robopercept.pipelines._common import (
     Progress,
     run_meta,
     stage_progress,
+    staged,
     write_metrics,
 )
 from robopercept.slam.result import SlamResult
@@ -218,6 +219,7 @@ def _landmarks_csv(res: SlamResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+@staged()
 def run_slam_pipeline(
     source: str | Path | None = None,
     *,

@@ -15,7 +15,7 @@ from robopercept.detect.factory import make_detector
 from robopercept.eval.mot import evaluate_mot
 from robopercept.io.motchallenge import MotTable, write_mot
 from robopercept.io.video import ImageSource, open_source
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.track.gt_noise import gt_noise_detections
 from robopercept.track.landmarks import LandmarkTable
 from robopercept.track.mot import MultiObjectTracker, TrackerConfig
@@ -110,6 +110,7 @@ def _annotate(img: np.ndarray, tracks: Tracks) -> np.ndarray:
     return out
 
 
+@staged()
 def run_tracking(
     source: str | Path | int | ImageSource | None = None,
     *,
