@@ -141,7 +141,7 @@ def test_mixed_sizes_and_unreadable_are_listed(tmp_path, views):
     (d / "broken.jpg").write_bytes(b"\xff\xd8garbage")
     res = calibrate_chessboard(d, (9, 6), 0.025)
     reasons = dict((p.split("/")[-1], r) for p, r in res.rejected)
-    assert reasons["broken.jpg"] == "not a readable image"
+    assert reasons["broken.jpg"].startswith("not a readable image (")
     assert "differs from the other views" in reasons["small.png"]
     assert len(res.used) == 4
 
@@ -153,3 +153,41 @@ def test_inputs_not_modified(tmp_path):
     before = {p.name: p.read_bytes() for p in local.iterdir()}
     calibrate_chessboard(local, (9, 6))
     assert {p.name: p.read_bytes() for p in local.iterdir()} == before
+
+
+def test_hostile_image_files_are_rejected_with_a_reason(tmp_path, views):
+    """Reliability D1 (non-UTF-8 name), D8 (a 69-byte PNG claiming 100000x100000 px), D9 (a
+    FIFO), D12 (a truncated JPEG) and D18 (16-bit and RGBA PNGs) in a calibration folder."""
+    import os
+    import struct
+    import zlib
+
+    d = tmp_path / "hostile"
+    d.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(d / f"v{i}.png"), views.images[i])
+    deep = (views.images[3].astype(np.uint16) * 257).astype(np.uint16)
+    cv2.imwrite(str(d / "v3_16bit.png"), deep)
+    cv2.imwrite(str(d / "v4_rgba.png"), cv2.cvtColor(views.images[4], cv2.COLOR_GRAY2BGRA))
+    _, buf = cv2.imencode(".png", views.images[5])
+    with open(os.path.join(os.fsencode(d), b"v5_caf\xe9.png"), "wb") as fh:
+        fh.write(buf.tobytes())
+
+    def chunk(t: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + t + data + struct.pack(">I", zlib.crc32(t + data))
+
+    bomb = b"\x89PNG\r\n\x1a\n" + chunk(
+        b"IHDR", struct.pack(">IIBBBBB", 100000, 100000, 8, 0, 0, 0, 0)
+    )
+    (d / "bomb.png").write_bytes(
+        bomb + chunk(b"IDAT", zlib.compress(bytes(100))) + chunk(b"IEND", b"")
+    )
+    os.mkfifo(d / "fifo.png")
+    _, jpg = cv2.imencode(".jpg", views.images[6])
+    (d / "cut.jpg").write_bytes(jpg.tobytes()[: len(jpg) // 3])
+    res = calibrate_chessboard(d, (9, 6), 0.025)
+    reasons = {os.path.basename(p): r for p, r in res.rejected}
+    assert len(res.used) == 6, (res.used, reasons)  # 3 plain + 16-bit + RGBA + odd name
+    assert "not a regular file" in reasons["fifo.png"]
+    assert "truncated JPEG" in reasons["cut.jpg"]
+    assert "not decodable" in reasons["bomb.png"] or "pixel limit" in reasons["bomb.png"]

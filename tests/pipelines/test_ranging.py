@@ -16,3 +16,39 @@ def test_range_cli_writes_outputs(tmp_path, capsys):
     assert "Reflection probability maps" in (out / "report.html").read_text()
     assert main(["range", "--features", "hog", "--out", str(tmp_path / "x")]) == 2
     assert "features" in capsys.readouterr().err
+
+
+def test_bad_range_inputs_name_the_file(tmp_path, capsys) -> None:
+    """Reliability D27/D29: an unreadable or odd-sized panorama names its file; an empty
+    feature list is refused before any work."""
+    from robopercept.cli.main import main
+
+    run = tmp_path / "run"
+    assert (
+        main(
+            [
+                "sim",
+                "--steps",
+                "12",
+                "--image-every",
+                "4",
+                "--no-pinhole",
+                "--out",
+                str(run),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    panos = sorted((run / "images").glob("panorama_*.png"))
+    assert len(panos) >= 3
+    assert (
+        main(["range", str(run), "--features", ",", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    )
+    assert "features: expected one or more" in capsys.readouterr().err
+    panos[1].write_bytes(b"")
+    assert (
+        main(["range", str(run), "--train", str(run), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert panos[1].name in err and "empty file" in err

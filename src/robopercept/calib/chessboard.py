@@ -24,6 +24,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import CalibrationError, InvalidInputError
 from robopercept.core.validate import check_positive
 from robopercept.geometry import SE3
+from robopercept.io.video import natural_key, read_image
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -82,8 +83,11 @@ def resolve_images(inputs: Iterable[str | os.PathLike[str]]) -> list[Path]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
+            # every entry with an image extension, sorted naturally; non-regular files (FIFOs,
+            # sockets) are kept so that the loader names them as rejected instead of dropping them
             found = sorted(
-                f for f in p.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS
+                (f for f in p.iterdir() if f.suffix.lower() in IMAGE_EXTENSIONS and not f.is_dir()),
+                key=lambda f: natural_key(f.name),
             )
             if not found:
                 raise InvalidInputError(
@@ -115,15 +119,17 @@ class BoardDetection:
         return self.corners is not None and not self.reason
 
 
-def _load_gray(item: Any) -> np.ndarray | None:
+def _load_gray(item: Any) -> tuple[np.ndarray | None, str]:
     import cv2
 
     if isinstance(item, np.ndarray):
-        return item if item.ndim == 2 else cv2.cvtColor(item, cv2.COLOR_BGR2GRAY)
-    data = np.fromfile(str(item), dtype=np.uint8)
-    if data.size == 0:
-        return None
-    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+        return (item if item.ndim == 2 else cv2.cvtColor(item, cv2.COLOR_BGR2GRAY)), ""
+    # io.video.read_image: any file name, FIFOs refused, 16-bit and RGBA to 8-bit BGR/grey,
+    # truncated files and decoder errors turned into a reason (reliability D1, D8, D9, D18)
+    img, why = read_image(item)
+    if img is None:
+        return None, why
+    return (img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)), ""
 
 
 def _subpix_window(corners: np.ndarray, board: tuple[int, int]) -> int:
@@ -150,9 +156,9 @@ def detect_board(
             None,
             reason=f"expected a uint8 (H, W) or (H, W, 3) image, got {image.dtype} {image.shape}",
         )
-    gray = _load_gray(image)
+    gray, why = _load_gray(image)
     if gray is None:
-        return BoardDetection(name, None, reason="not a readable image")
+        return BoardDetection(name, None, reason=f"not a readable image ({why})")
     h, w = gray.shape
     size = (w, h)
     cols, rows = board

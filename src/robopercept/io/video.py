@@ -69,7 +69,14 @@ def read_image(path: str | os.PathLike[str]) -> tuple[np.ndarray | None, str]:
         return None, f"cannot read ({exc.strerror})"
     if buf.size == 0:
         return None, "empty file"
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    truncated = _truncated(buf)
+    if truncated:
+        return None, truncated
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # e.g. a header claiming more pixels than CV_IO_MAX_IMAGE_PIXELS
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        return None, f"not decodable ({msg})"
     if img is None:
         return None, "not a decodable image (or larger than OpenCV's pixel limit)"
     if img.dtype == np.uint16:  # 16-bit PNG/TIFF: keep the top 8 bits
@@ -81,6 +88,22 @@ def read_image(path: str | os.PathLike[str]) -> tuple[np.ndarray | None, str]:
     elif img.ndim == 3 and img.shape[2] == 1:
         img = img[..., 0]
     return np.ascontiguousarray(img), ""
+
+
+def _truncated(buf: np.ndarray) -> str:
+    """Why a JPEG or PNG byte string is cut short ("" when complete or another format).
+
+    OpenCV decodes a truncated JPEG with a grey bottom and only a warning on stderr: a JPEG
+    must end with its EOI marker (``FF D9``, trailing padding allowed), a PNG with its IEND
+    chunk.
+    """
+    head = buf[:8].tobytes()
+    tail = buf[-64:].tobytes()
+    if head[:3] == b"\xff\xd8\xff" and b"\xff\xd9" not in tail:
+        return "truncated JPEG (no end-of-image marker)"
+    if head == b"\x89PNG\r\n\x1a\n" and b"IEND" not in tail:
+        return "truncated PNG (no IEND chunk)"
+    return ""
 
 
 @dataclass

@@ -17,6 +17,7 @@ from robopercept.calib import (
 from robopercept.calib.synthetic import SyntheticBoardViews
 from robopercept.camera import save_camera
 from robopercept.core.status import Status
+from robopercept.io.video import read_image
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
@@ -164,7 +165,6 @@ def run_calibration(
         ``pinhole`` (Brown–Conrady) or ``fisheye`` (Kannala–Brandt); the rendered default for
         ``fisheye`` is a 640x480 fisheye lens with known truth.
     """
-    import cv2
 
     out = Path(out)
     inputs = [source] if isinstance(source, (str, Path)) else source
@@ -177,7 +177,7 @@ def run_calibration(
         res = calibrate_chessboard(
             [str(p) for p in paths], board, square, progress=on_board, model=model
         )
-        first = cv2.imread(res.used[0], cv2.IMREAD_UNCHANGED)
+        first = read_image(res.used[0])[0]
         source = [str(p) for p in paths]
     else:
         truth = render_board_views(

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from robopercept.core.atomic import atomic_write_npz
-from robopercept.core.errors import InvalidInputError
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.geometry import SE2
+from robopercept.io.video import read_image
 from robopercept.mapping import integrate_beams
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.ranging.features import edge_features
@@ -49,10 +50,23 @@ def load_range_dataset(run_dir: str | Path) -> RangeDataset:
     poses = run.truth.interpolate(run.panorama_stamps).poses
     from robopercept.sim.world import World
 
+    panoramas = []
+    for p in paths:  # every panorama readable and of one size (reliability D27, D29)
+        img, why = read_image(p)
+        if img is None:
+            raise DatasetFormatError(f"panorama image: {why}", p)
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        if panoramas and img.shape != panoramas[0].shape:
+            raise DatasetFormatError(
+                f"panorama is {img.shape[1]}x{img.shape[0]} px, the run's others {panoramas[0].shape[1]}x{panoramas[0].shape[0]}",
+                p,
+            )
+        panoramas.append(img)
     return RangeDataset(
         World(str(run.meta.get("scenario", "run"))),
         poses,
-        [cv2.imread(str(p)) for p in paths],
+        panoramas,
         run.panorama_true_range,
         run.panorama_bearing,
     )
@@ -113,6 +127,11 @@ def run_ranging(
     """
     out = Path(out)
     test_run = source
+    known = ("feature", "pca", "lda")
+    if not features or any(f not in known for f in features):
+        raise InvalidInputError(
+            f"features: expected one or more of {', '.join(known)}, got {', '.join(features) or 'none'}"
+        )
     from robopercept.sim.world import load_scenario
 
     office = load_scenario("office")
