@@ -216,3 +216,32 @@ def test_soak_ekf_and_ukf_stay_symmetric_positive_definite(
     assert bad_e == 0 and bad_u == 0
     assert ekf.status["skipped_nonfinite"] > 0.05 * n
     assert np.all(np.isfinite(ukf.x))
+
+
+def test_broken_models_are_not_silently_filtered() -> None:
+    """Reliability D3/D4: NaN from h(x) is skipped with a status, NaN/Inf from f, F or Q and a
+    negative-variance Q raise, non-PSD or NaN initial states are refused."""
+    H, R = np.eye(2), np.eye(2)
+    ekf = ExtendedKalmanFilter(np.zeros(2), np.eye(2))
+    r = ekf.update(np.ones(2), lambda x: np.array([np.nan, 0.0]), lambda x: H, R)
+    assert r.status == "skipped_nonfinite" and np.all(np.isfinite(ekf.x))
+    with pytest.raises(InvalidInputError, match="NaN/Inf"):
+        ekf.predict(lambda x: x * np.nan, np.eye(2), np.eye(2) * 0.1)
+    kf = KalmanFilter(np.zeros(2), np.eye(2))
+    with pytest.raises(InvalidInputError, match="NaN/Inf"):
+        kf.predict(np.eye(2), np.full((2, 2), np.nan))
+    with pytest.raises(InvalidInputError, match="NaN/Inf"):
+        kf.predict(np.array([[np.inf, 0.0], [0.0, 1.0]]), np.eye(2))
+    with pytest.raises(InvalidInputError, match="positive semi-definite"):
+        kf.predict(np.eye(2), -0.5 * np.eye(2))
+    assert np.all(np.isfinite(kf.P)) and np.allclose(kf.P, np.eye(2))  # state untouched
+    ukf = UnscentedKalmanFilter(np.zeros(2), np.eye(2))
+    with pytest.raises(InvalidInputError, match="positive semi-definite"):
+        ukf.predict(lambda s: s, -0.45 * np.eye(2))
+    r = ukf.update(np.ones(2), lambda s: s * np.nan, R)
+    assert r.status == "skipped_nonfinite"
+    for bad_P in (-np.eye(2), np.array([[1.0, 2.0], [2.0, 1.0]])):
+        with pytest.raises(InvalidInputError, match="positive semi-definite"):
+            KalmanFilter(np.zeros(2), bad_P)
+    with pytest.raises(InvalidInputError, match="NaN"):
+        KalmanFilter(np.array([np.nan, 0.0]), np.eye(2))

@@ -7,6 +7,7 @@ the posterior covariance if round-off makes it indefinite.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -14,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from robopercept.core.errors import ShapeError
+from robopercept.core.validate import as_array
 from robopercept.filters import compiled
 from robopercept.filters.gaussian import (
     GATED,
@@ -24,6 +26,7 @@ from robopercept.filters.gaussian import (
     SKIPPED_NONFINITE,
     UpdateResult,
     check_cov,
+    check_prediction,
     ensure_pd,
     eye,
     spd_inverse,
@@ -44,16 +47,19 @@ def ekf_predict(
     n = P.shape[0]
     if Fx.shape != (n, n) or Q.shape != (n, n):
         raise ShapeError(f"F and Q: expected shape ({n}, {n}), got {Fx.shape} and {Q.shape}")
+    xn = f(x) if callable(f) else f
+    Pn = None
     if compiled.AVAILABLE and n <= compiled.MAX_DIM:
-        try:
-            return (f(x) if callable(f) else f), compiled.predict_cov(P, Fx, Q)
-        except compiled.KernelTypeError:
-            pass  # an array type the kernel was not compiled for: numpy below
-    Pn = Fx.dot(P).dot(Fx.T)
-    Pn += Q
-    Pn += Pn.T
-    Pn *= 0.5
-    return (f(x) if callable(f) else f), Pn
+        # an array type the kernel was not compiled for falls through to numpy below
+        with contextlib.suppress(compiled.KernelTypeError):
+            Pn = compiled.predict_cov(P, Fx, Q)
+    if Pn is None:
+        Pn = Fx.dot(P).dot(Fx.T)
+        Pn += Q
+        Pn += Pn.T
+        Pn *= 0.5
+    check_prediction(xn, Pn, Q)
+    return xn, Pn
 
 
 def ekf_update(
@@ -91,6 +97,8 @@ def ekf_update(
             f"R and P: expected shapes ({m}, {m}) and ({n}, {n}), got {R.shape} and {P.shape}"
         )
     y = residual(z, zh) if residual else z - zh
+    if not math.isfinite(sum(y.tolist())):  # h(x) gave NaN/Inf: no update, said so (D3)
+        return UpdateResult(x, P, y, np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE)
     if compiled.AVAILABLE and n <= compiled.MAX_DIM and y.shape == (m,):
         try:
             xn, Pn, dx, S, nis, code = compiled.update_step(
@@ -133,7 +141,7 @@ class ExtendedKalmanFilter:
     """Stateful EKF over :func:`ekf_predict` / :func:`ekf_update`; counts update statuses."""
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
-        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.x = as_array(np.asarray(x, dtype=np.float64).reshape(-1), "x").copy()
         self.P = check_cov(P, "P", len(self.x))
         self.status: Counter[str] = Counter()
         self.last: UpdateResult | None = None

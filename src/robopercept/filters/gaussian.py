@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -89,6 +90,20 @@ def check_cov(P: object, name: str, n: int) -> np.ndarray:
     if a.shape != (n, n):
         raise ShapeError(f"{name}: expected shape ({n}, {n}), got {a.shape}")
     return symmetrize(covariance(a, name, n, tol=1e-6))
+
+
+def check_prediction(x: np.ndarray, P: np.ndarray, Q: np.ndarray) -> None:
+    """Raise when a prediction produced NaN/Inf (from ``f(x)``, ``F`` or ``Q``) or ``Q`` has a
+    negative variance: a filter must not carry on silently with a broken model (reliability
+    D3/D4). Costs one sum per array (about a microsecond)."""
+    if not math.isfinite(float(x.sum()) + float(P.sum())):
+        raise InvalidInputError(
+            "predict: the predicted state or covariance has NaN/Inf (check f(x), F and Q)"
+        )
+    if Q.diagonal().min() < 0:
+        raise InvalidInputError(
+            f"Q: expected a positive semi-definite process noise, got diagonal {Q.diagonal().tolist()}"
+        )
 
 
 _EYE: dict[int, np.ndarray] = {}

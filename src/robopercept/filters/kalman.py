@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from robopercept.core.status import Status
+from robopercept.core.validate import as_array
 from robopercept.filters import compiled
 from robopercept.filters.ekf import ekf_predict, ekf_update
 from robopercept.filters.gaussian import (
@@ -19,6 +20,7 @@ from robopercept.filters.gaussian import (
     REPAIRED,
     UpdateResult,
     check_cov,
+    check_prediction,
     ensure_pd,
 )
 
@@ -74,7 +76,7 @@ class KalmanFilter:
     """
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
-        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.x = as_array(np.asarray(x, dtype=np.float64).reshape(-1), "x").copy()
         self.P = check_cov(P, "P", len(self.x))
         self.nis = float("nan")
         self.innovation = np.zeros(0)
@@ -85,7 +87,9 @@ class KalmanFilter:
         n = len(self.x)
         if compiled.AVAILABLE and n <= compiled.MAX_DIM and F.shape == Q.shape == (n, n):
             try:
-                self.x, self.P = compiled.kf_predict_step(self.x, self.P, F, Q)
+                x, P = compiled.kf_predict_step(self.x, self.P, F, Q)
+                check_prediction(x, P, Q)
+                self.x, self.P = x, P
                 return
             except compiled.KernelTypeError:
                 pass  # an array type the kernel was not compiled for: numpy below

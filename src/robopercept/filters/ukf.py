@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robopercept.core.validate import as_array
 from robopercept.filters.gaussian import (
     GATED,
     OK,
@@ -22,6 +23,7 @@ from robopercept.filters.gaussian import (
     SKIPPED_NONFINITE,
     UpdateResult,
     check_cov,
+    check_prediction,
     ensure_pd,
     spd_inverse,
     symmetrize,
@@ -117,7 +119,9 @@ def ukf_predict(
     xm = (state_mean or _wmean)(sf, Wm)
     d = state_residual(sf, xm) if state_residual else sf - xm
     Pn = (d * Wc[:, None]).T @ d + Q
-    return xm, (Pn + Pn.T) * 0.5
+    Pn = (Pn + Pn.T) * 0.5
+    check_prediction(xm, Pn, Q)
+    return xm, Pn
 
 
 def ukf_update(
@@ -153,6 +157,8 @@ def ukf_update(
     S = symmetrize((dz * Wc[:, None]).T @ dz + R)
     Pxz = (dx * Wc[:, None]).T @ dz
     y = residual(z[None], zm)[0] if residual else z - zm
+    if not np.isfinite(y).all() or not np.isfinite(S).all():  # h(sigmas) gave NaN/Inf
+        return UpdateResult(x, P, y, S, np.nan, SKIPPED_NONFINITE)
     Si = spd_inverse(S)
     if Si is None:
         return UpdateResult(x, P, y, S, np.nan, SINGULAR)
@@ -179,7 +185,7 @@ class UnscentedKalmanFilter:
         state_residual: ResFn | None = None,
         add: ResFn | None = None,
     ) -> None:
-        self.x = np.asarray(x, dtype=np.float64).reshape(-1).copy()
+        self.x = as_array(np.asarray(x, dtype=np.float64).reshape(-1), "x").copy()
         self.P = check_cov(P, "P", len(self.x))
         self.points = points or MerweSigmaPoints(len(self.x))
         self.state_mean, self.state_residual, self.add = state_mean, state_residual, add
