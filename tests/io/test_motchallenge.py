@@ -38,3 +38,21 @@ def test_seqinfo(tmp_path):
     )
     s = read_seqinfo(tmp_path / "seqinfo.ini")
     assert s.frame_rate == 25.0 and s.length == 10 and s.img_dir == "img1"
+
+
+def test_huge_ids_are_refused(tmp_path):
+    """Reliability D10: ids beyond 2^53 would collapse into one id once read as floats."""
+    p = tmp_path / "gt.txt"
+    p.write_text("1,100000000000000000001,1,1,5,5,1,1,1\n1,100000000000000000002,9,9,5,5,1,1,1\n")
+    with pytest.raises(DatasetFormatError, match=r"gt.txt:1: ids are integers below 2\^53"):
+        read_mot(p)
+
+
+def test_an_empty_ground_truth_scores_nothing(tmp_path):
+    """Reliability D31: an empty gt.txt gave MOTA -37; now the accuracy metrics are undefined."""
+    from robopercept.eval.mot import evaluate_mot
+
+    (tmp_path / "gt.txt").write_text("")
+    (tmp_path / "t.txt").write_text("1,1,1,1,5,5,1,-1,-1,-1\n2,1,2,1,5,5,1,-1,-1,-1\n")
+    m = evaluate_mot(read_mot(tmp_path / "gt.txt"), read_mot(tmp_path / "t.txt"), 2)
+    assert np.isnan(m["mota"]) and np.isnan(m["idf1"]) and m["num_gt_dets"] == 0

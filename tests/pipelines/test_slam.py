@@ -52,3 +52,13 @@ def test_cli_slam_on_mrclam_and_bad_robot(tmp_path: Path) -> None:
     m = json.loads((out / "metrics.json").read_text())
     assert m["ate_rmse_m"] < 0.2 and m["meta"]["landmark_swap_fixed"] is True
     assert main(["slam", str(d), "--robot", "9", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+
+
+def test_loader_counters_reach_metrics(tmp_path: Path) -> None:
+    """Reliability D15: the MRCLAM loader's drop counters are written to metrics.json."""
+    d = need_dataset("mrclam") / "MRCLAM_Dataset1"
+    run = run_slam_pipeline(d, out=tmp_path / "o", method="dead-reckoning", robot=2)
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    loader = {k: v for k, v in m.items() if k.startswith("loader_")}
+    assert loader and set(loader) == {f"loader_{k}" for k in run.truth.counters}
+    assert "loader_measurements_out_of_order" in loader

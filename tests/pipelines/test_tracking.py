@@ -87,3 +87,24 @@ def test_track_video_and_default(tmp_path):
     assert np.all(
         np.abs(lm["bearing"]) < 1.0
     )  # simulated camera: bearings within the field of view
+
+
+def test_detections_outside_the_image_are_dropped_and_counted(tmp_path):
+    """Reliability D31: det.txt rows wholly outside the image no longer become tracks."""
+    seq_dir = tmp_path / "SEQ"
+    _mot_folder(seq_dir, frames=20)
+    assert (
+        main(["track", str(seq_dir), "--detector", "det", "--out", str(tmp_path / "a"), "--quiet"])
+        == 0
+    )
+    det = seq_dir / "det" / "det.txt"
+    extra = [f"{f},-1,{5000 + f},{4000},40,40,0.99,-1,-1,-1" for f in range(1, 21)]
+    det.write_text(det.read_text() + "\n".join(extra) + "\n")
+    assert (
+        main(["track", str(seq_dir), "--detector", "det", "--out", str(tmp_path / "b"), "--quiet"])
+        == 0
+    )
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert b["detections_outside_image"] == 20 and a["detections_outside_image"] == 0
+    assert b["mota"] == a["mota"] and b["idf1"] == a["idf1"]

@@ -238,9 +238,15 @@ def evaluate_mot(
             raise InvalidInputError("tracker: expected a MotTable of tracker results")
         seq = sequence_from_tables(gt, tracker, num_frames)
     out: dict[str, float] = {}
-    out.update(_clear(seq))
-    out.update(_identity(seq))
-    out.update(_hota(seq))
+    if seq.num_gt_dets == 0:
+        # no ground-truth box to score against (an empty or all-ignored gt.txt): every
+        # accuracy metric is undefined, not a number like MOTA = -37 (reliability D31)
+        nan = float("nan")
+        out.update({k: nan for k in ("mota", "motp", "idf1", "hota", "deta", "assa")})
+    else:
+        out.update(_clear(seq))
+        out.update(_identity(seq))
+        out.update(_hota(seq))
     out["num_gt_ids"] = seq.num_gt_ids
     out["num_tracker_ids"] = seq.num_tracker_ids
     out["num_gt_dets"] = seq.num_gt_dets

@@ -117,6 +117,9 @@ def read_mot(path: str | os.PathLike[str]) -> MotTable:
             raise DatasetFormatError(f"negative box width/height in {s!r}", p, n)
         if vals[0] < 1 or vals[0] != int(vals[0]):
             raise DatasetFormatError(f"frame numbers are 1-based integers, got {parts[0]!r}", p, n)
+        if abs(vals[1]) >= 2**53 or vals[0] >= 2**53 or vals[1] != int(vals[1]):
+            # beyond 2^53 ids cannot be told apart once read (reliability D10)
+            raise DatasetFormatError(f"ids are integers below 2^53, got {parts[1]!r}", p, n)
         vals += [1.0, 1.0, 1.0][: max(0, 9 - len(vals))]
         if len(parts) < 7:
             vals[6] = 1.0

@@ -131,6 +131,9 @@ def slam_metrics(log: SlamLog, res: SlamResult) -> dict[str, float]:
     m["landmarks_mapped"] = len(res.landmarks) if slam else 0
     for k, v in res.counters.items():
         m[f"count_{k}"] = v
+    # what the dataset loader dropped or repaired (out-of-order rows, unknown barcodes, ...)
+    for k, v in log.counters.items():
+        m[f"loader_{k}"] = v
     return m
 
 

@@ -21,6 +21,7 @@ from robopercept.track.landmarks import LandmarkTable
 from robopercept.track.mot import MultiObjectTracker, TrackerConfig
 from robopercept.types import Detections, Frame, Tracks
 from robopercept.viz import Report, new_figure, save_figure
+from robopercept.viz.annotate import draw_boxes, id_colour
 
 __all__ = ["DETECTORS", "run_tracking"]
 
@@ -84,30 +85,26 @@ def _detections(
 
 
 def _annotate(img: np.ndarray, tracks: Tracks) -> np.ndarray:
-    import cv2
+    """The frame with each track's box and id in its identity colour."""
+    ids = [int(t) for t in tracks.track_id]
+    return draw_boxes(img, tracks.xyxy, [str(t) for t in ids], [id_colour(t) for t in ids])
 
-    out = img.copy()
-    for k in range(len(tracks)):
-        tid = int(tracks.track_id[k])
-        color = tuple(
-            int(c)
-            for c in cv2.cvtColor(np.uint8([[[(tid * 37) % 180, 230, 255]]]), cv2.COLOR_HSV2BGR)[
-                0, 0
-            ]
-        )
-        x1, y1, x2, y2 = np.round(tracks.xyxy[k]).astype(int)
-        cv2.rectangle(out, (x1, y1), (x2, y2), color, 2)
-        cv2.putText(
-            out,
-            str(tid),
-            (x1, max(12, y1 - 4)),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.5,
-            color,
-            1,
-            cv2.LINE_AA,
-        )
-    return out
+
+def _clip_to_image(d: Detections, size: tuple[int, int]) -> tuple[Detections, int]:
+    """Boxes clipped to the image; boxes with no area inside it dropped (and counted): public
+    detection files hold such rows, and tracking them costs accuracy (reliability D31)."""
+    if not len(d):
+        return d, 0
+    w, h = size
+    xy = d.xyxy.copy()
+    xy[:, [0, 2]] = np.clip(xy[:, [0, 2]], 0, w)
+    xy[:, [1, 3]] = np.clip(xy[:, [1, 3]], 0, h)
+    keep = (xy[:, 2] > xy[:, 0]) & (xy[:, 3] > xy[:, 1])
+    if keep.all() and np.array_equal(xy, d.xyxy):
+        return d, 0
+    out = d[keep]
+    out.xyxy = xy[keep]
+    return out, int((~keep).sum())
 
 
 @staged()
@@ -159,13 +156,14 @@ def run_tracking(
     frames_out, tracks_out, frame_ids = [], [], []
     files: dict[str, Path] = {}
     samples: list[tuple[int, bytes]] = []
-    n_live_max = 0
+    n_live_max = outside = 0
     size = src.size
     for fr in src:
         f, img = fr.index, fr.image
         size = size or fr.size
         frame_ids.append(f"{f} {fr.frame_id}")
-        dets = det_fn(fr)
+        dets, dropped = _clip_to_image(det_fn(fr), fr.size)
+        outside += dropped
         tr = tracker.update(dets, img)
         n_live_max = max(n_live_max, tracker.num_live)
         frames_out.append(f)
@@ -196,6 +194,7 @@ def run_tracking(
     metrics: dict[str, float] = {
         "frames": len(frames_out),
         "bad_frames": src.bad_frames,
+        "detections_outside_image": outside,
         "tracks": len(np.unique(result.id)),
         "max_live_tracks": n_live_max,
     }

@@ -109,6 +109,17 @@ def test_mrclam_malformed_line_names_file_and_line(tmp_path: Path, mrclam1: Path
         load_mrclam(d, 2)
     with pytest.raises(InvalidInputError, match="robot: expected one of"):
         load_mrclam(d, 7)
+    # reliability D14: a duplicate barcode (it made a robot a landmark) and a fractional one
+    bc = d / "Barcodes.dat"
+    original = bc.read_text()
+    bc.write_text(original + "99 14\n")
+    with pytest.raises(
+        DatasetFormatError, match=r"Barcodes.dat: barcode 14 is listed more than once"
+    ):
+        load_mrclam(d, 1)
+    bc.write_text(original + "7.5 99\n")
+    with pytest.raises(DatasetFormatError, match=r"must be integers, got \[7.5, 99.0\]"):
+        load_mrclam(d, 1)
 
 
 def test_victoria_park() -> None:

@@ -50,6 +50,23 @@ def _rebuild_time(t: np.ndarray) -> np.ndarray:
     return 0.02 * np.arange(len(t))
 
 
+def _check_barcodes(bc: np.ndarray, path: Path) -> None:
+    """Subjects and barcodes are integers and each appears once (reliability D14: a duplicate
+    barcode silently turned a robot into a landmark, a fractional one was truncated)."""
+    frac = np.flatnonzero(np.any(bc != np.round(bc), axis=1))
+    if frac.size:
+        raise DatasetFormatError(
+            f"subject and barcode must be integers, got {bc[frac[0]].tolist()} (row {frac[0] + 1})",
+            path,
+        )
+    for col, what in ((0, "subject"), (1, "barcode")):
+        vals, counts = np.unique(bc[:, col], return_counts=True)
+        if np.any(counts > 1):
+            raise DatasetFormatError(
+                f"{what} {int(vals[counts > 1][0])} is listed more than once", path
+            )
+
+
 def load_mrclam(
     path: str | os.PathLike[str],
     robot: int = 1,
@@ -68,7 +85,10 @@ def load_mrclam(
     robots = mrclam_robots(root)
     if robot not in robots:
         raise InvalidInputError(f"robot: expected one of {robots} in {root}, got {robot}")
-    bc = read_numeric_table(_file(root, "Barcodes"), 2).astype(np.int64)  # type: ignore[arg-type]
+    bc_path = _file(root, "Barcodes")
+    bc_raw = read_numeric_table(bc_path, 2)  # type: ignore[arg-type]
+    _check_barcodes(bc_raw, bc_path)  # type: ignore[arg-type]
+    bc = bc_raw.astype(np.int64)
     lg = read_numeric_table(_file(root, "Landmark_Groundtruth"), 5)  # type: ignore[arg-type]
     odo_path = _file(root, f"Robot{robot}_Odometry")
     odo = read_numeric_table(odo_path, 3)  # type: ignore[arg-type]
