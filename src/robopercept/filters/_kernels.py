@@ -140,6 +140,21 @@ def update(x, P, y, H, R, gate, floor):
 
 
 @_jit
+def prediction_ok(x, P, Q):
+    """True when ``x`` and ``P`` are finite and ``Q`` has no negative variance."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    for i in range(P.shape[0]):
+        if Q[i, i] < 0.0:
+            return False
+        for j in range(P.shape[1]):
+            if not np.isfinite(P[i, j]):
+                return False
+    return True
+
+
+@_jit
 def kf_predict(x, P, F, Q):
     return _av(F, x), predict_cov(P, F, Q)
 

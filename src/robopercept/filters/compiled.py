@@ -35,7 +35,14 @@ STATUS = (
     Status.SKIPPED_NONFINITE,
 )
 
-_KERNELS = ("predict_cov", "update_step", "kf_predict_step", "kf_update_step", "KernelTypeError")
+_KERNELS = (
+    "predict_cov",
+    "update_step",
+    "kf_predict_step",
+    "kf_update_step",
+    "prediction_ok",
+    "KernelTypeError",
+)
 
 AVAILABLE = os.environ.get("ROBOPERCEPT_NO_NUMBA", "") in ("", "0") and available("numba")
 
@@ -58,5 +65,6 @@ def _build() -> None:
         update_step=k.update,
         kf_predict_step=k.kf_predict,
         kf_update_step=k.kf_update,
+        prediction_ok=k.prediction_ok,
         KernelTypeError=numba.core.errors.TypingError,
     )

@@ -53,6 +53,8 @@ def ekf_predict(
         # an array type the kernel was not compiled for falls through to numpy below
         with contextlib.suppress(compiled.KernelTypeError):
             Pn = compiled.predict_cov(P, Fx, Q)
+            if compiled.prediction_ok(xn, Pn, Q):
+                return xn, Pn
     if Pn is None:
         Pn = Fx.dot(P).dot(Fx.T)
         Pn += Q

@@ -96,7 +96,7 @@ def check_prediction(x: np.ndarray, P: np.ndarray, Q: np.ndarray) -> None:
     """Raise when a prediction produced NaN/Inf (from ``f(x)``, ``F`` or ``Q``) or ``Q`` has a
     negative variance: a filter must not carry on silently with a broken model (reliability
     D3/D4). Costs one sum per array (about a microsecond)."""
-    if not math.isfinite(float(x.sum()) + float(P.sum())):
+    if not math.isfinite(float(np.sum(x)) + float(np.sum(P))):
         raise InvalidInputError(
             "predict: the predicted state or covariance has NaN/Inf (check f(x), F and Q)"
         )

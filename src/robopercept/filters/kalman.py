@@ -88,7 +88,8 @@ class KalmanFilter:
         if compiled.AVAILABLE and n <= compiled.MAX_DIM and F.shape == Q.shape == (n, n):
             try:
                 x, P = compiled.kf_predict_step(self.x, self.P, F, Q)
-                check_prediction(x, P, Q)
+                if not compiled.prediction_ok(x, P, Q):
+                    check_prediction(x, P, Q)  # raises, naming the problem
                 self.x, self.P = x, P
                 return
             except compiled.KernelTypeError:
