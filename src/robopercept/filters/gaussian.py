@@ -96,11 +96,13 @@ def check_prediction(x: np.ndarray, P: np.ndarray, Q: np.ndarray) -> None:
     """Raise when a prediction produced NaN/Inf (from ``f(x)``, ``F`` or ``Q``) or ``Q`` has a
     negative variance: a filter must not carry on silently with a broken model (reliability
     D3/D4). Costs one sum per array (about a microsecond)."""
-    if not math.isfinite(float(np.sum(x)) + float(np.sum(P))):
+    # (Python sums over tolist(): a third of numpy's call overhead on a filter's small arrays)
+    x, P = np.asarray(x), np.asarray(P)
+    if not math.isfinite(sum(x.ravel().tolist()) + sum(P.ravel().tolist())):
         raise InvalidInputError(
             "predict: the predicted state or covariance has NaN/Inf (check f(x), F and Q)"
         )
-    if Q.diagonal().min() < 0:
+    if min(Q.diagonal().tolist()) < 0:
         raise InvalidInputError(
             f"Q: expected a positive semi-definite process noise, got diagonal {Q.diagonal().tolist()}"
         )

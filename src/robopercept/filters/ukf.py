@@ -8,6 +8,7 @@ root escalates jitter when Cholesky fails instead of raising (a known failure of
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -157,7 +158,7 @@ def ukf_update(
     S = symmetrize((dz * Wc[:, None]).T @ dz + R)
     Pxz = (dx * Wc[:, None]).T @ dz
     y = residual(z[None], zm)[0] if residual else z - zm
-    if not np.isfinite(y).all() or not np.isfinite(S).all():  # h(sigmas) gave NaN/Inf
+    if not math.isfinite(sum(y.tolist()) + sum(S.ravel().tolist())):  # h(sigmas) gave NaN/Inf
         return UpdateResult(x, P, y, S, np.nan, SKIPPED_NONFINITE)
     Si = spd_inverse(S)
     if Si is None:
