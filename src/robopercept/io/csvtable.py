@@ -60,6 +60,8 @@ def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
     """
     p = Path(path)
     text = read_text(p)
+    if not any(line.split("#", 1)[0].strip() for line in text.splitlines()):
+        return np.zeros((0, ncols))  # only comments or blank lines (numpy would warn)
     try:
         out = np.loadtxt(text.splitlines(), comments="#", dtype=np.float64, ndmin=2)
     except ValueError:

@@ -120,6 +120,10 @@ def test_mrclam_malformed_line_names_file_and_line(tmp_path: Path, mrclam1: Path
     bc.write_text(original + "7.5 99\n")
     with pytest.raises(DatasetFormatError, match=r"must be integers, got \[7.5, 99.0\]"):
         load_mrclam(d, 1)
+    bc.write_text(original)
+    (d / "Landmark_Groundtruth.dat").write_text("# only a comment\n")  # D24
+    with pytest.raises(DatasetFormatError, match=r"Landmark_Groundtruth.dat: no landmark rows"):
+        load_mrclam(d, 1)
 
 
 def test_victoria_park() -> None:
@@ -145,3 +149,44 @@ def test_victoria_park_malformed(tmp_path: Path) -> None:
     p.write_text("ODOMETRY 0 1 0.1 0 0\nFOO 1 2\n")
     with pytest.raises(DatasetFormatError, match=r":2: unknown record 'FOO'"):
         load_victoria_park(p)
+
+
+def test_broken_simulated_runs_name_the_file(tmp_path: Path) -> None:
+    """Reliability D25: meta.json not an object, a truncated scans.npz and inconsistent arrays."""
+    from robopercept.cli.main import main
+    from robopercept.io.datasets.simulated import load_simulated
+
+    r = tmp_path / "r"
+    assert (
+        main(
+            [
+                "sim",
+                "--steps",
+                "10",
+                "--image-every",
+                "0",
+                "--no-pinhole",
+                "--out",
+                str(r),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    meta = (r / "meta.json").read_text()
+    (r / "meta.json").write_text("[1, 2, 3]")
+    with pytest.raises(DatasetFormatError, match=r"meta.json: expected a JSON object, got list"):
+        load_simulated(r)
+    (r / "meta.json").write_text(meta)
+    good = (r / "scans.npz").read_bytes()
+    (r / "scans.npz").write_bytes(good[: len(good) // 2])
+    with pytest.raises(DatasetFormatError, match=r"scans.npz: not a valid .npz"):
+        load_simulated(r)
+    import io
+
+    with np.load(io.BytesIO(good)) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["range"] = arrays["range"][:, :3]
+    np.savez(r / "scans.npz", **arrays)
+    with pytest.raises(DatasetFormatError, match=r"scans.npz: range has shape"):
+        load_simulated(r)

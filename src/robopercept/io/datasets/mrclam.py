@@ -89,7 +89,10 @@ def load_mrclam(
     bc_raw = read_numeric_table(bc_path, 2)  # type: ignore[arg-type]
     _check_barcodes(bc_raw, bc_path)  # type: ignore[arg-type]
     bc = bc_raw.astype(np.int64)
-    lg = read_numeric_table(_file(root, "Landmark_Groundtruth"), 5)  # type: ignore[arg-type]
+    lg_path = _file(root, "Landmark_Groundtruth")
+    lg = read_numeric_table(lg_path, 5)  # type: ignore[arg-type]
+    if len(lg) == 0:  # reliability D24
+        raise DatasetFormatError("no landmark rows (subject x y sd_x sd_y)", lg_path)
     odo_path = _file(root, f"Robot{robot}_Odometry")
     odo = read_numeric_table(odo_path, 3)  # type: ignore[arg-type]
     meas = read_numeric_table(_file(root, f"Robot{robot}_Measurement"), 4)  # type: ignore[arg-type]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,7 +54,7 @@ def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
             return {k: z[k] for k in keys}
     except FileNotFoundError:
         raise DatasetFormatError("file is missing", path) from None
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise DatasetFormatError(f"not a valid .npz ({exc})", path) from None
 
 
@@ -68,6 +69,10 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
         raise DatasetFormatError("meta.json is missing: not a robopercept sim run", p) from None
     except json.JSONDecodeError as exc:
         raise DatasetFormatError(f"invalid JSON: {exc.msg}", p / "meta.json", exc.lineno) from None
+    if not isinstance(meta, dict):
+        raise DatasetFormatError(
+            f"expected a JSON object, got {type(meta).__name__}", p / "meta.json"
+        )
     kind = meta.get("kind")
     camera = load_camera(p / "camera.yaml")
     if kind == "flyby":
@@ -95,6 +100,12 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
         "true_id": m[:, 4].astype(np.int64),
     }
     sc = _npz(p / "scans.npz", ("stamp", "bearing", "range", "true_range"))
+    n_b = len(sc["bearing"])
+    if sc["range"].ndim != 2 or sc["range"].shape != (len(sc["stamp"]), n_b):
+        raise DatasetFormatError(
+            f"range has shape {sc['range'].shape}, expected (stamps, bearings) = ({len(sc['stamp'])}, {n_b})",
+            p / "scans.npz",
+        )
     var = float(meta.get("laser", {}).get("sigma", 0.0)) ** 2
     max_r = float(meta.get("laser", {}).get("max_range", np.inf))
     scans = [
