@@ -245,3 +245,15 @@ def test_broken_models_are_not_silently_filtered() -> None:
             KalmanFilter(np.zeros(2), bad_P)
     with pytest.raises(InvalidInputError, match="NaN"):
         KalmanFilter(np.array([np.nan, 0.0]), np.eye(2))
+
+
+def test_sigma_point_parameters_are_checked():
+    """Reliability D30: alpha 0 or n 0 divided by zero inside the first predict."""
+    for bad in (
+        {"n": 0},
+        {"n": 2, "alpha": 0.0},
+        {"n": 2, "beta": float("nan")},
+        {"n": 1, "kappa": -1.0},
+    ):
+        with pytest.raises(InvalidInputError, match="MerweSigmaPoints"):
+            MerweSigmaPoints(**bad)

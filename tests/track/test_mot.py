@@ -161,3 +161,17 @@ def test_tracker_config_rejects_bad_thresholds():
     for bad in ({"high_score": -1.0}, {"low_score": 0.6, "high_score": 0.5}, {"min_hits": 0}):
         with pytest.raises(InvalidInputError, match="TrackerConfig"):
             TrackerConfig(**bad)
+
+
+def test_a_flood_of_detections_is_capped():
+    """Reliability D28: 10^4 boxes in one frame are cut to the best max_detections (counted),
+    so a frame costs bounded time and memory."""
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 5000, (10_000, 2))
+    d = Detections(np.column_stack([xy, xy + 10]), score=rng.uniform(0.6, 1, 10_000))
+    trk = MultiObjectTracker(TrackerConfig(min_hits=1, max_detections=500))
+    out = trk.update(d)
+    assert trk.dropped_detections == 9_500 and len(out) == 500
+    assert out.score.min() >= np.sort(d.score)[-500] - 1e-12  # the best ones kept
+    with pytest.raises(InvalidInputError, match="max_detections"):
+        TrackerConfig(max_detections=0)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array
 from robopercept.filters.gaussian import (
     GATED,
@@ -70,6 +71,23 @@ class MerweSigmaPoints:
     alpha: float = 1.0
     beta: float = 2.0
     kappa: float = 0.0
+
+    def __post_init__(self) -> None:
+        # reliability D30: n = 0 or alpha = 0 divided by zero deep inside the first predict
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
+            raise InvalidInputError(
+                f"MerweSigmaPoints.n: expected a state dimension >= 1, got {self.n!r}"
+            )
+        for name in ("alpha", "beta", "kappa"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise InvalidInputError(
+                    f"MerweSigmaPoints.{name}: expected a finite number, got {v!r}"
+                )
+        if self.alpha <= 0 or self.n + self.kappa <= 0:
+            raise InvalidInputError(
+                f"MerweSigmaPoints: expected alpha > 0 and n + kappa > 0, got alpha={self.alpha}, n + kappa={self.n + self.kappa}"
+            )
 
     @property
     def lam(self) -> float:

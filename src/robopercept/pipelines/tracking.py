@@ -195,6 +195,7 @@ def run_tracking(
         "frames": len(frames_out),
         "bad_frames": src.bad_frames,
         "detections_outside_image": outside,
+        "detections_over_cap": tracker.dropped_detections,
         "tracks": len(np.unique(result.id)),
         "max_live_tracks": n_live_max,
     }

@@ -55,8 +55,16 @@ class TrackerConfig:
     std_position: float = 1.0 / 20
     std_velocity: float = 1.0 / 160
     hist_bins: tuple[int, int] = (16, 4)
+    #: detections per frame beyond this are dropped, lowest scores first, and counted in
+    #: ``MultiObjectTracker.dropped_detections``: the association is quadratic in their number
+    #: (10^4 boxes in one frame took 28 s and 6 GB; reliability D28)
+    max_detections: int = 2000
 
     def __post_init__(self) -> None:
+        if self.max_detections < 1:
+            raise InvalidInputError(
+                f"TrackerConfig: expected max_detections >= 1, got {self.max_detections}"
+            )
         if not (0 <= self.low_score <= self.high_score <= 1 + 1e-9 and self.high_score > 0):
             raise InvalidInputError(
                 f"TrackerConfig: expected 0 <= low_score <= high_score, got {self.low_score}, {self.high_score}"
@@ -140,6 +148,7 @@ class MultiObjectTracker:
         self._next_uid = 0
         self._next_pid = 1
         self.frame = 0
+        self.dropped_detections = 0
         dt = 1.0
         self._F = np.eye(8)
         self._F[:4, 4:] = dt * np.eye(4)
@@ -170,6 +179,10 @@ class MultiObjectTracker:
         c = self.config
         s = self._s
         self.frame += 1
+        if len(detections) > c.max_detections:
+            top = np.sort(np.argsort(-detections.score, kind="stable")[: c.max_detections])
+            self.dropped_detections += len(detections) - len(top)
+            detections = detections[top]
         if len(s.uid):  # 1. predict
             s.mean, s.cov = kf_predict(s.mean, s.cov, self._F, self._noise(s.mean[:, 3], True))
             s.mean[:, 2:4] = np.maximum(s.mean[:, 2:4], 1e-3)
