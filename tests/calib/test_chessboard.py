@@ -191,3 +191,21 @@ def test_hostile_image_files_are_rejected_with_a_reason(tmp_path, views):
     assert "not a regular file" in reasons["fifo.png"]
     assert "truncated JPEG" in reasons["cut.jpg"]
     assert "not decodable" in reasons["bomb.png"] or "pixel limit" in reasons["bomb.png"]
+
+
+def test_points_and_intrinsics_that_do_not_fit_the_image(views):
+    """Reliability D17/D29: corners outside the declared image size, a NaN corner (named) and
+    a principal point far outside the image are refused."""
+    from robopercept.calib import calibrate_from_points
+    from robopercept.calib.synthetic import board_object_points
+    from robopercept.camera import PinholeCamera
+
+    obj = board_object_points((9, 6), 0.025)
+    pts = [c.copy() for c in views.corners[:5]]
+    with pytest.raises(InvalidInputError, match=r"outside the 64x48 image_size"):
+        calibrate_from_points(obj, pts, (64, 48))
+    pts[2][7] = np.nan
+    with pytest.raises(InvalidInputError, match=r"view\[2\]: image point 7 is not finite"):
+        calibrate_from_points(obj, pts, (640, 480))
+    with pytest.raises(InvalidInputError, match="principal point"):
+        PinholeCamera([[500.0, 0, -5000], [0, 500.0, 99999], [0, 0, 1]], np.zeros(5), (640, 480))

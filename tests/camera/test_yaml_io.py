@@ -87,16 +87,17 @@ def test_malformed_files(tmp_path):
 @given(
     st.floats(50, 5000),
     st.floats(50, 5000),
-    st.floats(0, 2000),
-    st.floats(0, 2000),
+    st.floats(0, 1),
+    st.floats(0, 1),
     st.lists(st.floats(-1, 1), min_size=5, max_size=5),
     st.integers(1, 8000),
     st.integers(1, 8000),
 )
-def test_yaml_round_trip_property(fx, fy, cx, cy, dist, w, h):
+def test_yaml_round_trip_property(fx, fy, u, v, dist, w, h):
     import tempfile
     from pathlib import Path
 
+    cx, cy = u * w, v * h  # principal points inside the image (far outside ones are refused)
     cam = PinholeCamera([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dist, (w, h))
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "c.yaml"

@@ -127,3 +127,20 @@ def test_truncated_and_oversized_images_are_named_not_decoded(tmp_path) -> None:
     why = dict(src.bad)
     assert "truncated JPEG" in why["b_cut.jpg"] and "truncated PNG" in why["c_cut.png"]
     assert why["d_bomb.png"].startswith(("not decodable", "not a decodable"))
+
+
+def test_a_truncated_video_counts_its_missing_frames(tmp_path) -> None:
+    """Reliability D11: a 30-frame video cut in half reads its first frames and names the
+    rest as undecodable instead of reporting success."""
+    vid = tmp_path / "v.avi"
+    wr = cv2.VideoWriter(str(vid), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for k in range(30):
+        wr.write(_img(64, 48, 8 * k))
+    wr.release()
+    data = vid.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 2])
+    src = open_source(cut)
+    good = list(src)
+    assert 0 < len(good) < 30 and len(good) + src.bad_frames == 30
+    assert all(why == "undecodable video frame" for _, why in src.bad)

@@ -283,9 +283,19 @@ def calibrate_from_points(
     if obj.ndim != 2 or obj.shape[1] != 3:
         raise InvalidInputError(f"object_points: expected shape (K, 3), got {obj.shape}")
     imgs = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in image_points]
+    w, h = (int(v) for v in image_size)
     for n, p in zip(names, imgs, strict=True):
-        if len(p) != len(obj) or not np.all(np.isfinite(p)):
-            raise InvalidInputError(f"{n}: expected {len(obj)} finite image points, got {len(p)}")
+        if len(p) != len(obj):
+            raise InvalidInputError(f"{n}: expected {len(obj)} image points, got {len(p)}")
+        if not np.all(np.isfinite(p)):  # reliability D29: say which point
+            k = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
+            raise InvalidInputError(f"{n}: image point {k} is not finite: {p[k].tolist()}")
+        out = (p[:, 0] < -0.5) | (p[:, 0] > w - 0.5) | (p[:, 1] < -0.5) | (p[:, 1] > h - 0.5)
+        if out.any():  # reliability D17: points of a bigger image than image_size says
+            k = int(np.flatnonzero(out)[0])
+            raise InvalidInputError(
+                f"{n}: image point {k} at {p[k].round(1).tolist()} px is outside the {w}x{h} image_size"
+            )
     if len(imgs) < min_views:
         raise CalibrationError(f"need at least {min_views} views, got {len(imgs)}")
     rejected: list[tuple[str, str]] = []
@@ -324,6 +334,10 @@ def calibrate_from_points(
         except cv2.error as exc:
             raise CalibrationError(
                 f"OpenCV calibration failed: {str(exc).strip().splitlines()[-1]}"
+            ) from None
+        except InvalidInputError as exc:  # e.g. a principal point far outside the image
+            raise CalibrationError(
+                f"calibration diverged ({exc}): add views with more tilt and coverage"
             ) from None
         per_view = per_view.ravel()
         if not reject_outliers or attempt == 1:

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array
 
-__all__ = ["KCamera", "check_K", "check_size"]
+__all__ = ["KCamera", "check_K", "check_principal_point", "check_size"]
 
 
 def check_size(size: object) -> tuple[int, int]:
@@ -39,6 +39,17 @@ def check_K(K: ArrayLike) -> np.ndarray:
             f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}"
         )
     return K.copy()
+
+
+def check_principal_point(K: np.ndarray, size: tuple[int, int]) -> None:
+    """Refuse a principal point more than one image size outside the image (reliability D17:
+    ``cx = -5000`` on a 640 px image is a typo or another camera's file, not a lens)."""
+    w, h = size
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    if not (-w <= cx <= 2 * w and -h <= cy <= 2 * h):
+        raise InvalidInputError(
+            f"K: principal point ({cx:g}, {cy:g}) px is far outside the {w}x{h} image (expected within one image size of it)"
+        )
 
 
 class KCamera:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robopercept.camera._base import KCamera, check_K, check_size
+from robopercept.camera._base import KCamera, check_K, check_principal_point, check_size
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array, as_points
 
@@ -59,6 +59,7 @@ class FisheyeCamera(KCamera):
         if D.shape != (4,):
             raise InvalidInputError(f"D: expected (k1, k2, k3, k4), got {len(D)} coefficients")
         self._K, self._D, self._size, self.name = check_K(K), D.copy(), check_size(size), str(name)
+        check_principal_point(self._K, self._size)
         self._theta_max = _max_theta(self._D)
 
     # properties -----------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robopercept.camera._base import KCamera, check_K, check_size
+from robopercept.camera._base import KCamera, check_K, check_principal_point, check_size
 from robopercept.camera.distortion import (
     distort,
     distort_jacobians,
@@ -59,6 +59,7 @@ class PinholeCamera(KCamera):
         self._K = check_K(K)
         self._dist = _check_dist(dist)
         self._size = check_size(size)
+        check_principal_point(self._K, self._size)
         self.name = str(name)
         self._r2max = max_valid_radius2(self._dist)
         self._remap_cache: dict[Any, tuple[np.ndarray, np.ndarray, PinholeCamera]] = {}

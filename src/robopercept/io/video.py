@@ -211,19 +211,19 @@ def _video_source(target: str | int, name: str) -> ImageSource:
         c = cv2.VideoCapture(target)
         k = misses = 0
         try:
-            while misses < MAX_VIDEO_MISSES:
+            while is_camera or n == 0 or k < n:
                 ok, img = c.read()
                 k += 1
                 if not ok:
-                    if not is_camera and (n == 0 or c.get(cv2.CAP_PROP_POS_FRAMES) >= n):
-                        break  # the end of the file
+                    if not is_camera and n == 0:
+                        break  # unknown length: the end of the file
                     misses += 1
                     src.bad.append((f"frame_{k:06d}", "undecodable video frame"))
+                    if misses >= MAX_VIDEO_MISSES and is_camera:
+                        break  # the camera stopped delivering
                     continue
                 misses = 0
                 yield Frame(img, (k - 1) / rate, f"frame_{k:06d}", src.camera, k)
-            if not is_camera and n and k - 1 < n:
-                src.bad.append((name, f"stream ended after {k - 1} of {n} frames"))
         finally:
             c.release()
 
