@@ -78,6 +78,18 @@ def test_minimal_world(tmp_path):
             ROOM + "landmarks:\n  - {id: 1, xy: [2, 2]}\n  - {id: 1, xy: [3, 2]}\n",
             r"w\.yaml:10: landmarks\[1\]\.id: duplicate landmark id 1",
         ),
+        (  # reliability D34: -1 is the "unknown" id of every log
+            ROOM + "landmarks:\n  - {id: -1, xy: [2, 2]}\n",
+            r"w\.yaml:9: landmarks\[0\]\.id: expected an id in 0 \.\. 2\^53 - 1, got -1",
+        ),
+        (  # reliability D34: a 1.6 KB alias bomb is refused at once
+            "a: &a [x, x, x, x, x, x, x, x, x]\n"
+            + "".join(
+                f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join(['*' + chr(97 + k)] * 9)}]\n"
+                for k in range(8)
+            ),
+            r"invalid YAML: expands to more than 100000 values through aliases",
+        ),
     ],
 )
 def test_bad_world_files(tmp_path, text, pattern):

@@ -19,8 +19,30 @@ class MarkedDict(dict):
     lines: dict[str, int]
 
 
+#: nodes a world document may expand to (aliases counted every time they are used): a 1.6 KB
+#: "billion laughs" file of nine levels of nine aliases cost 17 s of CPU before the world was
+#: rejected (reliability D34); the packaged worlds have a few hundred
+MAX_NODES = 100_000
+
+
 class _Loader(yaml.SafeLoader):
     pass
+
+
+def _expanded_size(data: Any, limit: int) -> int:
+    """Number of nodes of ``data`` with shared (aliased) parts counted at each use, stopping
+    as soon as it exceeds ``limit``."""
+    n, stack = 0, [data]
+    while stack:
+        x = stack.pop()
+        n += 1
+        if n > limit:
+            return n
+        if isinstance(x, dict):
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            stack.extend(x)
+    return n
 
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> MarkedDict:
@@ -83,5 +105,9 @@ def load_marked(path: str | Path, text: str | None = None) -> tuple[Any, Where]:
         raise InvalidInputError(f"{p}:{line}: invalid YAML: {exc.problem}") from None
     except yaml.YAMLError as exc:
         raise InvalidInputError(f"{p}: invalid YAML: {exc}") from None
+    if _expanded_size(data, MAX_NODES) > MAX_NODES:
+        raise InvalidInputError(
+            f"{p}: invalid YAML: expands to more than {MAX_NODES} values through aliases (an alias bomb?)"
+        )
     root = Where(p, data if isinstance(data, MarkedDict) else None)
     return data, root

@@ -379,6 +379,8 @@ def _parse(data: Any, root: Where) -> World:
         n = _keys(n, wh, ("id", "xy"), ("radius", "height", "color"))
         if not isinstance(n["id"], int) or isinstance(n["id"], bool):
             raise wh.error(f"expected an integer id, got {n['id']!r}", "id")
+        if not 0 <= n["id"] < 2**53:  # -1 means "unknown" in every log (reliability D34)
+            raise wh.error(f"expected an id in 0 .. 2^53 - 1, got {n['id']}", "id")
         if n["id"] in ids:
             raise wh.error(f"duplicate landmark id {n['id']}", "id")
         ids.append(n["id"])
