@@ -24,7 +24,11 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/camera/_base.py \
 	src/robopercept/testing/camera_contract.py \
 	src/robopercept/testing/detector_contract.py \
-	src/robopercept/viz/annotate.py
+	src/robopercept/viz/annotate.py \
+	src/robopercept/testing/filter_contract.py \
+	src/robopercept/testing/tracker_contract.py \
+	src/robopercept/core/rundir.py \
+	src/robopercept/cli/_types.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.

@@ -91,7 +91,11 @@ def test_degenerate_inputs_and_jitter():
     gp = GaussianProcessRegressor(noise_var=1e-20, optimize=False, normalize_y=False).fit(
         dup, np.repeat(Y[:5], 4)
     )
-    assert "jitter" in gp.status_ and np.all(np.isfinite(gp.predict(X[:5])))
+    assert (
+        gp.status_ == "repaired_covariance"
+        and "jitter" in gp.status_message_
+        and np.all(np.isfinite(gp.predict(X[:5])))
+    )
     const = GaussianProcessRegressor().fit(X[:20], np.full(20, 3.0))
     np.testing.assert_allclose(const.predict(X[20:30]), 3.0, atol=1e-6)
     one = GaussianProcessRegressor().fit(X[:1], Y[:1])

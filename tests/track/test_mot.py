@@ -175,3 +175,10 @@ def test_a_flood_of_detections_is_capped():
     assert out.score.min() >= np.sort(d.score)[-500] - 1e-12  # the best ones kept
     with pytest.raises(InvalidInputError, match="max_detections"):
         TrackerConfig(max_detections=0)
+
+
+def test_tracker_contract():
+    from robopercept.testing import check_tracker
+
+    check_tracker(lambda: MultiObjectTracker(TrackerConfig(min_hits=2)))
+    check_tracker(lambda: MultiObjectTracker(TrackerConfig(min_hits=1)), seed=3)

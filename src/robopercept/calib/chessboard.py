@@ -22,6 +22,7 @@ from robopercept.calib.synthetic import board_object_points
 from robopercept.camera.fisheye import FisheyeCamera
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import CalibrationError, InvalidInputError
+from robopercept.core.status import Status
 from robopercept.core.validate import check_positive
 from robopercept.geometry import SE3
 from robopercept.io.video import natural_key, read_image
@@ -212,6 +213,11 @@ class CalibrationResult:
     detections: list[BoardDetection] = field(default_factory=list)
     ok: bool = True
     reason: str = ""
+
+    @property
+    def status(self) -> Status:
+        """``ok``, or ``questionable`` when the calibration ran but should not be trusted."""
+        return Status.OK if self.ok else Status.QUESTIONABLE
 
     def residuals(self) -> list[np.ndarray]:
         """Per-view reprojection residuals ``(K, 2)`` px (observed - projected)."""

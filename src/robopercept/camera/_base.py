@@ -42,8 +42,10 @@ def check_K(K: ArrayLike) -> np.ndarray:
 
 
 def check_principal_point(K: np.ndarray, size: tuple[int, int]) -> None:
-    """Refuse a principal point more than one image size outside the image (reliability D17:
-    ``cx = -5000`` on a 640 px image is a typo or another camera's file, not a lens)."""
+    """Refuse a principal point more than one image size outside the image.
+
+    Reliability D17: ``cx = -5000`` on a 640 px image is a typo or another camera's file.
+    """
     w, h = size
     cx, cy = float(K[0, 2]), float(K[1, 2])
     if not (-w <= cx <= 2 * w and -h <= cy <= 2 * h):

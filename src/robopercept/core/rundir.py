@@ -28,8 +28,11 @@ MARKER = ".robopercept-run"
 
 
 def is_run_directory(path: Path) -> bool:
-    """True for a directory written by robopercept (the marker, or a ``metrics.json`` whose
-    ``meta`` names the command, as runs before the marker existed)."""
+    """True for a directory written by robopercept.
+
+    It has the marker, or (runs before the marker existed) a ``metrics.json`` whose ``meta``
+    names the command.
+    """
     if (path / MARKER).is_file():
         return True
     try:

@@ -17,6 +17,7 @@ from threadpoolctl import threadpool_limits
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
+from robopercept.core.status import Status
 from robopercept.core.validate import as_array
 
 __all__ = ["GaussianProcessRegressor", "SparseGPRegressor", "kernel_matrix"]
@@ -291,7 +292,9 @@ class GaussianProcessRegressor:
             self.L_, self.jitter_ = _chol_with_jitter(K, self.jitter)
         except np.linalg.LinAlgError as exc:
             raise InvalidInputError(f"GP fit failed: {exc}") from None
-        self.status_ = (
+        # a Status: ok, or repaired_covariance when jitter had to be added (status_message_ says how much)
+        self.status_ = Status.OK if self.jitter_ == 0 else Status.REPAIRED_COVARIANCE
+        self.status_message_ = (
             "ok" if self.jitter_ == 0 else f"jitter {self.jitter_:.3g} added to the kernel diagonal"
         )
         self.alpha_ = cho_solve((self.L_, True), y)
@@ -394,7 +397,8 @@ class SparseGPRegressor:
         self.Z_, self.Lu_, self.Ls_ = Z, Lu, Ls
         self.w_ = cho_solve((Ls, True), b)
         self._params = (ls, sf, sn, exact.y_mean_, exact.y_std_)
-        self.status_ = "ok" if self.jitter_ == 0 else f"jitter {self.jitter_:.3g}"
+        self.status_ = Status.OK if self.jitter_ == 0 else Status.REPAIRED_COVARIANCE
+        self.status_message_ = "ok" if self.jitter_ == 0 else f"jitter {self.jitter_:.3g}"
         _ = d
         return self
 

@@ -68,8 +68,11 @@ class PipelineRun(Generic[R]):
     meta: dict[str, Any] = field(default_factory=dict)
 
     def relocated(self, old: Path, new: Path) -> PipelineRun[R]:
-        """The same run with every path under ``old`` moved to ``new`` (after the staging
-        directory was swapped into place, see :func:`robopercept.core.rundir.run_directory`)."""
+        """Return this run with every path under ``old`` moved to ``new``.
+
+        Used after the staging directory was swapped into place
+        (:func:`robopercept.core.rundir.run_directory`).
+        """
 
         def move(p: Path) -> Path:
             try:
@@ -116,8 +119,10 @@ def staged(
 
 
 def input_paths(*sources: object) -> list[Path]:
-    """The existing files/folders among ``sources`` (strings, paths or lists of them), which an
-    output directory must not contain."""
+    """Return the existing files/folders among ``sources`` (paths or lists of them).
+
+    An output directory must not contain any of them.
+    """
     out: list[Path] = []
     for s in sources:
         items = s if isinstance(s, (list, tuple)) else [s]

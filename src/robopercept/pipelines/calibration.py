@@ -16,7 +16,6 @@ from robopercept.calib import (
 )
 from robopercept.calib.synthetic import SyntheticBoardViews
 from robopercept.camera import save_camera
-from robopercept.core.status import Status
 from robopercept.io.video import read_image
 from robopercept.pipelines._common import (
     PipelineRun,
@@ -248,5 +247,4 @@ def run_calibration(
     for png, cap in figs.values():
         s.figure(png, cap)
     files["report"] = report.write(out / "report.html")
-    status = Status.OK if res.ok else Status.QUESTIONABLE
-    return PipelineRun(out, metrics, files["report"], files, res, report, status, truth, meta)
+    return PipelineRun(out, metrics, files["report"], files, res, report, res.status, truth, meta)
