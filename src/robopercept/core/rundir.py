@@ -81,14 +81,16 @@ def run_directory(
 
     target = check_out_dir(out, inputs)
     parent = target.parent
+    nested = parent.name.endswith(".partial")  # a stage of a staged run (the demo): it is locked
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        lock = open(parent / f".{target.name}.lock", "w")  # noqa: SIM115 (held for the run)
+        lock = None if nested else open(parent / f".{target.name}.lock", "w")  # noqa: SIM115
     except OSError as exc:
         raise InvalidInputError(f"--out {target}: cannot write there ({exc.strerror})") from None
     try:
         try:
-            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if lock is not None:
+                fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             if exc.errno in (errno.EAGAIN, errno.EACCES):
                 raise InvalidInputError(
@@ -112,4 +114,5 @@ def run_directory(
     finally:
         # the (empty, hidden) lock file stays: unlinking it would let a run that opened it
         # before the unlink and one that creates it afresh both hold "the" lock
-        lock.close()
+        if lock is not None:
+            lock.close()
