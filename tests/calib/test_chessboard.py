@@ -209,3 +209,41 @@ def test_points_and_intrinsics_that_do_not_fit_the_image(views):
         calibrate_from_points(obj, pts, (640, 480))
     with pytest.raises(InvalidInputError, match="principal point"):
         PinholeCamera([[500.0, 0, -5000], [0, 500.0, 99999], [0, 0, 1]], np.zeros(5), (640, 480))
+
+
+def test_strong_distortion_high_resolution_and_blur():
+    """Issue 14: 1280x960 views of an 11x8 board through a k1 = -0.4 lens, blurred by 2 px
+    (edge width ~5.6 px on 50-60 px squares): every view is used (the old fixed 5 px limit
+    rejected them all) and the focal length is within 0.5 %."""
+    from robopercept.calib.synthetic import render_board_views
+    from robopercept.camera import PinholeCamera
+
+    cam = PinholeCamera(
+        [[900.0, 0, 642], [0, 902.0, 478], [0, 0, 1]],
+        (-0.4, 0.18, 0.0005, -0.0003, -0.04),
+        (1280, 960),
+    )
+    v = render_board_views(12, camera=cam, board=(11, 8), square=0.03, seed=1, blur_sigma=2.0)
+    res = calibrate_chessboard(v.images, (11, 8), 0.03, names=v.names)
+    assert len(res.used) == 12 and not res.rejected, res.rejected
+    assert min(d.sharpness_px for d in res.detections) > 5.0  # blurrier than the old limit
+    assert (
+        abs(res.camera.fx - cam.fx) / cam.fx < 0.005
+        and abs(res.camera.fy - cam.fy) / cam.fy < 0.005
+    )
+    assert res.ok and res.status == "ok"
+
+
+def test_views_that_do_not_constrain_the_lens_are_questionable(views):
+    """Issue 14: a 3-view calibration is fitted but reported questionable, with the reasons."""
+    res = calibrate_chessboard(views.images[:3], (9, 6), 0.025, names=views.names[:3])
+    assert not res.ok and res.status == "questionable"
+    assert "only 3 views" in res.reason
+    from robopercept.calib import calibrate_from_points
+    from robopercept.calib.synthetic import board_object_points
+
+    # corners bunched in one corner of the image: the distortion is extrapolated elsewhere
+    obj = board_object_points((9, 6), 0.025)
+    small = [0.25 * c + 5.0 for c in views.corners[:8]]
+    r = calibrate_from_points(obj, small, views.camera.size)
+    assert not r.ok and "cover only" in r.reason

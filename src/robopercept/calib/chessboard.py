@@ -145,10 +145,38 @@ def _subpix_window(corners: np.ndarray, board: tuple[int, int]) -> int:
     return int(np.clip(np.floor(0.4 * d), 2, 11))
 
 
+def _square_px(corners: np.ndarray, board: tuple[int, int]) -> float:
+    """Median side (px) of the board's squares in the image."""
+    cols, rows = board
+    g = corners.reshape(rows, cols, 2)
+    sides = np.concatenate(
+        [
+            np.linalg.norm(np.diff(g, axis=0), axis=2).ravel(),
+            np.linalg.norm(np.diff(g, axis=1), axis=2).ravel(),
+        ]
+    )
+    return float(np.median(sides))
+
+
+#: a view is too blurry when the board's edge width exceeds this fraction of its square side:
+#: corner localisation degrades with blur relative to the pattern, not in absolute pixels (a
+#: fixed 5 px rejected 14 sharp-enough 1280x960 views of 50-60 px squares)
+MAX_BLUR_FRACTION = 0.2
+
+
 def detect_board(
-    image: Any, board: tuple[int, int], name: str = "image", max_blur_px: float = 5.0
+    image: Any,
+    board: tuple[int, int],
+    name: str = "image",
+    max_blur_px: float | None = None,
+    max_blur_fraction: float = MAX_BLUR_FRACTION,
 ) -> BoardDetection:
-    """Find the inner corners of a ``board = (cols, rows)`` chessboard in one image (path or array)."""
+    """Find the inner corners of a ``board = (cols, rows)`` chessboard in one image (path or array).
+
+    A view whose edge width (``cv2.estimateChessboardSharpness``) exceeds ``max_blur_fraction``
+    of the median square side is rejected as too blurry (``max_blur_px``, when given, is an
+    absolute limit instead).
+    """
     import cv2
 
     if isinstance(image, np.ndarray) and (image.dtype != np.uint8 or image.ndim not in (2, 3)):
@@ -189,8 +217,16 @@ def detect_board(
         ][0]
     )
     det = BoardDetection(name, size, corners, sharp, method)
-    if sharp > max_blur_px:
-        det.reason = f"too blurry (edge width {sharp:.1f} px > {max_blur_px:g} px)"
+    if max_blur_px is not None:
+        if sharp > max_blur_px:
+            det.reason = f"too blurry (edge width {sharp:.1f} px > {max_blur_px:g} px)"
+        return det
+    sq = _square_px(corners, board)
+    if sharp > max_blur_fraction * sq:
+        det.reason = (
+            f"too blurry (edge width {sharp:.1f} px = {sharp / sq:.2f} of the {sq:.0f} px squares"
+            f" > {max_blur_fraction:g})"
+        )
     return det
 
 
@@ -268,6 +304,8 @@ def calibrate_from_points(
     min_views: int = 3,
     max_rms_px: float = 1.0,
     model: str = "pinhole",
+    min_good_views: int = 6,
+    min_coverage: float = 0.35,
 ) -> CalibrationResult:
     """Calibrate from corresponding board points ``(K, 3)`` m and image points ``(K, 2)`` px per view.
 
@@ -389,6 +427,23 @@ def calibrate_from_points(
         problems.append(
             f"focal length poorly constrained (std {100 * rel:.1f} % of f): add views with more tilt and coverage"
         )
+    # the views must constrain the model, not just fit it (a 3-view, 19 %-coverage calibration
+    # was reported ok): enough views, corners spread over the image, a pinned principal point
+    if len(keep) < min_good_views:
+        problems.append(
+            f"only {len(keep)} views used (at least {min_good_views} tilted views constrain a lens)"
+        )
+    cover = result.coverage()
+    if cover < min_coverage:
+        problems.append(
+            f"corners cover only {100 * cover:.0f} % of the image (< {100 * min_coverage:.0f} %): the distortion is extrapolated at the edges"
+        )
+    w_img, h_img = (int(v) for v in image_size)
+    pp = max(std["cx"] / w_img, std["cy"] / h_img)
+    if not np.isfinite(pp) or pp > 0.02:
+        problems.append(
+            f"principal point poorly constrained (std {100 * pp:.1f} % of the image size)"
+        )
     if problems:
         result.ok, result.reason = False, "; ".join(problems)
     return result
@@ -400,12 +455,13 @@ def calibrate_chessboard(
     square: float = 1.0,
     names: Sequence[str] | None = None,
     min_views: int = 3,
-    max_blur_px: float = 5.0,
+    max_blur_px: float | None = None,
     flags: int = 0,
     reject_outliers: bool = True,
     progress: Callable[[int, int], None] | None = None,
     workers: int | None = None,
     model: str = "pinhole",
+    max_blur_fraction: float = MAX_BLUR_FRACTION,
 ) -> CalibrationResult:
     """Calibrate a pinhole (default) or ``model="fisheye"`` camera from chessboard views.
 
@@ -433,7 +489,7 @@ def calibrate_chessboard(
     dets: list[BoardDetection] = [None] * len(items)  # type: ignore[list-item]
     with ThreadPoolExecutor(max_workers=workers or min(4, os.cpu_count() or 1)) as pool:
         futures = [
-            pool.submit(detect_board, it, board, n, max_blur_px)
+            pool.submit(detect_board, it, board, n, max_blur_px, max_blur_fraction)
             for it, n in zip(items, names, strict=True)
         ]
         for i, fut in enumerate(futures):
