@@ -121,6 +121,16 @@ def test_mrclam_malformed_line_names_file_and_line(tmp_path: Path, mrclam1: Path
     with pytest.raises(DatasetFormatError, match=r"must be integers, got \[7.5, 99.0\]"):
         load_mrclam(d, 1)
     bc.write_text(original)
+    odo = d / "Robot3_Odometry.dat"
+    rows = odo.read_text().splitlines()
+    first = next(i for i, r in enumerate(rows) if r.strip() and not r.startswith("#"))
+    t = rows[first].split()[0]
+    rows[first] = f"{t} 1e300 1e300"  # reliability D16
+    odo.write_text("\n".join(rows) + "\n")
+    with pytest.raises(
+        DatasetFormatError, match=r"Robot3_Odometry.dat: odometry row 1 .* below 100"
+    ):
+        load_mrclam(d, 3)
     (d / "Landmark_Groundtruth.dat").write_text("# only a comment\n")  # D24
     with pytest.raises(DatasetFormatError, match=r"Landmark_Groundtruth.dat: no landmark rows"):
         load_mrclam(d, 1)
@@ -148,6 +158,43 @@ def test_victoria_park_malformed(tmp_path: Path) -> None:
         load_victoria_park(p)
     p.write_text("ODOMETRY 0 1 0.1 0 0\nFOO 1 2\n")
     with pytest.raises(DatasetFormatError, match=r":2: unknown record 'FOO'"):
+        load_victoria_park(p)
+    # reliability D23: NaN / huge steps, an unknown pose, unreadable or broken .mat files
+    for rec in ("ODOMETRY 0 1 nan 0 0", "ODOMETRY 0 1 inf 0 0", "ODOMETRY 0 1 1e300 0 0"):
+        p.write_text(rec + "\n")
+        with pytest.raises(
+            DatasetFormatError, match=r"victoria_park.txt:1: ODOMETRY step must be finite"
+        ):
+            load_victoria_park(p)
+    p.write_text("ODOMETRY 0 1 0.1 0 0\nODOMETRY 99999 2 0.1 0 0\n")
+    with pytest.raises(DatasetFormatError, match="does not continue the chain"):
+        load_victoria_park(p)
+    import scipy.io
+
+    p.write_text("ODOMETRY 0 1 0.1 0 0\nODOMETRY 1 2 0.1 0 0\n")
+    (tmp_path / "aa3_dr.mat").write_text("not a MATLAB file\n")
+    with pytest.raises(DatasetFormatError, match=r"aa3_dr.mat: not a readable MATLAB file"):
+        load_victoria_park(p)
+    t = np.arange(5.0) * 1000
+    scipy.io.savemat(
+        tmp_path / "aa3_dr.mat", {"time": t, "speed": [1, 1, np.nan, 1, 1], "steering": np.zeros(5)}
+    )
+    with pytest.raises(
+        DatasetFormatError, match=r"aa3_dr.mat: dead reckoning has non-finite values"
+    ):
+        load_victoria_park(p)
+    scipy.io.savemat(
+        tmp_path / "aa3_dr.mat", {"time": t[::-1], "speed": np.ones(5), "steering": np.zeros(5)}
+    )
+    with pytest.raises(DatasetFormatError, match="time not increasing"):
+        load_victoria_park(p)
+    scipy.io.savemat(
+        tmp_path / "aa3_dr.mat", {"time": t, "speed": np.ones(5), "steering": np.zeros(5)}
+    )
+    scipy.io.savemat(
+        tmp_path / "aa3_gpsx.mat", {"timeGps": t, "Lo_m": np.full(5, np.nan), "La_m": np.zeros(5)}
+    )
+    with pytest.raises(DatasetFormatError, match=r"aa3_gpsx.mat: only 0 finite GPS fixes"):
         load_victoria_park(p)
 
 

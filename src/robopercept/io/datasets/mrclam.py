@@ -50,6 +50,10 @@ def _rebuild_time(t: np.ndarray) -> np.ndarray:
     return 0.02 * np.arange(len(t))
 
 
+#: largest plausible commanded speed (m/s) or turn rate (rad/s) of a MRCLAM robot
+MAX_SPEED = 100.0
+
+
 def _check_barcodes(bc: np.ndarray, path: Path) -> None:
     """Subjects and barcodes are integers and each appears once (reliability D14: a duplicate
     barcode silently turned a robot into a landmark, a fractional one was truncated)."""
@@ -100,6 +104,13 @@ def load_mrclam(
     gt = read_numeric_table(gt_path, 4) if gt_path is not None else None
     if len(odo) < 2:
         raise DatasetFormatError("fewer than 2 odometry rows", odo_path)
+    bad = ~np.isfinite(odo).all(axis=1) | (np.abs(odo[:, 1:3]) > MAX_SPEED).any(axis=1)
+    if bad.any():  # reliability D16/D29: 1e300 m/s or NaN velocities, named by their time
+        k = int(np.flatnonzero(bad)[0])
+        raise DatasetFormatError(
+            f"odometry row {k + 1} (time {odo[k, 0]!r}): velocities must be finite and below {MAX_SPEED:g} m/s, rad/s, got {odo[k, 1:3].tolist()}",
+            odo_path,
+        )
     raw = odo[0, 0] > 1e8  # Unix time
     counters: dict[str, int] = {}
     if raw:

@@ -23,6 +23,7 @@ __all__ = ["load_victoria_park", "read_victoria_gps"]
 
 _H, _L = 0.76, 2.83  # encoder offset and wheelbase, m (info.txt)
 _A, _B = 0.95, 0.5  # laser (and GPS antenna) ahead of the front axle and to the left, m
+MAX_STEP = 1000.0  # largest plausible |dx|, |dy| (m) or |dtheta| (rad) of one odometry record
 
 
 def _parse(
@@ -39,7 +40,15 @@ def _parse(
             if f[0] == "ODOMETRY":
                 if len(f) < 6:
                     raise ValueError
-                odo.append((int(f[1]), int(f[2]), float(f[3]), float(f[4]), float(f[5])))
+                rec = (int(f[1]), int(f[2]), float(f[3]), float(f[4]), float(f[5]))
+                # reliability D23: NaN/Inf or absurd steps broke the solver with a LinAlgError
+                if not all(np.isfinite(rec[2:])) or max(abs(v) for v in rec[2:5]) > MAX_STEP:
+                    raise DatasetFormatError(
+                        f"ODOMETRY step must be finite and below {MAX_STEP:g} (m, rad): {line!r}",
+                        path,
+                        n,
+                    )
+                odo.append(rec)
             elif f[0] == "LANDMARK":
                 if len(f) < 5:
                     raise ValueError
@@ -60,7 +69,7 @@ def _loadmat(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
 
     try:
         m = scipy.io.loadmat(path)
-    except (OSError, ValueError, NotImplementedError) as exc:
+    except (OSError, ValueError, NotImplementedError, scipy.io.matlab.MatReadError) as exc:
         raise DatasetFormatError(f"not a readable MATLAB file ({exc})", path) from None
     missing = [k for k in keys if k not in m]
     if missing:
@@ -78,6 +87,8 @@ def read_victoria_gps(path: str | os.PathLike[str], max_jump_m: float = 3.0) -> 
     t, x, y = g["timeGps"] / 1000.0, g["Lo_m"], g["La_m"]
     ok = np.isfinite(t) & np.isfinite(x) & np.isfinite(y)
     t, x, y = t[ok], x[ok], y[ok]
+    if len(t) < 2:  # reliability D23: an all-NaN file gave an IndexError
+        raise DatasetFormatError(f"only {len(t)} finite GPS fixes", Path(path))
     from scipy.ndimage import median_filter
 
     mx, my = median_filter(x, 7, mode="nearest"), median_filter(y, 7, mode="nearest")
@@ -102,7 +113,7 @@ def load_victoria_park(path: str | os.PathLike[str]) -> SlamLog:
     poses = [odo[0][0]] + [r[1] for r in odo]
     index = {pid: k for k, pid in enumerate(poses)}
     for n, r in enumerate(odo):
-        if index[r[0]] != n:
+        if index.get(r[0]) != n:  # an unknown pose or a break (a KeyError before, D23)
             raise DatasetFormatError(f"ODOMETRY {r[0]} {r[1]} does not continue the chain", txt)
     d = np.array([r[2:] for r in odo])
     trans = np.hypot(d[:, 0], d[:, 1])
@@ -129,6 +140,10 @@ def load_victoria_park(path: str | os.PathLike[str]) -> SlamLog:
     if (root / "aa3_dr.mat").exists():
         dr = _loadmat(root / "aa3_dr.mat", ("time", "speed", "steering"))
         t = dr["time"] / 1000.0
+        bad = ~(np.isfinite(t) & np.isfinite(dr["speed"]) & np.isfinite(dr["steering"]))
+        if bad.any() or np.any(np.diff(t) <= 0):  # reliability D23
+            what = "non-finite values" if bad.any() else "time not increasing"
+            raise DatasetFormatError(f"dead reckoning has {what}", root / "aa3_dr.mat")
         vc = dr["speed"] / (1.0 - np.tan(dr["steering"]) * _H / _L)
         S = np.concatenate([[0.0], np.cumsum(np.abs(vc[:-1]) * np.diff(t))])
         S = S + 1e-9 * np.arange(len(S))  # strictly increasing for interp
