@@ -126,3 +126,9 @@ def test_bad_input():
     with pytest.raises(InvalidInputError, match="finite"):
         IDEAL.project([[np.nan, 0, 1]])
     assert PinholeCamera(IDEAL.K, [0.1, 0, 0, 0]).dist.tolist() == [0.1, 0, 0, 0, 0]
+
+
+def test_scaled_refuses_bad_factors():
+    for f in (np.nan, 0.0, -2.0, np.inf):
+        with pytest.raises(InvalidInputError, match="factor"):
+            MILD.scaled(f)

@@ -130,3 +130,17 @@ def test_sparse_gp_close_to_exact():
         m, s = sp.predict(Xt, return_std=True)
         assert np.sqrt(np.mean((m - truth) ** 2)) < 0.03, method
         assert np.all(s > 0) and np.all(s < 0.2)
+
+
+def test_bad_hyperparameters_are_named():
+    """Reliability D30: a NaN length scale or a wrong ARD length raised numpy errors."""
+    from robopercept.errors import InvalidInputError
+    from robopercept.learn.gp import GaussianProcessRegressor
+
+    X, y = np.random.default_rng(0).normal(size=(20, 3)), np.zeros(20)
+    for ls, pat in (
+        (np.nan, "finite and positive"),
+        ([1.0, 2.0], r"expected a scalar or 3 values"),
+    ):
+        with pytest.raises(InvalidInputError, match=pat):
+            GaussianProcessRegressor(length_scale=ls, optimize=False).fit(X, y)

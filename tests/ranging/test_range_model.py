@@ -74,3 +74,14 @@ def test_features_shapes_and_errors():
         hsv_columns(np.zeros((10, 10), np.uint8))
     with pytest.raises(InvalidInputError, match="features"):
         RangeModel("sift")
+
+
+def test_edge_features_refuse_a_tiny_panorama():
+    import numpy as np
+    import pytest
+
+    from robopercept.errors import InvalidInputError
+    from robopercept.ranging.features import edge_features
+
+    with pytest.raises(InvalidInputError, match="at least 3x8"):
+        edge_features(np.zeros((1, 1, 3), np.uint8))

@@ -182,3 +182,9 @@ def test_tracker_contract():
 
     check_tracker(lambda: MultiObjectTracker(TrackerConfig(min_hits=2)))
     check_tracker(lambda: MultiObjectTracker(TrackerConfig(min_hits=1)), seed=3)
+
+
+def test_a_float_image_is_refused_with_a_message():
+    d = Detections([[0, 0, 10, 10]], score=[0.9])
+    with pytest.raises(InvalidInputError, match="image"):
+        MultiObjectTracker().update(d, np.zeros((20, 20, 3), np.float64))

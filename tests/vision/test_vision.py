@@ -117,3 +117,10 @@ def test_background_model_errors() -> None:
         bg.apply(np.zeros((10, 10, 4), np.uint8))
     with pytest.raises(InvalidInputError, match="0x0"):
         BackgroundModel("mean").apply(np.zeros((0, 0), np.uint8))
+
+
+def test_hsv_range_needs_integers():
+    from robopercept.vision.color import HsvRange
+
+    with pytest.raises(InvalidInputError, match=r"HsvRange.hue_lo: expected an integer"):
+        HsvRange((0, 10), 20)  # type: ignore[arg-type]

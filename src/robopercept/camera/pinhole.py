@@ -223,6 +223,8 @@ class PinholeCamera(KCamera):
     def scaled(self, factor: float) -> PinholeCamera:
         """The same camera for an image resized by ``factor`` (pixel-centre convention kept)."""
         f = float(factor)
+        if not (np.isfinite(f) and f > 0):  # reliability D30
+            raise InvalidInputError(f"factor: expected a finite number > 0, got {factor!r}")
         K = self._K.copy()
         K[0, 0] *= f
         K[1, 1] *= f

@@ -155,13 +155,18 @@ class GaussianProcessRegressor:
 
     # -------------------------------------------------------------------------------------
     def _theta0(self, d: int) -> np.ndarray:
-        ls = (
-            np.broadcast_to(np.asarray(self.length_scale, dtype=np.float64), (d,))
-            if np.ndim(self.length_scale)
-            else np.full(d, float(self.length_scale))
-        )
-        if np.any(ls <= 0) or self.signal_var <= 0 or self.noise_var <= 0:
-            raise InvalidInputError("length_scale, signal_var and noise_var must be positive")
+        ls_in = np.asarray(self.length_scale, dtype=np.float64)
+        if ls_in.ndim > 1 or (ls_in.ndim == 1 and len(ls_in) not in (1, d)):
+            # reliability D30: a wrong ARD length was a numpy broadcast ValueError
+            raise InvalidInputError(
+                f"length_scale: expected a scalar or {d} values (one per input dimension), got shape {ls_in.shape}"
+            )
+        ls = np.broadcast_to(ls_in, (d,)) if ls_in.ndim else np.full(d, float(ls_in))
+        hyper = np.concatenate([ls, [float(self.signal_var), float(self.noise_var)]])
+        if not np.all(np.isfinite(hyper)) or np.any(hyper <= 0):
+            raise InvalidInputError(
+                f"length_scale, signal_var and noise_var must be finite and positive, got {ls.tolist()}, {self.signal_var}, {self.noise_var}"
+            )
         return np.log(np.concatenate([ls, [self.signal_var, self.noise_var]]))
 
     def _nll(self, theta: np.ndarray, data: _Data, grad: bool = True) -> tuple[float, np.ndarray]:

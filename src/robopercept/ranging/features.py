@@ -105,6 +105,10 @@ def edge_features(
     response. Thresholds are the ``quantile`` of each response over the image."""
     import cv2
 
+    if pano.ndim < 2 or pano.shape[0] < 8 or pano.shape[1] < 3:  # reliability D30
+        raise InvalidInputError(
+            f"pano: expected a panorama of at least 3x8 px, got shape {pano.shape}"
+        )
     lm = lightmap(pano)
     H = lm.shape[0]
     start = H - 3

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.validate import check_image
 from robopercept.filters.kalman import kf_predict, kf_update
 from robopercept.types import Detections, Tracks
 from robopercept.types.boxes import box_iou, cxcywh_to_xyxy, xyxy_to_cxcywh
@@ -176,6 +177,8 @@ class MultiObjectTracker:
             raise InvalidInputError(
                 f"detections: expected Detections, got {type(detections).__name__}"
             )
+        if image is not None:  # reliability D30: a float image was a cv2.error deep inside
+            check_image(image, "image")
         c = self.config
         s = self._s
         self.frame += 1

@@ -26,6 +26,10 @@ class HsvRange:
     val_hi: int = 255
 
     def __post_init__(self) -> None:
+        for name in ("hue_lo", "hue_hi", "sat_lo", "sat_hi", "val_lo", "val_hi"):
+            v = getattr(self, name)  # reliability D30: HsvRange((0, 10)) was a TypeError
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise InvalidInputError(f"HsvRange.{name}: expected an integer, got {v!r}")
         for name, v, top in (
             ("hue_lo", self.hue_lo, 179),
             ("hue_hi", self.hue_hi, 179),
