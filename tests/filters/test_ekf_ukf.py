@@ -257,3 +257,22 @@ def test_sigma_point_parameters_are_checked():
     ):
         with pytest.raises(InvalidInputError, match="MerweSigmaPoints"):
             MerweSigmaPoints(**bad)
+
+
+def test_wrong_shapes_and_lists_are_handled():
+    """Reliability D30: an h(x) of the wrong shape, an hx/R of the wrong shape and R/F given as
+    lists raised ValueError/AttributeError from numpy."""
+    from robopercept.errors import ShapeError
+
+    x, P = np.zeros(2), np.eye(2)
+    with pytest.raises(ShapeError, match=r"h\(x\): expected shape \(2,\)"):
+        ekf_update(x, P, np.ones(2), np.zeros(3), np.eye(2), np.eye(2))
+    r = ekf_update(x, P, np.ones(2), [0.0, 0.0], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]])
+    assert r.status == "ok"
+    xp, Pp = ekf_predict(x, P, x, [[1.0, 0.0], [0.0, 1.0]], [[0.1, 0.0], [0.0, 0.1]])
+    assert np.allclose(Pp, 1.1 * np.eye(2))
+    pts = MerweSigmaPoints(2)
+    with pytest.raises(ShapeError, match="hx"):
+        ukf_update(x, P, np.ones(2), lambda s: s[:, :1], np.eye(2), pts)
+    with pytest.raises(ShapeError, match="R"):
+        ukf_update(x, P, np.ones(2), lambda s: s, np.eye(3), pts)

@@ -44,6 +44,8 @@ def ekf_predict(
     or the already evaluated arrays ``(D,)`` and ``(D, D)``; ``Q (D, D)`` is the process noise in
     state space. Positive definiteness is enforced at the next update."""
     Fx = F(x) if callable(F) else F
+    if type(Fx) is not np.ndarray or type(Q) is not np.ndarray:
+        Fx, Q = np.asarray(Fx, dtype=np.float64), np.asarray(Q, dtype=np.float64)  # lists (D30)
     n = P.shape[0]
     if Fx.shape != (n, n) or Q.shape != (n, n):
         raise ShapeError(f"F and Q: expected shape ({n}, {n}), got {Fx.shape} and {Q.shape}")
@@ -91,6 +93,10 @@ def ekf_update(
         )
     zh = h(x) if callable(h) else h
     Hx = H(x) if callable(H) else H
+    if type(Hx) is not np.ndarray or type(R) is not np.ndarray or type(zh) is not np.ndarray:
+        Hx, R, zh = (np.asarray(a, dtype=np.float64) for a in (Hx, R, zh))  # lists (D30)
+    if zh.shape != (m,):
+        raise ShapeError(f"h(x): expected shape ({m},) like z, got {zh.shape}")
     n = len(x)
     if Hx.shape != (m, n):
         raise ShapeError(f"H: expected shape ({m}, {n}), got {Hx.shape}")

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robopercept.core.errors import InvalidInputError
+from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.validate import as_array
 from robopercept.filters.gaussian import (
     GATED,
@@ -170,6 +170,11 @@ def ukf_update(
     Wm, Wc = points.weights()
     sig = points.points(x, P, add)
     sz = np.asarray(hx(sig), dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    if sz.shape != (len(sig), m) or R.shape != (m, m):  # reliability D30
+        raise ShapeError(
+            f"hx(sigmas) and R: expected shapes ({len(sig)}, {m}) and ({m}, {m}), got {sz.shape} and {R.shape}"
+        )
     zm = (z_mean or _wmean)(sz, Wm)
     dz = residual(sz, zm) if residual else sz - zm
     dx = state_residual(sig, x) if state_residual else sig - x
