@@ -269,7 +269,7 @@ def test_wrong_shapes_and_lists_are_handled():
         ekf_update(x, P, np.ones(2), np.zeros(3), np.eye(2), np.eye(2))
     r = ekf_update(x, P, np.ones(2), [0.0, 0.0], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]])
     assert r.status == "ok"
-    xp, Pp = ekf_predict(x, P, x, [[1.0, 0.0], [0.0, 1.0]], [[0.1, 0.0], [0.0, 0.1]])
+    _, Pp = ekf_predict(x, P, x, [[1.0, 0.0], [0.0, 1.0]], [[0.1, 0.0], [0.0, 0.1]])
     assert np.allclose(Pp, 1.1 * np.eye(2))
     pts = MerweSigmaPoints(2)
     with pytest.raises(ShapeError, match="hx"):
