@@ -12,14 +12,12 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from robopercept.core.atomic import atomic_write_json, json_safe
-from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.viz.report import Report
 
 __all__ = [
     "PipelineRun",
     "Progress",
-    "check_outputs_not_inputs",
     "input_paths",
     "run_meta",
     "stage_progress",
@@ -164,13 +162,3 @@ def write_metrics(path: Path, metrics: dict[str, float], meta: dict[str, Any]) -
         )
     flat["meta"] = json_safe(meta)
     return atomic_write_json(path, flat)
-
-
-def check_outputs_not_inputs(outputs: list[Path], inputs: list[Path]) -> None:
-    """Refuse to run when an output file would replace one of the inputs."""
-    ins = {os.path.realpath(p) for p in inputs}
-    for o in outputs:
-        if os.path.realpath(o) in ins:
-            raise InvalidInputError(
-                f"{o}: output would overwrite an input file; choose another --out directory"
-            )

@@ -20,7 +20,6 @@ from robopercept.io.video import read_image
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
-    check_outputs_not_inputs,
     run_meta,
     stage_progress,
     staged,
@@ -29,15 +28,6 @@ from robopercept.pipelines._common import (
 from robopercept.viz import Report, new_figure, save_figure
 
 __all__ = ["run_calibration"]
-
-OUTPUT_FILES = (
-    "camera.yaml",
-    "metrics.json",
-    "reprojection_errors.png",
-    "coverage.png",
-    "undistorted.png",
-    "report.html",
-)
 
 
 def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[str, float]:
@@ -172,7 +162,6 @@ def run_calibration(
     truth = None
     if inputs:
         paths = resolve_images(inputs)
-        check_outputs_not_inputs([out / f for f in OUTPUT_FILES], paths)
         res = calibrate_chessboard(
             [str(p) for p in paths], board, square, progress=on_board, model=model
         )
