@@ -36,7 +36,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,render,fast]'
+	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 

@@ -536,6 +536,133 @@ def slam(
     _echo_done(out, res.report_path, quiet)
 
 
+def run_cli_pipeline(
+    source: str | None,
+    *,
+    out: str,
+    seed: int,
+    pipeline: str,
+    args: tuple[str, ...] = (),
+    **vary: Any,
+) -> dict[str, float]:
+    """Run ``robopercept PIPELINE [ARGS] [SOURCE] --out OUT --seed SEED`` in this process and
+    return its metrics.json numbers (the runner of ``robopercept sweep``; raises on failure)."""
+    import contextlib
+    import io
+    import json
+
+    argv = [pipeline, *args]
+    for k, v in vary.items():
+        argv += [f"--{k.replace('_', '-')}", str(v)]
+    argv += [*([source] if source is not None else []), "--out", str(out)]
+    argv += ["--seed", str(seed), "--quiet"]
+    with contextlib.redirect_stdout(io.StringIO()):
+        cli.main(args=argv, prog_name="robopercept", standalone_mode=False)
+    data = json.loads((Path(out) / "metrics.json").read_text(encoding="utf-8"))
+    return {
+        k: float("nan") if v is None else float(v)
+        for k, v in data.items()
+        if k != "meta" and (v is None or isinstance(v, (int, float)))
+    }
+
+
+def _parse_vary(
+    _ctx: click.Context, _param: click.Parameter, value: tuple[str, ...]
+) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for item in value:
+        key, sep, vals = item.partition("=")
+        values = [v.strip() for v in vals.split(",") if v.strip()]
+        if not sep or not key.strip() or not values:
+            raise click.BadParameter(f"expected OPTION=V1,V2,... (e.g. robot=1,2,3), got {item!r}")
+        out[key.strip().lstrip("-")] = values
+    return out
+
+
+@cli.command(context_settings={"ignore_unknown_options": True})
+@click.argument(
+    "pipeline", type=click.Choice(["calibrate", "sim", "drone", "track", "range", "slam"])
+)
+@click.argument("args", nargs=-1, type=click.UNPROCESSED)
+@click.option(
+    "--seeds", default="0-9", show_default=True, help="Seeds: a range 0-9, a list 0,3,7 or both."
+)
+@click.option(
+    "--source",
+    "sources",
+    multiple=True,
+    type=click.Path(exists=True),
+    help="A dataset to run on (repeat for several); default: the pipeline's embedded data.",
+)
+@click.option(
+    "--vary",
+    multiple=True,
+    callback=_parse_vary,
+    help="Sweep a pipeline option too: OPTION=V1,V2 (e.g. robot=1,2,3,4,5); repeatable.",
+)
+@click.option(
+    "--scheduler",
+    default="local",
+    show_default=True,
+    help="serial, local (a Dask LocalCluster) or a Dask scheduler address (tcp://host:8786).",
+)
+@click.option(
+    "--workers",
+    type=Number(int, 1, 1024),
+    default=2,
+    show_default=True,
+    help="Workers of the local cluster.",
+)
+@click.option("--out", default="out/sweep", show_default=True, type=click.Path(path_type=Path))
+@click.option("--quiet", is_flag=True, help="No progress bar, only the report path.")
+def sweep(
+    pipeline: str,
+    args: tuple[str, ...],
+    seeds: str,
+    sources: tuple[str, ...],
+    vary: dict[str, list[str]],
+    scheduler: str,
+    workers: int,
+    out: Path,
+    quiet: bool,
+) -> None:
+    """Run PIPELINE over --seeds (and datasets, option values) and summarise every metric.
+
+    ARGS after the pipeline name (use -- before them) are passed to every run, e.g.
+    robopercept sweep range --seeds 0-9 -- --features lda --no-gbp.
+    Writes sweep.csv, metrics.json (mean/median/std/min/max per metric), report.html, runs/.
+    """
+    import functools
+
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.sweep import run_sweep
+
+    for a in args:
+        if a in ("--out", "--seed") or a.startswith(("--out=", "--seed=")):
+            raise click.BadParameter(f"{a}: the sweep sets each run's --out and --seed itself")
+    runner = functools.partial(run_cli_pipeline, pipeline=pipeline, args=tuple(args))
+    runner.__name__ = pipeline  # type: ignore[attr-defined]
+    with progress_bar(quiet) as update:
+        res = run_sweep(
+            list(sources) or None,
+            out=out,
+            progress=update,
+            pipeline=runner,
+            seeds=seeds,
+            vary=vary,
+            scheduler=scheduler,
+            n_workers=workers,
+        )
+    if not quiet:
+        click.echo(f"  runs: {res.metrics['runs']} ({res.metrics['runs_failed']} failed)")
+        for m, st in res.result.summary().items():
+            if any(h in m for h in ("rmse", "coverage95", "mota", "idf1", "hota", "nees")):
+                click.echo(
+                    f"  {m}: median {st['median']:.4g}, min {st['min']:.4g}, max {st['max']:.4g}"
+                )
+    _echo_done(out, res.report_path, quiet)
+
+
 @cli.command()
 @run_options("out/demo")
 def demo(out: Path, seed: int, quiet: bool) -> None:

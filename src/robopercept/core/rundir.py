@@ -81,7 +81,8 @@ def run_directory(
 
     target = check_out_dir(out, inputs)
     parent = target.parent
-    nested = parent.name.endswith(".partial")  # a stage of a staged run (the demo): it is locked
+    # a stage of a staged run (the demo, a sweep): the outer run holds the lock
+    nested = any(p.name.endswith(".partial") for p in target.parents)
     try:
         parent.mkdir(parents=True, exist_ok=True)
         lock = None if nested else open(parent / f".{target.name}.lock", "w")  # noqa: SIM115
