@@ -26,21 +26,30 @@ def test_counting_model_on_a_known_beam():
 
 
 def test_map_from_predicted_ranges_agrees_with_laser_map():
+    """The predicted map's walls are where the laser map's are, and a wrong map (each scan put at
+    another image's pose) fails the same metrics: the cell-wise agreement would pass it."""
+    from robopercept.eval.maps import compare_maps
+
     office = load_scenario("office")
     train = make_range_dataset(office, 24, seed=0)
     test = make_range_dataset(vary_world(office, seed=1), 10, seed=7)
     model = RangeModel("pca", max_train=600).fit(train.panoramas, np.minimum(train.ranges, 10.0))
-    pred_map = GridMap.zeros(20.5, 15.5, 0.25, origin=SE2(-0.25, -0.25, 0), reflection=True)
-    laser_map = GridMap.zeros(20.5, 15.5, 0.25, origin=SE2(-0.25, -0.25, 0), reflection=True)
-    for pose, pano, true in zip(test.poses, test.panoramas, test.ranges, strict=True):
-        integrate_beams(pred_map, pose, model.predict(pano, test.bearing), max_range=10.0)
-        integrate_beams(
-            laser_map,
-            pose,
-            RangeScan(test.bearing, np.minimum(true, 10.0), np.full(len(true), 1e-4)),
-            max_range=10.0,
-        )
-    seen = ((pred_map.hits + pred_map.misses) > 1.0) & ((laser_map.hits + laser_map.misses) > 1.0)
-    agree = np.mean((pred_map.probability()[seen] > 0.5) == (laser_map.probability()[seen] > 0.5))
-    print({"cells": int(seen.sum()), "agreement": round(float(agree), 3)})
-    assert seen.sum() > 500 and agree >= 0.90
+    scans = [model.predict(p, test.bearing) for p in test.panoramas]
+
+    def grid(poses, scans_):
+        g = GridMap.zeros(20.5, 15.5, 0.25, origin=SE2(-0.25, -0.25, 0), reflection=True)
+        for pose, scan in zip(poses, scans_, strict=True):
+            integrate_beams(g, pose, scan, max_range=10.0)
+        return g
+
+    laser = grid(
+        test.poses,
+        [RangeScan(test.bearing, np.minimum(t, 10.0), np.full(len(t), 1e-4)) for t in test.ranges],
+    )
+    good = compare_maps(grid(test.poses, scans), laser)
+    wrong = compare_maps(grid(np.roll(test.poses, 1, axis=0), scans), laser)
+    print({"good": good, "wrong": wrong})
+    assert good["cells"] > 500
+    assert good["occupied_precision"] >= 0.8 and good["probability_correlation"] >= 0.5
+    assert wrong["occupied_precision"] <= 0.5 and wrong["probability_correlation"] <= 0.3
+    assert wrong["cell_agreement"] >= 0.8  # what the old metric could not tell apart

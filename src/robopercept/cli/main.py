@@ -462,7 +462,7 @@ def range_cmd(
         )
     if not quiet:
         for k, v in res.metrics.items():
-            if k.endswith(("rmse_m", "coverage95")) or k == "map_agreement":
+            if k.endswith(("rmse_m", "coverage95")) or k.startswith("map_occupied"):
                 click.echo(f"  {k}: {v:.4g}")
     _echo_done(out, res.report_path, quiet)
 

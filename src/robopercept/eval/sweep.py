@@ -240,13 +240,20 @@ def _client(scheduler: Any, n_workers: int) -> tuple[Any, Any]:
     if isinstance(scheduler, Client):
         return scheduler, None
     if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=n_workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=40,
-        )
+        try:
+            cluster = LocalCluster(
+                n_workers=n_workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=40,
+            )
+        except RuntimeError as exc:
+            raise InvalidInputError(
+                f"scheduler local: the Dask workers did not start ({exc}); a script that runs "
+                "a sweep on a local cluster must do so under `if __name__ == '__main__':` "
+                "(workers are new processes that import the script)"
+            ) from None
         return Client(cluster), cluster
     try:
         return Client(str(scheduler), timeout=10), None

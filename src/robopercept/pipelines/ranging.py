@@ -11,6 +11,7 @@ import numpy as np
 
 from robopercept.core.atomic import atomic_write_npz
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.eval.maps import compare_maps
 from robopercept.geometry import SE2
 from robopercept.io.video import read_image
 from robopercept.mapping import integrate_beams
@@ -73,9 +74,9 @@ def load_range_dataset(run_dir: str | Path) -> RangeDataset:
 
 
 def _evaluate(
-    model: RangeModel, data: RangeDataset, max_range: float
+    model: RangeModel, data: RangeDataset, max_range: float, smooth: bool
 ) -> tuple[dict[str, float], list[RangeScan]]:
-    scans = [model.predict(p, data.bearing) for p in data.panoramas]
+    scans = [model.predict(p, data.bearing, smooth=smooth) for p in data.panoramas]
     mu = np.concatenate([s.range for s in scans])
     sd = np.sqrt(np.concatenate([s.range_var for s in scans]))
     y = np.minimum(data.ranges.ravel(), max_range)
@@ -101,7 +102,8 @@ def run_ranging(
     features: tuple[str, ...] = ("feature", "pca", "lda"),
     gbp: bool = True,
     n_train: int = 24,
-    n_test: int = 8,
+    n_test: int = 16,
+    train_variants: int = 3,
     max_train: int | None = None,
     max_range: float = 10.0,
 ) -> PipelineRun[RangingResult]:
@@ -117,9 +119,12 @@ def run_ranging(
     seed : int
         Seed of the default runs and of the models' subsampling.
     progress : callable, optional
-        ``progress(stage, done, total)``, once per trained configuration.
+        ``progress(stage, done, total)``, once per trained feature set.
     train_run : path, optional
-        Training run; None means ``n_train`` random poses in the simulated office.
+        Training run; None means ``n_train`` random poses in the simulated office plus
+        ``n_train // 3`` in each of ``train_variants`` variants of it (other furniture
+        positions and lighting, none the test's): the held-out variants calibrate the
+        predictive variance for a changed scene.
     features, gbp, max_train, max_range
         Configurations (``feature``, ``pca``, ``lda``; each also with GP smoothing over bearing
         when ``gbp``), columns training each first GP (default 1500 for the 4-D Feature-GP,
@@ -135,18 +140,33 @@ def run_ranging(
     from robopercept.sim.world import load_scenario
 
     office = load_scenario("office")
-    train = (
-        load_range_dataset(train_run)
-        if train_run
-        else make_range_dataset(office, n_train, seed=seed)
-    )
+    if train_run:
+        train, groups = load_range_dataset(train_run), None
+    else:
+        parts = [make_range_dataset(office, n_train, seed=seed)]
+        parts += [
+            make_range_dataset(
+                vary_world(office, seed=1000 + 10 * seed + k),
+                max(1, n_train // 3),
+                seed=2000 + 10 * seed + k,
+            )
+            for k in range(train_variants)
+        ]
+        # the office is always trained on; each variant is held out in turn, as the test is
+        groups = np.concatenate([np.full(len(d.panoramas), k - 1) for k, d in enumerate(parts)])
+        train = RangeDataset(
+            office,
+            np.concatenate([d.poses for d in parts]),
+            [p for d in parts for p in d.panoramas],
+            np.concatenate([d.ranges for d in parts]),
+            parts[0].bearing,
+        )
     test = (
         load_range_dataset(test_run)
         if test_run
         else make_range_dataset(vary_world(office, seed=seed + 1), n_test, seed=seed + 5)
     )
     ytr = np.minimum(train.ranges, max_range)
-    configs = [(f, False) for f in features] + ([(f, True) for f in features] if gbp else [])
     metrics: dict[str, float] = {}
     rows = []
     ftr = np.concatenate([edge_features(p) for p in train.panoramas])
@@ -163,13 +183,17 @@ def run_ranging(
         )
     best_scans: list[RangeScan] = []
     best = np.inf
-    total = len(configs)
-    for i, (f, g) in enumerate(configs):
-        n = max_train or (1500 if f == "feature" else 600)  # 4-D inputs: more columns pay
-        model = RangeModel(f, gbp=g, max_train=n, max_range=max_range, seed=seed).fit(
-            train.panoramas, ytr
+    models = {}
+    for i, f in enumerate(features):  # one first GP per feature set, evaluated with/without GBP
+        n = max_train or (1500 if f == "feature" else 600)  # low-dimensional inputs: more pay
+        models[f] = RangeModel(f, gbp=gbp, max_train=n, max_range=max_range, seed=seed).fit(
+            train.panoramas, ytr, groups=groups
         )
-        m, scans = _evaluate(model, test, max_range)
+        if progress:
+            progress("training", i + 1, len(features))
+    for f, g in [(f, False) for f in features] + ([(f, True) for f in features] if gbp else []):
+        model = models[f]
+        m, scans = _evaluate(model, test, max_range, smooth=g)
         name = f"{f.upper() if f != 'feature' else 'Feature'}-GP" + ("+GBP" if g else "")
         for k, v in m.items():
             metrics[f"{name.lower().replace('-', '_').replace('+', '_')}_{k}"] = v
@@ -180,8 +204,6 @@ def run_ranging(
         rows.append([name, m["rmse_m"], m["mae_m"], m["coverage68"], m["coverage95"]])
         if m["rmse_m"] < best:
             best, best_scans, best_name = m["rmse_m"], scans, name
-        if progress:
-            progress("training", i + 1, total)
     atomic_write_npz(
         out / "predicted_scans.npz",
         bearing=test.bearing,
@@ -193,6 +215,8 @@ def run_ranging(
     # reflection maps on the test poses: predictions of the best model vs the true ranges
     segs = office.obstacles()[0].reshape(-1, 2)
     lo, hi = segs.min(0) - 0.5, segs.max(0) + 0.5
+    # the test world's obstacles drawn over both maps (none for a loaded run)
+    world_segs = test.world.obstacles()[0] if (test.world.walls or test.world.boxes) else None
     maps = []
     for use_pred in (True, False):
         g = GridMap.zeros(*(hi - lo), 0.25, origin=SE2(*lo, 0.0), reflection=True)
@@ -204,12 +228,8 @@ def run_ranging(
             )
             integrate_beams(g, pose, s, max_range=max_range)
         maps.append(g)
-    seen = ((maps[0].hits + maps[0].misses) > 1) & ((maps[1].hits + maps[1].misses) > 1)
-    metrics["map_agreement"] = (
-        float(np.mean((maps[0].probability()[seen] > 0.5) == (maps[1].probability()[seen] > 0.5)))
-        if seen.any()
-        else float("nan")
-    )
+    cmp = compare_maps(maps[0], maps[1], tolerance=1)
+    metrics.update({f"map_{k}": v for k, v in cmp.items()})
     meta = run_meta(
         "range",
         train=str(train_run or "simulated office"),
@@ -226,7 +246,12 @@ def run_ranging(
     s = report.section("Range from a single omnidirectional image")
     s.table(rows, ["configuration", "RMSE [m]", "MAE [m]", "68 % coverage", "95 % coverage"])
     s.text(
-        f"Best: {best_name}. Reflection map from its predictions agrees with the map from the true ranges on {100 * metrics['map_agreement']:.1f} % of the cells both observe."
+        f"Best: {best_name}. Reflection map from its predictions against the map from the true "
+        f"ranges, on the {int(cmp['cells'])} cells both observe: occupied cells (p >= 0.5, 1 "
+        f"cell tolerance) precision {cmp['occupied_precision']:.2f}, recall "
+        f"{cmp['occupied_recall']:.2f}; correlation of the probabilities "
+        f"{cmp['probability_correlation']:.2f} (cell-wise agreement "
+        f"{100 * cmp['cell_agreement']:.1f} %, lenient: most cells are free in both)."
     )
     mu = np.concatenate([x.range for x in best_scans])
     err = mu - yte
@@ -254,12 +279,31 @@ def run_ranging(
     ax.set_ylabel("range [m]")
     ax.legend(fontsize=8)
     s.figure(save_figure(fig), "Predicted vs true scan (first test image)")
-    fig, axes = new_figure(1, 2, size=(10.0, 4.0))
+    fig, axes = new_figure(1, 2, size=(11.0, 4.4))
+    ext = [lo[0], lo[0] + maps[0].shape[1] * 0.25, lo[1], lo[1] + maps[0].shape[0] * 0.25]
     for ax, g, title in zip(axes, maps, ("from predicted ranges", "from true ranges"), strict=True):
-        ax.imshow(g.probability(), origin="lower", cmap="gray_r", vmin=0, vmax=1)
-        ax.set_title(f"Reflection map {title}")
-        ax.axis("off")
-    s.figure(save_figure(fig), "Reflection probability maps")
+        seen_g = (g.hits + g.misses) >= 1.0
+        img = np.where(seen_g, g.probability(), np.nan)
+        im = ax.imshow(img, origin="lower", cmap="gray_r", vmin=0, vmax=1, extent=ext)
+        if world_segs is not None:
+            ax.plot(
+                world_segs[:, [0, 2]].T,
+                world_segs[:, [1, 3]].T,
+                "-",
+                color="#ee7733",
+                lw=0.6,
+                alpha=0.7,
+            )
+        ax.plot(test.poses[:, 0], test.poses[:, 1], "b.", ms=4)
+        ax.set_title(f"Reflection map {title}", fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel("y [m]")
+    fig.colorbar(im, ax=list(axes), shrink=0.8, label="reflection probability")
+    s.figure(
+        save_figure(fig),
+        "Reflection probability maps, same scale (orange: the test world's obstacles, blue: test poses)",
+    )
     path = report.write(out / "report.html")
     files = {
         "predicted_scans": out / "predicted_scans.npz",

@@ -48,7 +48,7 @@ class SingleFeatureBaseline:
 
 
 class RangeModel:
-    """``features``: ``feature`` (4-D edge features), ``pca`` (``n_components`` of HSV column
+    """``features``: ``feature`` (the 7-D :func:`edge_features`), ``pca`` (``n_components`` of HSV column
     vectors) or ``lda`` (LDA on ranges discretised into ``n_bins``). ``gbp`` adds the bearing
     GP, whose length scale is chosen among ``gbp_length_scales`` (or no smoothing) by
     out-of-fold RMSE on the training images. Training uses at most ``max_train`` columns (random subset, exact GP)."""
@@ -86,8 +86,20 @@ class RangeModel:
             return (raw - self.mu_) / self.sd_
         return self.reducer_.transform(raw)
 
-    def fit(self, panoramas: list[np.ndarray], ranges: np.ndarray) -> RangeModel:
-        """``panoramas``: list of ``(H, W, 3)``; ``ranges``: ``(len, W)`` true ranges (NaN = none)."""
+    def fit(
+        self,
+        panoramas: list[np.ndarray],
+        ranges: np.ndarray,
+        groups: np.ndarray | list[int] | None = None,
+    ) -> RangeModel:
+        """Fit on ``panoramas`` (list of ``(H, W, 3)``) with true ``ranges (len, W)`` in m (NaN =
+        none).
+
+        ``groups`` (one label per image, e.g. the world variant it was taken in) defines the
+        held-out folds that choose the bearing smoothing and calibrate the predictive variance:
+        leave one group out (images labelled -1 are never held out); without groups, images
+        alternate between two folds.
+        """
         if len(panoramas) == 0:
             raise InvalidInputError("panoramas: expected at least one training image")
         raw = self._raw(panoramas)
@@ -95,6 +107,13 @@ class RangeModel:
         if len(y) != len(raw):
             raise InvalidInputError(
                 f"ranges: expected {len(raw)} values (images x columns), got {len(y)}"
+            )
+        if groups is None:
+            groups = np.arange(len(panoramas)) % 2
+        groups = np.asarray(groups)
+        if groups.shape != (len(panoramas),):
+            raise InvalidInputError(
+                f"groups: expected one label per image ({len(panoramas)}), got shape {groups.shape}"
             )
         ok = np.isfinite(y)
         y = np.minimum(y, self.max_range)
@@ -115,10 +134,13 @@ class RangeModel:
             self.kernel, length_scale=np.ones(X.shape[1]), n_restarts=1, seed=self.seed
         ).fit(X[sub], y[sub])
         self.gbp_length_scale_: float | None = None
-        if self.gbp and len(panoramas) >= 2:
-            width = len(ok) // len(panoramas)
-            img = np.repeat(np.arange(len(panoramas)), width)[ok]
-            self.gbp_length_scale_ = self._select_gbp(X, y, img, sub, width)
+        self.var_scale_ = self.gbp_var_scale_ = 1.0
+        width = len(ok) // len(panoramas)
+        img = np.repeat(np.arange(len(panoramas)), width)[ok]
+        labels = np.unique(groups[groups >= 0])
+        fold = np.where(groups >= 0, np.searchsorted(labels, groups), -1)
+        if len(labels) >= 2 or (len(labels) == 1 and np.any(groups < 0)):
+            self._calibrate(X, y, img, fold, sub, width)
         return self
 
     def _fold_gp(self, X: np.ndarray, y: np.ndarray) -> GaussianProcessRegressor:
@@ -148,41 +170,83 @@ class RangeModel:
         # variance stays: adding the smoother's own variance keeps the intervals calibrated
         return m2, v2 + var
 
-    def _select_gbp(
-        self, X: np.ndarray, y: np.ndarray, img: np.ndarray, sub: np.ndarray, width: int
-    ) -> float | None:
-        """Bearing length scale (chord units) with the lowest out-of-fold RMSE on the training
-        images (two folds by image), or None when no smoothing is best."""
+    def _calibrate(
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        img: np.ndarray,
+        fold: np.ndarray,
+        sub: np.ndarray,
+        width: int,
+    ) -> None:
+        """Held-out folds of training images (leave one group out): the variance scale that
+        makes 95 % intervals cover 95 % of held-out ranges (with and without the bearing GP),
+        and the bearing length scale (chord units, or none) with the lowest held-out RMSE.
+
+        The GP's own variance describes the noise of the images it was fitted on; on images of
+        another pose, furniture or lighting the errors are larger and heavier-tailed, so the
+        scale is set by the 95th percentile of held-out ``|error| / sd`` (a conformal-style
+        calibration), not by the marginal likelihood.
+        """
         bearing = np.linspace(-np.pi, np.pi, width, endpoint=False)
-        folds = np.arange(img.max() + 1) % 2
-        err: dict[float | None, list[float]] = {ls: [] for ls in (None, *self.gbp_length_scales)}
-        for f in (0, 1):
-            tr = sub[folds[img[sub]] != f]
+        cands: tuple[float | None, ...] = (None, *(self.gbp_length_scales if self.gbp else ()))
+        err: dict[float | None, list[np.ndarray]] = {ls: [] for ls in cands}
+        z: dict[float | None, list[np.ndarray]] = {ls: [] for ls in cands}
+        for f in range(int(fold.max()) + 1):
+            tr = sub[fold[img[sub]] != f]
+            if len(tr) < 10:
+                continue
             gp = self._fold_gp(X[tr], y[tr])
-            for i in np.flatnonzero(folds == f):
+            for i in np.flatnonzero(fold == f):
                 rows = np.flatnonzero(img == i)
-                if len(rows) != width:  # a column without a true range: skip the image
+                if len(rows) == 0:
                     continue
                 m, v = gp.predict(X[rows], return_var=True)
                 v = v + gp.noise_var_
-                for ls in err:
-                    mm = m if ls is None else self._gbp(m, v, bearing, ls)[0]
-                    err[ls].append(float(np.mean((np.clip(mm, 0, None) - y[rows]) ** 2)))
-        scores = {ls: np.mean(e) for ls, e in err.items() if e}
+                for ls in cands:
+                    if ls is not None and len(rows) != width:  # GBP needs the full scan
+                        continue
+                    mm, vv = (m, v) if ls is None else self._gbp(m, v, bearing, ls)
+                    e = np.clip(mm, 0, None) - y[rows]
+                    err[ls].append(e)
+                    z[ls].append(np.abs(e) / np.sqrt(vv))
+        if not z[None]:
+            return
+        scores = {ls: float(np.mean(np.concatenate(e) ** 2)) for ls, e in err.items() if e}
         self.gbp_cv_rmse_ = {
             ("none" if k is None else k): float(np.sqrt(v)) for k, v in scores.items()
         }
-        return min(scores, key=scores.get) if scores else None  # type: ignore[arg-type]
 
-    def predict(self, panorama: np.ndarray, bearing: np.ndarray, stamp: float = 0.0) -> RangeScan:
-        """Predicted scan with per-beam variance (latent + observation noise)."""
+        def scale(ls: float | None) -> float:
+            q = float(np.quantile(np.concatenate(z[ls]), 0.95)) / 1.959964
+            return float(np.clip(q, 0.5, 10.0)) ** 2
+
+        self.var_scale_ = scale(None)
+        if self.gbp and len(scores) > 1:
+            self.gbp_length_scale_ = min(scores, key=scores.get)  # type: ignore[arg-type]
+            self.gbp_var_scale_ = scale(self.gbp_length_scale_)
+
+    def predict(
+        self,
+        panorama: np.ndarray,
+        bearing: np.ndarray,
+        stamp: float = 0.0,
+        smooth: bool | None = None,
+    ) -> RangeScan:
+        """Predicted scan with per-beam variance (latent + observation noise, calibrated on
+        held-out training images). ``smooth``: apply the bearing GP (default: ``gbp``; True
+        needs a model fitted with ``gbp=True``)."""
+        smooth = self.gbp if smooth is None else smooth
         X = self._project(self._raw([panorama]))
         mean, var = self.gp_.predict(X, return_var=True)
         var = var + self.gp_.noise_var_
-        if self.gbp and getattr(self, "gbp_length_scale_", None) is not None:
+        if smooth and getattr(self, "gbp_length_scale_", None) is not None:
             mean, var = self._gbp(
                 mean, var, np.asarray(bearing, dtype=np.float64), self.gbp_length_scale_
             )
+            var = var * self.gbp_var_scale_
+        else:
+            var = var * self.var_scale_
         mean = np.clip(mean, 0.0, None)
         return RangeScan(
             bearing, mean, var, stamp=stamp, frame_id="panorama", max_range=self.max_range

@@ -11,6 +11,7 @@ from robopercept.slam.models import (
     RangeBearingModel,
     VelocityMotionModel,
 )
+from robopercept.slam.noise import NoiseCalibration, calibrate_noise
 from robopercept.slam.result import SlamResult
 from robopercept.slam.run import METHODS, default_models, run_slam
 from robopercept.slam.smoothing import least_squares_slam
@@ -19,11 +20,13 @@ __all__ = [
     "METHODS",
     "BearingOnlyModel",
     "FastSlam",
+    "NoiseCalibration",
     "OdometryMotionModel",
     "PinholePixelModel",
     "RangeBearingModel",
     "SlamResult",
     "VelocityMotionModel",
+    "calibrate_noise",
     "default_models",
     "ekf_localization",
     "ekf_slam",

@@ -83,7 +83,8 @@ def run_slam(
     progress: Progress = None,
     **options: Any,
 ) -> SlamResult:
-    """Run ``method`` (one of :data:`METHODS`) on ``log`` with :func:`default_models`.
+    """Run ``method`` (one of :data:`METHODS`) on ``log`` with :func:`default_models` (or the
+    ``motion=`` / ``sensor=`` models given, e.g. from :func:`~robopercept.slam.noise.calibrate_noise`).
 
     ``least-squares`` is batch smoothing started from ``init=`` (a result or trajectory) or, by
     default, from a FastSLAM 2.0 run with ``n_particles``; that run is kept in
@@ -92,7 +93,9 @@ def run_slam(
     Huber loss on the sightings)."""
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    motion, sensor, extra = default_models(log)
+    motion0, sensor0, extra = default_models(log)
+    motion = options.pop("motion", None) or motion0
+    sensor = options.pop("sensor", None) or sensor0
     kw = {**extra, **options}
     if method == "dead-reckoning":
         from robopercept.types import Landmarks

@@ -1,0 +1,56 @@
+"""Range acceptance over seeds 0-9, not one seed (issue: results that hold beyond our own test
+data). One sweep of the full pipeline on a Dask LocalCluster with 2 workers; each seed draws
+its own training poses, training-world variants, test world (moved furniture, other lighting)
+and test poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robopercept.pipelines.sweep import run_sweep
+
+CONFIGS = ("feature_gp", "pca_gp", "lda_gp", "feature_gp_gbp", "pca_gp_gbp", "lda_gp_gbp")
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    pytest.importorskip("distributed")
+    out = tmp_path_factory.mktemp("range_sweep") / "sweep"
+    return run_sweep(
+        out=out, pipeline="range", seeds="0-9", scheduler="local", n_workers=2, keep_runs=False
+    ).result
+
+
+def test_every_seed_ran(sweep):
+    assert len(sweep.rows) == 10 and not sweep.failed()
+
+
+def test_feature_gp_beats_the_best_single_feature_baseline_at_every_seed(sweep):
+    base = np.min(
+        [sweep.column(f"baseline_{b}_rmse_m") for b in ("boundary-row", "sobel-row", "canny-row")],
+        axis=0,
+    )
+    ratio = {c: sweep.column(f"{c}_rmse_m") / base for c in CONFIGS}
+    print({c: (round(float(np.median(r)), 3), round(float(r.max()), 3)) for c, r in ratio.items()})
+    for c, r in ratio.items():
+        assert np.all(r < 1.0), c  # every GP configuration beats every baseline, every seed
+    assert np.median(ratio["feature_gp"]) <= 0.6 and ratio["feature_gp"].max() <= 0.7
+    assert np.median(ratio["feature_gp_gbp"]) <= 0.6 and ratio["feature_gp_gbp"].max() <= 0.7
+
+
+def test_95_percent_intervals_are_calibrated_at_every_seed(sweep):
+    cov = {c: sweep.column(f"{c}_coverage95") for c in CONFIGS}
+    print({c: (round(float(v.min()), 3), round(float(v.max()), 3)) for c, v in cov.items()})
+    for c, v in cov.items():
+        assert np.all((v >= 0.90) & (v <= 0.98)), (c, v.round(3).tolist())
+
+
+def test_predicted_map_walls_match_the_laser_map(sweep):
+    prec = sweep.column("map_occupied_precision")
+    corr = sweep.column("map_probability_correlation")
+    print({"precision": prec.round(3).tolist(), "correlation": corr.round(3).tolist()})
+    # precision is noisy where the blurred predicted map has few cells above 0.5 (recall
+    # 0.01-0.33: walls predicted with ~0.5 m sd spread their reflections over several cells)
+    assert np.median(prec) >= 0.8
+    assert corr.min() >= 0.55
