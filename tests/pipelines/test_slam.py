@@ -62,3 +62,34 @@ def test_loader_counters_reach_metrics(tmp_path: Path) -> None:
     loader = {k: v for k, v in m.items() if k.startswith("loader_")}
     assert loader and set(loader) == {f"loader_{k}" for k in run.truth.counters}
     assert "loader_measurements_out_of_order" in loader
+
+
+def test_slam_cli_calibrate_noise_writes_noise_json(tmp_path, capsys):
+    """``robopercept slam --calibrate-noise`` on a simulated run (truth available): the models
+    written to noise.json are the ones the run used, and the run's NEES is the calibrated one."""
+    out = tmp_path / "s"
+    argv = ["slam", "--method", "ekf-loc", "--steps", "400", "--calibrate-noise"]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    noise = json.loads((out / "noise.json").read_text())
+    m = json.loads((out / "metrics.json").read_text())
+    assert noise["reference"] == "truth" and noise["method"] == "ekf-loc"
+    assert {"alpha", "time_var"} <= set(noise["motion"]) and noise["sensor"]["sigma_range"] > 0
+    assert m["nees_mean"] == pytest.approx(noise["nees_after"][0], abs=1e-3)
+    # the simulator's own noise models are the truth: calibration keeps them consistent
+    assert 1.0 <= m["nees_mean"] <= 6.0
+    assert (
+        main(
+            [
+                "slam",
+                "--method",
+                "least-squares",
+                "--calibrate-noise",
+                "--steps",
+                "50",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
+    assert "calibrate" in capsys.readouterr().err

@@ -499,6 +499,11 @@ def range_cmd(
     is_flag=True,
     help="Ignore landmark ids (FastSLAM: maximum-likelihood association).",
 )
+@click.option(
+    "--calibrate-noise",
+    is_flag=True,
+    help="Calibrate the noise models on this log first (vs its truth, else least squares); writes noise.json.",
+)
 @run_options("out/slam")
 def slam(
     dataset: Path | None,
@@ -507,6 +512,7 @@ def slam(
     robot: int,
     steps: int,
     unknown_association: bool,
+    calibrate_noise: bool,
     out: Path,
     seed: int,
     quiet: bool,
@@ -528,9 +534,17 @@ def slam(
             robot=robot,
             steps=steps,
             known_association=not unknown_association,
+            calibrate_noise=calibrate_noise,
         )
     if not quiet:
-        for k in ("ate_rmse_m", "landmark_rmse_m", "gps_rms_m", "nees_mean", "landmarks_mapped"):
+        for k in (
+            "ate_rmse_m",
+            "landmark_rmse_m",
+            "gps_rms_m",
+            "nees_mean",
+            "noise_nees_before",
+            "landmarks_mapped",
+        ):
             if k in res.metrics:
                 click.echo(f"  {k}: {res.metrics[k]:.4g}")
     _echo_done(out, res.report_path, quiet)

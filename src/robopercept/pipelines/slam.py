@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robopercept.core.atomic import atomic_write_text
+from robopercept.core.atomic import atomic_write_json, atomic_write_text, json_safe
 from robopercept.core.errors import InvalidInputError
 from robopercept.eval.association import association_scores, majority_ids
 from robopercept.eval.trajectory import (
@@ -234,6 +234,7 @@ def run_slam_pipeline(
     robot: int = 1,
     steps: int = 1500,
     known_association: bool = True,
+    calibrate_noise: bool = False,
 ) -> PipelineRun[SlamResult]:
     """Localize or run SLAM and write ``trajectory.tum``, ``landmarks.csv``, metrics and a report.
 
@@ -253,6 +254,11 @@ def run_slam_pipeline(
     particles, robot, steps, known_association
         MCL/FastSLAM particle count, MRCLAM robot number, steps of the default run, and whether
         landmark ids are used (False: maximum-likelihood association).
+    calibrate_noise : bool
+        First calibrate the noise models on this log (:func:`robopercept.slam.calibrate_noise`:
+        against its truth, or a least-squares smoothing where it has none) for ``method``, then
+        run with them; writes ``noise.json``. In-sample: to check how the models generalise,
+        calibrate on one log and run others with them from Python.
     """
     dataset = source
     if method not in METHODS:
@@ -272,6 +278,25 @@ def run_slam_pipeline(
         log = slamlog_from_simulated(out / "sim")
     else:
         log = load_slam_dataset(dataset, robot)
+    models: dict = {}
+    noise_stats: dict = {}
+    if calibrate_noise:
+        from robopercept.slam.noise import calibrate_noise as _calibrate
+
+        if method in ("dead-reckoning", "least-squares"):
+            raise InvalidInputError(
+                f"--calibrate-noise: calibrates a filter's uncertainty; {method} has none to calibrate"
+            )
+        ref = log.truth
+        if ref is None:
+            if progress:
+                progress("reference (least squares)", 0, 1)
+            ref = run_slam(log, method="least-squares", n_particles=particles, seed=seed)
+        if progress:
+            progress("calibrating noise", 0, 1)
+        cal = _calibrate(log, ref, method=method, n_particles=particles, seed=seed)
+        models = {"motion": cal.motion, "sensor": cal.sensor}
+        noise_stats = cal.stats
     res = run_slam(
         log,
         method=method,
@@ -279,8 +304,15 @@ def run_slam_pipeline(
         known_association=known_association,
         seed=seed,
         progress=stage_progress(progress, method),
+        **models,
     )
     metrics = slam_metrics(log, res)
+    if noise_stats:
+        metrics.update(
+            noise_motion_scale=noise_stats["motion_scale"],
+            noise_sensor_scale=noise_stats["sensor_scale"],
+            noise_nees_before=(noise_stats["nees_before"] or [float("nan")])[0],
+        )
     files = {
         "trajectory": write_tum(out / "trajectory.tum", res.trajectory),
         "landmarks": atomic_write_text(out / "landmarks.csv", _landmarks_csv(res)),
@@ -297,6 +329,20 @@ def run_slam_pipeline(
         landmark_swap_fixed=log.meta.get("landmark_swap_fixed"),
         trajectory=res.meta.get("trajectory", "filtered"),
     )
+    if noise_stats:
+        import dataclasses
+
+        files["noise"] = atomic_write_json(
+            out / "noise.json",
+            json_safe(
+                {
+                    "motion": dataclasses.asdict(models["motion"]),
+                    "sensor": dataclasses.asdict(models["sensor"]),
+                    "reference": "truth" if log.truth is not None else "least-squares",
+                    **noise_stats,
+                }
+            ),
+        )
     files["metrics"] = write_metrics(out / "metrics.json", metrics, meta)
     report = Report("robopercept slam", meta={"dataset": log.name, "method": method, "seed": seed})
     s = report.section(f"SLAM: {method} on {log.name}")

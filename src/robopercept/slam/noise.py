@@ -1,18 +1,24 @@
-"""Noise models calibrated from data: the residuals of an estimate (ideally a smoothed one) give
-the sensor's range/bearing sigmas and the scale of the odometry noise.
+"""Noise models calibrated from data, so that filters report the uncertainty they really have.
 
-Sensor: the range and bearing residuals of every sighting against the estimated pose and
-landmark, outliers beyond ``outlier_sigma`` robust sigmas dropped (the filters gate those), RMS
-of the rest. Motion: odometry errors are correlated over time (commanded velocities that lag,
-slip that persists), so per-step residuals understate them; the odometry composed over windows
-of ``window_s`` seconds is compared with the estimate's relative pose over the same window,
-and the model's noise is scaled so that the windows' median normalised squared error is the
-chi-square(3) median, each window's covariance propagated through the model step by step.
+Two parts. The residuals of a reference trajectory (Vicon truth, or a smoothed estimate) give the
+diagnostics: the sensor's range/bearing RMS, how much of that error persists between sightings,
+and the odometry's error over windows. They show why a filter with the white-noise models the
+residuals suggest is overconfident on MRCLAM (range errors with lag-1 autocorrelation 0.93-0.95,
+odometry errors with heavy tails). The models are then chosen by consistency: the given models'
+noise is scaled over a grid (motion x sensor) and the pair whose filter has a mean NEES against
+the reference closest to the pose dimension (3), without a worse ATE, is returned.
+
+Residuals: every sighting's range and bearing against the reference pose and landmark
+(outliers beyond ``outlier_sigma`` robust sigmas dropped, RMS of the rest, lag-1 autocorrelation
+between consecutive sightings of one landmark); the odometry composed over windows of
+``window_s`` seconds against the reference's relative pose, normalised by the model's covariance
+propagated over the window.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,13 +41,14 @@ class NoiseCalibration:
     Attributes
     ----------
     motion : OdometryMotionModel
-        The given motion model with ``alpha`` and ``time_var`` scaled by ``stats["motion_scale"]``.
+        The given motion model with ``alpha`` and ``time_var`` times ``stats["motion_scale"]``.
     sensor : RangeBearingModel
-        Range and bearing sigmas from the residuals (m, rad).
+        The given sensor's sigmas times ``stats["sensor_scale"]``.
     stats : dict
-        ``sightings``, ``sightings_outliers``, ``range_rms_m``, ``range_mad_m``,
-        ``bearing_rms_rad``, ``bearing_mad_rad``, ``windows``, ``window_s``, ``motion_scale``,
-        ``motion_nees_before``.
+        Residual diagnostics (``range_rms_m``, ``bearing_rms_rad``, their MADs and lag-1
+        autocorrelations, ``window_nees_median``/``_p90`` of the odometry over ``window_s``) and
+        the calibration (``method``, ``motion_scale``, ``sensor_scale``, ``nees_before``,
+        ``nees_after``, ``ate_after_m``, ``grid`` of (motion, sensor, NEES, ATE)).
     """
 
     motion: OdometryMotionModel
@@ -53,6 +60,28 @@ def _robust_rms(e: np.ndarray, k: float) -> tuple[float, float, int]:
     mad = 1.4826 * float(np.median(np.abs(e - np.median(e))))
     keep = np.abs(e) <= k * max(mad, 1e-12)
     return float(np.sqrt(np.mean(e[keep] ** 2))), mad, int((~keep).sum())
+
+
+def _lag1(e: np.ndarray, key: np.ndarray, t: np.ndarray, max_gap: float) -> tuple[float, int]:
+    """Lag-1 autocorrelation of residuals ``e`` between consecutive sightings of one landmark
+    (``key``) at most ``max_gap`` s apart; (rho, pairs)."""
+    order = np.lexsort((t, key))
+    e, key, t = e[order], key[order], t[order]
+    pair = (key[1:] == key[:-1]) & (np.diff(t) <= max_gap)
+    if pair.sum() < 10:
+        return 0.0, int(pair.sum())
+    a, b = e[:-1][pair], e[1:][pair]
+    a, b = a - a.mean(), b - b.mean()
+    den = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+    return (float(np.sum(a * b) / den) if den > 0 else 0.0), int(pair.sum())
+
+
+def _scaled_motion(motion: OdometryMotionModel, k: float) -> OdometryMotionModel:
+    return dataclasses.replace(
+        motion,
+        alpha=tuple(a * k for a in motion.alpha),  # type: ignore[arg-type]
+        time_var=tuple(t * k for t in motion.time_var),  # type: ignore[arg-type]
+    )
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -92,59 +121,163 @@ def _window_nees(
 
 
 def calibrate_noise(
-    log: SlamLog,
-    result: SlamResult | Trajectory,
+    log: SlamLog | Sequence[SlamLog],
+    result: SlamResult | Trajectory | Sequence[SlamResult | Trajectory],
     *,
     motion: OdometryMotionModel | None = None,
     sensor: RangeBearingModel | None = None,
     landmarks: Landmarks | None = None,
+    method: str = "ekf-loc",
+    motion_scales: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0),
+    sensor_scales: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0),
+    n_particles: int = 300,
+    seed: int = 0,
+    ate_tolerance: float = 0.05,
     window_s: float = 2.0,
     outlier_sigma: float = 4.0,
+    max_gap: float = 1.0,
 ) -> NoiseCalibration:
     """Calibrate the motion and sensor noise of ``log`` from the residuals of an estimate.
 
     Parameters
     ----------
-    log : SlamLog
-        The log the estimate was computed on.
-    result : SlamResult or Trajectory
-        The estimate: one pose per step of ``log``. A smoothed one (``least-squares``) is best;
-        a filter's estimate leans towards the odometry and gives slightly low motion noise.
+    log : SlamLog or sequence of SlamLog
+        The calibration log(s): one source, so one form of model (several robots of a dataset
+        make the models hold beyond one robot).
+    result : SlamResult or Trajectory, or a sequence of them (one per log)
+        The reference: one pose per step of its log, truth (a calibration log with motion
+        capture) or a smoothed estimate (``least-squares``). Calibrate on one log, use the models
+        on others.
     motion, sensor : optional
         The models whose form is kept (default: :func:`robopercept.slam.run.default_models`).
     landmarks : Landmarks, optional
         Landmark positions (default: the result's map, else the log's).
+    method : str
+        The estimator whose consistency is calibrated (``ekf-loc``, ``mcl``, ``fastslam2``, ...).
+    motion_scales, sensor_scales
+        The grid: variances of the motion model times ``motion_scales``, sensor sigmas times
+        ``sensor_scales``.
+    n_particles, seed
+        Of the particle filters' runs.
+    ate_tolerance : float
+        A pair qualifies when every log's ATE is within this fraction (+ 1 cm) of that log's best
+        on the grid (particle filters: their ATE varies by a few % from run to run).
     window_s : float
         Length of the odometry windows in s (longer than the odometry error's correlation).
     outlier_sigma : float
         Sightings beyond this many robust sigmas are left out of the sensor RMS.
+    max_gap : float
+        Consecutive sightings of a landmark at most this many s apart measure how much of the
+        sensor error persists (a diagnostic: ``range_lag1``, ``bearing_lag1``).
 
     Returns
     -------
     NoiseCalibration
+        The pair chosen among those whose ATE is within ``ate_tolerance`` of each log's best on
+        the grid: the one whose worst log has its mean NEES closest to 3 (in log ratio).
     """
-    from robopercept.slam.run import default_models
+    from robopercept.eval.trajectory import absolute_trajectory_error
+    from robopercept.slam.run import default_models, run_slam
 
+    logs = [log] if isinstance(log, SlamLog) else list(log)
+    refs = [result] if isinstance(result, (SlamResult, Trajectory)) else list(result)
+    if not logs or len(refs) != len(logs):
+        raise InvalidInputError(
+            f"result: expected one reference per log ({len(logs)}), got {len(refs)}"
+        )
+    if not window_s > 0:
+        raise InvalidInputError(f"window_s: expected > 0, got {window_s}")
+    m0, s0, _ = default_models(logs[0])
+    motion, sensor = motion or m0, sensor or s0
+    poses_all, per_log = [], []
+    for lg, ref in zip(logs, refs, strict=True):
+        poses, lm = _reference(lg, ref, landmarks)
+        poses_all.append(poses)
+        per_log.append(
+            {"log": lg.name, **_residuals(lg, poses, lm, motion, window_s, outlier_sigma, max_gap)}
+        )
+    grid = []
+    for sm in motion_scales:
+        for ss in sensor_scales:
+            m = _scaled_motion(motion, sm)
+            sn = dataclasses.replace(
+                sensor, sigma_range=sensor.sigma_range * ss, sigma_bearing=sensor.sigma_bearing * ss
+            )
+            nees, ate = [], []
+            for lg, poses in zip(logs, poses_all, strict=True):
+                res = run_slam(
+                    lg, method=method, motion=m, sensor=sn, n_particles=n_particles, seed=seed
+                )
+                filt = res.filtered or res.trajectory
+                if filt.cov is None or not np.all(np.isfinite(filt.poses)):
+                    nees.append(np.inf)
+                    ate.append(np.inf)
+                    continue
+                e = filt.poses - poses
+                e[:, 2] = wrap_angle(e[:, 2])
+                x = np.linalg.solve(filt.cov, e[..., None])[..., 0]
+                nees.append(float(np.mean(np.einsum("ni,ni->n", e, x))))
+                ate.append(
+                    absolute_trajectory_error(
+                        res.trajectory, Trajectory(lg.stamp, poses), "none"
+                    ).rmse
+                )
+            grid.append((sm, ss, np.array(nees), np.array(ate), m, sn))
+    best_ate = np.min([g[3] for g in grid], axis=0)
+    fine = [g for g in grid if np.all(g[3] <= (1 + ate_tolerance) * best_ate + 0.01)] or grid
+    sm, ss, nees_a, ate_a, new_motion, new_sensor = min(
+        fine, key=lambda g: float(np.max(np.abs(np.log(g[2] / 3.0))))
+    )
+    if not np.all(np.isfinite(nees_a)):
+        raise InvalidInputError(
+            f"method {method!r}: no run gave a finite trajectory with covariances"
+        )
+    before = next((g for g in grid if g[0] == 1 and g[1] == 1), None)
+    stats: dict[str, Any] = {
+        "method": method,
+        "motion_scale": sm,
+        "sensor_scale": ss,
+        "nees_before": [] if before is None else before[2].round(3).tolist(),
+        "nees_after": nees_a.round(3).tolist(),
+        "ate_after_m": ate_a.round(4).tolist(),
+        "grid": [(g[0], g[1], g[2].round(3).tolist(), g[3].round(4).tolist()) for g in grid],
+        "residuals": per_log,
+    }
+    return NoiseCalibration(new_motion, new_sensor, stats)
+
+
+def _reference(
+    log: SlamLog, result: SlamResult | Trajectory, landmarks: Landmarks | None
+) -> tuple[np.ndarray, Landmarks]:
     traj = result.trajectory if isinstance(result, SlamResult) else result
     if len(traj) != log.steps:
         raise InvalidInputError(
-            f"result: expected one pose per log step ({log.steps}), got {len(traj)}"
+            f"result: expected one pose per step of {log.name} ({log.steps}), got {len(traj)}"
         )
     poses = np.asarray(traj.poses, dtype=np.float64)
     if not np.all(np.isfinite(poses)):
         raise InvalidInputError(
             "result: the trajectory has NaN/Inf poses; calibrate from a finite one"
         )
-    m0, s0, _ = default_models(log)
-    motion, sensor = motion or m0, sensor or s0
     lm = (
         landmarks or (result.landmarks if isinstance(result, SlamResult) else None) or log.landmarks
     )
     if lm is None or len(lm) == 0:
         raise InvalidInputError("landmarks: the result has no map and the log no landmarks")
-    if not window_s > 0:
-        raise InvalidInputError(f"window_s: expected > 0, got {window_s}")
-    stats: dict[str, Any] = {}
+    return poses, lm
+
+
+def _residuals(
+    log: SlamLog,
+    poses: np.ndarray,
+    lm: Landmarks,
+    motion: OdometryMotionModel,
+    window_s: float,
+    outlier_sigma: float,
+    max_gap: float,
+) -> dict[str, float]:
+    """Residual diagnostics of one log against its reference (see the module docstring)."""
+    stats: dict[str, float] = {}
     # sensor residuals of sightings of mapped landmarks
     pos = {int(i): p for i, p in zip(lm.ids, lm.pos, strict=True)}
     ok = np.array([int(i) in pos for i in log.meas_id], dtype=bool) & np.all(
@@ -161,6 +294,16 @@ def calibrate_noise(
     eb = wrap_angle(log.meas_z[ok, 1] - (np.arctan2(d[:, 1], d[:, 0]) - x[:, 2]))
     sr, mad_r, out_r = _robust_rms(er, outlier_sigma)
     sb, mad_b, out_b = _robust_rms(eb, outlier_sigma)
+    # errors that persist between sightings (a landmark's position error, a range bias at that
+    # distance) are not independent draws: a filter fusing them as such is overconfident
+    t = log.stamp[log.meas_step[ok]]
+    ids = log.meas_id[ok]
+    keep_r, keep_b = (
+        np.abs(er) <= outlier_sigma * max(mad_r, 1e-12),
+        np.abs(eb) <= outlier_sigma * max(mad_b, 1e-12),
+    )
+    rho_r, pairs = _lag1(er[keep_r], ids[keep_r], t[keep_r], max_gap)
+    rho_b, _ = _lag1(eb[keep_b], ids[keep_b], t[keep_b], max_gap)
     stats.update(
         sightings=int(ok.sum()),
         sightings_outliers=max(out_r, out_b),
@@ -168,29 +311,19 @@ def calibrate_noise(
         range_mad_m=mad_r,
         bearing_rms_rad=sb,
         bearing_mad_rad=mad_b,
+        range_lag1=rho_r,
+        bearing_lag1=rho_b,
+        lag1_pairs=pairs,
     )
-    # motion: scale of the model's noise from windows of composed odometry
+    # motion: the model's odometry error over windows (diagnostic)
     dt = float(np.median(np.diff(log.stamp))) if log.steps > 1 else 1.0
     window = max(1, round(window_s / max(dt, 1e-9)))
-    nees = _window_nees(log, poses, motion, window)
-    nees = nees[np.isfinite(nees)]
-    if len(nees) < 5:
-        raise InvalidInputError(
-            f"log: {len(nees)} odometry windows of {window_s} s; at least 5 are needed (a shorter window_s?)"
-        )
-    # the median against chi-square(3)'s (2.366): windows where the robot stood still (the
-    # model's noise is tiny there) or slipped must not set the scale
-    scale = float(np.clip(np.median(nees) / 2.366, 1e-3, 1e3))
+    wn = _window_nees(log, poses, motion, window)
+    wn = wn[np.isfinite(wn)]
     stats.update(
-        windows=len(nees),
+        windows=len(wn),
         window_s=window * dt,
-        motion_scale=scale,
-        motion_nees_before=float(nees.mean()),
+        window_nees_median=float(np.median(wn)) if len(wn) else float("nan"),
+        window_nees_p90=float(np.quantile(wn, 0.9)) if len(wn) else float("nan"),
     )
-    new_motion = dataclasses.replace(
-        motion,
-        alpha=tuple(a * scale for a in motion.alpha),  # type: ignore[arg-type]
-        time_var=tuple(t * scale for t in motion.time_var),  # type: ignore[arg-type]
-    )
-    new_sensor = dataclasses.replace(sensor, sigma_range=sr, sigma_bearing=sb)
-    return NoiseCalibration(new_motion, new_sensor, stats)
+    return stats
