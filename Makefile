@@ -28,7 +28,12 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/testing/filter_contract.py \
 	src/robopercept/testing/tracker_contract.py \
 	src/robopercept/core/rundir.py \
-	src/robopercept/cli/_types.py
+	src/robopercept/cli/_types.py \
+	src/robopercept/eval/sweep.py \
+	src/robopercept/eval/maps.py \
+	src/robopercept/pipelines/sweep.py \
+	src/robopercept/slam/noise.py \
+	src/robopercept/io/labels.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.

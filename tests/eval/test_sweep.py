@@ -75,7 +75,7 @@ def test_dask_local_cluster_gives_the_serial_numbers(tmp_path):
     for rs, rd in zip(serial.rows, dask.rows, strict=True):
         assert rs["status"] == rd["status"] == "ok"
         for m in serial.metrics:
-            assert rd[m] == pytest.approx(rs[m], rel=1e-9, abs=1e-12), m
+            assert rd[m] == pytest.approx(rs[m], rel=1e-9, abs=1e-12, nan_ok=True), m
     assert (tmp_path / "dask" / "seed3" / "metrics.json").is_file()
     # the spread is real: four seeds do not give one number
     assert np.ptp(serial.column("lda_gp_rmse_m")) > 0

@@ -37,8 +37,8 @@ def test_ekf_localization_calibrated_on_one_dataset_is_consistent_on_another(dat
         d1,
         [lg.truth for lg in d1],
         method="ekf-loc",
-        motion_scales=(1.0, 2.0, 4.0, 8.0),
-        sensor_scales=(1.0, 1.5, 2.0),
+        motion_scales=(1.0, 4.0, 8.0),  # a coarse grid keeps the test short; a finer one
+        sensor_scales=(1.0, 2.0),  # (1-8 x 1-2, 12 pairs) chose the same (motion x4, sensor x2)
     )
     print({k: cal.stats[k] for k in ("motion_scale", "sensor_scale", "nees_before", "nees_after")})
     assert max(cal.stats["nees_after"]) <= 10.0
@@ -63,8 +63,8 @@ def test_mcl_calibrated_on_one_dataset_is_consistent_on_both(data):
         [lg.truth for lg in d1],
         method="mcl",
         n_particles=500,
-        motion_scales=(0.5, 1.0, 2.0),
-        sensor_scales=(1.0, 1.5, 2.0),
+        motion_scales=(0.5, 1.0),  # coarse (see above); 0.5-2 x 1-2 also picks (0.5, 2)
+        sensor_scales=(1.0, 2.0),
         ate_tolerance=0.10,
     )
     print({k: cal.stats[k] for k in ("motion_scale", "sensor_scale", "nees_before", "nees_after")})

@@ -365,6 +365,12 @@ def track(
     type=Number(int, 1, 100),
     help="Reference images for the reference-scale area mode.",
 )
+@click.option(
+    "--labels",
+    type=click.Path(exists=True, path_type=Path),
+    default=None,
+    help="Score against labels: a COCO .json, or a folder of CMP .xml / YOLO .txt files.",
+)
 @run_options("out/drone")
 def drone(
     source: str | None,
@@ -375,6 +381,7 @@ def drone(
     person_threshold: float,
     k_consecutive: int,
     references: int,
+    labels: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -398,11 +405,16 @@ def drone(
             reference_images=references,
             camera=None if camera_file is None else _load_camera(camera_file),
             distance=distance,
+            labels=labels,
         )
     if not quiet:
         for k in (
+            "labelled_frames",
             "window_recall",
             "window_precision",
+            "person_recall",
+            "person_precision",
+            "person_frame_recall",
             "area_err_median_pct",
             "area_err_reference_median_pct",
             "proceed",

@@ -1,5 +1,7 @@
-"""Map against reference map: occupied-cell precision/recall with a cell tolerance and the
-correlation of occupancy (or reflection) probabilities, over the cells both maps observed.
+"""Map against reference map.
+
+Occupied-cell precision/recall with a cell tolerance and the correlation of occupancy (or
+reflection) probabilities, over the cells both maps observed.
 
 Cell-wise agreement is not used as the headline: in a room most observed cells are free, so a
 map that shows no walls at all still "agrees" on ~90 % of cells. Precision/recall on the

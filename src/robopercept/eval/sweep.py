@@ -1,5 +1,7 @@
-"""Seed and dataset sweeps: run one pipeline over seeds x sources x option values, serially or
-on Dask, and summarise every metric (mean, median, spread, best and worst run).
+"""Seed and dataset sweeps.
+
+Run one pipeline over seeds x sources x option values, serially or on Dask, and summarise every
+metric (mean, median, spread, best and worst run).
 
 A sweep is how an accuracy claim is checked beyond the one seed a test happens to use. The runner
 is any picklable callable with the pipeline signature ``fn(source, *, out, seed, **options)``

@@ -306,7 +306,7 @@ def _annotated(fr: _Frame, wins: Detections, strong: Detections) -> bytes:
     return cv2.imencode(".png", vis)[1].tobytes()
 
 
-@staged()
+@staged("labels")
 def run_drone(
     source: str | Path | int | ImageSource | None = None,
     *,
@@ -321,6 +321,7 @@ def run_drone(
     frame_every: int = 5,
     camera: PinholeCamera | None = None,
     distance: float | None = None,
+    labels: str | Path | None = None,
 ) -> PipelineRun[DroneResult]:
     """Find windows (centre, polygon, metric area) and people with a proceed signal.
 
@@ -348,8 +349,21 @@ def run_drone(
     camera, distance
         Intrinsics of a real source (default: a 60° field-of-view guess per image size) and the
         distance to the facade in m (metric areas are null without it).
+    labels : path, optional
+        Labels of a real source's photos (:func:`robopercept.io.labels.load_labels`: COCO
+        JSON, CMP XML or YOLO txt, matched by file name): windows and persons are scored at
+        IoU 0.5 on the labelled frames (``window_*``, ``person_*``, ``person_frame_*``).
     """
     out = Path(out)
+    label_set = None
+    if labels is not None:
+        from robopercept.io.labels import load_labels
+
+        if source is None:
+            raise InvalidInputError(
+                "--labels: scores a real source; the simulated fly-by has its own truth"
+            )
+        label_set = load_labels(labels)
     wdet = WindowDetector()
     pdet = _person_detector(person)
     gate = ProceedGate(person_threshold, k_consecutive)
@@ -369,6 +383,7 @@ def run_drone(
     person_frames = person_hits = 0
     samples: list[tuple[int, bytes]] = []
     has_truth = False
+    sizes: list[tuple[int, int]] = []
     for f, (fr, cam) in enumerate(frames, 1):
         wins = wdet(fr.frame)
         normal = _window_areas(wins, cam, fr.distance)
@@ -382,6 +397,7 @@ def run_drone(
             person_hits += int(fr.truth.person and len(strong) > 0)
         lines.append(_record(fr, wins, strong, proceed))
         result.frame_ids.append(fr.frame.frame_id)
+        sizes.append(fr.frame.size)
         result.windows.append(wins)
         result.persons.append(strong)
         if frame_every > 0 and (f - 1) % frame_every == 0:
@@ -415,9 +431,12 @@ def run_drone(
             metrics["area_err_reference_median_pct"] = ref["plane"][reference_images]
             metrics["area_err_reference_fronto_median_pct"] = ref["fronto"][reference_images]
             metrics["area_err_reference_linear_median_pct"] = ref["linear"][reference_images]
+    if label_set is not None:
+        metrics.update(_label_scores(label_set, result, sizes))
     meta = run_meta(
         "drone",
         source=source_name,
+        labels=None if label_set is None else f"{label_set.format}: {label_set.path}",
         person_detector=person,
         person_threshold=person_threshold,
         k_consecutive=k_consecutive,
@@ -432,6 +451,57 @@ def run_drone(
     path = report.write(out / "report.html")
     files["report"] = path
     return PipelineRun(out, metrics, path, files, result, report, meta=meta)
+
+
+def _label_scores(
+    labels: Any, result: DroneResult, sizes: list[tuple[int, int]]
+) -> dict[str, float]:
+    """Window and person detection against labels, on the frames that have labels."""
+    from robopercept.eval.detection import assign_detections
+
+    n = dict.fromkeys(("frames", "w_tp", "w_fp", "w_gt", "p_tp", "p_fp", "p_gt"), 0)
+    n.update(pf=0, pf_hit=0, nf=0, nf_alarm=0)
+    for name, size, wins, persons in zip(
+        result.frame_ids, sizes, result.windows, result.persons, strict=True
+    ):
+        if not labels.has(name):
+            continue
+        n["frames"] += 1
+        boxes, ignore = labels.boxes_for(name, size)
+        for key, det, cls in (("w", wins, "window"), ("p", persons, "person")):
+            gt = boxes.get(cls, np.zeros((0, 4)))
+            crowd = ignore.get(cls, np.zeros((0, 4)))  # COCO crowd regions: neither TP nor FP
+            gt_of, ignored = assign_detections(
+                det.xyxy,
+                det.score,
+                np.concatenate([gt, crowd]),
+                0.5,
+                np.r_[np.zeros(len(gt), bool), np.ones(len(crowd), bool)],
+            )
+            n[f"{key}_tp"] += int((gt_of >= 0).sum())
+            n[f"{key}_fp"] += int(((gt_of < 0) & ~ignored).sum())
+            n[f"{key}_gt"] += len(gt)
+        has_person = len(boxes.get("person", ())) > 0
+        n["pf"] += int(has_person)
+        n["pf_hit"] += int(has_person and len(persons) > 0)
+        n["nf"] += int(not has_person)
+        n["nf_alarm"] += int(not has_person and len(persons) > 0)
+    out: dict[str, float] = {
+        "labelled_frames": n["frames"],
+        "unlabelled_frames": len(result.frame_ids) - n["frames"],
+    }
+    # a class is scored only where the labels have it (COCO has no windows, CMP no people)
+    for key, cls in (("w", "window"), ("p", "person")):
+        if n[f"{key}_gt"]:
+            det = n[f"{key}_tp"] + n[f"{key}_fp"]
+            out[f"{cls}_labelled"] = n[f"{key}_gt"]
+            out[f"{cls}_recall"] = n[f"{key}_tp"] / n[f"{key}_gt"]
+            out[f"{cls}_precision"] = n[f"{key}_tp"] / det if det else float("nan")
+    if n["p_gt"]:
+        out["person_frame_recall"] = n["pf_hit"] / max(1, n["pf"])
+        if n["nf"]:
+            out["person_frame_false_alarm"] = n["nf_alarm"] / n["nf"]
+    return out
 
 
 def _report(

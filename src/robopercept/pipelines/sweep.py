@@ -1,6 +1,8 @@
-"""``robopercept sweep``: one pipeline over seeds x datasets x option values, serially or on a Dask
-cluster, into one table (``sweep.csv``), one summary (``metrics.json``: mean, median, std, min,
-max per metric) and one report with every metric's spread over the runs."""
+"""``robopercept sweep``: one pipeline over seeds x datasets x option values.
+
+Serially or on a Dask cluster, into one table (``sweep.csv``), one summary (``metrics.json``:
+mean, median, std, min, max per metric) and one report with every metric's spread over the runs.
+"""
 
 from __future__ import annotations
 

@@ -63,8 +63,10 @@ def _robust_rms(e: np.ndarray, k: float) -> tuple[float, float, int]:
 
 
 def _lag1(e: np.ndarray, key: np.ndarray, t: np.ndarray, max_gap: float) -> tuple[float, int]:
-    """Lag-1 autocorrelation of residuals ``e`` between consecutive sightings of one landmark
-    (``key``) at most ``max_gap`` s apart; (rho, pairs)."""
+    """Lag-1 autocorrelation of residuals ``e`` and the number of pairs used.
+
+    Pairs are consecutive sightings of one landmark (``key``) at most ``max_gap`` s apart.
+    """
     order = np.lexsort((t, key))
     e, key, t = e[order], key[order], t[order]
     pair = (key[1:] == key[:-1]) & (np.diff(t) <= max_gap)
@@ -96,8 +98,10 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _window_nees(
     log: SlamLog, poses: np.ndarray, motion: OdometryMotionModel, window: int
 ) -> np.ndarray:
-    """Per window of ``window`` steps: the normalised squared error of the composed odometry
-    against the estimate's relative pose, under ``motion``'s propagated covariance."""
+    """Normalised squared error of the composed odometry per window of ``window`` steps.
+
+    Against the estimate's relative pose, under ``motion``'s covariance propagated step by step.
+    """
     dt = np.diff(log.stamp)
     starts = np.arange(0, len(poses) - 1 - window, window)
     if len(starts) == 0:
@@ -176,7 +180,6 @@ def calibrate_noise(
         The pair chosen among those whose ATE is within ``ate_tolerance`` of each log's best on
         the grid: the one whose worst log has its mean NEES closest to 3 (in log ratio).
     """
-    from robopercept.eval.trajectory import absolute_trajectory_error
     from robopercept.slam.run import default_models, run_slam
 
     logs = [log] if isinstance(log, SlamLog) else list(log)
@@ -217,11 +220,9 @@ def calibrate_noise(
                 e[:, 2] = wrap_angle(e[:, 2])
                 x = np.linalg.solve(filt.cov, e[..., None])[..., 0]
                 nees.append(float(np.mean(np.einsum("ni,ni->n", e, x))))
-                ate.append(
-                    absolute_trajectory_error(
-                        res.trajectory, Trajectory(lg.stamp, poses), "none"
-                    ).rmse
-                )
+                # unaligned ATE (eval.trajectory sits above slam in the layers)
+                d = res.trajectory.poses[:, :2] - poses[:, :2]
+                ate.append(float(np.sqrt(np.mean(np.sum(d * d, axis=1)))))
             grid.append((sm, ss, np.array(nees), np.array(ate), m, sn))
     best_ate = np.min([g[3] for g in grid], axis=0)
     fine = [g for g in grid if np.all(g[3] <= (1 + ate_tolerance) * best_ate + 0.01)] or grid
