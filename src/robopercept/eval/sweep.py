@@ -325,10 +325,7 @@ def sweep(
         try:
             from distributed import as_completed
 
-            futures = [
-                client.submit(_run_task, fn, t, out_s, options, key=f"sweep-{t.label}", pure=False)
-                for t in tasks
-            ]
+            futures = [client.submit(_run_task, fn, t, out_s, options, pure=False) for t in tasks]
             for i, fut in enumerate(as_completed(futures)):
                 row = fut.result()
                 done[row["label"]] = row

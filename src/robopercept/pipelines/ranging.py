@@ -280,7 +280,8 @@ def run_ranging(
     ax.legend(fontsize=8)
     s.figure(save_figure(fig), "Predicted vs true scan (first test image)")
     fig, axes = new_figure(1, 2, size=(11.0, 4.4))
-    ext = [lo[0], lo[0] + maps[0].shape[1] * 0.25, lo[1], lo[1] + maps[0].shape[0] * 0.25]
+    res = maps[0].resolution
+    ext = [lo[0], lo[0] + maps[0].shape[1] * res, lo[1], lo[1] + maps[0].shape[0] * res]
     for ax, g, title in zip(axes, maps, ("from predicted ranges", "from true ranges"), strict=True):
         seen_g = (g.hits + g.misses) >= 1.0
         img = np.where(seen_g, g.probability(), np.nan)

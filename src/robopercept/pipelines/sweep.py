@@ -155,10 +155,8 @@ def _report(name: str, table: SweepTable, summary: dict, tasks: list) -> Report:
         for m, v in summary.items()
     ]
     s.table(rows, ["metric", "runs", "mean", "median", "std", "min", "max"])
-    shown = sorted(
-        summary,
-        key=lambda m: (not any(h in m for h in _HEADLINE), list(summary).index(m)),
-    )[:12]
+    # headline metrics first, otherwise in the runs' order (sorted() is stable)
+    shown = sorted(summary, key=lambda m: not any(h in m for h in _HEADLINE))[:12]
     if shown and any(summary[m]["n"] > 0 for m in shown):
         cols = 3
         nrows = (len(shown) + cols - 1) // cols
@@ -180,7 +178,7 @@ def _report(name: str, table: SweepTable, summary: dict, tasks: list) -> Report:
         f = report.section("Failed runs")
         f.table([[r["label"], r["error"]] for r in table.failed()], ["run", "error"])
     per = report.section("Runs")
-    keys = [m for m in shown[:6]]
+    keys = shown[:6]
     per.table(
         [
             [r["label"], r["status"], round(r["seconds"], 1), *[r.get(k) for k in keys]]

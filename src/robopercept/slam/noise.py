@@ -56,10 +56,11 @@ class NoiseCalibration:
     stats: dict[str, float] = field(default_factory=dict)
 
 
-def _robust_rms(e: np.ndarray, k: float) -> tuple[float, float, int]:
+def _robust_rms(e: np.ndarray, k: float) -> tuple[float, float, np.ndarray]:
+    """RMS of ``e`` within ``k`` robust sigmas, the robust sigma (1.4826 MAD) and the inliers."""
     mad = 1.4826 * float(np.median(np.abs(e - np.median(e))))
     keep = np.abs(e) <= k * max(mad, 1e-12)
-    return float(np.sqrt(np.mean(e[keep] ** 2))), mad, int((~keep).sum())
+    return float(np.sqrt(np.mean(e[keep] ** 2))), mad, keep
 
 
 def _lag1(e: np.ndarray, key: np.ndarray, t: np.ndarray, max_gap: float) -> tuple[float, int]:
@@ -293,21 +294,17 @@ def _residuals(
     d = m - x[:, :2]
     er = log.meas_z[ok, 0] - np.hypot(d[:, 0], d[:, 1])
     eb = wrap_angle(log.meas_z[ok, 1] - (np.arctan2(d[:, 1], d[:, 0]) - x[:, 2]))
-    sr, mad_r, out_r = _robust_rms(er, outlier_sigma)
-    sb, mad_b, out_b = _robust_rms(eb, outlier_sigma)
+    sr, mad_r, keep_r = _robust_rms(er, outlier_sigma)
+    sb, mad_b, keep_b = _robust_rms(eb, outlier_sigma)
     # errors that persist between sightings (a landmark's position error, a range bias at that
     # distance) are not independent draws: a filter fusing them as such is overconfident
     t = log.stamp[log.meas_step[ok]]
     ids = log.meas_id[ok]
-    keep_r, keep_b = (
-        np.abs(er) <= outlier_sigma * max(mad_r, 1e-12),
-        np.abs(eb) <= outlier_sigma * max(mad_b, 1e-12),
-    )
     rho_r, pairs = _lag1(er[keep_r], ids[keep_r], t[keep_r], max_gap)
     rho_b, _ = _lag1(eb[keep_b], ids[keep_b], t[keep_b], max_gap)
     stats.update(
         sightings=int(ok.sum()),
-        sightings_outliers=max(out_r, out_b),
+        sightings_outliers=int(max((~keep_r).sum(), (~keep_b).sum())),
         range_rms_m=sr,
         range_mad_m=mad_r,
         bearing_rms_rad=sb,

@@ -76,6 +76,8 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
 def run_slam(
     log: SlamLog,
     *,
+    motion: OdometryMotionModel | None = None,
+    sensor: RangeBearingModel | None = None,
     method: str = "fastslam2",
     n_particles: int = 100,
     known_association: bool = True,
@@ -94,8 +96,7 @@ def run_slam(
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     motion0, sensor0, extra = default_models(log)
-    motion = options.pop("motion", None) or motion0
-    sensor = options.pop("sensor", None) or sensor0
+    motion, sensor = motion or motion0, sensor or sensor0
     kw = {**extra, **options}
     if method == "dead-reckoning":
         from robopercept.types import Landmarks
