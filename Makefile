@@ -12,6 +12,7 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/track/scores.py \
 	src/robopercept/io/video.py \
 	src/robopercept/types/boxes.py \
 	src/robopercept/detect/base.py \

@@ -169,7 +169,9 @@ def test_a_flood_of_detections_is_capped():
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 5000, (10_000, 2))
     d = Detections(np.column_stack([xy, xy + 10]), score=rng.uniform(0.6, 1, 10_000))
-    trk = MultiObjectTracker(TrackerConfig(min_hits=1, max_detections=500))
+    trk = MultiObjectTracker(
+        TrackerConfig(min_hits=1, max_detections=500, score_scale="probability")
+    )
     out = trk.update(d)
     assert trk.dropped_detections == 9_500 and len(out) == 500
     assert out.score.min() >= np.sort(d.score)[-500] - 1e-12  # the best ones kept

@@ -246,7 +246,7 @@ def sim(
     "--detector",
     default="blobs",
     show_default=True,
-    help="det (the sequence's det/det.txt), gt-noise (ground truth with errors), blobs, hog, haar or onnx:MODEL.onnx.",
+    help="det (the sequence's det/det.txt), a det.txt-format FILE, gt-noise (ground truth with errors), blobs, hog, haar or onnx:MODEL.onnx.",
 )
 @click.option(
     "--miss",
@@ -277,6 +277,14 @@ def sim(
     type=Number(int, 0),
     help="Write an annotated frame every N frames (0: none).",
 )
+@click.option(
+    "--score-scale",
+    type=click.Choice(["quantile", "probability"]),
+    default="quantile",
+    show_default=True,
+    help="Score thresholds apply to the score's rank among the detector's scores (quantile: "
+    "any score scale) or to the score itself (probability: calibrated scores in [0, 1]).",
+)
 @run_options("out/track")
 def track(
     source: Path | None,
@@ -285,6 +293,7 @@ def track(
     jitter: float,
     false_positives: float,
     frame_every: int,
+    score_scale: str,
     out: Path,
     seed: int,
     quiet: bool,
@@ -295,6 +304,7 @@ def track(
     (MOTChallenge), landmarks.csv, frames/, metrics.json (mota, idf1, hota, ...) and report.html."""
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.tracking import run_tracking
+    from robopercept.track.mot import TrackerConfig
 
     with progress_bar(quiet) as update:
         run = run_tracking(
@@ -307,6 +317,7 @@ def track(
             jitter=jitter,
             false_positives=false_positives,
             frame_every=frame_every,
+            config=TrackerConfig(score_scale=score_scale),
         )
     if not quiet:
         for k in ("mota", "idf1", "hota", "id_switches", "tracks"):

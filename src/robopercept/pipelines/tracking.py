@@ -13,7 +13,7 @@ from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 from robopercept.core.errors import InvalidInputError
 from robopercept.detect.factory import make_detector
 from robopercept.eval.mot import evaluate_mot
-from robopercept.io.motchallenge import MotTable, write_mot
+from robopercept.io.motchallenge import MotTable, read_mot, write_mot
 from robopercept.io.video import ImageSource, open_source
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.track.gt_noise import gt_noise_detections
@@ -52,20 +52,30 @@ def _default_source(seed: int) -> ImageSource:
     )
 
 
-def _detections(
-    src: ImageSource, detector: str, seed: int, miss: float, jitter: float, fp: float
-) -> Callable[[Frame], Detections]:
-    """Per-frame detections: the sequence's own (``det``), noisy ground truth (``gt-noise``) or
-    a detector from :func:`~robopercept.detect.factory.make_detector`."""
+def _detection_file(src: ImageSource, detector: str) -> MotTable | None:
+    """The MOTChallenge detections ``detector`` names: ``det`` (the sequence's det/det.txt) or
+    a path to a det.txt-format file; None for any other detector."""
     if detector == "det":
         if src.det is None:
             raise InvalidInputError(
                 f"{src.name}: detector 'det' needs public detections (det/det.txt)"
             )
-        by = src.det.by_frame()
-        d = src.det
+        return src.det
+    if detector.endswith((".txt", ".csv")):
+        return read_mot(detector)
+    return None
+
+
+def _detections(
+    src: ImageSource, detector: str, seed: int, miss: float, jitter: float, fp: float
+) -> Callable[[Frame], Detections]:
+    """Per-frame detections: from a detection file (``det`` or a path), noisy ground truth
+    (``gt-noise``) or a detector from :func:`~robopercept.detect.factory.make_detector`."""
+    d = _detection_file(src, detector)
+    if d is not None:
+        by = d.by_frame()
         return lambda fr: (
-            Detections(d.xyxy[by[fr.index]], score=np.clip(d.conf[by[fr.index]], 0, None))
+            Detections(d.xyxy[by[fr.index]], score=d.conf[by[fr.index]])
             if fr.index in by
             else Detections.empty()
         )
@@ -135,7 +145,8 @@ def run_tracking(
     progress : callable, optional
         ``progress(stage, done, total)`` per frame.
     detector : str
-        ``det`` (the sequence's det.txt), ``gt-noise`` (ground truth with ``miss`` fraction
+        ``det`` (the sequence's det.txt), a path to a MOTChallenge det.txt-format file,
+        ``gt-noise`` (ground truth with ``miss`` fraction
         missed, ``jitter`` px corner noise and ``false_positives`` per frame), or a detector
         name of :func:`~robopercept.detect.factory.make_detector`.
     config : TrackerConfig, optional
@@ -151,7 +162,13 @@ def run_tracking(
     out = Path(out)
     src = _default_source(seed) if source is None else open_source(source)
     det_fn = _detections(src, detector, seed, miss, jitter, false_positives)
-    tracker = MultiObjectTracker(config, frame_rate=src.frame_rate)
+    det_file = _detection_file(src, detector)
+    # a detection file's own scores define its confidence scale (TrackerConfig.score_scale)
+    tracker = MultiObjectTracker(
+        config,
+        frame_rate=src.frame_rate,
+        score_reference=None if det_file is None or not len(det_file) else det_file.conf,
+    )
     table = LandmarkTable(src.camera)
     frames_out, tracks_out, frame_ids = [], [], []
     files: dict[str, Path] = {}

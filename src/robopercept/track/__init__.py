@@ -1,5 +1,6 @@
 """Multi-object tracking and landmark tables."""
 
 from robopercept.track.mot import MultiObjectTracker, TrackerConfig
+from robopercept.track.scores import ScoreQuantiles
 
-__all__ = ["MultiObjectTracker", "TrackerConfig"]
+__all__ = ["MultiObjectTracker", "ScoreQuantiles", "TrackerConfig"]

@@ -4,13 +4,18 @@ Per track a constant-velocity Kalman filter over ``(cx, cy, w, h)`` (noise scale
 height), vectorised over tracks. Each frame:
 
 1. predict every track;
-2. match high-confidence detections (``score >= high_score``) to confirmed and lost tracks by
-   ``1 - IoU`` blended with appearance (HSV histogram, aspect ratio) when an image is given;
-   lost tracks may also be re-identified by appearance alone within a size-normalised distance;
+2. match high-confidence detections (``confidence >= high_score``) to confirmed and lost
+   tracks by ``1 - IoU`` (a lost track's IoU is the better of its prediction and its last
+   box; optionally blended with appearance when an image is given); a lost track may also be
+   re-activated by a confident detection inside its Kalman motion gate (and, with an image,
+   of similar appearance: HSV histogram, aspect ratio);
 3. match low-confidence detections to the still unmatched confirmed tracks by IoU (recovers
    partly occluded objects);
 4. match the remaining high-confidence detections to tentative tracks;
-5. start tentative tracks from unmatched detections with ``score >= new_track_score``.
+5. start tentative tracks from unmatched detections with ``confidence >= new_track_score``.
+
+A detection's confidence is its score's quantile among the detector's scores by default
+(:class:`TrackerConfig` ``score_scale``), so thresholds do not depend on the score's scale.
 
 Lifecycle: *tentative* until ``min_hits`` consecutive hits (then it gets its public id), then
 *confirmed*; a confirmed track that misses a frame is *lost*; lost tracks are deleted after
@@ -30,6 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import check_image
 from robopercept.filters.kalman import kf_predict, kf_update
+from robopercept.track.scores import ScoreQuantiles
 from robopercept.types import Detections, Tracks
 from robopercept.types.boxes import box_iou, cxcywh_to_xyxy, xyxy_to_cxcywh
 
@@ -40,21 +46,44 @@ _H = np.hstack([np.eye(4), np.zeros((4, 4))])
 _BIG = 1e6
 
 
+SCORE_SCALES = ("quantile", "probability")
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
-    high_score: float = 0.5
-    low_score: float = 0.1
-    new_track_score: float = 0.6
-    match_iou: float = 0.2  # minimum IoU of a stage-1 match
+    """Tracker thresholds.
+
+    Score thresholds (``low_score``, ``high_score``, ``new_track_score``) are in [0, 1] and
+    apply, by ``score_scale``, to
+
+    - ``"quantile"`` (default): the detection's score *rank* — the fraction of the reference
+      scores at or below it (:class:`~robopercept.track.scores.ScoreQuantiles`; the reference is
+      ``score_reference`` given to the tracker, e.g. a whole det.txt, else every score seen so
+      far). Independent of the detector's score scale: MOTChallenge files with scores 0-139,
+      SORT's thresholded 0.5-1 probabilities and raw logits all mean the same thing.
+    - ``"probability"``: the score itself, for a detector whose scores are calibrated
+      probabilities (scores outside [0, 1] raise).
+    """
+
+    score_scale: str = "quantile"
+    high_score: float = 0.2
+    low_score: float = 0.05
+    new_track_score: float = 0.4
+    match_iou: float = 0.2  # minimum IoU (with the prediction or, if lost, the last box)
     low_match_iou: float = 0.5
     tentative_iou: float = 0.3
     min_hits: int = 2
     max_age: int = 30
-    appearance_weight: float = 0.3
-    reid_distance: float = 0.35  # appearance distance for re-identifying a lost track
-    reid_gate: float = 4.0  # centre distance / box height allowed for re-identification
+    #: chi-square gate (4 dof; 13.28 = 99 %) of a lost track's re-activation by its motion
+    #: prediction alone; 0 turns it off
+    reactivation_gate: float = 13.28
+    #: with an image, the gate of a re-activation that also looks like the track (appearance
+    #: distance < ``reid_distance``): appearance confirms, so motion may be less certain
+    reid_gate: float = 30.0
+    appearance_weight: float = 0.0  # weight of appearance in the IoU cost (needs the image)
+    reid_distance: float = 0.7  # max appearance distance of a re-activation (with the image)
     std_position: float = 1.0 / 20
-    std_velocity: float = 1.0 / 160
+    std_velocity: float = 1.0 / 80
     hist_bins: tuple[int, int] = (16, 4)
     #: detections per frame beyond this are dropped, lowest scores first, and counted in
     #: ``MultiObjectTracker.dropped_detections``: the association is quadratic in their number
@@ -62,13 +91,21 @@ class TrackerConfig:
     max_detections: int = 2000
 
     def __post_init__(self) -> None:
+        if self.score_scale not in SCORE_SCALES:
+            raise InvalidInputError(
+                f"TrackerConfig: score_scale must be one of {', '.join(SCORE_SCALES)}, got {self.score_scale!r}"
+            )
         if self.max_detections < 1:
             raise InvalidInputError(
                 f"TrackerConfig: expected max_detections >= 1, got {self.max_detections}"
             )
         if not (0 <= self.low_score <= self.high_score <= 1 + 1e-9 and self.high_score > 0):
             raise InvalidInputError(
-                f"TrackerConfig: expected 0 <= low_score <= high_score, got {self.low_score}, {self.high_score}"
+                f"TrackerConfig: expected 0 <= low_score <= high_score <= 1, got {self.low_score}, {self.high_score}"
+            )
+        if not 0 <= self.new_track_score <= 1:
+            raise InvalidInputError(
+                f"TrackerConfig: expected 0 <= new_track_score <= 1, got {self.new_track_score}"
             )
         if self.min_hits < 1 or self.max_age < 0:
             raise InvalidInputError(
@@ -90,10 +127,23 @@ class _State:
     age: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     misses: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     score: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    last: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     hist: np.ndarray | None = None
 
     def select(self, keep: np.ndarray) -> None:
-        for name in ("mean", "cov", "uid", "pid", "cls", "state", "hits", "age", "misses", "score"):
+        for name in (
+            "mean",
+            "cov",
+            "uid",
+            "pid",
+            "cls",
+            "state",
+            "hits",
+            "age",
+            "misses",
+            "score",
+            "last",
+        ):
             setattr(self, name, getattr(self, name)[keep])
         if self.hist is not None:
             self.hist = self.hist[keep]
@@ -140,11 +190,20 @@ def _hist_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class MultiObjectTracker:
     """Stateful tracker: call :meth:`update` once per frame, in order."""
 
-    def __init__(self, config: TrackerConfig | None = None, frame_rate: float = 25.0) -> None:
+    def __init__(
+        self,
+        config: TrackerConfig | None = None,
+        frame_rate: float = 25.0,
+        score_reference: np.ndarray | None = None,
+    ) -> None:
+        """``score_reference``: the detector's scores that define the quantile scale (e.g. every
+        score of the sequence's detection file); None: the scores seen so far."""
         self.config = TrackerConfig() if config is None else config
         if not frame_rate > 0:
             raise InvalidInputError(f"frame_rate: expected > 0 fps, got {frame_rate}")
         self.frame_rate = float(frame_rate)
+        self._quantiles = ScoreQuantiles(score_reference)
+        self._running = score_reference is None
         self._s = _State()
         self._next_uid = 0
         self._next_pid = 1
@@ -170,6 +229,29 @@ class MultiObjectTracker:
         std = np.column_stack([c.std_position * h] * 4)
         return np.einsum("ni,ij->nij", std**2, np.eye(4))
 
+    def _mahalanobis(self, t: np.ndarray, det_box: np.ndarray) -> np.ndarray:
+        """Squared Mahalanobis distances ``(len(t), len(det_box))`` of the detections' boxes
+        from tracks ``t``'s predicted measurement."""
+        s = self._s
+        z = _xyxy_to_z(det_box)
+        S = s.cov[t][:, :4, :4] + self._noise(s.mean[t, 3], False)
+        diff = z[None, :, :] - s.mean[t][:, None, :4]
+        Si = np.linalg.inv(S)
+        return np.einsum("tdi,tij,tdj->td", diff, Si, diff)
+
+    def confidence(self, scores: np.ndarray) -> np.ndarray:
+        """Scores ``(N,)`` on the scale of the config's thresholds (see ``score_scale``)."""
+        if self.config.score_scale == "probability":
+            bad = (scores < 0) | (scores > 1)
+            if bad.any():
+                raise InvalidInputError(
+                    f"detections: score_scale 'probability' needs scores in [0, 1], got {scores[bad][0]:g} (use score_scale='quantile')"
+                )
+            return scores
+        if self._running:
+            self._quantiles.update(scores)
+        return self._quantiles(scores)
+
     def update(self, detections: Detections, image: np.ndarray | None = None) -> Tracks:
         """Advance one frame with ``detections`` (optionally the frame ``image`` for appearance);
         returns the confirmed tracks seen in this frame."""
@@ -191,18 +273,19 @@ class MultiObjectTracker:
             s.mean[:, 2:4] = np.maximum(s.mean[:, 2:4], 1e-3)
         s.age += 1
         det_box, det_score = detections.xyxy, detections.score
+        level = self.confidence(det_score)
         nd = len(det_box)
         det_hist = (
             colour_histograms(image, det_box, c.hist_bins) if (image is not None and nd) else None
         )
         if det_hist is not None and s.hist is None:
             s.hist = np.zeros((len(s.uid), det_hist.shape[1]))
-        ctx = self._context(detections, det_hist)
+        ctx = self._context(detections, det_hist, level)
         det_used = np.zeros(nd, dtype=bool)
         trk_matched = np.full(len(s.uid), -1, dtype=np.int64)
         pools = {
-            "high": det_score >= c.high_score,
-            "low": (det_score >= c.low_score) & (det_score < c.high_score),
+            "high": level >= c.high_score,
+            "low": (level >= c.low_score) & (level < c.high_score),
         }
         for stage in STAGES:  # 2.-4. the association cascade
             trk = np.flatnonzero(stage.tracks(s, trk_matched))
@@ -214,9 +297,13 @@ class MultiObjectTracker:
                 det_used[det[k]] = True
         self._correct(trk_matched, det_box, det_score, det_hist)
         out = self._age_out(trk_matched)
-        return self._spawn(out, ~det_used, detections, det_hist)  # 5. new tracks
+        return self._spawn(
+            out, ~det_used & (level >= c.new_track_score), detections, det_hist
+        )  # 5. new tracks
 
-    def _context(self, detections: Detections, det_hist: np.ndarray | None) -> _Context:
+    def _context(
+        self, detections: Detections, det_hist: np.ndarray | None, level: np.ndarray
+    ) -> _Context:
         """IoU, class agreement and appearance distance between every track and detection."""
         s = self._s
         det_box = detections.xyxy
@@ -232,11 +319,16 @@ class MultiObjectTracker:
             dz = _xyxy_to_z(det_box)
             ar_d = dz[:, 2] / np.maximum(dz[:, 3], 1e-6)
             app = 0.8 * app + 0.2 * np.minimum(np.abs(np.log(ar_t[:, None] / ar_d[None, :])), 1.0)
+        iou = box_iou(track_box, det_box)
+        if len(s.uid):  # a lost track also overlaps where it was last seen
+            lost = s.state == LOST
+            iou[lost] = np.maximum(iou[lost], box_iou(_z_to_xyxy(s.last[lost]), det_box))
         return _Context(
-            box_iou(track_box, det_box),
+            iou,
             s.cls[:, None] == detections.class_id[None, :],
             app,
             det_box,
+            level,
         )
 
     def _correct(
@@ -255,6 +347,7 @@ class MultiObjectTracker:
         z = _xyxy_to_z(det_box[dk])
         r = kf_update(s.mean[m], s.cov[m], z, _H, self._noise(z[:, 3], False))
         s.mean[m], s.cov[m] = r.x, r.P
+        s.last[m] = z
         s.hits[m] += 1
         s.misses[m] = 0
         s.score[m] = det_score[dk]
@@ -292,15 +385,15 @@ class MultiObjectTracker:
     def _spawn(
         self,
         out: Tracks,
-        unused: np.ndarray,
+        start: np.ndarray,
         detections: Detections,
         det_hist: np.ndarray | None,
     ) -> Tracks:
-        """Start tracks from unused detections with ``score >= new_track_score``; with
-        ``min_hits <= 1`` they are confirmed (and output) at once."""
+        """Start tracks from the detections flagged in ``start``; with ``min_hits <= 1`` they
+        are confirmed (and output) at once."""
         c, s = self.config, self._s
         det_box, det_score, det_cls = detections.xyxy, detections.score, detections.class_id
-        new = np.flatnonzero(unused & (det_score >= c.new_track_score))
+        new = np.flatnonzero(start)
         if not len(new):
             return out
         z = _xyxy_to_z(det_box[new])
@@ -322,6 +415,7 @@ class MultiObjectTracker:
         s.age = np.concatenate([s.age, np.ones(len(new), dtype=np.int64)])
         s.misses = np.concatenate([s.misses, np.zeros(len(new), dtype=np.int64)])
         s.score = np.concatenate([s.score, det_score[new]])
+        s.last = np.vstack([s.last, z])
         if s.hist is not None:
             extra = det_hist[new] if det_hist is not None else np.zeros((len(new), s.hist.shape[1]))
             s.hist = np.vstack([s.hist, extra])
@@ -351,6 +445,7 @@ class _Context:
     same_cls: np.ndarray
     app: np.ndarray | None
     det_box: np.ndarray
+    det_level: np.ndarray  # detection confidence on the thresholds' scale
 
 
 def associate(cost: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
@@ -373,24 +468,27 @@ def _iou_cost(
 def _main_cost(
     trk: MultiObjectTracker, ctx: _Context, t: np.ndarray, d: np.ndarray
 ) -> tuple[np.ndarray, float]:
-    """``1 - IoU`` blended with appearance; lost tracks may be re-identified by appearance
-    alone near their prediction."""
+    """``1 - IoU`` (blended with appearance when there is an image) for pairs overlapping by
+    ``match_iou``; a lost track may also be re-activated by a confident detection inside its
+    motion gate (squared Mahalanobis distance of the box under the track's predicted
+    covariance <= ``reactivation_gate``) that, with an image, also looks like it
+    (appearance distance < ``reid_distance``). Re-activations cost more than overlaps."""
     c, s = trk.config, trk._s
     sub_iou = ctx.iou[np.ix_(t, d)]
+    gate = sub_iou >= c.match_iou
     cost = 1.0 - sub_iou
-    if ctx.app is not None:
-        sub_app = ctx.app[np.ix_(t, d)]
+    sub_app = None if ctx.app is None else ctx.app[np.ix_(t, d)]
+    lost = np.flatnonzero(s.state[t] == LOST)
+    limit = c.reactivation_gate if sub_app is None else c.reid_gate
+    if limit > 0 and len(lost):
+        d2 = trk._mahalanobis(t[lost], ctx.det_box[d])
+        ok = ~gate[lost] & (ctx.det_level[d] >= c.new_track_score) & (d2 <= limit)
+        if sub_app is not None:
+            ok &= sub_app[lost] < c.reid_distance
+        cost[lost] = np.where(ok, 0.5 + 0.5 * d2 / limit, cost[lost])
+        gate[lost] |= ok
+    if sub_app is not None:
         cost = (1 - c.appearance_weight) * cost + c.appearance_weight * sub_app
-        lost = (s.state[t] == LOST)[:, None]
-        ctr_d = _xyxy_to_z(ctx.det_box[d])[:, :2]
-        dist = np.linalg.norm(s.mean[t, :2][:, None] - ctr_d[None], axis=2) / np.maximum(
-            s.mean[t, 3:4], 1.0
-        )
-        reid = lost & (sub_iou < c.match_iou) & (sub_app < c.reid_distance) & (dist < c.reid_gate)
-        cost = np.where(reid, 0.5 + sub_app, cost)
-        gate = (sub_iou >= c.match_iou) | reid
-    else:
-        gate = sub_iou >= c.match_iou
     return np.where(gate & ctx.same_cls[np.ix_(t, d)], cost, np.inf), 1.0
 
 
