@@ -7,7 +7,7 @@ OUT    ?= out/demo
 export ROBOPERCEPT_DATA ?= $(abspath ../shared/data)
 export MPLBACKEND := Agg
 
-.PHONY: demo test lint bench venv clean
+.PHONY: demo test lint bench venv clean fuzz
 
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
@@ -52,13 +52,21 @@ demo: $(STAMP)
 	$(VENV)/bin/robopercept demo --out $(OUT)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks fuzz
+	$(VENV)/bin/ruff format --check src tests benchmarks fuzz
 	$(VENV)/bin/ruff check --select D --ignore D401,D105,D107 --config 'lint.pydocstyle.convention="numpy"' $(NUMPYDOC)
 	$(VENV)/bin/lint-imports --no-cache
 
 test: lint
 	$(PY) -m pytest -q -n 2
+
+# coverage-guided fuzzing of every reader (atheris): FUZZ_SECONDS each, two at a time; a
+# crash reproducer lands in fuzz/out/crashes/TARGET (copy it to fuzz/crashes/TARGET to keep it)
+FUZZ_SECONDS ?= 60
+fuzz: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[fuzz]'
+	$(PY) -c "from fuzz.targets import TARGETS; print(*TARGETS)" | tr ' ' '\n' | \
+	  xargs -P 2 -I{} $(PY) fuzz/run.py {} --seconds $(FUZZ_SECONDS) | tee fuzz/out/summary.jsonl
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

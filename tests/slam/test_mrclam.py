@@ -53,10 +53,32 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
         assert lm <= 0.15, (method, lm)
         if res.trajectory.cov is not None:
             assert np.all(np.linalg.eigvalsh(res.trajectory.cov) > 0)
+        if method == "fastslam2":  # frame covariance: consistent-to-conservative (0.58-4.21)
+            nees = slam_metrics(log, res)["nees_mean"]
+            assert 0.2 <= nees <= 10.0, nees
         if method == "ekf-slam":
             assert res.counters["final_cov_repaired"] == 0
         else:  # the map covariances are positive definite too (the seed's FastSLAM's were not)
             assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_fastslam2_uncertainty_on_another_dataset(robot: int) -> None:
+    """Dataset6 (raw timestamps, another day): the particles' map frame collapses onto one
+    ancestry, which used to make the reported pose covariance meaningless (mean NEES 270 to
+    2.6e8 over the ten MRCLAM logs); the depleted frame spread is now added back."""
+    log = load_mrclam(need_dataset("mrclam") / "MRCLAM_Dataset6_raw", robot)
+    res = run_slam(log, method="fastslam2", n_particles=300)
+    m = slam_metrics(log, res)
+    assert 0.2 <= m["nees_mean"] <= 10.0, m["nees_mean"]
+    assert m["ate_rmse_m"] <= (0.60, 0.32, 0.23, 0.54, 0.22)[robot - 1], m["ate_rmse_m"]
+    if robot != 1:
+        return
+    # what the covariance adds is the frame's spread, not noise: without it the particles
+    # claim centimetres while the error is decimetres (one robot: a run costs 20 s)
+    raw = run_slam(log, method="fastslam2", n_particles=300, frame_cov=False)
+    assert slam_metrics(log, raw)["nees_mean"] > 50.0
+    assert np.allclose(raw.trajectory.poses, res.trajectory.poses)
 
 
 def _gps(log, traj) -> tuple[float, float]:

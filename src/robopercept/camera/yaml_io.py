@@ -16,7 +16,7 @@ import yaml
 from robopercept.camera.fisheye import FisheyeCamera
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.atomic import atomic_write_text
-from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.core.errors import DatasetFormatError, InvalidInputError, RoboperceptError
 
 __all__ = ["camera_from_dict", "load_camera", "save_camera"]
 
@@ -131,7 +131,15 @@ def load_camera(path: str | os.PathLike[str]) -> PinholeCamera | FisheyeCamera:
         raise DatasetFormatError(f"invalid YAML: {exc.problem}", p, line) from None
     except yaml.YAMLError as exc:
         raise DatasetFormatError(f"invalid YAML: {exc}", p) from None
-    return camera_from_dict(d, p)
+    except (TypeError, ValueError, RecursionError) as exc:  # fuzzing: e.g. a list as a key
+        raise DatasetFormatError(f"invalid YAML: {exc}", p) from None
+    try:
+        return camera_from_dict(d, p)
+    except RoboperceptError:
+        raise
+    except (TypeError, ValueError, OverflowError, KeyError, IndexError) as exc:
+        # fuzzing: values of the wrong type deep in the mapping ("rows: s", a string matrix)
+        raise DatasetFormatError(f"malformed calibration entry ({exc})", p) from None
 
 
 def save_camera(camera: PinholeCamera | FisheyeCamera, path: str | os.PathLike[str]) -> Path:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.io.csvtable import read_text
 
 __all__ = ["LabelSet", "load_labels"]
 
@@ -104,21 +105,23 @@ def _yolo_names(folder: Path) -> dict[int, str]:
     for d in [folder, *list(folder.parents)[:3]]:
         f = d / "classes.txt"
         if f.is_file():
-            names = [n.strip() for n in f.read_text(encoding="utf-8").splitlines()]
+            names = [n.strip() for n in read_text(f).splitlines()]
             return {i: n for i, n in enumerate(names) if n}
         y = d / "data.yaml"
         if y.is_file():
             import yaml
 
             try:
-                data = yaml.safe_load(y.read_text(encoding="utf-8")) or {}
-            except yaml.YAMLError as exc:
+                data = yaml.safe_load(read_text(y)) or {}
+                names = data.get("names") if isinstance(data, dict) else None
+                if isinstance(names, dict):
+                    return {int(k): str(v) for k, v in names.items()}
+                if isinstance(names, list):
+                    return dict(enumerate(map(str, names)))
+            except (yaml.YAMLError, TypeError, ValueError, OverflowError) as exc:
+                if isinstance(exc, DatasetFormatError):
+                    raise
                 raise DatasetFormatError(f"cannot parse ({exc})", y) from None
-            names = data.get("names") if isinstance(data, dict) else None
-            if isinstance(names, dict):
-                return {int(k): str(v) for k, v in names.items()}
-            if isinstance(names, list):
-                return dict(enumerate(map(str, names)))
     return {}
 
 

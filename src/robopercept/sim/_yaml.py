@@ -105,6 +105,8 @@ def load_marked(path: str | Path, text: str | None = None) -> tuple[Any, Where]:
         raise InvalidInputError(f"{p}:{line}: invalid YAML: {exc.problem}") from None
     except yaml.YAMLError as exc:
         raise InvalidInputError(f"{p}: invalid YAML: {exc}") from None
+    except (TypeError, ValueError, RecursionError) as exc:  # fuzzing: e.g. a list as a key
+        raise InvalidInputError(f"{p}: invalid YAML: {exc}") from None
     if _expanded_size(data, MAX_NODES) > MAX_NODES:
         raise InvalidInputError(
             f"{p}: invalid YAML: expands to more than {MAX_NODES} values through aliases (an alias bomb?)"

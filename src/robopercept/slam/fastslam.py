@@ -374,6 +374,30 @@ class FastSlam:
     def best(self) -> int:
         return int(np.argmax(self.lw))
 
+    def frame_spread(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """How much the particles' maps differ by a rigid motion: per particle the 2-D rigid
+        transform ``(tx, ty, theta)`` (about the mean map's centroid) that best aligns its map
+        to the weighted mean map, and the weighted covariance ``(3, 3)`` of those transforms
+        over particles; with the centroid ``(2,)``. None below two shared landmarks."""
+        cols = np.flatnonzero(self.has.all(axis=0))
+        if len(cols) < 2:
+            return None
+        w = np.exp(self.lw)
+        P = self.mu[:, cols]  # (M, K, 2)
+        Q = np.einsum("m,mkd->kd", w, P)
+        c = Q.mean(axis=0)
+        Pc = P - P.mean(axis=1, keepdims=True)
+        Qc = Q - c
+        cross = np.sum(Pc[..., 0] * Qc[:, 1] - Pc[..., 1] * Qc[:, 0], axis=1)
+        dot = np.sum(Pc[..., 0] * Qc[:, 0] + Pc[..., 1] * Qc[:, 1], axis=1)
+        th = np.arctan2(cross, dot)  # (M,) rotation particle map -> mean map
+        ct, st = np.cos(th), np.sin(th)
+        pm = P.mean(axis=1) - c  # particle centroid about c
+        t = -np.column_stack([ct * pm[:, 0] - st * pm[:, 1], st * pm[:, 0] + ct * pm[:, 1]])
+        g = np.column_stack([t, th])  # transform of each particle's frame, about c
+        d = g - w @ g
+        return c, np.einsum("m,mi,mj->ij", w, d, d)
+
 
 class _FastSlamStep:
     """The FastSLAM step over a :class:`FastSlam` particle set: known-association batches
@@ -394,6 +418,13 @@ class _FastSlamStep:
         self.hist: np.ndarray | None = None
         self.anc: np.ndarray | None = None
         self.assoc: np.ndarray | None = None
+        # the map frame is unobservable, so a shrinking spread of the particles' frames is
+        # particle depletion, not information: the largest frame spread so far is kept and the
+        # part the particles lost is added back to the pose covariance (frame_cov=True)
+        self.frame_cov = False
+        self._frame_env = np.zeros((3, 3))
+        self._frame_lost = np.zeros((3, 3))
+        self._frame_c = np.zeros(2)
 
     def keep_path(self, T: int, n: int) -> None:
         """Store every step's particles and parents (and, for unknown association, the column
@@ -407,7 +438,22 @@ class _FastSlamStep:
         self.fs.predict(u, dt)
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.fs.estimate()
+        x, P = self.fs.estimate()
+        if not self.frame_cov:
+            return x, P
+        dx, dy = x[0] - self._frame_c[0], x[1] - self._frame_c[1]
+        J = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx], [0.0, 0.0, 1.0]])
+        return x, P + J @ self._frame_lost @ J.T
+
+    def _track_frame(self) -> None:
+        fr = self.fs.frame_spread()
+        if fr is None:
+            return
+        self._frame_c, F = fr
+        w, V = np.linalg.eigh(F - self._frame_env)
+        self._frame_env = self._frame_env + (V * np.maximum(w, 0.0)) @ V.T
+        w, V = np.linalg.eigh(self._frame_env - F)
+        self._frame_lost = (V * np.maximum(w, 0.0)) @ V.T
 
     def _observe_known(self, sel: np.ndarray) -> None:
         fs, log, started = self.fs, self.log, self.started
@@ -449,6 +495,8 @@ class _FastSlamStep:
                     self.assoc[i] = a_i
         fs.end_step()
         parents = fs.maybe_resample(self.ess_threshold, self.resample_method)
+        if self.frame_cov and len(sightings) and self.known:
+            self._track_frame()
         if self.hist is not None and self.anc is not None:
             self.hist[k] = fs.X
             if parents is not None:
@@ -473,6 +521,7 @@ def fastslam(
     landmark_var: float = 1e-5,
     initial_cov: np.ndarray | None = None,
     trajectory: str = "path",
+    frame_cov: bool = True,
     max_path_entries: int = 20_000_000,
     seed: int = 0,
     progress: Progress = None,
@@ -506,6 +555,7 @@ def fastslam(
     step = _FastSlamStep(log, fs, ids, DelayedInit(init_sightings, init_tol), known_association)
     step.new_landmark_logp, step.ess_threshold = new_landmark_logp, ess_threshold
     step.resample_method = resample_method
+    step.frame_cov = frame_cov and known_association
     if keep_path:
         step.keep_path(T, n_particles)
     poses, covs = drive(log, step, ok, progress=progress, every=200)

@@ -96,6 +96,25 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+_LOCALIZATION = ("ekf-loc", "mcl")
+
+
+def _ate(est: np.ndarray, ref: np.ndarray, align: bool) -> float:
+    """Position RMSE (m) of poses ``est`` against ``ref`` ``(T, 3)``.
+
+    After the least-squares 2-D rigid alignment when ``align`` (SLAM: its frame is its own),
+    else as they are (eval.trajectory sits above slam in the layers, hence this small copy).
+    """
+    a, b = est[:, :2], ref[:, :2]
+    if align:
+        A, B = a - a.mean(axis=0), b - b.mean(axis=0)
+        th = np.arctan2(np.sum(A[:, 0] * B[:, 1] - A[:, 1] * B[:, 0]), np.sum(A * B))
+        c, s = np.cos(th), np.sin(th)
+        a = A @ np.array([[c, s], [-s, c]]) + b.mean(axis=0)
+    d = a - b
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+
+
 def _window_nees(
     log: SlamLog, poses: np.ndarray, motion: OdometryMotionModel, window: int
 ) -> np.ndarray:
@@ -179,7 +198,9 @@ def calibrate_noise(
     -------
     NoiseCalibration
         The pair chosen among those whose ATE is within ``ate_tolerance`` of each log's best on
-        the grid: the one whose worst log has its mean NEES closest to 3 (in log ratio).
+        the grid (if none is on every log: those whose worst ratio to the best is within
+        ``ate_tolerance`` of the smallest worst ratio): the one whose worst log has its mean
+        NEES closest to 3 (in log ratio). ATE is SE(2)-aligned for the SLAM methods.
     """
     from robopercept.slam.run import default_models, run_slam
 
@@ -221,12 +242,15 @@ def calibrate_noise(
                 e[:, 2] = wrap_angle(e[:, 2])
                 x = np.linalg.solve(filt.cov, e[..., None])[..., 0]
                 nees.append(float(np.mean(np.einsum("ni,ni->n", e, x))))
-                # unaligned ATE (eval.trajectory sits above slam in the layers)
-                d = res.trajectory.poses[:, :2] - poses[:, :2]
-                ate.append(float(np.sqrt(np.mean(np.sum(d * d, axis=1)))))
+                ate.append(_ate(res.trajectory.poses, poses, method not in _LOCALIZATION))
             grid.append((sm, ss, np.array(nees), np.array(ate), m, sn))
     best_ate = np.min([g[3] for g in grid], axis=0)
-    fine = [g for g in grid if np.all(g[3] <= (1 + ate_tolerance) * best_ate + 0.01)] or grid
+    fine = [g for g in grid if np.all(g[3] <= (1 + ate_tolerance) * best_ate + 0.01)]
+    if not fine:  # no pair is near the best ATE on every log: those nearest it on their worst
+        ratio = [float(np.max(g[3] / np.maximum(best_ate, 1e-9))) for g in grid]
+        fine = [
+            g for g, r in zip(grid, ratio, strict=True) if r <= (1 + ate_tolerance) * min(ratio)
+        ]
     sm, ss, nees_a, ate_a, new_motion, new_sensor = min(
         fine, key=lambda g: float(np.max(np.abs(np.log(g[2] / 3.0))))
     )

@@ -104,6 +104,8 @@ def load_mrclam(
     gt = read_numeric_table(gt_path, 4) if gt_path is not None else None
     if len(odo) < 2:
         raise DatasetFormatError("fewer than 2 odometry rows", odo_path)
+    if gt is not None and len(gt) == 0:  # fuzzing: an empty file was an IndexError
+        raise DatasetFormatError("no ground-truth rows (time x y heading)", gt_path)
     bad = ~np.isfinite(odo).all(axis=1) | (np.abs(odo[:, 1:3]) > MAX_SPEED).any(axis=1)
     if bad.any():  # reliability D16/D29: 1e300 m/s or NaN velocities, named by their time
         k = int(np.flatnonzero(bad)[0])

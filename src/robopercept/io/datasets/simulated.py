@@ -69,6 +69,8 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
         raise DatasetFormatError("meta.json is missing: not a robopercept sim run", p) from None
     except json.JSONDecodeError as exc:
         raise DatasetFormatError(f"invalid JSON: {exc.msg}", p / "meta.json", exc.lineno) from None
+    except (OSError, UnicodeDecodeError, RecursionError) as exc:  # fuzzing: bytes not UTF-8
+        raise DatasetFormatError(f"cannot read ({exc})", p / "meta.json") from None
     if not isinstance(meta, dict):
         raise DatasetFormatError(
             f"expected a JSON object, got {type(meta).__name__}", p / "meta.json"

@@ -1,0 +1,362 @@
+"""Fuzz targets: every file reader, fed arbitrary bytes.
+
+A target writes the bytes to a file (or replaces one file of an otherwise valid dataset folder:
+the first byte chooses which) and calls the reader. The only acceptable failure is a
+:class:`robopercept.errors.RoboperceptError` (a named, user-facing error); anything else — a
+``KeyError``, ``IndexError``, ``UnicodeDecodeError``, a NumPy or OpenCV error, a segfault, a
+hang — is a defect. Seeds are small valid files written here (the project never ships the
+shared datasets).
+
+Used by ``fuzz/run.py`` (atheris, coverage-guided, ``make fuzz``) and by
+``tests/test_fuzz_regressions.py`` (replays the seeds and every kept crash reproducer).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robopercept.core.errors import RoboperceptError
+
+__all__ = ["TARGETS", "Target", "run_one"]
+
+
+@dataclass
+class Target:
+    """One reader under test: ``files`` are the names of the folder's files that the fuzzed
+    bytes may replace (``files[data[0] % len(files)]``; one file: all the bytes); ``base``
+    builds the valid folder around them; ``read`` calls the reader on the folder."""
+
+    name: str
+    files: tuple[str, ...]
+    read: Callable[[Path], object]
+    base: Callable[[Path], None] = lambda d: None
+    seeds: list[bytes] = field(default_factory=list)
+
+
+def _write(d: Path, files: dict[str, str | bytes]) -> None:
+    for name, text in files.items():
+        p = d / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(text.encode() if isinstance(text, str) else text)
+
+
+# -- MOTChallenge ---------------------------------------------------------------------------
+_GT = "1,1,10,20,30,60,1,-1,-1,-1\n1,2,100,50,20,40,1,-1,-1,-1\n2,1,12,21,30,60,1,-1,-1,-1\n"
+_DET = "1,-1,10.5,20,30,60,63.2,-1,-1,-1\n2,-1,99,50,22,41,0.7,-1,-1,-1\n"
+_SEQINFO = "[Sequence]\nname=S\nimDir=img1\nframeRate=7\nseqLength=2\nimWidth=768\nimHeight=576\nimExt=.jpg\n"
+
+
+def _read_mot(d: Path) -> object:
+    from robopercept.io.motchallenge import read_mot
+
+    return read_mot(d / "gt.txt")
+
+
+def _read_seqinfo(d: Path) -> object:
+    from robopercept.io.motchallenge import read_seqinfo
+
+    return read_seqinfo(d / "seqinfo.ini")
+
+
+def _mot_frames() -> dict[str, str | bytes]:
+    import cv2
+
+    img = np.zeros((576 // 8, 768 // 8, 3), np.uint8)
+    jpg = cv2.imencode(".jpg", img)[1].tobytes()
+    return {"img1/000001.jpg": jpg, "img1/000002.jpg": jpg}
+
+
+def _read_mot_folder(d: Path) -> object:
+    """The whole MOTChallenge sequence path: open_source + evaluation against gt."""
+    from robopercept.eval.mot import evaluate_mot
+    from robopercept.io.video import open_source
+
+    src = open_source(d)
+    if src.gt is not None and src.det is not None:
+        evaluate_mot(src.gt, src.det)
+    return src
+
+
+# -- TUM, CSV ---------------------------------------------------------------------------------
+_TUM = "# t x y z qx qy qz qw\n0.0 0 0 0 0 0 0 1\n0.5 1 0.5 0 0 0 0.2474 0.9689\n1.0 2 1 0 0 0 0.4794 0.8776\n"
+_CSV = "t,v,w\n0.0,0.5,0.1\n0.1,0.5,0.1\n0.2,0.4,-0.2\n"
+_TABLE = "# a b c\n0 1 2\n0.5 1.5 2.5\n1 2 3\n"
+
+
+def _read_tum(d: Path) -> object:
+    from robopercept.io.tum import read_tum
+
+    t = read_tum(d / "traj.tum")
+    read_tum(d / "traj.tum", planar=True)
+    return t
+
+
+def _read_csv(d: Path) -> object:
+    from robopercept.io.csvtable import read_numeric_csv
+
+    return read_numeric_csv(d / "table.csv", ("t", "v", "w"))
+
+
+def _read_table(d: Path) -> object:
+    from robopercept.io.csvtable import read_numeric_table
+
+    return read_numeric_table(d / "table.dat", 3)
+
+
+# -- MRCLAM ------------------------------------------------------------------------------------
+_MRCLAM = {
+    "Barcodes.dat": "# Subject #    Barcode #\n1 5\n2 14\n6 90\n7 27\n",
+    "Landmark_Groundtruth.dat": "# Subject x y sdx sdy\n6 1.0 2.0 0.001 0.001\n7 3.0 -1.0 0.001 0.001\n",
+    "Robot1_Odometry.dat": "".join(f"{0.02 * k:.2f} 0.2 0.05\n" for k in range(40)),
+    "Robot1_Measurement.dat": "0.1 90 2.1 0.02\n0.3 27 3.3 -0.01\n0.5 90 2.0 0.03\n0.52 14 1.0 0.1\n",
+    "Robot1_Groundtruth.dat": "".join(
+        f"{0.02 * k:.2f} {0.004 * k:.4f} 0 {0.001 * k:.4f}\n" for k in range(40)
+    ),
+}
+
+
+def _read_mrclam(d: Path) -> object:
+    from robopercept.io.datasets.mrclam import load_mrclam
+
+    return load_mrclam(d, 1)
+
+
+# -- Victoria Park ------------------------------------------------------------------------------
+_VP = (
+    "ODOMETRY 0 1 0.1 0 0.01 0.0001 0 0 4e-06 0 4e-06\n"
+    "LANDMARK 1 5 11.5 -3.2 0.4 0 0.4\n"
+    "ODOMETRY 1 2 0.1 0.001 0.02 0.0001 0 0 4e-06 0 4e-06\n"
+    "LANDMARK 2 5 11.4 -3.1 0.4 0 0.4\n"
+    "ODOMETRY 2 3 0.12 0 0.0 0.0001 0 0 4e-06 0 4e-06\n"
+)
+
+
+def _read_victoria(d: Path) -> object:
+    from robopercept.io.datasets.victoria_park import load_victoria_park
+
+    return load_victoria_park(d)
+
+
+# -- YAML: worlds and cameras -------------------------------------------------------------------
+def _scenario_text(name: str) -> str:
+    import robopercept.sim
+
+    return (Path(robopercept.sim.__file__).parent / "scenarios" / f"{name}.yaml").read_text()
+
+
+_CAMERA = """image_width: 640
+image_height: 480
+camera_name: cam
+camera_matrix: {rows: 3, cols: 3, data: [500.0, 0.0, 319.5, 0.0, 500.0, 239.5, 0.0, 0.0, 1.0]}
+distortion_model: plumb_bob
+distortion_coefficients: {rows: 1, cols: 5, data: [-0.1, 0.01, 0.0, 0.0, 0.0]}
+"""
+
+
+def _read_world(d: Path) -> object:
+    from robopercept.sim.world import load_world
+
+    return load_world(d / "world.yaml")
+
+
+def _read_camera(d: Path) -> object:
+    from robopercept.camera.yaml_io import load_camera
+
+    return load_camera(d / "camera.yaml")
+
+
+# -- simulated runs -----------------------------------------------------------------------------
+_SIM_FILES = (
+    "meta.json",
+    "camera.yaml",
+    "groundtruth.tum",
+    "odometry.csv",
+    "landmarks.csv",
+    "measurements.csv",
+    "panoramas.npz",
+)
+_SIM_CACHE: dict[str, dict[str, bytes]] = {}
+
+
+def _sim_files() -> dict[str, bytes]:
+    """A small simulated run (15 steps, made once per process)."""
+    if not _SIM_CACHE:
+        from robopercept.pipelines.simulation import run_simulation
+
+        with tempfile.TemporaryDirectory() as tmp:
+            run_simulation(None, out=Path(tmp) / "run", steps=15)
+            _SIM_CACHE["run"] = {
+                f.name: f.read_bytes() for f in (Path(tmp) / "run").iterdir() if f.is_file()
+            }
+    return _SIM_CACHE["run"]
+
+
+def _sim_base(d: Path) -> None:
+    _write(d, {k: v for k, v in _sim_files().items() if not k.endswith(".html")})
+
+
+def _read_sim(d: Path) -> object:
+    from robopercept.io.datasets.simulated import load_simulated
+
+    return load_simulated(d)
+
+
+# -- labels -------------------------------------------------------------------------------------
+_COCO = json.dumps(
+    {
+        "images": [{"id": 1, "file_name": "a.jpg", "width": 64, "height": 48}],
+        "annotations": [
+            {"id": 1, "image_id": 1, "category_id": 1, "bbox": [1, 2, 10, 20], "iscrowd": 0},
+            {"id": 2, "image_id": 1, "category_id": 1, "bbox": [30, 2, 10, 20], "iscrowd": 1},
+        ],
+        "categories": [{"id": 1, "name": "person"}],
+    }
+)
+_YOLO = {"classes.txt": "person\nwindow\n", "a.txt": "0 0.5 0.5 0.2 0.4\n1 0.1 0.1 0.05 0.05\n"}
+_YOLO_YAML = {"data.yaml": "names: {0: person, 1: window}\n", "a.txt": "0 0.5 0.5 0.2 0.4\n"}
+_CMP = """<annotation>
+<object><points><x>0.1</x><x>0.4</x><y>0.2</y><y>0.6</y></points><label>3</label></object>
+<object><points><x>0.5</x><x>0.7</x><y>0.1</y><y>0.3</y></points><label>10</label></object>
+</annotation>
+"""
+
+
+def _boxes_of(ls: object) -> object:
+    for name in ("a", "a.jpg"):
+        for cls in ("person", "window"):
+            if ls.has(cls):  # type: ignore[attr-defined]
+                ls.boxes_for(name, (64, 48))  # type: ignore[attr-defined]
+    return ls
+
+
+def _read_coco(d: Path) -> object:
+    from robopercept.io.labels import load_labels
+
+    return _boxes_of(load_labels(d / "labels.json"))
+
+
+def _read_labels_dir(d: Path) -> object:
+    from robopercept.io.labels import load_labels
+
+    return _boxes_of(load_labels(d))
+
+
+# -- images -----------------------------------------------------------------------------------------
+def _png_seed() -> bytes:
+    import cv2
+
+    img = (np.arange(8 * 6 * 3) % 251).astype(np.uint8).reshape(6, 8, 3)
+    return cv2.imencode(".png", img)[1].tobytes()
+
+
+def _jpg_seed() -> bytes:
+    import cv2
+
+    img = (np.arange(16 * 12 * 3) % 251).astype(np.uint8).reshape(12, 16, 3)
+    return cv2.imencode(".jpg", img)[1].tobytes()
+
+
+def _read_image(d: Path) -> object:
+    from robopercept.io.video import read_image
+
+    img, _ = read_image(d / "image.png")
+    return img
+
+
+def _indexed(files: dict[str, str | bytes]) -> list[bytes]:
+    """One seed per file: its index byte, then its valid content."""
+    out = []
+    for k, (_name, text) in enumerate(files.items()):
+        out.append(bytes([k]) + (text.encode() if isinstance(text, str) else text))
+    return out
+
+
+def _make_targets() -> dict[str, Target]:
+    mrclam_files = tuple(_MRCLAM)
+    yolo_files = tuple(_YOLO)
+    mot_folder = {"gt/gt.txt": _GT, "det/det.txt": _DET, "seqinfo.ini": _SEQINFO}
+    t = [
+        Target("mot", ("gt.txt",), _read_mot, seeds=[_GT.encode(), _DET.encode()]),
+        Target("seqinfo", ("seqinfo.ini",), _read_seqinfo, seeds=[_SEQINFO.encode()]),
+        Target(
+            "mot_folder",
+            tuple(mot_folder),
+            _read_mot_folder,
+            lambda d: _write(d, {**mot_folder, **_mot_frames()}),
+            _indexed(mot_folder),
+        ),
+        Target("tum", ("traj.tum",), _read_tum, seeds=[_TUM.encode()]),
+        Target("csv", ("table.csv",), _read_csv, seeds=[_CSV.encode()]),
+        Target("table", ("table.dat",), _read_table, seeds=[_TABLE.encode()]),
+        Target(
+            "mrclam",
+            mrclam_files,
+            _read_mrclam,
+            lambda d: _write(d, _MRCLAM),
+            _indexed(_MRCLAM),
+        ),
+        Target("victoria_park", ("victoria_park.txt",), _read_victoria, seeds=[_VP.encode()]),
+        Target(
+            "world_yaml",
+            ("world.yaml",),
+            _read_world,
+            seeds=[_scenario_text(n).encode() for n in ("office", "store", "facade")],
+        ),
+        Target("camera_yaml", ("camera.yaml",), _read_camera, seeds=[_CAMERA.encode()]),
+        Target("sim_run", _SIM_FILES, _read_sim, _sim_base),
+        Target("coco", ("labels.json",), _read_coco, seeds=[_COCO.encode()]),
+        Target(
+            "yolo",
+            yolo_files,
+            _read_labels_dir,
+            lambda d: _write(d, _YOLO),
+            _indexed(_YOLO),
+        ),
+        Target(
+            "yolo_yaml",
+            tuple(_YOLO_YAML),
+            _read_labels_dir,
+            lambda d: _write(d, _YOLO_YAML),
+            _indexed(_YOLO_YAML),
+        ),
+        Target("cmp_xml", ("a.xml",), _read_labels_dir, seeds=[_CMP.encode()]),
+        Target("image", ("image.png",), _read_image, seeds=[_png_seed(), _jpg_seed()]),
+    ]
+    return {x.name: x for x in t}
+
+
+TARGETS = _make_targets()
+
+
+def sim_seeds() -> list[bytes]:
+    """The simulated run's files as seeds (built lazily: it runs the simulator)."""
+    files = _sim_files()
+    return [bytes([k]) + files[name] for k, name in enumerate(_SIM_FILES)]
+
+
+def run_one(target: Target, data: bytes, workdir: Path) -> None:
+    """Run ``target`` on ``data`` in a fresh ``workdir``; re-raises anything but a
+    :class:`RoboperceptError`."""
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    workdir.mkdir(parents=True)
+    target.base(workdir)
+    if len(target.files) == 1:
+        name, body = target.files[0], data
+    else:
+        if not data:
+            return
+        name, body = target.files[data[0] % len(target.files)], data[1:]
+    p = workdir / name
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_bytes(body)
+    with contextlib.suppress(RoboperceptError):
+        target.read(workdir)
