@@ -69,3 +69,15 @@ def test_roughening_spreads_copies() -> None:
     r = roughen(s, rng, 0.2)
     assert len(np.unique(r[:, 0])) == 100
     assert np.std(r[:50, 1]) == pytest.approx(0.2 * 2 * 100**-0.5, rel=0.3)
+
+
+def test_log_likelihoods_of_the_wrong_shape_are_named() -> None:
+    """Reliability D30: a log-likelihood of the wrong shape was a raw numpy ValueError."""
+    from robopercept.errors import ShapeError
+
+    pf = ParticleFilter(np.zeros((10, 2)), np.random.default_rng(0))
+    with pytest.raises(
+        ShapeError, match=r"expected one per particle, shape \(10,\), got \(10, 1\)"
+    ):
+        pf.update(lambda x: np.zeros((10, 1)))
+    assert str(pf.update(lambda x: np.zeros(10))) and pf.update(lambda x: 0.0) is not None

@@ -144,3 +144,15 @@ def test_bad_hyperparameters_are_named():
     ):
         with pytest.raises(InvalidInputError, match=pat):
             GaussianProcessRegressor(length_scale=ls, optimize=False).fit(X, y)
+
+
+def test_targets_that_overflow_are_refused():
+    """Reliability D16: a GP fitted on y x 1e300 predicted NaN with status ok."""
+    from robopercept.errors import InvalidInputError
+    from robopercept.learn.gp import GaussianProcessRegressor
+
+    X = np.linspace(0, 1, 20)[:, None]
+    m = GaussianProcessRegressor().fit(X, 1e100 * np.sin(X[:, 0])).predict(X)
+    assert np.all(np.isfinite(m))
+    with pytest.raises(InvalidInputError, match=r"y: values up to 8.41e\+299 overflow"):
+        GaussianProcessRegressor().fit(X, 1e300 * np.sin(X[:, 0]))

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.special import logsumexp
 
-from robopercept.core.errors import InvalidInputError
+from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.status import Status
 
 __all__ = [
@@ -102,6 +102,11 @@ def roughen(states: np.ndarray, rng: np.random.Generator, k: float = 0.2) -> np.
 def pf_update(lw: np.ndarray, loglik: np.ndarray) -> tuple[np.ndarray, Status]:
     """Add per-particle log-likelihoods. NaN likelihoods count as zero. If every particle gets
     zero likelihood the measurement is ignored (weights unchanged) and the status says so."""
+    loglik = np.asarray(loglik, dtype=np.float64)
+    if loglik.shape not in ((), lw.shape):  # reliability D30: a raw numpy broadcasting error
+        raise ShapeError(
+            f"log-likelihoods: expected one per particle, shape {lw.shape}, got {loglik.shape}"
+        )
     ll = np.where(np.isnan(loglik), -np.inf, loglik)
     new = lw + ll
     if not np.any(np.isfinite(new)):

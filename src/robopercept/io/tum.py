@@ -63,6 +63,12 @@ def read_tum(path: str | os.PathLike[str], planar: bool = False) -> Trajectory:
             raise DatasetFormatError(f"not a number in {s!r}", p, n) from None
         if not np.all(np.isfinite(vals)):
             raise DatasetFormatError(f"non-finite value in {s!r}", p, n)
+        if stamps and vals[0] <= stamps[-1]:  # reliability D29: a duplicated line
+            raise DatasetFormatError(
+                f"timestamps must increase: {vals[0]!r} after {stamps[-1]!r}", p, n
+            )
+        if not np.any(vals[4:]):  # a zero quaternion is no rotation
+            raise DatasetFormatError(f"zero quaternion in {s!r}", p, n)
         stamps.append(vals[0])
         rows.append(vals[1:])
     arr = np.array(rows).reshape(-1, 7)

@@ -86,6 +86,9 @@ class _Data:
     noise: np.ndarray | None  # per-point variances (heteroscedastic) or None
 
 
+_MAX_ABS = 1e150  # beyond it squares and variances of the data overflow float64
+
+
 def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     Xa = as_array(X, "X")
     if Xa.ndim == 1:
@@ -97,6 +100,11 @@ def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarra
     ya = as_array(np.ravel(y), "y")
     if len(ya) != len(Xa):
         raise InvalidInputError(f"y: expected {len(Xa)} targets like X, got {len(ya)}")
+    big = float(np.max(np.abs(ya)))
+    if big > _MAX_ABS:  # reliability D16: y x 1e300 predicted NaN with status ok
+        raise InvalidInputError(
+            f"y: values up to {big:.3g} overflow the GP's squares (limit {_MAX_ABS:g}); rescale the targets"
+        )
     return Xa, ya
 
 

@@ -237,3 +237,28 @@ def test_broken_simulated_runs_name_the_file(tmp_path: Path) -> None:
     np.savez(r / "scans.npz", **arrays)
     with pytest.raises(DatasetFormatError, match=r"scans.npz: range has shape"):
         load_simulated(r)
+
+
+def test_simulated_run_trajectory_errors_name_the_right_file(tmp_path: Path) -> None:
+    """Reliability D29: a duplicated TUM line said 'SlamLog.odometry: expected shape', an empty
+    groundtruth.tum blamed measurements.csv; now each names the file (and line)."""
+    from robopercept.cli.main import main
+    from robopercept.io.datasets.simulated import slamlog_from_simulated
+
+    r = tmp_path / "r"
+    args = ["sim", "--steps", "10", "--image-every", "0", "--no-pinhole", "--quiet"]
+    assert main([*args, "--out", str(r)]) == 0
+    tum = (r / "groundtruth.tum").read_text().splitlines()
+    (r / "groundtruth.tum").write_text("\n".join([*tum[:4], tum[3], *tum[4:]]) + "\n")
+    with pytest.raises(DatasetFormatError, match=r"groundtruth.tum:5: timestamps must increase"):
+        slamlog_from_simulated(r)
+    (r / "groundtruth.tum").write_text("")
+    with pytest.raises(DatasetFormatError, match=r"groundtruth.tum: 0 poses"):
+        slamlog_from_simulated(r)
+    (r / "groundtruth.tum").write_text("\n".join(tum[:-2]) + "\n")
+    with pytest.raises(DatasetFormatError, match=r"odometry.csv: 9 odometry rows for the 8 poses"):
+        slamlog_from_simulated(r)
+    zero = [*tum[2].split()[:4], "0", "0", "0", "0"]
+    (r / "groundtruth.tum").write_text("\n".join([*tum[:2], " ".join(zero), *tum[3:]]) + "\n")
+    with pytest.raises(DatasetFormatError, match=r"groundtruth.tum:3: zero quaternion"):
+        slamlog_from_simulated(r)

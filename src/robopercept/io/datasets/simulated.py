@@ -142,6 +142,15 @@ def slamlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]) -> SlamLo
     if r.meta.get("kind") != "robot":
         raise InvalidInputError(f"{r.path}: a fly-by run has no odometry or landmarks")
     stamp = r.truth.stamp
+    if len(stamp) < 2:  # reliability D29: an empty groundtruth.tum blamed measurements.csv
+        raise DatasetFormatError(
+            f"{len(stamp)} poses: a run needs at least 2", r.path / "groundtruth.tum"
+        )
+    if len(r.odometry) != len(stamp) - 1:
+        raise DatasetFormatError(
+            f"{len(r.odometry)} odometry rows for the {len(stamp)} poses of groundtruth.tum (expected {len(stamp) - 1})",
+            r.path / "odometry.csv",
+        )
     m = r.measurements
     step = np.searchsorted(stamp, m["t"] - 1e-9)
     if len(step) and (
