@@ -11,7 +11,7 @@ import numpy as np
 from robopercept.eval.mot import evaluate_mot
 from robopercept.io.motchallenge import MotTable
 from robopercept.testing.peers import run_bytetrack, run_norfair, table_from_rows
-from robopercept.track import MultiObjectTracker
+from robopercept.track import MultiObjectTracker, TrackerConfig
 from robopercept.types import Detections
 
 
@@ -42,8 +42,8 @@ def synthetic(n_obj: int, frames: int, seed: int = 0) -> tuple[MotTable, list[De
     return table_from_rows(rows), dets
 
 
-def run_ours(dets: list[Detections]) -> tuple[MotTable, float]:
-    trk = MultiObjectTracker(frame_rate=25.0)
+def run_ours(dets: list[Detections], score_scale: str = "quantile") -> tuple[MotTable, float]:
+    trk = MultiObjectTracker(TrackerConfig(score_scale=score_scale), frame_rate=25.0)
     rows = []
     t = time.perf_counter()
     for f, d in enumerate(dets, 1):
@@ -66,11 +66,13 @@ def main() -> None:
         frames = 200 if n <= 50 else 100
         gt, dets = synthetic(n, frames)
         ours, t_ours = run_ours(dets)
+        prob, t_prob = run_ours(dets, "probability")  # these scores are calibrated
         bt, t_bt = timed(run_bytetrack, dets, 25.0)
         nf_frames = frames if n <= 50 else 10
         nf, t_nf = timed(run_norfair, dets[:nf_frames])
         results = [
             ("ours", ours, t_ours / frames, frames),
+            ("ours prob", prob, t_prob / frames, frames),
             ("bytetrack", bt, t_bt / frames, frames),
             ("norfair", nf, t_nf / nf_frames, nf_frames),
         ]

@@ -156,3 +156,16 @@ def test_targets_that_overflow_are_refused():
     assert np.all(np.isfinite(m))
     with pytest.raises(InvalidInputError, match=r"y: values up to 8.41e\+299 overflow"):
         GaussianProcessRegressor().fit(X, 1e300 * np.sin(X[:, 0]))
+
+
+def test_exact_gp_point_cap_fails_fast():
+    """Reliability caps: 10^6 points failed inside numpy; the cap names itself and the way out."""
+    from robopercept.errors import InvalidInputError
+    from robopercept.learn.gp import GaussianProcessRegressor
+
+    X = np.zeros((30, 1))
+    with pytest.raises(
+        InvalidInputError, match=r"30 points exceed max_points=20 .* SparseGPRegressor"
+    ):
+        GaussianProcessRegressor(max_points=20).fit(X, np.zeros(30))
+    assert GaussianProcessRegressor().get_params()["max_points"] == 20_000

@@ -230,3 +230,14 @@ def test_bearing_only_ekf_slam_with_delayed_initialisation(office: SlamLog) -> N
     assert res.counters["landmarks_initialised"] == len(np.unique(office.meas_id))
     assert a < 0.7 * dr, (a, dr)
     assert res.counters["final_cov_repaired"] == 0
+
+
+def test_particle_count_is_capped_and_checked():
+    """Reliability caps: 1e8 particles ran into a MemoryError deep in numpy (the CLI had a
+    cap, the API did not)."""
+    from robopercept.errors import InvalidInputError
+    from robopercept.slam import run_slam
+
+    for n, pat in ((0, r"1\.\.1000000"), (10**8, r"1\.\.1000000"), (2.5, "an integer")):
+        with pytest.raises(InvalidInputError, match=pat):
+            run_slam(None, n_particles=n)  # type: ignore[arg-type]

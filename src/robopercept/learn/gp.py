@@ -126,6 +126,7 @@ class GaussianProcessRegressor:
         normalize_y: bool = True,
         jitter: float = 1e-10,
         seed: int = 0,
+        max_points: int = 20_000,
     ) -> None:
         self.kernel = kernel
         self.length_scale = length_scale
@@ -137,6 +138,9 @@ class GaussianProcessRegressor:
         self.normalize_y = normalize_y
         self.jitter = jitter
         self.seed = seed
+        #: an exact GP holds several N x N matrices: 2 x 10^4 points took 21 s and > 6 GB, 10^6
+        #: failed inside numpy; more points than this raise (use SparseGPRegressor, or raise the cap)
+        self.max_points = max_points
 
     # scikit-learn plumbing
     def get_params(self, deep: bool = True) -> dict[str, object]:
@@ -153,6 +157,7 @@ class GaussianProcessRegressor:
                 "normalize_y",
                 "jitter",
                 "seed",
+                "max_points",
             )
         }
 
@@ -253,6 +258,11 @@ class GaussianProcessRegressor:
         (relative to ``noise_var``, which is then learnt as a global factor)."""
         Xa, ya = _check_xy(X, y)
         assert ya is not None
+        if len(Xa) > self.max_points:  # reliability: input caps
+            gb = 3 * 8 * len(Xa) ** 2 / 1e9
+            raise InvalidInputError(
+                f"X: {len(Xa)} points exceed max_points={self.max_points} of the exact GP (~{gb:.0f} GB); use SparseGPRegressor or pass max_points"
+            )
         nz = None
         if noise is not None:
             nz = as_array(np.ravel(noise), "noise", shape=(len(Xa),))

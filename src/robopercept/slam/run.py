@@ -73,6 +73,9 @@ def default_models(log: SlamLog) -> tuple[OdometryMotionModel, RangeBearingModel
     return OdometryMotionModel(), RangeBearingModel(), {}
 
 
+MAX_PARTICLES = 1_000_000
+
+
 def run_slam(
     log: SlamLog,
     *,
@@ -95,6 +98,12 @@ def run_slam(
     Huber loss on the sightings)."""
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)):
+        raise InvalidInputError(f"n_particles: expected an integer, got {n_particles!r}")
+    if not 1 <= n_particles <= MAX_PARTICLES:  # reliability caps (the CLI's --particles too)
+        raise InvalidInputError(
+            f"n_particles: expected 1..{MAX_PARTICLES} (memory grows with particles x landmarks), got {n_particles}"
+        )
     motion0, sensor0, extra = default_models(log)
     motion, sensor = motion or motion0, sensor or sensor0
     kw = {**extra, **options}

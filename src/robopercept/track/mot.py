@@ -62,7 +62,9 @@ class TrackerConfig:
       far). Independent of the detector's score scale: MOTChallenge files with scores 0-139,
       SORT's thresholded 0.5-1 probabilities and raw logits all mean the same thing.
     - ``"probability"``: the score itself, for a detector whose scores are calibrated
-      probabilities (scores outside [0, 1] raise).
+      probabilities (scores outside [0, 1] raise). Better when nearly every detection is true:
+      the quantile defaults then hold back the lowest-scored 40 % from starting tracks
+      (measured in ``benchmarks/bench_track.py``: IDF1 0.917 vs 0.964 at 200 objects).
     """
 
     score_scale: str = "quantile"
