@@ -73,6 +73,19 @@ def check_out_dir(
 
 
 @contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM (delivered on exit) so that a swap of directories is never cut."""
+    import signal
+
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+@contextlib.contextmanager
 def run_directory(
     out: str | os.PathLike[str], inputs: Sequence[str | os.PathLike[str]] = ()
 ) -> Iterator[Path]:
@@ -102,11 +115,14 @@ def run_directory(
         try:
             yield staging
             (staging / MARKER).write_text("complete\n", encoding="utf-8")
-            old = None
-            if target.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent))
-                os.rename(target, old / "run")
-            os.rename(staging, target)
+            with _signals_held():  # a Ctrl-C between the two renames would hide the old run
+                old = None
+                if target.exists():
+                    old = Path(
+                        tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=parent)
+                    )
+                    os.rename(target, old / "run")
+                os.rename(staging, target)
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
         except BaseException:
