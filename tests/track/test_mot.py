@@ -190,3 +190,16 @@ def test_a_float_image_is_refused_with_a_message():
     d = Detections([[0, 0, 10, 10]], score=[0.9])
     with pytest.raises(InvalidInputError, match="image"):
         MultiObjectTracker().update(d, np.zeros((20, 20, 3), np.float64))
+
+
+def test_exact_duplicates_and_bad_thresholds():
+    """Reliability (probe 'DG undoc.'): an exact duplicate box started a second track, and
+    match_iou NaN or 5 was accepted (matching nothing)."""
+    trk = MultiObjectTracker(TrackerConfig(min_hits=1, score_scale="probability"))
+    d = Detections([[0, 0, 10, 10], [20, 20, 30, 30], [0, 0, 10, 10]], score=[0.7, 0.8, 0.9])
+    out = trk.update(d)
+    assert len(out) == 2 and trk.duplicate_detections == 1
+    assert sorted(out.data["detection"].tolist()) == [1, 2]  # the caller's indices, best kept
+    for bad in ({"match_iou": np.nan}, {"match_iou": 5.0}, {"reid_gate": -1.0}):
+        with pytest.raises(InvalidInputError, match="TrackerConfig"):
+            TrackerConfig(**bad)

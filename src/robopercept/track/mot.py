@@ -109,6 +109,18 @@ class TrackerConfig:
             raise InvalidInputError(
                 f"TrackerConfig: expected 0 <= new_track_score <= 1, got {self.new_track_score}"
             )
+        for name in ("match_iou", "low_match_iou", "tentative_iou", "appearance_weight"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:  # reliability: NaN or 5 was accepted and matched nothing
+                raise InvalidInputError(f"TrackerConfig: expected 0 <= {name} <= 1, got {v}")
+        for name in ("reactivation_gate", "reid_gate", "reid_distance"):
+            v = getattr(self, name)
+            if not (v >= 0 and np.isfinite(v)):
+                raise InvalidInputError(f"TrackerConfig: expected finite {name} >= 0, got {v}")
+        for name in ("std_position", "std_velocity"):
+            v = getattr(self, name)
+            if not (v > 0 and np.isfinite(v)):
+                raise InvalidInputError(f"TrackerConfig: expected finite {name} > 0, got {v}")
         if self.min_hits < 1 or self.max_age < 0:
             raise InvalidInputError(
                 f"TrackerConfig: expected min_hits >= 1 and max_age >= 0, got {self.min_hits}, {self.max_age}"
@@ -211,6 +223,7 @@ class MultiObjectTracker:
         self._next_pid = 1
         self.frame = 0
         self.dropped_detections = 0
+        self.duplicate_detections = 0  # exact duplicates dropped (the best-scored one kept)
         dt = 1.0
         self._F = np.eye(8)
         self._F[:4, 4:] = dt * np.eye(4)
@@ -256,7 +269,9 @@ class MultiObjectTracker:
 
     def update(self, detections: Detections, image: np.ndarray | None = None) -> Tracks:
         """Advance one frame with ``detections`` (optionally the frame ``image`` for appearance);
-        returns the confirmed tracks seen in this frame."""
+        returns the confirmed tracks seen in this frame (``data["detection"]``: each one's index
+        in ``detections``). Exact duplicate boxes are merged (the best score kept, counted in
+        ``duplicate_detections``)."""
         if not isinstance(detections, Detections):
             raise InvalidInputError(
                 f"detections: expected Detections, got {type(detections).__name__}"
@@ -266,10 +281,19 @@ class MultiObjectTracker:
         c = self.config
         s = self._s
         self.frame += 1
+        kept = np.arange(len(detections))  # indices into the caller's detections
+        if len(detections) > 1:  # exact duplicates (one box twice) would start a second track
+            key = np.column_stack([detections.xyxy, detections.class_id])
+            order = np.argsort(-detections.score, kind="stable")
+            _, first = np.unique(key[order], axis=0, return_index=True)
+            if len(first) < len(detections):
+                self.duplicate_detections += len(detections) - len(first)
+                kept = np.sort(order[first])
+                detections = detections[kept]
         if len(detections) > c.max_detections:
             top = np.sort(np.argsort(-detections.score, kind="stable")[: c.max_detections])
             self.dropped_detections += len(detections) - len(top)
-            detections = detections[top]
+            detections, kept = detections[top], kept[top]
         if len(s.uid):  # 1. predict
             s.mean, s.cov = kf_predict(s.mean, s.cov, self._F, self._noise(s.mean[:, 3], True))
             s.mean[:, 2:4] = np.maximum(s.mean[:, 2:4], 1e-3)
@@ -299,9 +323,10 @@ class MultiObjectTracker:
                 det_used[det[k]] = True
         self._correct(trk_matched, det_box, det_score, det_hist)
         out = self._age_out(trk_matched)
-        return self._spawn(
-            out, ~det_used & (level >= c.new_track_score), detections, det_hist
-        )  # 5. new tracks
+        out = self._spawn(out, ~det_used & (level >= c.new_track_score), detections, det_hist)
+        di = out.data["detection"]  # 5. new tracks above; report the caller's indices
+        out.data["detection"] = np.where(di >= 0, kept[np.maximum(di, 0)], -1)
+        return out
 
     def _context(
         self, detections: Detections, det_hist: np.ndarray | None, level: np.ndarray
