@@ -81,3 +81,10 @@ def test_log_likelihoods_of_the_wrong_shape_are_named() -> None:
     ):
         pf.update(lambda x: np.zeros((10, 1)))
     assert str(pf.update(lambda x: np.zeros(10))) and pf.update(lambda x: 0.0) is not None
+
+
+def test_infinite_likelihoods_share_the_weight() -> None:
+    """A +inf log-likelihood gave NaN weights with status ok (found writing docs/reliability)."""
+    lw = np.full(4, -np.log(4))
+    out, st = pf_update(lw, np.array([np.inf, np.inf, 0.0, -np.inf]))
+    assert str(st) and np.allclose(np.exp(out), [0.5, 0.5, 0.0, 0.0])

@@ -109,6 +109,9 @@ def pf_update(lw: np.ndarray, loglik: np.ndarray) -> tuple[np.ndarray, Status]:
         )
     ll = np.where(np.isnan(loglik), -np.inf, loglik)
     new = lw + ll
+    inf = np.isposinf(new)
+    if inf.any():  # infinitely likely particles share the weight (was NaN weights, status ok)
+        new = np.where(inf, 0.0, -np.inf)
     if not np.any(np.isfinite(new)):
         return lw, Status.ALL_ZERO_LIKELIHOOD
     return normalize_log_weights(new), Status.OK
