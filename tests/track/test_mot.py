@@ -203,3 +203,14 @@ def test_exact_duplicates_and_bad_thresholds():
     for bad in ({"match_iou": np.nan}, {"match_iou": 5.0}, {"reid_gate": -1.0}):
         with pytest.raises(InvalidInputError, match="TrackerConfig"):
             TrackerConfig(**bad)
+
+
+def test_scores_far_outside_zero_one_are_ranked_not_thresholded():
+    """Reliability D31: a score of 1e6 (or -5) was compared with thresholds made for [0, 1]."""
+    base = [[0, 0, 10, 10], [50, 50, 60, 60], [100, 0, 110, 10]]
+    a, b = MultiObjectTracker(), MultiObjectTracker()
+    for k in range(3):
+        box = np.array(base, dtype=float) + k
+        ta = a.update(Detections(box, score=[1e6, 5e5, -5.0]))
+        tb = b.update(Detections(box, score=[0.9, 0.8, 0.1]))
+    assert np.array_equal(ta.track_id, tb.track_id) and len(ta) == 2  # same ranks, same tracks
