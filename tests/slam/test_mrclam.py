@@ -56,6 +56,11 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
         if method == "fastslam2":  # frame covariance: consistent-to-conservative (0.58-4.21)
             nees = slam_metrics(log, res)["nees_mean"]
             assert 0.2 <= nees <= 10.0, nees
+            # the map carries the same frame spread: landmark NEES 0.33-3.21 (was 164-3845)
+            tr = {int(i): k for k, i in enumerate(log.landmarks.ids)}
+            e = res.landmarks.xy - log.landmarks.xy[[tr[int(i)] for i in res.landmarks.ids]]
+            lm_nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(res.landmarks.cov), e).mean()
+            assert 0.1 <= lm_nees <= 10.0, lm_nees
         if method == "ekf-slam":
             assert res.counters["final_cov_repaired"] == 0
         else:  # the map covariances are positive definite too (the seed's FastSLAM's were not)

@@ -566,6 +566,12 @@ def fastslam(
     if known_association:
         xy, cov, cols = fs.mean_map()
         lm_ids = ids[cols]
+        if step.frame_cov and len(cols):  # the map shares the frame the particles forgot
+            J = np.zeros((len(cols), 2, 3))
+            J[:, 0, 0] = J[:, 1, 1] = 1.0
+            J[:, 0, 2] = -(xy[:, 1] - step._frame_c[1])
+            J[:, 1, 2] = xy[:, 0] - step._frame_c[0]
+            cov = cov + J @ step._frame_lost @ np.swapaxes(J, 1, 2)
     else:  # columns differ in meaning between particles: report the best particle's map
         j = fs.best()
         cols = np.flatnonzero(fs.has[j])
