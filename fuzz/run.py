@@ -81,7 +81,12 @@ def main() -> int:
         return 0
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, __file__, a.target, "--seconds", str(a.seconds), "--out", str(a.out)]
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([*cmd, "--child"], env=env, capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     log = p.stdout + p.stderr
     (a.out / "logs").mkdir(parents=True, exist_ok=True)
     (a.out / "logs" / f"{a.target}.log").write_text(log)
@@ -91,17 +96,21 @@ def main() -> int:
         return int(m[-1]) if m else -1
 
     cov = re.findall(r"cov: (\d+) ft: (\d+)", log)
-    found = sorted(f.name for f in crashes.glob("*")) if crashes.exists() else []
+    art = sorted(f.name for f in crashes.glob("*")) if crashes.exists() else []
+    found = [f for f in art if f.startswith(("crash-", "timeout-", "oom-", "leak-"))]
+    slow = [f for f in art if f.startswith("slow-unit-")]
     print(
         json.dumps(
             {
                 "target": a.target,
                 "seconds": a.seconds,
+                "cpu_s": round(cpu, 1),
                 "executions": stat("number_of_executed_units"),
                 "cov": int(cov[-1][0]) if cov else -1,
                 "ft": int(cov[-1][1]) if cov else -1,
                 "corpus": len(list(corpus.glob("*"))),
                 "crashes": len(found),
+                "slow_units": len(slow),
                 "exit": p.returncode,
             }
         )

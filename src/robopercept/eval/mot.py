@@ -31,6 +31,7 @@ class MotSequence:
     similarity: list[np.ndarray]
     num_gt_ids: int
     num_tracker_ids: int
+    num_frames: int | None = None  # frames of the sequence (the lists hold non-empty ones)
 
     @property
     def num_gt_dets(self) -> int:
@@ -53,7 +54,10 @@ def sequence_from_tables(
     gt_u = np.unique(gt.id[gt.conf != 0])
     tr_u = np.unique(tracker.id)
     gt_ids, tr_ids, sims = [], [], []
-    for f in range(1, n + 1):
+    # frames with no box at all add nothing to any metric: a frame number of 10^6 in a file
+    # must not cost a million empty iterations (found by fuzzing)
+    present = sorted(f for f in set(gi) | set(ti) if 1 <= f <= n)
+    for f in present:
         g = gi.get(f, np.zeros(0, dtype=np.int64))
         t = ti.get(f, np.zeros(0, dtype=np.int64))
         keep_g = gt.conf[g] != 0
@@ -72,7 +76,7 @@ def sequence_from_tables(
         gt_ids.append(np.searchsorted(gt_u, gt.id[g]))
         tr_ids.append(np.searchsorted(tr_u, tracker.id[t]))
         sims.append(box_iou(gt.xyxy[g], tracker.xyxy[t]))
-    return MotSequence(gt_ids, tr_ids, sims, len(gt_u), len(tr_u))
+    return MotSequence(gt_ids, tr_ids, sims, len(gt_u), len(tr_u), n)
 
 
 def _clear(seq: MotSequence, threshold: float = 0.5) -> dict[str, float]:
@@ -250,5 +254,5 @@ def evaluate_mot(
     out["num_gt_ids"] = seq.num_gt_ids
     out["num_tracker_ids"] = seq.num_tracker_ids
     out["num_gt_dets"] = seq.num_gt_dets
-    out["num_frames"] = len(seq.gt_ids)
+    out["num_frames"] = len(seq.gt_ids) if seq.num_frames is None else seq.num_frames
     return out
