@@ -40,7 +40,10 @@ def _child(target: str, corpus: Path, crashes: Path, seconds: int) -> None:
     from fuzz.targets import TARGETS, run_one, sim_seeds
 
     t = TARGETS[target]
-    work = Path(os.environ.get("TMPDIR", "/tmp")) / f"rp-fuzz-{target}-{os.getpid()}"
+    # every input is written to files: on a disk that makes fuzzing I/O-bound (58-78 % CPU)
+    shm = Path("/dev/shm")
+    tmp = Path(os.environ.get("TMPDIR") or (shm if shm.is_dir() else "/tmp"))
+    work = tmp / f"rp-fuzz-{target}-{os.getpid()}"
     seeds = t.seeds or (sim_seeds() if target == "sim_run" else [])
     corpus.mkdir(parents=True, exist_ok=True)
     for k, s in enumerate(seeds):
