@@ -65,6 +65,7 @@ test: lint
 FUZZ_SECONDS ?= 60
 fuzz: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[fuzz]'
+	@mkdir -p fuzz/out
 	$(PY) -c "from fuzz.targets import TARGETS; print(*TARGETS)" | tr ' ' '\n' | \
 	  xargs -P 2 -I{} $(PY) fuzz/run.py {} --seconds $(FUZZ_SECONDS) | tee fuzz/out/summary.jsonl
 
