@@ -144,3 +144,21 @@ def test_a_truncated_video_counts_its_missing_frames(tmp_path) -> None:
     good = list(src)
     assert 0 < len(good) < 30 and len(good) + src.bad_frames == 30
     assert all(why == "undecodable video frame" for _, why in src.bad)
+
+
+def test_png_chunk_longer_than_the_file_is_refused_before_decoding(tmp_path):
+    """Found by fuzzing: a 130-byte PNG whose last chunk claimed 4 GB made OpenCV allocate
+    4.2 GB and take 13 s; the chunk lengths are checked against the file first."""
+    import cv2
+
+    from robopercept.io.video import read_image
+
+    ok = cv2.imencode(".png", np.zeros((6, 8, 3), np.uint8))[1].tobytes()
+    bad = bytearray(ok)
+    iend = bad.rindex(b"IEND") - 4
+    bad[iend : iend + 4] = (0xFFFF0000).to_bytes(4, "big")
+    (tmp_path / "bomb.png").write_bytes(bytes(bad))
+    img, why = read_image(tmp_path / "bomb.png")
+    assert img is None and "corrupt PNG (chunk b'IEND'" in why and "claims 4294901760" in why
+    (tmp_path / "ok.png").write_bytes(ok)
+    assert read_image(tmp_path / "ok.png")[0].shape == (6, 8, 3)

@@ -101,9 +101,29 @@ def _truncated(buf: np.ndarray) -> str:
     tail = buf[-64:].tobytes()
     if head[:3] == b"\xff\xd8\xff" and b"\xff\xd9" not in tail:
         return "truncated JPEG (no end-of-image marker)"
-    if head == b"\x89PNG\r\n\x1a\n" and b"IEND" not in tail:
-        return "truncated PNG (no IEND chunk)"
+    if head == b"\x89PNG\r\n\x1a\n":
+        if b"IEND" not in tail:
+            return "truncated PNG (no IEND chunk)"
+        return _png_chunks(buf.tobytes())
     return ""
+
+
+def _png_chunks(data: bytes) -> str:
+    """Why a PNG's chunk structure is broken ("" when every chunk fits in the file).
+
+    A 130-byte PNG whose chunk claimed 271 MB made OpenCV allocate 4.2 GB and take 13 s
+    (found by fuzzing): lengths are checked against the bytes actually present first.
+    """
+    pos, n = 8, len(data)
+    while pos + 8 <= n:
+        length = int.from_bytes(data[pos : pos + 4], "big")
+        kind = data[pos + 4 : pos + 8]
+        if length > n - pos - 12:
+            return f"corrupt PNG (chunk {kind!r} at byte {pos} claims {length} bytes, {n - pos - 12} remain)"
+        pos += 12 + length
+        if kind == b"IEND":
+            return ""
+    return "corrupt PNG (no IEND chunk where the chunks end)"
 
 
 @dataclass
