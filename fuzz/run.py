@@ -85,7 +85,9 @@ def main() -> int:
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, __file__, a.target, "--seconds", str(a.seconds), "--out", str(a.out)]
     import resource
+    import time
 
+    started = time.time()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([*cmd, "--child"], env=env, capture_output=True, text=True)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -99,7 +101,12 @@ def main() -> int:
         return int(m[-1]) if m else -1
 
     cov = re.findall(r"cov: (\d+) ft: (\d+)", log)
-    art = sorted(f.name for f in crashes.glob("*")) if crashes.exists() else []
+    # this run's artifacts only (earlier runs' stay in the folder until copied or removed)
+    art = (
+        sorted(f.name for f in crashes.glob("*") if f.stat().st_mtime >= started - 1)
+        if crashes.exists()
+        else []
+    )
     found = [f for f in art if f.startswith(("crash-", "timeout-", "oom-", "leak-"))]
     slow = [f for f in art if f.startswith("slow-unit-")]
     print(
