@@ -67,11 +67,17 @@ def _detection_file(src: ImageSource, detector: str) -> MotTable | None:
 
 
 def _detections(
-    src: ImageSource, detector: str, seed: int, miss: float, jitter: float, fp: float
+    src: ImageSource,
+    detector: str,
+    seed: int,
+    miss: float,
+    jitter: float,
+    fp: float,
+    d: MotTable | None,
 ) -> Callable[[Frame], Detections]:
     """Per-frame detections: from a detection file (``det`` or a path), noisy ground truth
-    (``gt-noise``) or a detector from :func:`~robopercept.detect.factory.make_detector`."""
-    d = _detection_file(src, detector)
+    (``gt-noise``) or a detector from :func:`~robopercept.detect.factory.make_detector`; ``d``
+    is the detection file :func:`_detection_file` read for ``detector`` (None: not a file)."""
     if d is not None:
         by = d.by_frame()
         return lambda fr: (
@@ -161,8 +167,8 @@ def run_tracking(
 
     out = Path(out)
     src = _default_source(seed) if source is None else open_source(source)
-    det_fn = _detections(src, detector, seed, miss, jitter, false_positives)
-    det_file = _detection_file(src, detector)
+    det_file = _detection_file(src, detector)  # read once: its scores are the reference too
+    det_fn = _detections(src, detector, seed, miss, jitter, false_positives, det_file)
     # a detection file's own scores define its confidence scale (TrackerConfig.score_scale)
     tracker = MultiObjectTracker(
         config,
