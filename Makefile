@@ -34,7 +34,15 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/eval/maps.py \
 	src/robopercept/pipelines/sweep.py \
 	src/robopercept/slam/noise.py \
-	src/robopercept/io/labels.py
+	src/robopercept/io/labels.py \
+	src/robopercept/sensors/fma.py \
+	src/robopercept/sensors/force.py \
+	src/robopercept/sensors/stream.py \
+	src/robopercept/sensors/virtual_ble.py \
+	src/robopercept/learn/push_threshold.py \
+	src/robopercept/sim/jenga_push.py \
+	src/robopercept/io/datasets/mit_push.py \
+	src/robopercept/pipelines/force.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.
@@ -42,7 +50,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed]'
+	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 

@@ -11,7 +11,17 @@ def test_demo_writes_combined_report(tmp_path):
     m = json.loads((tmp_path / "demo" / "metrics.json").read_text())
     assert m["calibration_rms_px"] < 0.35
     assert m["calibration_fx_err_pct"] < 0.3 and m["calibration_cx_err_px"] < 2
-    assert m["meta"]["pipelines"] == ["calibration", "sim", "drone", "track", "range", "slam"]
+    assert m["meta"]["pipelines"] == [
+        "calibration",
+        "sim",
+        "drone",
+        "track",
+        "range",
+        "slam",
+        "force",
+    ]
+    assert m["force_balanced_accuracy_logistic"] >= 0.95 and m["force_stream_dropped"] == 0
+    assert m["force_free_aborted_fraction"] <= 0.05 and "Force sensing" in html
     assert m["range_pca_gp_rmse_m"] < 1.5 and m["range_map_probability_correlation"] > 0.5
     assert m["drone_window_recall"] >= 0.95 and m["drone_area_err_median_pct"] <= 2.0
     assert m["track_mota"] >= 0.9 and m["track_idf1"] >= 0.9 and "Multi-object tracking" in html

@@ -573,6 +573,112 @@ def slam(
     _echo_done(out, res.report_path, quiet)
 
 
+@cli.command()
+@click.argument("source", nargs=-1, type=click.Path(path_type=Path))
+@click.option("--ble", "ble_address", default=None, help="Read a live BLE sensor at this address.")
+@click.option(
+    "--serial", "serial_port", default=None, help="Read a live sensor on this serial port."
+)
+@click.option(
+    "--rate",
+    default=100.0,
+    show_default=True,
+    type=Number(float, 1, 10000),
+    help="Sensor rate in Hz.",
+)
+@click.option(
+    "--threshold",
+    default=None,
+    type=Number(float, 0, None, low_open=True),
+    help="Abort threshold in N (default: learnt from simulated pushes).",
+)
+@click.option(
+    "--part",
+    default="FMAMSDXX005WC2C3",
+    show_default=True,
+    help="FMA part number (sets the transfer function).",
+)
+@click.option(
+    "--fields",
+    default="stamp_ms,count",
+    show_default=True,
+    help="Serial line fields: stamp_ms, stamp_s, seq, count, status, newtons, frame_hex.",
+)
+@click.option("--baud", default=115200, show_default=True, type=Number(int, 1, None))
+@click.option(
+    "--speed",
+    default=None,
+    type=Number(float, 0, None, low_open=True),
+    help="Replay a recording at this multiple of real time (default: at once).",
+)
+@click.option(
+    "--duration",
+    default=None,
+    type=Number(float, 0, None, low_open=True),
+    help="Stop a live stream after this many s.",
+)
+@click.option(
+    "--transport",
+    type=click.Choice(["ble", "replay"]),
+    default="ble",
+    show_default=True,
+    help="How the simulated default reaches the monitor (virtual BLE sensor or replay).",
+)
+@run_options("out/force")
+def force(
+    source: tuple[Path, ...],
+    ble_address: str | None,
+    serial_port: str | None,
+    rate: float,
+    threshold: float | None,
+    part: str,
+    fields: str,
+    baud: int,
+    speed: float | None,
+    duration: float | None,
+    transport: str,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Force sensing: FMA readings -> contacts, abort decisions, free vs stuck pushes.
+
+    SOURCE: a force.csv recording, MIT push .h5 files or a folder of them; or --ble ADDRESS /
+    --serial PORT for a live sensor. Default: simulated Jenga pushes streamed through the
+    virtual BLE sensor.
+    """
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.force import run_force
+
+    with progress_bar(quiet) as update:
+        res = run_force(
+            list(source) or None,
+            out=out,
+            seed=seed,
+            progress=update,
+            ble=ble_address,
+            serial=serial_port,
+            rate=rate,
+            threshold=threshold,
+            part=part,
+            fields=tuple(f.strip() for f in fields.split(",") if f.strip()),
+            baudrate=baud,
+            speed=speed,
+            duration=duration,
+            transport=transport,
+        )
+    if not quiet:
+        for k, v in res.metrics.items():
+            if k.startswith(("balanced_accuracy", "threshold", "onset_abs", "stream_dropped")):
+                click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
+#: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
+#: ``--help`` does not import the pipelines)
+_SWEEPABLE = ("calibrate", "sim", "drone", "track", "range", "slam", "force")
+
+
 def run_cli_pipeline(
     source: str | None,
     *,
@@ -617,9 +723,7 @@ def _parse_vary(
 
 
 @cli.command(context_settings={"ignore_unknown_options": True})
-@click.argument(
-    "pipeline", type=click.Choice(["calibrate", "sim", "drone", "track", "range", "slam"])
-)
+@click.argument("pipeline", type=click.Choice(list(_SWEEPABLE)))
 @click.argument("args", nargs=-1, type=click.UNPROCESSED)
 @click.option(
     "--seeds", default="0-9", show_default=True, help="Seeds: a range 0-9, a list 0,3,7 or both."

@@ -8,6 +8,7 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
+from robopercept.pipelines.force import run_force
 from robopercept.pipelines.ranging import run_ranging
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.slam import run_slam_pipeline
@@ -18,7 +19,7 @@ from robopercept.viz import Report
 __all__ = ["run_demo"]
 
 #: the pipelines the demo runs, in order (their run directories are ``out/<name>``)
-PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam")
+PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam", "force")
 
 
 @staged()
@@ -95,6 +96,11 @@ def run_demo(
         "track",
         run_tracking(out=out / "track", seed=seed, progress=progress),
         lambda k: k in ("mota", "idf1", "hota", "id_switches", "motp"),
+    )
+    keep(
+        "force",
+        run_force(out=out / "force", seed=seed, progress=progress, n_stream=6),
+        lambda k: k.startswith(("balanced_accuracy", "threshold", "stream_", "free_", "stuck_")),
     )
     meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}

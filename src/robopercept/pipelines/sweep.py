@@ -28,10 +28,22 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "track": ("tracking", "run_tracking"),
     "range": ("ranging", "run_ranging"),
     "slam": ("slam", "run_slam_pipeline"),
+    "force": ("force", "run_force"),
 }
 
 #: metrics shown first in the report's plot (the headline of each pipeline)
-_HEADLINE = ("rmse", "coverage95", "mota", "idf1", "hota", "nees", "ate", "err_pct", "rms_px")
+_HEADLINE = (
+    "balanced_accuracy",
+    "rmse",
+    "coverage95",
+    "mota",
+    "idf1",
+    "hota",
+    "nees",
+    "ate",
+    "err_pct",
+    "rms_px",
+)
 
 
 def pipeline_function(name: str) -> Callable[..., PipelineRun]:

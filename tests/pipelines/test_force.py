@@ -1,0 +1,126 @@
+"""The force pipeline on its three kinds of input, and the CLI as a user runs it."""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tests.conftest import need_dataset
+
+from robopercept.cli.main import main
+from robopercept.errors import InvalidInputError
+from robopercept.pipelines.force import run_force
+
+
+def _events(p: Path) -> list[dict]:
+    return [json.loads(line) for line in (p / "events.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("force") / "sim"
+    return run_force(out=out, seed=3, transport="replay", n_stream=10)
+
+
+def test_simulated_pushes(sim_run) -> None:
+    m = sim_run.metrics
+    assert m["balanced_accuracy_logistic"] >= 0.95 and m["balanced_accuracy_threshold"] >= 0.95
+    assert m["free_aborted_fraction"] < 0.05 and m["stuck_stopped_fraction"] >= 0.95
+    assert m["abort_force_ratio_max"] < 1.5
+    assert m["stream_received"] == m["stream_sent"] and m["streamed_decisions_correct"] >= 0.9
+    ends = [e for e in _events(sim_run.out) if e["event"] == "push_end"]
+    assert len(ends) == 10 and {e["truth"] for e in ends} == {"free", "stuck"}
+    for f in ("force.csv", "roc.png", "free_vs_stuck.png", "force_profiles.png", "report.html"):
+        assert (sim_run.out / f).stat().st_size > 0
+
+
+def test_recording_replay_and_cli(sim_run, tmp_path) -> None:
+    rec = sim_run.out / "force.csv"
+    out = tmp_path / "rec"
+    assert main(["force", str(rec), "--out", str(out), "--threshold", "0.3", "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["stream_readings"] == sim_run.metrics["stream_received"]
+    assert m["aborted"] == 1 and m["meta"]["threshold_source"] == "given"
+    ev = _events(out)
+    assert ev[0]["event"] == "contact" and any(e["event"] == "abort" for e in ev)
+    # input untouched, output refused inside it
+    assert rec.read_bytes() == (sim_run.out / "force.csv").read_bytes()
+    assert main(["force", str(rec), "--out", str(sim_run.out), "--quiet"]) == 2
+
+
+def test_mit_push_folder(tmp_path) -> None:
+    d = need_dataset("mit_push") / "abs_train"
+    run = run_force(d, out=tmp_path / "mit")
+    m = run.metrics
+    assert m["files"] == 50 and m["files_dead_force"] == 13 and m["files_usable"] == 35
+    # measured on held-out pushes (5-fold, split by push): 21 ms late median, p90 30 ms
+    assert abs(m["onset_latency_median_s"]) <= 0.03
+    assert m["onset_abs_error_p90_s"] <= 0.05
+    assert m["sample_balanced_accuracy_median"] >= 0.93 and m["sample_roc_auc"] >= 0.95
+    ev = _events(run.out)
+    assert len(ev) == 50
+    good = [e for e in ev if "excluded" not in e]
+    assert all(
+        e["contact_onset_s"] < e["motion_onset_vicon_s"] and e["motion_onset_pred_s"] > 1.4e9
+        for e in good
+    )
+    # the prediction uses the force alone: measured worst case 0.22 s (one hex push)
+    assert max(abs(e["latency_s"]) for e in good) < 0.3
+
+
+def test_single_mit_file_learns_from_its_folder(tmp_path) -> None:
+    d = need_dataset("mit_push") / "abs_train"
+    f = sorted(d.glob("*hex*.h5"))[0]
+    out = tmp_path / "one"
+    assert main(["force", str(f), "--out", str(out), "--quiet"]) == 0
+    (e,) = _events(out)
+    assert e["file"] == f.name and abs(e["latency_s"]) < 0.1
+
+
+def test_serial_cli_on_a_pty(tmp_path) -> None:
+    pytest.importorskip("serial")
+    master, slave = os.openpty()
+    port = os.ttyname(slave)
+    from robopercept.sensors.fma import FmaTransfer
+
+    tf = FmaTransfer()
+    zero = 2500
+    force = np.r_[np.zeros(30), np.linspace(0, 1.0, 70)]
+    counts = np.rint(force / tf.newtons_per_count + zero).astype(int)
+
+    def arduino() -> None:
+        import time
+
+        time.sleep(0.5)
+        for i, c in enumerate(counts):
+            os.write(master, f"{i * 10},{c}\n".encode())
+
+    th = threading.Thread(target=arduino)
+    th.start()
+    out = tmp_path / "live"
+    rc = main(["force", "--serial", port, "--threshold", "0.5", "--out", str(out), "--quiet"])
+    th.join()
+    os.close(master)
+    os.close(slave)
+    assert rc == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["stream_readings"] == 100 and m["aborted"] == 1
+    ab = next(e for e in _events(out) if e["event"] == "abort")
+    assert 0.5 <= ab["force_n"] < 0.6  # tared on the first readings (zero 2500, not 3277)
+
+
+def test_bad_inputs(tmp_path, capsys) -> None:
+    assert main(["force", "--serial", "/dev/robopercept-none", "--out", str(tmp_path / "a")]) == 2
+    assert "cannot open serial port" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("stamp,count\n0.0,12\n0.01,x\n")
+    assert main(["force", str(bad), "--out", str(tmp_path / "b"), "--threshold", "1"]) == 2
+    assert f"{bad}:3" in capsys.readouterr().err
+    with pytest.raises(InvalidInputError, match="rate"):
+        run_force(out=tmp_path / "c", rate=0.0)
+    with pytest.raises(InvalidInputError, match="one of"):
+        run_force(bad, out=tmp_path / "d", serial="loop://")
