@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import threading
@@ -116,6 +117,11 @@ def test_serial_cli_on_a_pty(tmp_path) -> None:
 def test_bad_inputs(tmp_path, capsys) -> None:
     assert main(["force", "--serial", "/dev/robopercept-none", "--out", str(tmp_path / "a")]) == 2
     assert "cannot open serial port" in capsys.readouterr().err
+    if importlib.util.find_spec("bleak") is not None:
+        # no BLE stack (CI) or no such device: one clear line, exit 2
+        assert main(["force", "--ble", "AA:BB:CC:DD:EE:FF", "--out", str(tmp_path / "e")]) == 2
+        err = capsys.readouterr().err
+        assert "cannot connect to BLE device" in err or "did not answer" in err
     bad = tmp_path / "bad.csv"
     bad.write_text("stamp,count\n0.0,12\n0.01,x\n")
     assert main(["force", str(bad), "--out", str(tmp_path / "b"), "--threshold", "1"]) == 2

@@ -550,6 +550,12 @@ class BleStream(ForceStream):
             ) from None
         except SensorError:
             raise
+        except (FileNotFoundError, ConnectionRefusedError) as e:
+            raise SensorError(
+                f"cannot connect to BLE device {self.address!r}: no Bluetooth stack is reachable "
+                f"({e}); on Linux bleak talks to BlueZ over D-Bus: is bluetoothd running and is "
+                "there an adapter?"
+            ) from None
         except Exception as e:
             raise SensorError(f"cannot connect to BLE device {self.address!r}: {e}") from None
 
