@@ -674,9 +674,81 @@ def force(
     _echo_done(out, res.report_path, quiet)
 
 
+@cli.command(name="map")
+@click.argument("log", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--method",
+    type=click.Choice(["graph", "scan-matching", "given-poses"]),
+    default="graph",
+    show_default=True,
+    help="Pose-graph SLAM with loop closure, scan matching alone, or the log's own poses.",
+)
+@click.option(
+    "--relations",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="SLAM-benchmark relations to score against (default: a .relations file beside LOG).",
+)
+@click.option(
+    "--resolution",
+    default=0.05,
+    show_default=True,
+    type=Number(float, 0.005, 1.0),
+    help="Map cell size in m.",
+)
+@click.option(
+    "--steps",
+    default=900,
+    show_default=True,
+    type=Number(int, 10, 100_000),
+    help="Steps of the simulated default run.",
+)
+@run_options("out/map")
+def map_cmd(
+    log: Path | None,
+    method: str,
+    relations: Path | None,
+    resolution: float,
+    steps: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Laser mapping and SLAM: an occupancy map (map.pgm/map.yaml), the trajectory and the pose
+    graph from a CARMEN log (FLASER/ROBOTLASER1 + ODOM, plain or gzip). LOG: default a simulated
+    office laser run."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.mapping import run_mapping
+
+    with progress_bar(quiet) as update:
+        res = run_mapping(
+            log,
+            out=out,
+            seed=seed,
+            progress=update,
+            method=method,
+            relations=relations,
+            resolution=resolution,
+            steps=steps,
+        )
+    if not quiet:
+        for k, v in res.metrics.items():
+            if k.startswith(
+                (
+                    "relation_trans_mean",
+                    "relation_rot_mean",
+                    "ate_",
+                    "map_occupied_f1",
+                    "loop_closures",
+                )
+            ):
+                click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
 #: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
 #: ``--help`` does not import the pipelines)
-_SWEEPABLE = ("calibrate", "sim", "drone", "track", "range", "slam", "force")
+_SWEEPABLE = ("calibrate", "sim", "drone", "track", "range", "slam", "force", "map")
 
 
 def run_cli_pipeline(

@@ -78,6 +78,22 @@ class LaserLog:
     def __len__(self) -> int:
         return int(self.stamps.shape[0])
 
+    def subset(self, index: slice | np.ndarray) -> LaserLog:
+        """The scans at ``index`` (file order kept; ODOM records within their time span)."""
+        t = self.stamps[index]
+        keep = (self.odom[:, 0] >= t.min()) & (self.odom[:, 0] <= t.max()) if t.size else []
+        return LaserLog(
+            self.path,
+            t,
+            self.angles,
+            self.ranges[index],
+            self.laser_poses[index],
+            self.odom_poses[index],
+            self.odom[keep],
+            self.max_range,
+            dict(self.params),
+        )
+
     def odometry_increments(self) -> np.ndarray:
         """(N - 1, 3) relative odometry motion between consecutive scans (in the earlier
         scan's frame)."""

@@ -72,7 +72,9 @@ def integrate_scans(
     r = np.asarray(ranges, float)
     a = np.asarray(angles, float)
     if p.ndim != 2 or p.shape[1] != 3 or r.shape != (p.shape[0], a.size):
-        raise ShapeError(f"poses (N, 3), ranges (N, B), angles (B,); got {p.shape}, {r.shape}, {a.shape}")
+        raise ShapeError(
+            f"poses (N, 3), ranges (N, B), angles (B,); got {p.shape}, {r.shape}, {a.shape}"
+        )
     lo = grid.log_odds.reshape(-1)
     h, w = grid.shape
     inv = grid.origin.inverse()
@@ -104,9 +106,14 @@ def integrate_scans(
         end_cell = np.full(ns.size, -1)
         hb = np.flatnonzero(hit.ravel() & (ns > 0))
         endxy = np.column_stack(
-            [ox.ravel()[hb] + rr.ravel()[hb] * np.cos(ang).ravel()[hb], oy.ravel()[hb] + rr.ravel()[hb] * np.sin(ang).ravel()[hb]]
+            [
+                ox.ravel()[hb] + rr.ravel()[hb] * np.cos(ang).ravel()[hb],
+                oy.ravel()[hb] + rr.ravel()[hb] * np.sin(ang).ravel()[hb],
+            ]
         )
-        erc, ein = grid.world_to_cell(endxy) if hb.size else (np.zeros((0, 2), int), np.zeros(0, bool))
+        erc, ein = (
+            grid.world_to_cell(endxy) if hb.size else (np.zeros((0, 2), int), np.zeros(0, bool))
+        )
         end_cell[hb[ein]] = erc[ein, 0] * w + erc[ein, 1]
         free = new & (flat >= 0) & (flat != end_cell[beam])
         lo += l_free * np.bincount(flat[free], minlength=lo.size)
@@ -145,7 +152,9 @@ def occupancy_grid(
         raise InvalidInputError(f"empty map bounds {bounds}")
     cells = (x1 - x0) * (y1 - y0) / resolution**2
     if cells > 2e8:
-        raise InvalidInputError(f"a {x1 - x0:.0f} x {y1 - y0:.0f} m map at {resolution} m is {cells:.2g} cells (> 2e8): use a coarser resolution")
+        raise InvalidInputError(
+            f"a {x1 - x0:.0f} x {y1 - y0:.0f} m map at {resolution} m is {cells:.2g} cells (> 2e8): use a coarser resolution"
+        )
     g = GridMap.zeros(x1 - x0, y1 - y0, resolution, origin=SE2(x0, y0, 0.0))
     return integrate_scans(g, p, r, angles, max_range=max_range, clear_range=clear_range, **model)
 
@@ -159,7 +168,9 @@ def ternary(grid: GridMap, occupied: float = 0.65, free: float = 0.196) -> np.nd
     return out
 
 
-def save_map_server(grid: GridMap, yaml_path: str | os.PathLike[str], *, occupied: float = 0.65, free: float = 0.196) -> tuple[Path, Path]:
+def save_map_server(
+    grid: GridMap, yaml_path: str | os.PathLike[str], *, occupied: float = 0.65, free: float = 0.196
+) -> tuple[Path, Path]:
     """Write ``map.pgm`` + ``map.yaml`` (ROS map_server, trinary) atomically."""
     import cv2
 
@@ -204,7 +215,9 @@ def load_map_server(yaml_path: str | os.PathLike[str]) -> GridMap:
         free_t = float(meta.get("free_thresh", 0.196))
         negate = int(meta.get("negate", 0))
     except (TypeError, ValueError):
-        raise DatasetFormatError("resolution, origin [x, y, yaw] and thresholds must be numbers", yp) from None
+        raise DatasetFormatError(
+            "resolution, origin [x, y, yaw] and thresholds must be numbers", yp
+        ) from None
     img_path = (yp.parent / str(meta["image"])).resolve()
     data = np.fromfile(img_path, np.uint8) if img_path.is_file() else np.zeros(0, np.uint8)
     img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None

@@ -9,6 +9,7 @@ from robopercept.pipelines._common import PipelineRun, Progress, run_meta, stage
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.force import run_force
+from robopercept.pipelines.mapping import run_mapping
 from robopercept.pipelines.ranging import run_ranging
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.slam import run_slam_pipeline
@@ -19,7 +20,7 @@ from robopercept.viz import Report
 __all__ = ["run_demo"]
 
 #: the pipelines the demo runs, in order (their run directories are ``out/<name>``)
-PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam", "force")
+PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam", "force", "map")
 
 
 @staged()
@@ -101,6 +102,11 @@ def run_demo(
         "force",
         run_force(out=out / "force", seed=seed, progress=progress, n_stream=6),
         lambda k: k.startswith(("balanced_accuracy", "threshold", "stream_", "free_", "stuck_")),
+    )
+    keep(
+        "map",
+        run_mapping(out=out / "map", seed=seed, progress=progress, steps=600),
+        lambda k: k in ("ate_rmse_m", "map_occupied_f1", "loop_closures", "realtime_factor"),
     )
     meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}

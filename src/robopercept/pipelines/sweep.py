@@ -29,6 +29,7 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "range": ("ranging", "run_ranging"),
     "slam": ("slam", "run_slam_pipeline"),
     "force": ("force", "run_force"),
+    "map": ("mapping", "run_mapping"),
 }
 
 #: metrics shown first in the report's plot (the headline of each pipeline)

@@ -160,7 +160,9 @@ def laser_slam(
                 est[k] = r.poses[k]
             e, _, _ = edge_errors(r.poses, g.edges, g.measurements)
             chi = np.einsum("ni,nij,nj->n", e, g.information, e)
-            bad = [q for q in range(len(edges)) if edges[q][1] - edges[q][0] > 1 and chi[q] > loop_chi2]
+            bad = [
+                q for q in range(len(edges)) if edges[q][1] - edges[q][0] > 1 and chi[q] > loop_chi2
+            ]
             if not bad:
                 return
             for q in sorted(bad, reverse=True):
@@ -192,11 +194,24 @@ def laser_slam(
         est.append(pose)
         edges.append((k, k + 1))
         meas.append(relative(est[k], pose))
-        infos.append(info_odo if m is None or m.status != Status.OK else _info(0.02, np.radians(0.5)))
+        infos.append(
+            info_odo if m is None or m.status != Status.OK else _info(0.02, np.radians(0.5))
+        )
         if method == "graph" and (k + 1) % loop_every == 0 and k + 1 > loop_separation:
             added = _close_loops(
-                k + 1, est, nodes, pts, loop_radius, loop_separation, loop_window,
-                loop_window_theta, loop_min_score, resolution, edges, meas, infos,
+                k + 1,
+                est,
+                nodes,
+                pts,
+                loop_radius,
+                loop_separation,
+                loop_window,
+                loop_window_theta,
+                loop_min_score,
+                resolution,
+                edges,
+                meas,
+                infos,
             )
             cands += added[1]
             if added[0]:
@@ -212,7 +227,13 @@ def laser_slam(
         progress(n, n)
     g = _graph(est, edges, meas, infos)
     return LaserSlamResult(
-        log.stamps.copy(), poses, np.asarray(nodes), g, loops, cands, questionable,
+        log.stamps.copy(),
+        poses,
+        np.asarray(nodes),
+        g,
+        loops,
+        cands,
+        questionable,
         time.perf_counter() - t0,
         meta={"loop_edges_rejected": rejected[0]},
     )
@@ -231,7 +252,19 @@ def _graph(est, edges, meas, infos) -> PoseGraph:
 
 
 def _close_loops(
-    k, est, nodes, pts, radius, separation, window, window_th, min_score, resolution, edges, meas, infos
+    k,
+    est,
+    nodes,
+    pts,
+    radius,
+    separation,
+    window,
+    window_th,
+    min_score,
+    resolution,
+    edges,
+    meas,
+    infos,
 ) -> tuple[int, int]:
     pos = np.asarray(est)[:, :2]
     old = np.arange(k - separation)
@@ -249,7 +282,9 @@ def _close_loops(
     if not world or len(p) < 30:
         return 0, 1
     f = LikelihoodField(np.vstack(world), resolution=resolution, sigma=0.05, margin=window + 0.5)
-    m = correlative_match(f, p, est[k], window_xy=window, window_theta=window_th, min_score=min_score)
+    m = correlative_match(
+        f, p, est[k], window_xy=window, window_theta=window_th, min_score=min_score
+    )
     if m.status != Status.OK or np.sqrt(np.linalg.eigvalsh(m.covariance[:2, :2])[-1]) > 0.05:
         return 0, 1
     edges.append((c, k))
@@ -275,7 +310,11 @@ def _all_scans(log, nodes, est, pts, resolution, sigma, local_nodes) -> np.ndarr
             lo, hi = max(0, k - local_nodes // 2), min(len(nodes) - 1, k + local_nodes // 2)
             world = [transform_points(est[j], pts(nodes[j])) for j in range(lo, hi + 1)]
             world = [w for w in world if len(w)]
-            fields = {k: LikelihoodField(np.vstack(world), resolution=resolution, sigma=sigma, margin=1.0) if world else None}
+            fields = {
+                k: LikelihoodField(np.vstack(world), resolution=resolution, sigma=sigma, margin=1.0)
+                if world
+                else None
+            }
         f = fields[k]
         p = pts(i)
         if f is None or len(p) < 10:

@@ -32,7 +32,11 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """SE(2) ``a @ b`` for poses ``(..., 3)``."""
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     return np.stack(
-        [a[..., 0] + c * b[..., 0] - s * b[..., 1], a[..., 1] + s * b[..., 0] + c * b[..., 1], wrap_angle(a[..., 2] + b[..., 2])],
+        [
+            a[..., 0] + c * b[..., 0] - s * b[..., 1],
+            a[..., 1] + s * b[..., 0] + c * b[..., 1],
+            wrap_angle(a[..., 2] + b[..., 2]),
+        ],
         axis=-1,
     )
 
@@ -79,7 +83,12 @@ class LikelihoodField:
     """A likelihood field over map points ``(K, 2)`` (m), on a grid of ``resolution`` m."""
 
     def __init__(
-        self, points: np.ndarray, *, resolution: float = 0.05, sigma: float = 0.1, margin: float = 3.0
+        self,
+        points: np.ndarray,
+        *,
+        resolution: float = 0.05,
+        sigma: float = 0.1,
+        margin: float = 3.0,
     ) -> None:
         import cv2
 
@@ -120,7 +129,9 @@ class LikelihoodField:
         gy = ((1 - fx) * (v10 - v00) + fx * (v11 - v01)) / self.resolution
         return val, np.column_stack([gx, gy])
 
-    def refine(self, pts: np.ndarray, pose: np.ndarray, iterations: int = 10) -> tuple[np.ndarray, float]:
+    def refine(
+        self, pts: np.ndarray, pose: np.ndarray, iterations: int = 10
+    ) -> tuple[np.ndarray, float]:
         """Gauss-Newton on ``sum (1 - field)^2`` from ``pose``; returns the pose and mean field."""
         x = np.asarray(pose, float).copy()
         for _ in range(iterations):
@@ -197,13 +208,16 @@ def correlative_match(
     w = np.exp((s2 - best_s) / 0.01)
     d = c2 - best_c
     d[:, 2] = wrap_angle(d[:, 2])
-    cov = (d * w[:, None]).T @ d / w.sum() + np.diag([(res / 4) ** 2, (res / 4) ** 2, dth_fine**2 / 4])
+    cov = (d * w[:, None]).T @ d / w.sum() + np.diag(
+        [(res / 4) ** 2, (res / 4) ** 2, dth_fine**2 / 4]
+    )
     pose = np.asarray(best_c, float)
     if refine:
         pose, best_s = field.refine(pts, pose)
-    edge = np.any(np.abs(relative(prior, pose)[:2]) > window_xy - sxy_c) or abs(
-        wrap_angle(pose[2] - prior[2])
-    ) > window_theta - sth_c
+    edge = (
+        np.any(np.abs(relative(prior, pose)[:2]) > window_xy - sxy_c)
+        or abs(wrap_angle(pose[2] - prior[2])) > window_theta - sth_c
+    )
     status = Status.OK if best_s >= min_score and not edge else Status.QUESTIONABLE
     return MatchResult(pose, best_s, cov, status)
 

@@ -18,7 +18,7 @@ from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.io.tum import read_tum
 from robopercept.types import Landmarks, RangeScan, Trajectory
 
-__all__ = ["SimulatedRun", "load_simulated", "slamlog_from_simulated"]
+__all__ = ["SimulatedRun", "laserlog_from_simulated", "load_simulated", "slamlog_from_simulated"]
 
 
 @dataclass
@@ -177,4 +177,41 @@ def slamlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]) -> SlamLo
             "alpha": r.meta.get("alpha"),
             "landmark_sensor": r.meta.get("landmark_sensor"),
         },
+    )
+
+
+def laserlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]):
+    """A simulated robot run as a :class:`~robopercept.io.carmen.LaserLog`: its laser scans
+    (NaN dropouts become no-return readings), the odometry integrated from the true start
+    (``odom_poses``, what a robot's wheel encoders would say) and the true poses as
+    ``laser_poses`` (the sensor sits at the robot's centre)."""
+    from robopercept.io.carmen import LaserLog
+
+    r = run if isinstance(run, SimulatedRun) else load_simulated(run)
+    if r.meta.get("kind") != "robot" or not r.scans:
+        raise InvalidInputError(f"{r.path}: not a robot run with laser scans")
+    stamp = r.truth.stamp
+    n = min(len(r.scans), len(stamp))
+    if len(r.odometry) < n - 1:
+        raise DatasetFormatError(
+            f"{len(r.odometry)} odometry rows for {n} scans", r.path / "odometry.csv"
+        )
+    odo = np.zeros((n, 3))
+    odo[0] = r.truth.poses[0]
+    for k in range(1, n):  # rot1, trans, rot2 per step
+        r1, t, r2 = r.odometry[k - 1, 3:6]
+        th = odo[k - 1, 2] + r1
+        odo[k] = (odo[k - 1, 0] + t * np.cos(th), odo[k - 1, 1] + t * np.sin(th), th + r2)
+    max_r = float(r.meta.get("laser", {}).get("max_range", 10.0))
+    ranges = np.array([s.range for s in r.scans[:n]], dtype=np.float32)
+    ranges = np.where(np.isfinite(ranges), ranges, max_r).astype(np.float32)
+    return LaserLog(
+        r.path,
+        np.asarray(stamp[:n], float),
+        np.asarray(r.scans[0].bearing, float),
+        ranges,
+        np.asarray(r.truth.poses[:n], float),
+        odo,
+        np.zeros((0, 4)),
+        max_r,
     )
