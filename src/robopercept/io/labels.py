@@ -128,6 +128,9 @@ def _yolo_names(folder: Path) -> dict[int, str]:
 def _load_coco(p: Path) -> LabelSet:
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
+        for key in ("images", "annotations", "categories"):
+            if not isinstance(data[key], list):  # fuzzing: "annotations": 7777... crashed here
+                raise TypeError(f"{key!r} must be a list, got {type(data[key]).__name__}")
         images = {int(im["id"]): Path(str(im["file_name"])).stem for im in data["images"]}
         cats = {int(c["id"]): str(c["name"]) for c in data["categories"]}
         anns = data["annotations"]
