@@ -42,7 +42,16 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/learn/push_threshold.py \
 	src/robopercept/sim/jenga_push.py \
 	src/robopercept/io/datasets/mit_push.py \
-	src/robopercept/pipelines/force.py
+	src/robopercept/pipelines/force.py \
+	src/robopercept/io/carmen.py \
+	src/robopercept/io/relations.py \
+	src/robopercept/io/posegraph.py \
+	src/robopercept/eval/relations.py \
+	src/robopercept/slam/pose_graph.py \
+	src/robopercept/slam/scan_matching.py \
+	src/robopercept/slam/laser_slam.py \
+	src/robopercept/mapping/occupancy.py \
+	src/robopercept/pipelines/mapping.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.

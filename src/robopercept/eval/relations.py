@@ -41,8 +41,12 @@ class RelationErrors:
     missing: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
-        """``trans_mean_m``, ``trans_std_m``, ``trans_sq_mean_m2``, ``trans_sq_std_m2``,
-        ``rot_mean_deg``, ``rot_std_deg``, ``rot_sq_mean_deg2``, ``rot_sq_std_deg2``, counts."""
+        """Mean and standard deviation of the absolute and squared errors, and the counts.
+
+        Keys: ``trans_mean_m``, ``trans_std_m``, ``trans_sq_mean_m2``, ``trans_sq_std_m2``,
+        ``rot_mean_deg``, ``rot_std_deg``, ``rot_sq_mean_deg2``, ``rot_sq_std_deg2``,
+        ``relations_scored``, ``relations_missing``.
+        """
         rd = np.degrees(self.rot)
         t = self.trans
         nan = float("nan")

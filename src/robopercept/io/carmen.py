@@ -95,8 +95,7 @@ class LaserLog:
         )
 
     def odometry_increments(self) -> np.ndarray:
-        """(N - 1, 3) relative odometry motion between consecutive scans (in the earlier
-        scan's frame)."""
+        """(N - 1, 3) odometry motion between consecutive scans, in the earlier scan's frame."""
         p = self.odom_poses
         d = p[1:, :2] - p[:-1, :2]
         c, s = np.cos(p[:-1, 2]), np.sin(p[:-1, 2])
@@ -272,9 +271,11 @@ def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
 
 
 def match_scans(a: LaserLog, b: LaserLog) -> np.ndarray:
-    """For each scan of ``a``, the index of the scan of ``b`` with identical ranges (-1 if
-    none); scans are matched in order (``a`` a subsequence of ``b``, e.g. a corrected log of
-    its raw log, whose time bases differ)."""
+    """For each scan of ``a``, the index of the scan of ``b`` with identical ranges (-1: none).
+
+    Scans are matched in order (``a`` a subsequence of ``b``, e.g. a corrected log of its raw
+    log, whose time bases differ).
+    """
     if a.ranges.shape[1] != b.ranges.shape[1]:
         return np.full(len(a), -1)
     index: dict[bytes, list[int]] = {}
@@ -293,8 +294,10 @@ def match_scans(a: LaserLog, b: LaserLog) -> np.ndarray:
 def write_carmen(
     path: str | os.PathLike[str], log: LaserLog, poses: np.ndarray | None = None
 ) -> Path:
-    """Write ``log`` as FLASER lines (atomically); ``poses`` (N, 3) replace both pose
-    triples of each scan (e.g. a SLAM result)."""
+    """Write ``log`` as FLASER lines (atomically).
+
+    ``poses`` (N, 3), if given, replace both pose triples of each scan (e.g. a SLAM result).
+    """
     from robopercept.core.atomic import atomic_open
 
     pz = log.laser_poses if poses is None else np.asarray(poses, float)

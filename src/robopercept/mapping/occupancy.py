@@ -135,8 +135,11 @@ def occupancy_grid(
     bounds: tuple[float, float, float, float] | None = None,
     **model: float,
 ) -> GridMap:
-    """A new occupancy map of every scan; the extent covers all end points (+ ``margin`` m)
-    unless ``bounds = (xmin, ymin, xmax, ymax)`` is given."""
+    """A new occupancy map of every scan.
+
+    The extent covers all end points (+ ``margin`` m) unless ``bounds = (xmin, ymin, xmax,
+    ymax)`` is given.
+    """
     p = np.asarray(poses, float)
     r = np.asarray(ranges, float)
     if bounds is None:
@@ -196,8 +199,10 @@ def save_map_server(
 
 
 def load_map_server(yaml_path: str | os.PathLike[str]) -> GridMap:
-    """Read a ROS map_server ``map.yaml`` (+ its image) as an occupancy GridMap (log-odds of
-    0.9 occupied / 0.1 free / 0 unknown)."""
+    """Read a ROS map_server ``map.yaml`` (+ its image) as an occupancy GridMap.
+
+    Occupied cells get the log-odds of 0.9, free ones of 0.1, unknown ones 0.
+    """
     import cv2
     import yaml
 

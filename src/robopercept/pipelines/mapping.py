@@ -1,5 +1,6 @@
-"""Laser mapping pipeline: a CARMEN log (or a simulated office run) -> poses, occupancy map,
-relation errors, report.
+"""Laser mapping pipeline: a CARMEN log -> poses, occupancy map, relation errors, report.
+
+The default input is a simulated office laser run.
 
 Outputs: ``map.pgm`` + ``map.yaml`` (ROS map_server), ``trajectory.tum``, ``graph.g2o``,
 ``metrics.json`` (relation errors when a relations file is beside the log or given), plots
@@ -42,8 +43,10 @@ METHODS = ("graph", "scan-matching", "given-poses")
 
 
 def find_relations(log_path: Path) -> Path | None:
-    """The benchmark's ``.relations`` file beside a log (``intel-raw.log.gz`` ->
-    ``intel.relations``), or None."""
+    """The benchmark's ``.relations`` file beside a log, or None.
+
+    ``intel-raw.log.gz`` -> ``intel.relations``.
+    """
     name = log_path.name
     for suffix in (".gz", ".log", ".clf"):
         name = name.removesuffix(suffix)
@@ -65,8 +68,12 @@ def _align(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
 def map_agreement(
     log: LaserLog, poses: np.ndarray, reference: np.ndarray, *, resolution: float = 0.05
 ) -> dict[str, float]:
-    """Occupied-cell agreement of the maps built from ``poses`` and from ``reference`` poses
-    of the same scans, after a rigid alignment, on one grid (one-cell tolerance)."""
+    """Occupied-cell agreement of the maps from ``poses`` and from ``reference`` poses.
+
+    Both maps are built from ``log``'s scans on one grid, after a rigid alignment of
+    ``poses`` to ``reference`` (:func:`robopercept.eval.maps.compare_maps`, one-cell
+    tolerance).
+    """
     aligned, _ = _align(poses, reference)
     ref = occupancy_grid(
         reference, log.ranges, log.angles, max_range=log.max_range, resolution=resolution

@@ -70,8 +70,10 @@ class LaserSlamResult:
 def scan_points_local(
     ranges: np.ndarray, angles: np.ndarray, max_range: float, *, usable: float = 30.0, step: int = 1
 ) -> np.ndarray:
-    """Returns of one scan as laser-frame points ``(M, 2)`` (no-return and > ``usable`` m
-    readings dropped; every ``step``-th beam)."""
+    """Returns of one scan as laser-frame points ``(M, 2)``.
+
+    No-return readings and readings beyond ``usable`` m are dropped; every ``step``-th beam.
+    """
     r = np.asarray(ranges, float)[::step]
     a = np.asarray(angles, float)[::step]
     ok = np.isfinite(r) & (r > 0.05) & (r < min(max_range, usable))

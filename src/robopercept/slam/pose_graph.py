@@ -234,8 +234,10 @@ def optimize_pose_graph(
 def marginal_covariances(
     graph: PoseGraph, poses: np.ndarray, nodes: np.ndarray | None = None
 ) -> np.ndarray:
-    """(K, 3, 3) marginal covariances of ``nodes`` (default: all) at ``poses``, relative to
-    the fixed nodes: the diagonal blocks of the inverse of the Gauss-Newton Hessian."""
+    """(K, 3, 3) marginal covariances of ``nodes`` (default: all) at ``poses``.
+
+    Relative to the fixed nodes: the diagonal blocks of the inverse Gauss-Newton Hessian.
+    """
     hmat, _, _, _ = _normal_equations(np.asarray(poses, float), graph, None, "none", 1.0)
     n = len(graph)
     free = np.repeat(~graph.fixed, 3)

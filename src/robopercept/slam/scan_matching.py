@@ -1,5 +1,6 @@
-"""2-D scan matching: correlative search on a likelihood field, Gauss-Newton refinement, and
-point-to-line ICP. Every matcher returns a :class:`MatchResult` with a quality status.
+"""2-D scan matching: correlative search, Gauss-Newton on a likelihood field, point-to-line ICP.
+
+Every matcher returns a :class:`MatchResult` with a quality status.
 
 The likelihood field of a set of map points is ``exp(-d^2 / (2 sigma^2))`` with ``d`` the
 distance to the nearest point (a distance transform on a grid). The correlative matcher
