@@ -51,7 +51,8 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/slam/scan_matching.py \
 	src/robopercept/slam/laser_slam.py \
 	src/robopercept/mapping/occupancy.py \
-	src/robopercept/pipelines/mapping.py
+	src/robopercept/pipelines/mapping.py \
+	src/robopercept/slam/grid_mcl.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.

@@ -1,0 +1,293 @@
+"""Monte Carlo localization of a laser robot on an occupancy grid.
+
+Likelihood-field sensor model (Thrun et al., Probabilistic Robotics 6.4): each beam end
+point scores ``z_hit N(d; 0, sigma_hit) + z_rand / max_range`` with ``d`` its distance to the
+nearest occupied cell; no-return beams are skipped. Odometry motion model (sample_motion_model_
+odometry, alphas). KLD-sampling (Fox 2003) sets the particle count after each update from the
+number of occupied histogram bins; augmented MCL (w_slow / w_fast) injects uniform particles
+over free space when the measurement likelihood drops — global localization and kidnapped-
+robot recovery. Vectorised over particles and beams.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import norm
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.core.rng import make_rng
+from robopercept.geometry.angles import wrap_angle
+from robopercept.io.carmen import LaserLog
+from robopercept.slam.scan_matching import relative
+from robopercept.types import GridMap
+
+__all__ = ["GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
+
+
+class LikelihoodFieldModel:
+    """Likelihood field of ``grid`` (cells with probability >= ``occupied`` are obstacles)."""
+
+    def __init__(
+        self,
+        grid: GridMap,
+        *,
+        sigma_hit: float = 0.1,
+        z_hit: float = 0.9,
+        max_range: float = 30.0,
+        occupied: float = 0.65,
+        free: float = 0.35,
+    ) -> None:
+        import cv2
+
+        p = grid.probability()
+        occ = p >= occupied
+        if not occ.any():
+            raise InvalidInputError("the map has no occupied cell")
+        d = cv2.distanceTransform((~occ).astype(np.uint8) * 255, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        d = d * grid.resolution
+        z_rand = 1.0 - z_hit
+        lik = z_hit * norm.pdf(d, 0.0, sigma_hit) + z_rand / max_range
+        self.log_lik = np.log(lik).astype(np.float32)
+        self.floor = float(np.log(z_rand / max_range))
+        self.grid, self.max_range = grid, max_range
+        self.free_cells = np.argwhere(p <= free)
+        if len(self.free_cells) == 0:
+            raise InvalidInputError("the map has no free cell to place particles in")
+
+    def loglik(self, states: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(M,) log-likelihood of laser-frame end points ``pts (B, 2)`` from each state."""
+        c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
+        x = states[:, 0, None] + c[:, None] * pts[:, 0] - s[:, None] * pts[:, 1]
+        y = states[:, 1, None] + s[:, None] * pts[:, 0] + c[:, None] * pts[:, 1]
+        g = self.grid
+        o = g.origin
+        lx, ly = x - o.x, y - o.y
+        co, so = np.cos(-o.theta), np.sin(-o.theta)
+        col = np.floor((co * lx - so * ly) / g.resolution).astype(np.int64)
+        row = np.floor((so * lx + co * ly) / g.resolution).astype(np.int64)
+        h, w = g.shape
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        v = np.where(
+            inside, self.log_lik[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)], self.floor
+        )
+        return v.sum(axis=1)
+
+    def uniform(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` states uniform over the free cells, any heading."""
+        rc = self.free_cells[rng.integers(0, len(self.free_cells), n)]
+        xy = (
+            self.grid.cell_to_world(rc.astype(float))
+            + rng.uniform(-0.5, 0.5, (n, 2)) * self.grid.resolution
+        )
+        return np.column_stack([xy, rng.uniform(-np.pi, np.pi, n)])
+
+
+@dataclass
+class GridMclResult:
+    """Per-scan estimate (weighted mean), covariance and particle count.
+
+    Attributes
+    ----------
+    stamps : (N,)
+    poses : (N, 3)
+    covariances : (N, 3, 3)
+    particles : (N,) int
+    """
+
+    stamps: np.ndarray
+    poses: np.ndarray
+    covariances: np.ndarray
+    particles: np.ndarray
+
+
+def _kld_count(
+    states: np.ndarray, bin_xy: float, bin_th: float, eps: float, z: float, lo: int, hi: int
+) -> int:
+    """Fox's KLD bound on the particle count for the occupied histogram bins."""
+    b = np.floor(np.column_stack([states[:, :2] / bin_xy, states[:, 2] / bin_th])).astype(np.int64)
+    k = len(np.unique(b, axis=0))
+    if k <= 1:
+        return lo
+    a = 2.0 / (9.0 * (k - 1))
+    n = (k - 1) / (2 * eps) * (1 - a + np.sqrt(a) * z) ** 3
+    return int(np.clip(np.ceil(n), lo, hi))
+
+
+def grid_mcl(
+    log: LaserLog,
+    grid: GridMap,
+    *,
+    initial: np.ndarray | None = None,
+    initial_sd: tuple[float, float] = (0.2, 0.1),
+    n_particles: int = 1000,
+    max_particles: int | None = None,
+    kld: bool = True,
+    augmented: bool = False,
+    alphas: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.05),
+    sigma_hit: float | None = None,
+    beams: int = 30,
+    update_distance: float = 0.05,
+    update_angle: float = 0.05,
+    temper: float | None = None,
+    max_inject: float = 0.05,
+    usable_range: float = 30.0,
+    seed: int | np.random.Generator = 0,
+) -> GridMclResult:
+    """Localize every scan of ``log`` on ``grid`` from its odometry and scans.
+
+    Parameters
+    ----------
+    initial : (3,), optional
+        Start pose in the map frame (Gaussian with ``initial_sd`` = (m, rad)); None: global
+        localization, ``max_particles`` uniform over free space (and ``augmented`` on).
+    n_particles, max_particles : int
+        KLD-sampling bounds (fixed ``n_particles`` with ``kld=False``); ``max_particles``
+        defaults to 60000 for global localization (all placed uniformly at the start), 20000
+        for tracking.
+    sigma_hit : float, optional
+        Likelihood-field spread in m (default 0.1 tracking, 0.15 global).
+    alphas : 4 floats
+        Odometry noise (rot from rot, rot from trans, trans from trans, trans from rot).
+    beams : int
+        Beams per scan used in the sensor model (evenly spread).
+    update_distance, update_angle : float
+        The filter updates after this much odometric motion (m, rad); other scans get the
+        prediction.
+    temper : float, optional
+        Exponent on the scan likelihood (beams are not independent; < 1 keeps a multi-modal
+        cloud alive longer). Default 1 for tracking, 0.15 for global localization.
+    max_inject : float
+        Largest fraction of particles replaced by uniform ones per update (augmented MCL).
+    usable_range : float
+        m; longer readings are not scored (the map rarely holds walls that far).
+    """
+    rng = make_rng(seed)
+    glob = initial is None
+    if max_particles is None:
+        max_particles = 60000 if glob else 20000
+    if sigma_hit is None:
+        sigma_hit = 0.15 if glob else 0.1
+    if not 1 <= n_particles <= max_particles <= 10**6:
+        raise InvalidInputError(
+            f"need 1 <= n_particles <= max_particles <= 1e6, got {n_particles}, {max_particles}"
+        )
+    model = LikelihoodFieldModel(
+        grid, sigma_hit=sigma_hit, max_range=min(log.max_range, usable_range)
+    )
+    n = len(log)
+    if initial is None:
+        states = model.uniform(max_particles, rng)
+        augmented = True
+        temper = 0.15 if temper is None else temper
+    else:
+        x0 = np.asarray(initial, float)
+        if x0.shape != (3,) or not np.all(np.isfinite(x0)):
+            raise InvalidInputError(f"initial must be a finite (3,) pose, got {initial!r}")
+        states = x0 + rng.normal(0, 1, (n_particles, 3)) * [
+            initial_sd[0],
+            initial_sd[0],
+            initial_sd[1],
+        ]
+    temper = 1.0 if temper is None else float(temper)
+    lw = np.zeros(len(states))
+    a1, a2, a3, a4 = alphas
+    odo = log.odom_poses
+    sel = np.linspace(0, log.ranges.shape[1] - 1, beams).astype(int)
+    w_slow = w_fast = 0.0
+    out_p, out_c, out_n = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n, int)
+    last = 0
+    for i in range(n):
+        if i > 0:
+            d = relative(odo[last], odo[i])
+            trans = float(np.hypot(d[0], d[1]))
+            moved = trans >= update_distance or abs(d[2]) >= update_angle
+        else:
+            moved, trans, d = True, 0.0, np.zeros(3)
+        if i > 0 and moved:
+            # sample_motion_model_odometry
+            rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
+            rot2 = float(wrap_angle(d[2] - rot1))
+            m = len(states)
+            r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)
+            tr = trans + rng.normal(0, np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2)), m)
+            r2 = rot2 + rng.normal(0, np.sqrt(a1 * rot2**2 + a2 * trans**2), m)
+            h = states[:, 2] + r1
+            states = np.column_stack(
+                [states[:, 0] + tr * np.cos(h), states[:, 1] + tr * np.sin(h), wrap_angle(h + r2)]
+            )
+            last = i
+            r = log.ranges[i, sel].astype(float)
+            ok = np.isfinite(r) & (r > 0.05) & (r < model.max_range)
+            if ok.sum() >= 5:
+                a = log.angles[sel][ok]
+                pts = np.column_stack([r[ok] * np.cos(a), r[ok] * np.sin(a)])
+                ll = model.loglik(states, pts)
+                lw = lw + temper * ll
+                mean_lik = float(
+                    np.exp(np.mean(ll) / ok.sum())
+                )  # per-beam, comparable across scans
+                if augmented:
+                    w_slow += 0.001 * (mean_lik - w_slow) if w_slow else mean_lik
+                    w_fast += 0.1 * (mean_lik - w_fast) if w_fast else mean_lik
+                lw -= lw.max()
+                w = np.exp(lw)
+                w /= w.sum()
+                target = (
+                    _kld_count(states, 0.5, np.radians(10), 0.05, 2.326, n_particles, max_particles)
+                    if kld
+                    else len(states)
+                )
+                if 1.0 / np.sum(w**2) < 0.5 * len(states) or target != len(states):
+                    u = (rng.random() + np.arange(target)) / target
+                    idx = np.minimum(np.searchsorted(np.cumsum(w), u), len(w) - 1)
+                    states = states[idx]
+                    if augmented and w_slow > 0:
+                        p_inject = max(0.0, 1.0 - w_fast / w_slow)
+                        k = rng.random(target) < min(p_inject, max_inject)
+                        if k.any():
+                            states[k] = model.uniform(int(k.sum()), rng)
+                    lw = np.zeros(len(states))
+        # the estimate: weighted mean (circular for theta) and covariance
+        if moved or i == 0:
+            est, cov = _estimate(states, lw)
+        out_p[i] = est
+        out_c[i] = cov
+        out_n[i] = len(states)
+        if not moved and i > 0:  # between updates: the estimate moves by odometry
+            out_p[i] = _compose1(est, relative(odo[last], odo[i]))
+    return GridMclResult(log.stamps.copy(), out_p, out_c, out_n)
+
+
+def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean and covariance of the dominant mode.
+
+    The particles within 1 m / 0.5 rad of the heaviest 0.5 m x 10 deg bin (a plain mean is
+    dragged by a multi-modal cloud and by freshly injected particles).
+    """
+    w = np.exp(lw - lw.max())
+    w /= w.sum()
+    b = np.floor(np.column_stack([states[:, :2] / 0.5, states[:, 2] / np.radians(10)])).astype(
+        np.int64
+    )
+    _, inv = np.unique(b, axis=0, return_inverse=True)
+    mass = np.bincount(inv.ravel(), weights=w)
+    top = inv.ravel() == int(np.argmax(mass))
+    c = states[top][np.argmax(w[top])]
+    near = (np.hypot(states[:, 0] - c[0], states[:, 1] - c[1]) < 1.0) & (
+        np.abs(wrap_angle(states[:, 2] - c[2])) < 0.5
+    )
+    wn = w[near] / w[near].sum()
+    sn = states[near]
+    mx, my = wn @ sn[:, 0], wn @ sn[:, 1]
+    mt = float(np.arctan2(wn @ np.sin(sn[:, 2]), wn @ np.cos(sn[:, 2])))
+    dev = np.column_stack([sn[:, 0] - mx, sn[:, 1] - my, wrap_angle(sn[:, 2] - mt)])
+    return np.array([mx, my, mt]), (dev * wn[:, None]).T @ dev
+
+
+def _compose1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a[2]), np.sin(a[2])
+    return np.array(
+        [a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])]
+    )
