@@ -20,7 +20,7 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.carmen import LaserLog
-from robopercept.slam.scan_matching import relative
+from robopercept.slam.scan_matching import compose, relative
 from robopercept.types import GridMap
 
 __all__ = ["GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
@@ -256,7 +256,7 @@ def grid_mcl(
         out_c[i] = cov
         out_n[i] = len(states)
         if not moved and i > 0:  # between updates: the estimate moves by odometry
-            out_p[i] = _compose1(est, relative(odo[last], odo[i]))
+            out_p[i] = compose(est, relative(odo[last], odo[i]))
     return GridMclResult(log.stamps.copy(), out_p, out_c, out_n)
 
 
@@ -284,10 +284,3 @@ def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarra
     mt = float(np.arctan2(wn @ np.sin(sn[:, 2]), wn @ np.cos(sn[:, 2])))
     dev = np.column_stack([sn[:, 0] - mx, sn[:, 1] - my, wrap_angle(sn[:, 2] - mt)])
     return np.array([mx, my, mt]), (dev * wn[:, None]).T @ dev
-
-
-def _compose1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a[2]), np.sin(a[2])
-    return np.array(
-        [a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])]
-    )
