@@ -28,14 +28,20 @@ def _child(target: str, corpus: Path, crashes: Path, seconds: int) -> None:
     with atheris.instrument_imports(include=["robopercept"]):
         import robopercept.camera.yaml_io
         import robopercept.eval.mot
+        import robopercept.eval.relations
+        import robopercept.io.carmen
         import robopercept.io.csvtable
+        import robopercept.io.datasets.mit_push
         import robopercept.io.datasets.mrclam
         import robopercept.io.datasets.simulated
         import robopercept.io.datasets.victoria_park
         import robopercept.io.labels
         import robopercept.io.motchallenge
+        import robopercept.io.posegraph
+        import robopercept.io.relations
         import robopercept.io.tum
         import robopercept.io.video
+        import robopercept.sensors.stream
         import robopercept.sim.world  # noqa: F401
     from fuzz.targets import TARGETS, run_one, sim_seeds
 

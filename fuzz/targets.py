@@ -271,6 +271,71 @@ def _read_image(d: Path) -> object:
     return img
 
 
+# -- laser logs, relations, pose graphs, force recordings ----------------------------------------
+def _carmen_seed() -> str:
+    r = " ".join(f"{1 + 0.01 * i:.2f}" for i in range(180))
+    lines = ["PARAM robot_frontlaser_offset 0.0 0 h 0", "ODOM 0 0 0 0 0 0 10.0 h 0"]
+    for k in range(3):
+        lines.append(f"FLASER 180 {r} {0.1 * k} 0 0 {0.1 * k} 0 0 {10.0 + k} h {k}")
+        lines.append(f"ODOM {0.1 * k} 0 0 0 0 0 {10.5 + k} h {k}")
+    lines.append(
+        "ROBOTLASER1 0 -1.5708 3.1416 0.0175 81.9 0.01 0 3 1.0 1.1 1.2 0 0 0 0 0 0 0 0 0 0 0 0 14.0 h 4"
+    )
+    return "\n".join(lines) + "\n"
+
+
+_RELATIONS = "10.0 11.0 0.1 0 0 0 0 0.01\n10.0 12.0 0.2 0 0 0 0 0\n"
+_G2O = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\nFIX 0\n"
+_TORO = "VERTEX2 0 0 0 0\nVERTEX2 1 1 0 0\nEDGE2 0 1 1 0 0 1 0 1 1 0 0\n"
+_FORCE = "stamp,count,status,newtons,push\n0.00,3277,0,,p\n0.01,3300,2,,p\n0.02,3400,0,,p\n"
+
+
+def _read_carmen(d: Path) -> object:
+    from robopercept.io.carmen import read_carmen
+
+    log = read_carmen(d / "log.log")
+    return log.odometry_increments()
+
+
+def _read_relations(d: Path) -> object:
+    from robopercept.eval.relations import relation_errors
+    from robopercept.io.relations import read_relations
+
+    rel = read_relations(d / "a.relations")
+    return relation_errors(np.array([10.0, 11.0, 12.0]), np.zeros((3, 3)), rel).summary()
+
+
+def _read_pose_graph(d: Path) -> object:
+    from robopercept.io.posegraph import read_pose_graph
+
+    return read_pose_graph(d / "g.g2o")
+
+
+def _read_force(d: Path) -> object:
+    from robopercept.sensors.stream import ReplayStream
+
+    return list(ReplayStream(d / "force.csv"))
+
+
+def _h5_seed() -> bytes:
+    import io
+
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        for k in ("tip_pose", "object_pose", "ft_wrench"):
+            f[k] = np.column_stack([np.arange(5.0) * 0.004, np.ones((5, 3))])
+    return buf.getvalue()
+
+
+def _read_mit_push(d: Path) -> object:
+    from robopercept.io.datasets.mit_push import read_mit_push
+
+    r = read_mit_push(d / "push.h5")
+    return r.motion_onset(), r.force
+
+
 def _indexed(files: dict[str, str | bytes]) -> list[bytes]:
     """One seed per file: its index byte, then its valid content."""
     out = []
@@ -329,6 +394,11 @@ def _make_targets() -> dict[str, Target]:
         ),
         Target("cmp_xml", ("a.xml",), _read_labels_dir, seeds=[_CMP.encode()]),
         Target("image", ("image.png",), _read_image, seeds=[_png_seed(), _jpg_seed()]),
+        Target("carmen", ("log.log",), _read_carmen, seeds=[_carmen_seed().encode()]),
+        Target("relations", ("a.relations",), _read_relations, seeds=[_RELATIONS.encode()]),
+        Target("pose_graph", ("g.g2o",), _read_pose_graph, seeds=[_G2O.encode(), _TORO.encode()]),
+        Target("force_csv", ("force.csv",), _read_force, seeds=[_FORCE.encode()]),
+        Target("mit_push", ("push.h5",), _read_mit_push, seeds=[_h5_seed()]),
     ]
     return {x.name: x for x in t}
 

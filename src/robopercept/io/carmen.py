@@ -36,6 +36,8 @@ def beam_angles(n: int, start: float = -np.pi / 2, fov: float | None = None) -> 
     Without ``fov``: the SICK convention of FLASER lines — an odd ``n`` (181, 361) spans
     -90..+90 deg inclusive, an even ``n`` (180, 360) steps ``pi / n`` from -90 deg.
     """
+    if n <= 1:  # fuzzing: a 1-beam FLASER divided by zero here
+        return np.full(max(n, 0), 0.0 if fov is None else start)
     if fov is None:
         step = np.pi / (n - 1) if n % 2 == 1 else np.pi / n
     else:
@@ -130,9 +132,9 @@ def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
     p = Path(path)
     lines = _open_text(p)
     stamps: list[float] = []
-    ranges: list[list[str]] = []
-    lposes: list[list[str]] = []
-    oposes: list[list[str] | None] = []
+    ranges: list[np.ndarray] = []
+    lposes: list[np.ndarray] = []
+    oposes: list[np.ndarray | None] = []
     odom: list[tuple[float, float, float, float]] = []
     params: dict[str, str] = {}
     problems: list[str] = []
@@ -182,10 +184,11 @@ def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
                 elif nb != n_beams:
                     skip(n, f"scan with {nb} beams in a log of {n_beams}-beam scans")
                     continue
-                ranges.append(f[2 : 2 + nb])
-                lposes.append(f[2 + nb : 5 + nb])
-                oposes.append(f[5 + nb : 8 + nb])
-                stamps.append(float(f[8 + nb]))
+                vals = np.asarray(f[2 : 9 + nb], dtype=float)
+                ranges.append(vals[:nb])
+                lposes.append(vals[nb : nb + 3])
+                oposes.append(vals[nb + 3 : nb + 6])
+                stamps.append(float(vals[nb + 6]))
             elif kind in ("ROBOTLASER1", "RAWLASER1"):
                 nb = int(f[8])
                 if not 0 < nb <= MAX_BEAMS:
@@ -208,21 +211,23 @@ def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
                 elif nb != n_beams:
                     skip(n, f"scan with {nb} beams in a log of {n_beams}-beam scans")
                     continue
-                ranges.append(f[9 : 9 + nb])
+                rr = np.asarray(f[9 : 9 + nb], dtype=float)
                 if kind == "ROBOTLASER1":
-                    lposes.append(f[rest : rest + 3])
-                    oposes.append(f[rest + 3 : rest + 6])
-                    stamps.append(float(f[rest + 11]))
+                    lp_ = np.asarray(f[rest : rest + 3], dtype=float)
+                    op_ = np.asarray(f[rest + 3 : rest + 6], dtype=float)
+                    st_ = float(f[rest + 11])
+                    ranges.append(rr)
+                    lposes.append(lp_)
+                    oposes.append(op_)
+                    stamps.append(st_)
                 else:
-                    lposes.append(["nan", "nan", "nan"])
+                    st_ = float(f[rest])
+                    ranges.append(rr)
+                    lposes.append(np.full(3, np.nan))
                     oposes.append(None)
-                    stamps.append(float(f[rest]))
+                    stamps.append(st_)
         except (ValueError, IndexError) as e:
             skip(n, f"{kind} line does not parse ({e})")
-            if ranges and len(ranges) > len(stamps):  # keep the lists aligned
-                ranges.pop()
-                lposes.pop()
-                oposes.pop()
     if not stamps:
         raise DatasetFormatError(
             f"no laser scans (FLASER/ROBOTLASER1/RAWLASER1) ({skipped} lines skipped)", p

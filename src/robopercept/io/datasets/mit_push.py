@@ -129,9 +129,20 @@ def read_mit_push(path: str | os.PathLike[str]) -> PushRecording:
         f = h5py.File(p, "r")
     except (OSError, ValueError) as e:
         raise DatasetFormatError(f"not a readable HDF5 file ({e})", p) from None
+    try:
+        return _read_open(p, f, h5py)
+    except (OSError, RuntimeError, KeyError, TypeError, ValueError) as e:
+        if isinstance(e, DatasetFormatError):
+            raise
+        # fuzzing: a corrupt file's internals fail on any access (h5py raises RuntimeError,
+        # KeyError, OSError ...)
+        raise DatasetFormatError(f"corrupt HDF5 file ({type(e).__name__}: {e})", p) from None
+
+
+def _read_open(p: Path, f: object, h5py: object) -> PushRecording:
     streams: dict[str, np.ndarray] = {}
     reordered = 0
-    with f:
+    with f:  # type: ignore[attr-defined]
         for k in _STREAMS:
             if k not in f or not isinstance(f[k], h5py.Dataset):
                 raise DatasetFormatError(
