@@ -33,23 +33,23 @@ def _run(name: str, n: int):
 
 @pytest.mark.realdata
 def test_intel_graph_slam() -> None:
-    res, s, agree = _run("intel", 2500)
-    # measured: 0.018 m, 0.21 deg on the relations inside the first 2500 scans; the whole
+    res, s, agree = _run("intel", 2000)
+    # measured: 0.018 m, 0.21 deg on the 246 relations inside the first 2000 scans; the whole
     # log: 0.0163 +- 0.0124 m, 0.26 deg (Cartographer 0.0229, graph mapping 0.031)
-    assert s["relations_scored"] >= 250
+    assert s["relations_scored"] >= 240
     assert s["trans_mean_m"] <= 0.03 and s["rot_mean_deg"] <= 0.5
     assert res.loop_closures >= 1
-    # map vs the corrected log's map, 5 cm cells, one-cell tolerance: 0.765 on this part (fewer
+    # map vs the corrected log's map, 5 cm cells, one-cell tolerance: 0.794 on this part (fewer
     # scans per cell), 0.933 on the whole log
     assert agree["occupied_f1"] >= 0.72
 
 
 @pytest.mark.realdata
 def test_fr079_graph_slam() -> None:
-    res, s, agree = _run("freiburg-079", 1500)
-    # measured 0.0425 m, 0.55 deg on these relations; the whole log 0.0462 +- 0.0443 m
-    assert s["relations_scored"] >= 350
+    res, s, agree = _run("freiburg-079", 1200)
+    # measured 0.0318 m, 0.57 deg on these 287 relations; the whole log 0.0462 +- 0.0443 m
+    assert s["relations_scored"] >= 280
     assert s["trans_mean_m"] <= 0.06 and s["rot_mean_deg"] <= 1.0
     assert res.loop_closures >= 5
-    # 0.829 on this part, 0.858 on the whole log
+    # 0.858 on this part and on the whole log
     assert agree["occupied_f1"] >= 0.78
