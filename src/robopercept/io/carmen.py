@@ -199,6 +199,9 @@ def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
                     skip(n, f"{kind} line truncated")
                     continue
                 nrem = int(f[nrem_at])
+                if not 0 <= nrem <= MAX_BEAMS:  # fuzzing: a negative count sliced backwards
+                    skip(n, f"{kind} with {nrem} remission values")
+                    continue
                 rest = nrem_at + 1 + nrem
                 need = rest + (14 if kind == "ROBOTLASER1" else 3)
                 if len(f) < need:
