@@ -16,6 +16,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import relative_poses
 from robopercept.io.relations import Relations
 
 __all__ = ["RelationErrors", "relation_errors"]
@@ -107,12 +108,7 @@ def relation_errors(
     missing = sorted(
         {float(v) for v in relations.t1[i1 < 0]} | {float(v) for v in relations.t2[i2 < 0]}
     )
-    a, b = x[i1[ok]], x[i2[ok]]
-    d = b[:, :2] - a[:, :2]
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    est = np.column_stack(
-        [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], b[:, 2] - a[:, 2]]
-    )
+    est = relative_poses(x[i1[ok]], x[i2[ok]])
     ref = relations.rel[ok]
     trans = np.hypot(est[:, 0] - ref[:, 0], est[:, 1] - ref[:, 1])
     rot = np.abs(wrap_angle(est[:, 2] - ref[:, 2]))

@@ -15,6 +15,7 @@ from scipy.stats import chi2
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import relative_poses
 from robopercept.types import Landmarks, Trajectory
 
 __all__ = [
@@ -157,9 +158,7 @@ class RpeResult:
 
 
 def _rel_se2(p: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
-    dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
-    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[j, 2] - p[i, 2])])
+    return relative_poses(p[i], p[j])
 
 
 def relative_pose_error(

@@ -10,8 +10,10 @@ from robopercept.geometry.angles import wrap_angle
 __all__ = [
     "arc_displacement",
     "compose_odometry",
+    "compose_poses",
     "odometry_from_poses",
     "odometry_noise_var",
+    "relative_poses",
     "unicycle_step",
 ]
 
@@ -94,3 +96,25 @@ def odometry_noise_var(odometry: np.ndarray, alpha: np.ndarray | tuple[float, ..
         [a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2],
         axis=-1,
     )
+
+
+def compose_poses(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """SE(2) ``a @ b`` for pose arrays ``(..., 3)`` (x, y m, theta rad; broadcasting)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    return np.stack(
+        [
+            a[..., 0] + c * b[..., 0] - s * b[..., 1],
+            a[..., 1] + s * b[..., 0] + c * b[..., 1],
+            wrap_angle(a[..., 2] + b[..., 2]),
+        ],
+        axis=-1,
+    )
+
+
+def relative_poses(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """SE(2) ``inv(a) @ b`` for pose arrays ``(..., 3)``: ``b`` in the frame of ``a``."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)

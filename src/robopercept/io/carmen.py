@@ -12,7 +12,6 @@ first scan is skipped, counted in ``skipped`` and the first ones are named in ``
 
 from __future__ import annotations
 
-import gzip
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,8 @@ import numpy as np
 
 from robopercept.core.errors import DatasetFormatError
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import relative_poses
+from robopercept.io.csvtable import read_text
 
 __all__ = ["LaserLog", "beam_angles", "match_scans", "read_carmen", "write_carmen"]
 
@@ -98,39 +99,13 @@ class LaserLog:
 
     def odometry_increments(self) -> np.ndarray:
         """(N - 1, 3) odometry motion between consecutive scans, in the earlier scan's frame."""
-        p = self.odom_poses
-        d = p[1:, :2] - p[:-1, :2]
-        c, s = np.cos(p[:-1, 2]), np.sin(p[:-1, 2])
-        return np.column_stack(
-            [
-                c * d[:, 0] + s * d[:, 1],
-                -s * d[:, 0] + c * d[:, 1],
-                wrap_angle(p[1:, 2] - p[:-1, 2]),
-            ]
-        )
-
-
-def _open_text(path: Path) -> list[str]:
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise DatasetFormatError(f"cannot read log ({e.strerror})", path) from None
-    if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError) as e:
-            raise DatasetFormatError(f"truncated or corrupt gzip ({e})", path) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise DatasetFormatError(f"not UTF-8 text (byte {e.start})", path) from None
-    return text.splitlines()
+        return relative_poses(self.odom_poses[:-1], self.odom_poses[1:])
 
 
 def read_carmen(path: str | os.PathLike[str]) -> LaserLog:
     """Read a CARMEN log (``.log``, ``.clf``, optionally gzip-compressed)."""
     p = Path(path)
-    lines = _open_text(p)
+    lines = read_text(p).splitlines()
     stamps: list[float] = []
     ranges: list[np.ndarray] = []
     lposes: list[np.ndarray] = []

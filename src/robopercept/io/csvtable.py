@@ -13,17 +13,25 @@ __all__ = ["read_numeric_csv", "read_numeric_table", "read_text"]
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
-    """A UTF-8 text file's contents (``.gz`` decompressed); a missing, unreadable or undecodable
-    file raises :class:`DatasetFormatError` naming it."""
+    """A UTF-8 text file's contents (gzip decompressed: by ``.gz`` or by its magic bytes); a
+    missing, unreadable or undecodable file raises :class:`DatasetFormatError` naming it."""
     import gzip
 
     p = Path(path)
     try:
-        raw = gzip.decompress(p.read_bytes()) if p.suffix == ".gz" else p.read_bytes()
-        return raw.decode("utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise DatasetFormatError("file is missing", p) from None
-    except (OSError, UnicodeDecodeError, EOFError, gzip.BadGzipFile) as exc:
+    except OSError as exc:
+        raise DatasetFormatError(f"cannot read ({exc})", p) from None
+    try:
+        if p.suffix == ".gz" or raw[:2] == b"\x1f\x8b":  # by name or by gzip's magic bytes
+            raw = gzip.decompress(raw)
+    except (OSError, EOFError, gzip.BadGzipFile) as exc:
+        raise DatasetFormatError(f"cannot read (truncated or corrupt gzip: {exc})", p) from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise DatasetFormatError(f"cannot read ({exc})", p) from None
 
 

@@ -23,19 +23,8 @@ __all__ = [
     "load_map_server",
     "occupancy_grid",
     "save_map_server",
-    "scan_points",
     "ternary",
 ]
-
-
-def scan_points(
-    pose: np.ndarray, ranges: np.ndarray, angles: np.ndarray, max_range: float
-) -> np.ndarray:
-    """World end points ``(K, 2)`` of the returns (``range < max_range``) of one scan."""
-    r = np.asarray(ranges, float)
-    ok = np.isfinite(r) & (r < max_range) & (r > 0)
-    a = pose[2] + angles[ok]
-    return pose[:2] + r[ok, None] * np.column_stack([np.cos(a), np.sin(a)])
 
 
 def integrate_scans(
@@ -86,14 +75,14 @@ def integrate_scans(
         length = np.where(noret, clear_range, np.clip(np.nan_to_num(rr), 0.0, clear_range))
         hit &= rr <= clear_range
         ang = pp[:, 2:3] + a[None, :]
-        ox, oy = pp[:, 0:1] + 0 * ang, pp[:, 1:2] + 0 * ang
+        cos_b, sin_b = np.cos(ang).ravel(), np.sin(ang).ravel()  # per beam
+        ox, oy = np.repeat(pp[:, 0], a.size), np.repeat(pp[:, 1], a.size)  # beam origins
         ns = np.ceil(length / step).astype(np.int64).ravel()  # samples per beam
         beam = np.repeat(np.arange(ns.size), ns)
         first = np.cumsum(ns) - ns
         k = np.arange(beam.size) - first[beam]
         d = (k + 0.5) * step
-        c, sn = np.cos(ang).ravel()[beam], np.sin(ang).ravel()[beam]
-        xy = np.column_stack([ox.ravel()[beam] + d * c, oy.ravel()[beam] + d * sn])
+        xy = np.column_stack([ox[beam] + d * cos_b[beam], oy[beam] + d * sin_b[beam]])
         local = inv.act(xy)
         col = np.floor(local[:, 0] / grid.resolution).astype(np.int64)
         row = np.floor(local[:, 1] / grid.resolution).astype(np.int64)
@@ -105,12 +94,8 @@ def integrate_scans(
         # the end cell of a returning beam is occupied; every other traversed cell is free
         end_cell = np.full(ns.size, -1)
         hb = np.flatnonzero(hit.ravel() & (ns > 0))
-        endxy = np.column_stack(
-            [
-                ox.ravel()[hb] + rr.ravel()[hb] * np.cos(ang).ravel()[hb],
-                oy.ravel()[hb] + rr.ravel()[hb] * np.sin(ang).ravel()[hb],
-            ]
-        )
+        rh = rr.ravel()[hb]
+        endxy = np.column_stack([ox[hb] + rh * cos_b[hb], oy[hb] + rh * sin_b[hb]])
         erc, ein = (
             grid.world_to_cell(endxy) if hb.size else (np.zeros((0, 2), int), np.zeros(0, bool))
         )

@@ -102,12 +102,23 @@ class GridMclResult:
     particles: np.ndarray
 
 
+def _bin_keys(states: np.ndarray, bin_xy: float, bin_th: float) -> np.ndarray:
+    """One int64 key per particle's histogram bin (x, y, theta), ordered like the bin rows.
+
+    For a 1-D ``np.unique``: a row-wise ``np.unique(axis=0)`` on 60,000 particles per update is
+    several times slower.
+    """
+    b = np.floor(np.column_stack([states[:, :2] / bin_xy, states[:, 2] / bin_th])).astype(np.int64)
+    b -= b.min(axis=0)
+    span = b.max(axis=0) + 1
+    return (b[:, 0] * span[1] + b[:, 1]) * span[2] + b[:, 2]
+
+
 def _kld_count(
     states: np.ndarray, bin_xy: float, bin_th: float, eps: float, z: float, lo: int, hi: int
 ) -> int:
     """Fox's KLD bound on the particle count for the occupied histogram bins."""
-    b = np.floor(np.column_stack([states[:, :2] / bin_xy, states[:, 2] / bin_th])).astype(np.int64)
-    k = len(np.unique(b, axis=0))
+    k = len(np.unique(_bin_keys(states, bin_xy, bin_th)))
     if k <= 1:
         return lo
     a = 2.0 / (9.0 * (k - 1))

@@ -17,6 +17,8 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.geometry.angles import wrap_angle
+from robopercept.geometry.kinematics import compose_poses as compose
+from robopercept.geometry.kinematics import relative_poses as relative
 
 __all__ = [
     "LikelihoodField",
@@ -27,26 +29,6 @@ __all__ = [
     "relative",
     "transform_points",
 ]
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) ``a @ b`` for poses ``(..., 3)``."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack(
-        [
-            a[..., 0] + c * b[..., 0] - s * b[..., 1],
-            a[..., 1] + s * b[..., 0] + c * b[..., 1],
-            wrap_angle(a[..., 2] + b[..., 2]),
-        ],
-        axis=-1,
-    )
-
-
-def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) ``inv(a) @ b`` for poses ``(..., 3)``."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)
 
 
 def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:

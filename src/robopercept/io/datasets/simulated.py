@@ -185,6 +185,7 @@ def laserlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]):
     (NaN dropouts become no-return readings), the odometry integrated from the true start
     (``odom_poses``, what a robot's wheel encoders would say) and the true poses as
     ``laser_poses`` (the sensor sits at the robot's centre)."""
+    from robopercept.geometry.kinematics import compose_odometry
     from robopercept.io.carmen import LaserLog
 
     r = run if isinstance(run, SimulatedRun) else load_simulated(run)
@@ -196,12 +197,7 @@ def laserlog_from_simulated(run: SimulatedRun | str | os.PathLike[str]):
         raise DatasetFormatError(
             f"{len(r.odometry)} odometry rows for {n} scans", r.path / "odometry.csv"
         )
-    odo = np.zeros((n, 3))
-    odo[0] = r.truth.poses[0]
-    for k in range(1, n):  # rot1, trans, rot2 per step
-        r1, t, r2 = r.odometry[k - 1, 3:6]
-        th = odo[k - 1, 2] + r1
-        odo[k] = (odo[k - 1, 0] + t * np.cos(th), odo[k - 1, 1] + t * np.sin(th), th + r2)
+    odo = compose_odometry(r.truth.poses[0], r.odometry[: n - 1, 3:6])
     max_r = float(r.meta.get("laser", {}).get("max_range", 10.0))
     ranges = np.array([s.range for s in r.scans[:n]], dtype=np.float32)
     ranges = np.where(np.isfinite(ranges), ranges, max_r).astype(np.float32)
