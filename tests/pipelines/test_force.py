@@ -130,3 +130,22 @@ def test_bad_inputs(tmp_path, capsys) -> None:
         run_force(out=tmp_path / "c", rate=0.0)
     with pytest.raises(InvalidInputError, match="one of"):
         run_force(bad, out=tmp_path / "d", serial="loop://")
+
+
+def test_mit_folder_with_a_bad_file_among_good_ones(tmp_path) -> None:
+    import shutil
+
+    d = need_dataset("mit_push") / "abs_train"
+    folder = tmp_path / "pushes"
+    folder.mkdir()
+    for f in sorted(d.glob("*hex*.h5"))[:8]:
+        shutil.copy(f, folder / f.name)
+    (folder / "broken.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\x00" * 50)  # a cut-off file
+    out = tmp_path / "out"
+    assert main(["force", str(folder), "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["files_unreadable"] == 1 and m["files"] == 9 and m["files_usable"] >= 5
+    bad = [e for e in _events(out) if e["file"] == "broken.h5"]
+    assert len(bad) == 1 and bad[0]["excluded"].startswith("unreadable")
+    assert "broken.h5" in (out / "report.html").read_text()
+    assert main(["force", str(folder / "broken.h5"), "--out", str(tmp_path / "o2")]) == 2

@@ -294,17 +294,34 @@ def _run_mit(
 ) -> tuple[ForceResult, dict[str, float], dict[str, Any], dict[str, bytes]]:
     from sklearn.model_selection import KFold
 
+    from robopercept.core.errors import DatasetFormatError
     from robopercept.io.datasets.mit_push import load_mit_pushes, read_mit_push
+
+    unreadable: list[dict[str, Any]] = []
+
+    def read_many(files: Sequence[Path]) -> list[Any]:
+        # a bad file among good ones is named and skipped, not the end of the run
+        out = []
+        for q in files:
+            try:
+                out.append(read_mit_push(q))
+            except DatasetFormatError as e:
+                unreadable.append({"file": q.name, "excluded": f"unreadable: {e}"})
+        return out
 
     recs = []
     for i, p in enumerate(paths):
-        recs += load_mit_pushes(p) if Path(p).is_dir() else [read_mit_push(p)]
+        if Path(p).is_dir():
+            files = sorted(Path(p).glob("*.h5"))
+            recs += read_many(files) if files else load_mit_pushes(p)  # raises: no .h5 files
+        else:
+            recs.append(read_mit_push(p))  # the one file the user named must be readable
         if progress:
             progress("reading pushes", i + 1, len(paths))
     single = len(recs) == 1 and Path(paths[0]).is_file()
     if single:  # learn from the other pushes beside it
         sib = [q for q in sorted(Path(paths[0]).parent.glob("*.h5")) if q.name != recs[0].name]
-        recs = recs + [read_mit_push(q) for q in sib]
+        recs = recs + read_many(sib)
     usable, events = [], []
     for r in recs:
         t, f = r.force_stamps, r.force
@@ -363,8 +380,11 @@ def _run_mit(
     fig_onsets = _mit_figure(recs, events, [i for i in usable if i == 0] if single else usable)
     if single:
         events = events[:1]
+    if not single:
+        events += unreadable
     m: dict[str, float] = {
         "files": len(events),
+        "files_unreadable": 0 if single else len(unreadable),
         "files_usable": len(usable) if not single else int(0 in usable),
         "files_dead_force": sum("flat" in str(e.get("excluded", "")) for e in events),
         "contact_to_motion_median_s": float(np.median([onset[i] - rec_t[i][2] for i in usable])),
