@@ -35,6 +35,7 @@ from robopercept.sensors.fma import (
     STATUS_STALE,
     FmaTransfer,
     decode_frames,
+    encode_frames,
 )
 
 __all__ = [
@@ -121,6 +122,11 @@ class ForceStream:
             for k in ("readings", "stale", "faults", "dropped", "malformed", "reconnects")
         }
 
+    def _count_status(self, status: int) -> None:
+        self.readings += 1
+        self.stale += status == STATUS_STALE
+        self.faults += status in (STATUS_COMMAND, STATUS_FAULT)
+
     def _reading(
         self,
         frame: bytes,
@@ -130,9 +136,7 @@ class ForceStream:
     ) -> ForceReading:
         r = decode_frames(frame, transfer=self.transfer, on_fault="count", frame_bytes=len(frame))
         st = int(r.status[0])
-        self.readings += 1
-        self.stale += st == STATUS_STALE
-        self.faults += st in (STATUS_COMMAND, STATUS_FAULT)
+        self._count_status(st)
         rec = time.perf_counter() if received is None else received
         return ForceReading(stamp, float(r.force[0]), int(r.count[0]), st, seq, rec)
 
@@ -203,13 +207,15 @@ class ReplayStream(ForceStream):
         return cls(speed=speed, transfer=transfer, _rows=(t, c, s, f))
 
     def __iter__(self) -> Iterator[ForceReading]:
-        from robopercept.sensors.fma import encode_frames
-
         t = self._stamps
-        frames = None
-        if self._count is not None:
+        dec = None
+        if self._count is not None:  # decoded once, vectorised (not frame by frame)
             st = 0 if self._status is None else self._status
-            frames = encode_frames(count=self._count, status=st)
+            dec = decode_frames(
+                encode_frames(count=self._count, status=st),
+                transfer=self.transfer,
+                on_fault="count",
+            )
         start_wall = time.perf_counter()
         for i in range(t.size):
             if self.closed:
@@ -219,8 +225,17 @@ class ReplayStream(ForceStream):
                 delay = due - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
-            if frames is not None:
-                yield self._reading(frames[i].tobytes(), float(t[i]))
+            if dec is not None:
+                st_i = int(dec.status[i])
+                self._count_status(st_i)
+                yield ForceReading(
+                    float(t[i]),
+                    float(dec.force[i]),
+                    int(dec.count[i]),
+                    st_i,
+                    None,
+                    time.perf_counter(),
+                )
             else:
                 self.readings += 1
                 yield ForceReading(
