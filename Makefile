@@ -52,7 +52,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/slam/laser_slam.py \
 	src/robopercept/mapping/occupancy.py \
 	src/robopercept/pipelines/mapping.py \
-	src/robopercept/slam/grid_mcl.py
+	src/robopercept/slam/grid_mcl.py src/robopercept/slam/rbpf.py src/robopercept/pipelines/localization.py
 
 
 # The venv is (re)installed only when pyproject.toml changes, so a second `make test` is quick.

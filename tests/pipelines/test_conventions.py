@@ -73,6 +73,9 @@ ESTIMATORS = [
     slam.fastslam,
     slam.least_squares_slam,
     slam.run_slam,
+    slam.grid_mcl,
+    slam.laser_slam,
+    slam.rbpf_slam,
 ]
 
 

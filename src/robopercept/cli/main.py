@@ -678,10 +678,11 @@ def force(
 @click.argument("log", required=False, type=click.Path(path_type=Path))
 @click.option(
     "--method",
-    type=click.Choice(["graph", "scan-matching", "given-poses"]),
+    type=click.Choice(["graph", "rbpf", "scan-matching", "given-poses"]),
     default="graph",
     show_default=True,
-    help="Pose-graph SLAM with loop closure, scan matching alone, or the log's own poses.",
+    help="Pose-graph SLAM with loop closure, a grid RBPF (GMapping-style), scan matching alone, "
+    "or the log's own poses.",
 )
 @click.option(
     "--relations",
@@ -746,9 +747,112 @@ def map_cmd(
     _echo_done(out, res.report_path, quiet)
 
 
+@cli.command(name="localize")
+@click.argument("log", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--map",
+    "map_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="The occupancy map (a ROS map_server map.yaml, as `robopercept map` writes); needed "
+    "with LOG.",
+)
+@click.option(
+    "--global",
+    "global_localization",
+    is_flag=True,
+    help="Global localization: start from a uniform prior over the map's free space.",
+)
+@click.option(
+    "--initial",
+    default=None,
+    metavar="X,Y,THETA",
+    help="Start pose in the map frame (m, m, rad); default the log's first pose.",
+)
+@click.option(
+    "--reference",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A log with the reference poses of the same scans (e.g. the corrected log) to score "
+    "errors and NEES against.",
+)
+@click.option(
+    "--model",
+    type=click.Choice(["likelihood-field", "beam"]),
+    default="likelihood-field",
+    show_default=True,
+    help="MCL sensor model.",
+)
+@click.option(
+    "--particles",
+    default=1000,
+    show_default=True,
+    type=Number(int, 1, 1_000_000),
+    help="Least particle count of KLD-sampling while tracking.",
+)
+@click.option(
+    "--steps",
+    default=900,
+    show_default=True,
+    type=Number(int, 10, 100_000),
+    help="Steps of the simulated default run.",
+)
+@run_options("out/localize")
+def localize_cmd(
+    log: Path | None,
+    map_path: Path | None,
+    global_localization: bool,
+    initial: str | None,
+    reference: Path | None,
+    model: str,
+    particles: int,
+    steps: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Monte Carlo localization of a CARMEN laser log on an occupancy map (likelihood-field or
+    beam model, KLD-sampling, augmented MCL): the trajectory, its errors against a reference
+    and a report. LOG: default a simulated office run on the map of its true poses."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.localization import run_localization
+
+    with progress_bar(quiet) as update:
+        res = run_localization(
+            log,
+            out=out,
+            seed=seed,
+            progress=update,
+            map_path=map_path,
+            global_localization=global_localization,
+            initial=initial,
+            reference=reference,
+            model=model,
+            particles=particles,
+            steps=steps,
+        )
+    if not quiet:
+        for k, v in res.metrics.items():
+            if k.startswith(
+                ("position_rmse", "heading_rmse", "converged", "nees_median", "particles_mean")
+            ):
+                click.echo(f"  {k}: {v:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
 #: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
 #: ``--help`` does not import the pipelines)
-_SWEEPABLE = ("calibrate", "sim", "drone", "track", "range", "slam", "force", "map")
+_SWEEPABLE = (
+    "calibrate",
+    "sim",
+    "drone",
+    "track",
+    "range",
+    "slam",
+    "force",
+    "map",
+    "localize",
+)
 
 
 def run_cli_pipeline(

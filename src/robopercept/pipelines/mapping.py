@@ -33,13 +33,14 @@ from robopercept.pipelines._common import (
     write_metrics,
 )
 from robopercept.slam.laser_slam import LaserSlamResult, laser_slam
+from robopercept.slam.rbpf import rbpf_slam
 from robopercept.types import GridMap, Trajectory
 from robopercept.viz import Report, new_figure, save_figure
 
 __all__ = ["METHODS", "find_relations", "run_mapping"]
 
 #: mapping methods of ``robopercept map``
-METHODS = ("graph", "scan-matching", "given-poses")
+METHODS = ("graph", "rbpf", "scan-matching", "given-poses")
 
 
 def find_relations(log_path: Path) -> Path | None:
@@ -102,8 +103,10 @@ def run_mapping(
     source : path, optional
         A CARMEN log (``FLASER``/``ROBOTLASER1`` + ``ODOM``, plain or gzip); None simulates
         the ``office`` for ``steps`` steps (truth known).
-    method : {"graph", "scan-matching", "given-poses"}
-        Pose-graph SLAM with loop closure, scan matching alone, or the poses in the log.
+    method : {"graph", "rbpf", "scan-matching", "given-poses"}
+        Pose-graph SLAM with loop closure, a grid Rao-Blackwellized particle filter
+        (GMapping-style, 30 particles; ``seed`` draws its noise), scan matching alone, or the
+        poses in the log.
     relations : path, optional
         Benchmark relations to score against (default: a ``.relations`` beside the log).
     resolution : float
@@ -140,7 +143,11 @@ def run_mapping(
         res = None
         poses = log.laser_poses
     else:
-        res = laser_slam(log, method=method, progress=stage_progress(progress, method))
+        res = (
+            rbpf_slam(log, seed=seed, progress=stage_progress(progress, method))
+            if method == "rbpf"
+            else laser_slam(log, method=method, progress=stage_progress(progress, method))
+        )
         poses = res.poses
     if progress:
         progress("map", 0, 1)
@@ -160,6 +167,7 @@ def run_mapping(
             matches_questionable=res.matches_questionable,
             seconds=res.seconds,
             realtime_factor=float(np.ptp(log.stamps)) / max(res.seconds, 1e-9),
+            **{k: v for k, v in res.meta.items() if k == "resamples"},
         )
     rel_err = None
     if relations is not None:

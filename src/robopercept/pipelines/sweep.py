@@ -30,6 +30,7 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "slam": ("slam", "run_slam_pipeline"),
     "force": ("force", "run_force"),
     "map": ("mapping", "run_mapping"),
+    "localize": ("localization", "run_localization"),
 }
 
 #: metrics shown first in the report's plot (the headline of each pipeline)
@@ -42,6 +43,7 @@ _HEADLINE = (
     "hota",
     "nees",
     "ate",
+    "position_rmse",
     "err_pct",
     "rms_px",
 )

@@ -1,8 +1,7 @@
 """Monte Carlo localization of a laser robot on an occupancy grid.
 
-Likelihood-field sensor model (Thrun et al., Probabilistic Robotics 6.4): each beam end
-point scores ``z_hit N(d; 0, sigma_hit) + z_rand / max_range`` with ``d`` its distance to the
-nearest occupied cell; no-return beams are skipped. Odometry motion model (sample_motion_model_
+Likelihood-field (Thrun et al., Probabilistic Robotics 6.4) and beam (6.3, ray-cast by
+sphere tracing on the distance field) sensor models. Odometry motion model (sample_motion_model_
 odometry, alphas). KLD-sampling (Fox 2003) sets the particle count after each update from the
 number of occupied histogram bins; augmented MCL (w_slow / w_fast) injects uniform particles
 over free space when the measurement likelihood drops — global localization and kidnapped-
@@ -11,6 +10,8 @@ robot recovery. Vectorised over particles and beams.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,11 +24,61 @@ from robopercept.io.carmen import LaserLog
 from robopercept.slam.scan_matching import compose, relative
 from robopercept.types import GridMap
 
-__all__ = ["GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
+__all__ = ["SENSOR_MODELS", "BeamModel", "GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
 
 
-class LikelihoodFieldModel:
-    """Likelihood field of ``grid`` (cells with probability >= ``occupied`` are obstacles)."""
+class _GridSensorModel:
+    """The map lookups both sensor models share.
+
+    The distance (m) to the nearest obstacle per cell, the free cells to place particles in,
+    world -> cell indexing of (M, B) arrays.
+    """
+
+    def __init__(
+        self, grid: GridMap, *, max_range: float, occupied: float = 0.65, free: float = 0.35
+    ) -> None:
+        import cv2
+
+        p = grid.probability()
+        occ = p >= occupied
+        if not occ.any():
+            raise InvalidInputError("the map has no occupied cell")
+        d = cv2.distanceTransform((~occ).astype(np.uint8) * 255, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        self.dist = (d * grid.resolution).astype(np.float32)
+        self.grid, self.max_range = grid, float(max_range)
+        self.free_cells = np.argwhere(p <= free)
+        if len(self.free_cells) == 0:
+            raise InvalidInputError("the map has no free cell to place particles in")
+
+    def _cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Clipped row, column and an inside mask of world points ``x, y`` (any equal shapes)."""
+        g = self.grid
+        o = g.origin
+        lx, ly = x - o.x, y - o.y
+        co, so = np.cos(-o.theta), np.sin(-o.theta)
+        col = np.floor((co * lx - so * ly) / g.resolution).astype(np.int64)
+        row = np.floor((so * lx + co * ly) / g.resolution).astype(np.int64)
+        h, w = g.shape
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        return np.clip(row, 0, h - 1), np.clip(col, 0, w - 1), inside
+
+    def uniform(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` states uniform over the free cells, any heading."""
+        rc = self.free_cells[rng.integers(0, len(self.free_cells), n)]
+        xy = (
+            self.grid.cell_to_world(rc.astype(float))
+            + rng.uniform(-0.5, 0.5, (n, 2)) * self.grid.resolution
+        )
+        return np.column_stack([xy, rng.uniform(-np.pi, np.pi, n)])
+
+
+class LikelihoodFieldModel(_GridSensorModel):
+    """Likelihood field of ``grid`` (cells with probability >= ``occupied`` are obstacles).
+
+    Each beam end point scores ``z_hit N(d; 0, sigma_hit) + (1 - z_hit) / max_range`` with
+    ``d`` its distance (m) to the nearest obstacle; end points off the map score the floor;
+    no-return and longer-than-``max_range`` beams are not scored.
+    """
 
     def __init__(
         self,
@@ -39,49 +90,108 @@ class LikelihoodFieldModel:
         occupied: float = 0.65,
         free: float = 0.35,
     ) -> None:
-        import cv2
-
-        p = grid.probability()
-        occ = p >= occupied
-        if not occ.any():
-            raise InvalidInputError("the map has no occupied cell")
-        d = cv2.distanceTransform((~occ).astype(np.uint8) * 255, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-        d = d * grid.resolution
+        super().__init__(grid, max_range=max_range, occupied=occupied, free=free)
         z_rand = 1.0 - z_hit
-        lik = z_hit * norm.pdf(d, 0.0, sigma_hit) + z_rand / max_range
+        lik = z_hit * norm.pdf(self.dist, 0.0, sigma_hit) + z_rand / max_range
         self.log_lik = np.log(lik).astype(np.float32)
         self.floor = float(np.log(z_rand / max_range))
-        self.grid, self.max_range = grid, max_range
-        self.free_cells = np.argwhere(p <= free)
-        if len(self.free_cells) == 0:
-            raise InvalidInputError("the map has no free cell to place particles in")
 
-    def loglik(self, states: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """(M,) log-likelihood of laser-frame end points ``pts (B, 2)`` from each state."""
+    def loglik(
+        self, states: np.ndarray, ranges: np.ndarray, angles: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """(M,) log-likelihood of one scan from each state ``(M, 3)``; beams scored.
+
+        ``ranges``, ``angles`` (B,): m, rad in the laser frame.
+        """
+        ok = np.isfinite(ranges) & (ranges > 0.05) & (ranges < self.max_range)
+        r, a = ranges[ok], angles[ok]
+        px, py = r * np.cos(a), r * np.sin(a)
         c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
-        x = states[:, 0, None] + c[:, None] * pts[:, 0] - s[:, None] * pts[:, 1]
-        y = states[:, 1, None] + s[:, None] * pts[:, 0] + c[:, None] * pts[:, 1]
-        g = self.grid
-        o = g.origin
-        lx, ly = x - o.x, y - o.y
-        co, so = np.cos(-o.theta), np.sin(-o.theta)
-        col = np.floor((co * lx - so * ly) / g.resolution).astype(np.int64)
-        row = np.floor((so * lx + co * ly) / g.resolution).astype(np.int64)
-        h, w = g.shape
-        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        v = np.where(
-            inside, self.log_lik[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)], self.floor
-        )
-        return v.sum(axis=1)
+        x = states[:, 0, None] + c[:, None] * px - s[:, None] * py
+        y = states[:, 1, None] + s[:, None] * px + c[:, None] * py
+        row, col, inside = self._cells(x, y)
+        v = np.where(inside, self.log_lik[row, col], self.floor)
+        return v.sum(axis=1), int(ok.sum())
 
-    def uniform(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` states uniform over the free cells, any heading."""
-        rc = self.free_cells[rng.integers(0, len(self.free_cells), n)]
-        xy = (
-            self.grid.cell_to_world(rc.astype(float))
-            + rng.uniform(-0.5, 0.5, (n, 2)) * self.grid.resolution
+
+class BeamModel(_GridSensorModel):
+    """Beam range-finder model (Probabilistic Robotics 6.3) on ``grid``.
+
+    The expected range of each beam is ray-cast by sphere tracing on the distance field
+    (each step advances by the distance to the nearest obstacle, at least half a cell;
+    ``max_steps`` bounds it, rays that have not hit by then keep the range reached). A reading
+    ``z`` scores ``z_hit N(z; z*, sigma_hit) + z_short lambda e^(-lambda z) [z < z*] +
+    z_max [z >= max_range] + z_rand / max_range``; no-return readings count as max-range ones.
+    """
+
+    def __init__(
+        self,
+        grid: GridMap,
+        *,
+        sigma_hit: float = 0.2,
+        lambda_short: float = 0.5,
+        weights: tuple[float, float, float, float] = (0.75, 0.1, 0.05, 0.1),
+        max_range: float = 30.0,
+        max_steps: int = 64,
+        occupied: float = 0.65,
+        free: float = 0.35,
+    ) -> None:
+        super().__init__(grid, max_range=max_range, occupied=occupied, free=free)
+        w = np.asarray(weights, float)
+        if w.shape != (4,) or np.any(w < 0) or not np.isclose(w.sum(), 1.0):
+            raise InvalidInputError(
+                f"beam model weights (hit, short, max, rand) must be 4 values >= 0 summing to 1, "
+                f"got {weights!r}"
+            )
+        self.weights, self.sigma_hit, self.lambda_short = w, float(sigma_hit), float(lambda_short)
+        self.max_steps = int(max_steps)
+
+    def expected_ranges(self, states: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """(M, B) ray-cast ranges (m, at most ``max_range``) of beams ``angles`` (B,) rad.
+
+        From each state ``(M, 3)``.
+        """
+        phi = states[:, 2, None] + angles[None, :]
+        dx, dy = np.cos(phi), np.sin(phi)
+        x0, y0 = states[:, 0, None], states[:, 1, None]
+        t = np.zeros(phi.shape)
+        live = np.ones(phi.shape, bool)
+        res = self.grid.resolution
+        for _ in range(self.max_steps):
+            row, col, inside = self._cells(x0 + t * dx, y0 + t * dy)
+            d = self.dist[row, col]
+            t[~inside] = self.max_range
+            live &= inside & (d > 0.0) & (t < self.max_range)
+            if not live.any():
+                break
+            t = np.where(live, t + np.maximum(d - res, 0.5 * res), t)
+        return np.minimum(t, self.max_range)
+
+    def loglik(
+        self, states: np.ndarray, ranges: np.ndarray, angles: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """(M,) log-likelihood of one scan (as :class:`LikelihoodFieldModel`); beams scored.
+
+        Readings under 5 cm are dropped.
+        """
+        ranges = np.asarray(ranges, float)
+        ok = ~(np.isfinite(ranges) & (ranges <= 0.05))
+        z = np.where(np.isfinite(ranges[ok]), ranges[ok], self.max_range)
+        is_max = z >= self.max_range
+        zs = self.expected_ranges(states, angles[ok])
+        w_hit, w_short, w_max, w_rand = self.weights
+        lam = self.lambda_short
+        p = w_hit * norm.pdf(z, zs, self.sigma_hit) * ~is_max
+        short = (z < zs) & ~is_max
+        p += w_short * np.where(
+            short, lam * np.exp(-lam * z) / -np.expm1(-lam * np.maximum(zs, 1e-6)), 0.0
         )
-        return np.column_stack([xy, rng.uniform(-np.pi, np.pi, n)])
+        p += np.where(is_max, w_max, w_rand / self.max_range)
+        return np.log(p).sum(axis=1), int(ok.sum())
+
+
+#: sensor models of :func:`grid_mcl`
+SENSOR_MODELS = {"likelihood-field": LikelihoodFieldModel, "beam": BeamModel}
 
 
 @dataclass
@@ -94,12 +204,15 @@ class GridMclResult:
     poses : (N, 3)
     covariances : (N, 3, 3)
     particles : (N,) int
+    seconds : float
+        Wall-clock time of the run.
     """
 
     stamps: np.ndarray
     poses: np.ndarray
     covariances: np.ndarray
     particles: np.ndarray
+    seconds: float = 0.0
 
 
 def _bin_keys(states: np.ndarray, bin_xy: float, bin_th: float) -> np.ndarray:
@@ -128,8 +241,8 @@ def _kld_count(
 
 def grid_mcl(
     log: LaserLog,
-    grid: GridMap,
     *,
+    grid: GridMap,
     initial: np.ndarray | None = None,
     initial_sd: tuple[float, float] = (0.2, 0.1),
     n_particles: int = 1000,
@@ -138,6 +251,7 @@ def grid_mcl(
     augmented: bool = False,
     alphas: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.05),
     sigma_hit: float | None = None,
+    model: str = "likelihood-field",
     beams: int = 30,
     update_distance: float = 0.05,
     update_angle: float = 0.05,
@@ -145,11 +259,16 @@ def grid_mcl(
     max_inject: float = 0.05,
     usable_range: float = 30.0,
     seed: int | np.random.Generator = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> GridMclResult:
     """Localize every scan of ``log`` on ``grid`` from its odometry and scans.
 
     Parameters
     ----------
+    log : LaserLog
+        Scans and odometry (``odom_poses``), file order.
+    grid : GridMap
+        The occupancy map (map frame).
     initial : (3,), optional
         Start pose in the map frame (Gaussian with ``initial_sd`` = (m, rad)); None: global
         localization, ``max_particles`` uniform over free space (and ``augmented`` on).
@@ -158,7 +277,10 @@ def grid_mcl(
         defaults to 60000 for global localization (all placed uniformly at the start), 20000
         for tracking.
     sigma_hit : float, optional
-        Likelihood-field spread in m (default 0.1 tracking, 0.15 global).
+        Likelihood-field spread in m (default 0.1 tracking, 0.15 global; the beam model's
+        default 0.2).
+    model : {"likelihood-field", "beam"}
+        Sensor model (:class:`LikelihoodFieldModel`, :class:`BeamModel`).
     alphas : 4 floats
         Odometry noise (rot from rot, rot from trans, trans from trans, trans from rot).
     beams : int
@@ -173,23 +295,27 @@ def grid_mcl(
         Largest fraction of particles replaced by uniform ones per update (augmented MCL).
     usable_range : float
         m; longer readings are not scored (the map rarely holds walls that far).
+    progress : callable, optional
+        ``progress(done, total)`` every 100 scans.
     """
+    t_start = time.perf_counter()
     rng = make_rng(seed)
     glob = initial is None
     if max_particles is None:
         max_particles = 60000 if glob else 20000
-    if sigma_hit is None:
+    if sigma_hit is None and model == "likelihood-field":
         sigma_hit = 0.15 if glob else 0.1
     if not 1 <= n_particles <= max_particles <= 10**6:
         raise InvalidInputError(
             f"need 1 <= n_particles <= max_particles <= 1e6, got {n_particles}, {max_particles}"
         )
-    model = LikelihoodFieldModel(
-        grid, sigma_hit=sigma_hit, max_range=min(log.max_range, usable_range)
-    )
+    if model not in SENSOR_MODELS:
+        raise InvalidInputError(f"model: expected one of {', '.join(SENSOR_MODELS)}, got {model!r}")
+    kw = {} if sigma_hit is None else {"sigma_hit": sigma_hit}
+    sensor = SENSOR_MODELS[model](grid, max_range=min(log.max_range, usable_range), **kw)
     n = len(log)
     if initial is None:
-        states = model.uniform(max_particles, rng)
+        states = sensor.uniform(max_particles, rng)
         augmented = True
         temper = 0.15 if temper is None else temper
     else:
@@ -210,6 +336,8 @@ def grid_mcl(
     out_p, out_c, out_n = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n, int)
     last = 0
     for i in range(n):
+        if progress is not None and i % 100 == 0:
+            progress(i, n)
         if i > 0:
             d = relative(odo[last], odo[i])
             trans = float(np.hypot(d[0], d[1]))
@@ -229,16 +357,10 @@ def grid_mcl(
                 [states[:, 0] + tr * np.cos(h), states[:, 1] + tr * np.sin(h), wrap_angle(h + r2)]
             )
             last = i
-            r = log.ranges[i, sel].astype(float)
-            ok = np.isfinite(r) & (r > 0.05) & (r < model.max_range)
-            if ok.sum() >= 5:
-                a = log.angles[sel][ok]
-                pts = np.column_stack([r[ok] * np.cos(a), r[ok] * np.sin(a)])
-                ll = model.loglik(states, pts)
+            ll, used = sensor.loglik(states, log.ranges[i, sel].astype(float), log.angles[sel])
+            if used >= 5:
                 lw = lw + temper * ll
-                mean_lik = float(
-                    np.exp(np.mean(ll) / ok.sum())
-                )  # per-beam, comparable across scans
+                mean_lik = float(np.exp(np.mean(ll) / used))  # per beam: comparable across scans
                 if augmented:
                     w_slow += 0.001 * (mean_lik - w_slow) if w_slow else mean_lik
                     w_fast += 0.1 * (mean_lik - w_fast) if w_fast else mean_lik
@@ -258,7 +380,7 @@ def grid_mcl(
                         p_inject = max(0.0, 1.0 - w_fast / w_slow)
                         k = rng.random(target) < min(p_inject, max_inject)
                         if k.any():
-                            states[k] = model.uniform(int(k.sum()), rng)
+                            states[k] = sensor.uniform(int(k.sum()), rng)
                     lw = np.zeros(len(states))
         # the estimate: weighted mean (circular for theta) and covariance
         if moved or i == 0:
@@ -268,7 +390,11 @@ def grid_mcl(
         out_n[i] = len(states)
         if not moved and i > 0:  # between updates: the estimate moves by odometry
             out_p[i] = compose(est, relative(odo[last], odo[i]))
-    return GridMclResult(log.stamps.copy(), out_p, out_c, out_n)
+    if progress is not None:
+        progress(n, n)
+    return GridMclResult(
+        log.stamps.copy(), out_p, out_c, out_n, seconds=time.perf_counter() - t_start
+    )
 
 
 def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
