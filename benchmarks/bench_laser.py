@@ -1,7 +1,9 @@
 """Laser mapping and SLAM speed: pose-graph solve (ours vs scipy's least_squares on the
 stored graphs), per-scan matching time (correlative + Gauss-Newton, point-to-line ICP),
-occupancy integration per scan, and — with ``--full`` — whole-log graph SLAM on the raw Intel
-and fr079 logs against their duration (target >= 5x real time), with the relation errors."""
+occupancy integration per scan, one MCL sensor update with 5,000 particles (likelihood field
+and beam model, vectorised, vs a per-particle loop), and — with ``--full`` — whole-log graph
+SLAM, RBPF and scan matching on the raw Intel and fr079 logs against their duration (target
+>= 5x real time), with the relation errors."""
 
 from __future__ import annotations
 
@@ -19,8 +21,10 @@ from robopercept.io.carmen import read_carmen
 from robopercept.io.posegraph import read_pose_graph
 from robopercept.io.relations import read_relations
 from robopercept.mapping.occupancy import occupancy_grid
+from robopercept.slam.grid_mcl import BeamModel, LikelihoodFieldModel
 from robopercept.slam.laser_slam import laser_slam, scan_points_local
 from robopercept.slam.pose_graph import edge_errors, initialize_lago, optimize_pose_graph
+from robopercept.slam.rbpf import rbpf_slam
 from robopercept.slam.scan_matching import (
     LikelihoodField,
     correlative_match,
@@ -99,12 +103,37 @@ def bench_matching() -> None:
     )
 
 
+def bench_mcl() -> None:
+    log = read_carmen(DATA / "intel-corrected.log.gz")
+    grid = occupancy_grid(log.laser_poses, log.ranges, log.angles, max_range=log.max_range)
+    rng = np.random.default_rng(0)
+    sel = np.linspace(0, log.ranges.shape[1] - 1, 30).astype(int)
+    r, a = log.ranges[100, sel].astype(float), log.angles[sel]
+    for name, model in (
+        ("likelihood field", LikelihoodFieldModel(grid, max_range=30.0)),
+        ("beam (ray cast)", BeamModel(grid, max_range=30.0)),
+    ):
+        states = model.uniform(5000, rng)
+        t = time.perf_counter()
+        for _ in range(5):
+            model.loglik(states, r, a)
+        ours = (time.perf_counter() - t) / 5
+        t = time.perf_counter()
+        for s_ in states[:200]:  # the per-particle loop a course script writes
+            model.loglik(s_[None], r, a)
+        loop = (time.perf_counter() - t) / 200 * 5000
+        print(
+            f"MCL update, 5000 particles x 30 beams, {name:16s}: {1e3 * ours:7.1f} ms | "
+            f"per-particle loop {1e3 * loop:8.0f} ms | {loop / ours:5.0f}x"
+        )
+
+
 def bench_full() -> None:
     for name in ("intel", "freiburg-079"):
         raw = read_carmen(DATA / f"{name}-raw.log.gz")
         rel = read_relations(DATA / f"{name}.relations")
-        for method in ("graph", "scan-matching"):
-            r = laser_slam(raw, method=method)
+        for method in ("graph", "rbpf", "scan-matching"):
+            r = rbpf_slam(raw) if method == "rbpf" else laser_slam(raw, method=method)
             s = relation_errors(r.stamps, r.poses, rel).summary()
             span = float(np.ptp(raw.stamps))
             print(
@@ -117,5 +146,6 @@ def bench_full() -> None:
 if __name__ == "__main__":
     bench_pose_graphs()
     bench_matching()
+    bench_mcl()
     if "--full" in sys.argv:
         bench_full()

@@ -23,28 +23,29 @@ def test_localize_cli_on_a_raw_log_and_the_map_of_its_corrected_log(tmp_path) ->
     idx = match_scans(cor, raw)
     s0 = int(idx[0])
     cor_log = d / "intel-corrected.log.gz"
-    raw_log = write_carmen(tmp_path / "intel-raw.log", raw.subset(slice(s0, s0 + 1500)))
+    raw_log = write_carmen(tmp_path / "intel-raw.log", raw.subset(slice(s0 - 20, s0 + 1480)))
     m_out, l_out = tmp_path / "map", tmp_path / "loc"
     assert (
         main(["map", str(cor_log), "--method", "given-poses", "--out", str(m_out), "--quiet"]) == 0
     )
     args = ["localize", str(raw_log), "--map", str(m_out / "map.yaml")]
-    ini = ",".join(f"{v:.6f}" for v in cor.laser_poses[0])
-    assert (
-        main([*args, "--initial", ini, "--reference", str(cor_log), "--out", str(l_out), "--quiet"])
-        == 0
-    )
+    # no --initial: the run starts at the first scan the reference holds, from its pose
+    assert main([*args, "--reference", str(cor_log), "--out", str(l_out), "--quiet"]) == 0
     m = json.loads((l_out / "metrics.json").read_text())
     # measured 0.04 m RMS (seed 0) on these 1500 scans (~5 min of log)
-    assert m["scans"] == 1500 and m["scans_scored"] >= 80
+    assert m["scans"] == 1480 and m["scans_scored"] >= 80
     assert m["converged"] == 1 and m["position_rmse_m"] <= 0.10 and m["heading_rmse_deg"] < 3
     assert m["nees_median"] is not None and m["particles_mean"] >= 1000
     tum = np.loadtxt(l_out / "trajectory.tum")
-    assert tum.shape == (1500, 8)
+    assert tum.shape == (1480, 8)
     assert (l_out / "report.html").is_file() and (l_out / "error.png").is_file()
     # a log without its map, a malformed start pose: clear errors (exit 2), nothing written
     assert main(["localize", str(raw_log), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
     assert main([*args, "--initial", "1,2", "--out", str(tmp_path / "o3"), "--quiet"]) == 2
+    ini = ",".join(f"{v:.6f}" for v in cor.laser_poses[0])  # an explicit start: all 1500 scans
+    o4 = tmp_path / "o4"
+    assert main([*args, "--initial", ini, "--out", str(o4), "--quiet"]) == 0
+    assert json.loads((o4 / "metrics.json").read_text())["scans"] == 1500
     assert not (tmp_path / "o2").exists() and not (tmp_path / "o3").exists()
 
 

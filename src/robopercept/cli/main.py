@@ -767,7 +767,8 @@ def map_cmd(
     "--initial",
     default=None,
     metavar="X,Y,THETA",
-    help="Start pose in the map frame (m, m, rad); default the log's first pose.",
+    help="Start pose in the map frame (m, m, rad); default the reference pose of the first "
+    "scan --reference holds (the run starts there), else the log's first pose.",
 )
 @click.option(
     "--reference",

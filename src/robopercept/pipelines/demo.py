@@ -9,6 +9,7 @@ from robopercept.pipelines._common import PipelineRun, Progress, run_meta, stage
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.force import run_force
+from robopercept.pipelines.localization import run_localization
 from robopercept.pipelines.mapping import run_mapping
 from robopercept.pipelines.ranging import run_ranging
 from robopercept.pipelines.simulation import run_simulation
@@ -20,7 +21,17 @@ from robopercept.viz import Report
 __all__ = ["run_demo"]
 
 #: the pipelines the demo runs, in order (their run directories are ``out/<name>``)
-PIPELINES = ("calibration", "sim", "drone", "track", "range", "slam", "force", "map")
+PIPELINES = (
+    "calibration",
+    "sim",
+    "drone",
+    "track",
+    "range",
+    "slam",
+    "force",
+    "map",
+    "localize",
+)
 
 
 @staged()
@@ -107,6 +118,13 @@ def run_demo(
         "map",
         run_mapping(out=out / "map", seed=seed, progress=progress, steps=600),
         lambda k: k in ("ate_rmse_m", "map_occupied_f1", "loop_closures", "realtime_factor"),
+    )
+    keep(  # the map stage's simulated run, localized on the map of its true poses
+        "localize",
+        run_localization(
+            runs["map"].out / "sim", out=out / "localize", seed=seed, progress=progress
+        ),
+        lambda k: k in ("position_rmse_m", "heading_rmse_deg", "nees_median", "particles_mean"),
     )
     meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}

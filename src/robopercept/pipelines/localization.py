@@ -130,8 +130,9 @@ def run_localization(
         Start from a uniform prior over the map's free space (augmented MCL) instead of
         ``initial``.
     initial : "x,y,theta" or 3 floats, optional
-        Start pose in the map frame (m, m, rad); default the log's first pose (the frame of
-        a map built from this log or its corrected version).
+        Start pose in the map frame (m, m, rad). Default: with a ``reference``, the reference
+        pose of the first scan it holds (the filter starts there); else the log's first pose
+        (the frame of a map built from this log).
     reference : path, optional
         A log with the reference poses of the same scans (matched by their ranges, e.g. the
         corrected log of a raw one): errors and NEES are scored against it.
@@ -184,8 +185,13 @@ def run_localization(
                 )
             truth = np.full((len(log), 3), np.nan)
             truth[idx[idx >= 0]] = ref.laser_poses[idx >= 0]
-            valid = np.isfinite(truth[:, 0])
             ref_name = str(reference)
+            if x0 is None and not global_localization:
+                # no start pose given: start at the first scan the reference holds, there
+                s0 = int(np.flatnonzero(np.isfinite(truth[:, 0]))[0])
+                log, truth = log.subset(slice(s0, None)), truth[s0:]
+                first = truth[0]
+            valid = np.isfinite(truth[:, 0])
     if map_path is not None:
         grid = load_map_server(map_path)
     if x0 is None and not global_localization:

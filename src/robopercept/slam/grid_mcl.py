@@ -19,9 +19,16 @@ from scipy.stats import norm
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
+from robopercept.core.status import Status
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.carmen import LaserLog
-from robopercept.slam.scan_matching import compose, relative
+from robopercept.slam.laser_slam import scan_points_local
+from robopercept.slam.scan_matching import (
+    LikelihoodField,
+    compose,
+    correlative_match,
+    relative,
+)
 from robopercept.types import GridMap
 
 __all__ = ["SENSOR_MODELS", "BeamModel", "GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
@@ -206,6 +213,8 @@ class GridMclResult:
     particles : (N,) int
     seconds : float
         Wall-clock time of the run.
+    matched_increments : int
+        Filter updates whose motion increment the scan-matched proposal corrected.
     """
 
     stamps: np.ndarray
@@ -213,6 +222,7 @@ class GridMclResult:
     covariances: np.ndarray
     particles: np.ndarray
     seconds: float = 0.0
+    matched_increments: int = 0
 
 
 def _bin_keys(states: np.ndarray, bin_xy: float, bin_th: float) -> np.ndarray:
@@ -252,6 +262,7 @@ def grid_mcl(
     alphas: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.05),
     sigma_hit: float | None = None,
     model: str = "likelihood-field",
+    proposal: str = "odometry",
     beams: int = 30,
     update_distance: float = 0.05,
     update_angle: float = 0.05,
@@ -281,6 +292,11 @@ def grid_mcl(
         default 0.2).
     model : {"likelihood-field", "beam"}
         Sensor model (:class:`LikelihoodFieldModel`, :class:`BeamModel`).
+    proposal : {"odometry", "scan-matched"}
+        Motion increments from odometry, or (tracking only) odometry corrected by a
+        correlative match of the scan in the map from the last estimate (±0.15 m / ±0.1 rad,
+        widened to ±0.8 m / ±0.4 rad when the best pose lies on the window's edge); an
+        increment the match cannot confirm stays odometry's.
     alphas : 4 floats
         Odometry noise (rot from rot, rot from trans, trans from trans, trans from rot).
     beams : int
@@ -309,6 +325,10 @@ def grid_mcl(
         raise InvalidInputError(
             f"need 1 <= n_particles <= max_particles <= 1e6, got {n_particles}, {max_particles}"
         )
+    if proposal not in ("odometry", "scan-matched"):
+        raise InvalidInputError(
+            f"proposal: expected 'odometry' or 'scan-matched', got {proposal!r}"
+        )
     if model not in SENSOR_MODELS:
         raise InvalidInputError(f"model: expected one of {', '.join(SENSOR_MODELS)}, got {model!r}")
     kw = {} if sigma_hit is None else {"sigma_hit": sigma_hit}
@@ -334,6 +354,9 @@ def grid_mcl(
     sel = np.linspace(0, log.ranges.shape[1] - 1, beams).astype(int)
     w_slow = w_fast = 0.0
     out_p, out_c, out_n = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n, int)
+    matcher = _MapMatcher(grid, log) if proposal == "scan-matched" and not glob else None
+    n_matched = 0
+    est = np.zeros(3)  # the estimate at the last update (set at i == 0)
     last = 0
     for i in range(n):
         if progress is not None and i % 100 == 0:
@@ -344,9 +367,15 @@ def grid_mcl(
             moved = trans >= update_distance or abs(d[2]) >= update_angle
         else:
             moved, trans, d = True, 0.0, np.zeros(3)
+        if i > 0 and moved and matcher is not None:
+            d, ok = matcher(est, d, i)
+            n_matched += ok
+            trans = float(np.hypot(d[0], d[1]))
         if i > 0 and moved:
             # sample_motion_model_odometry
             rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
+            if abs(rot1) > np.pi / 2:  # backward motion: turn less, drive back
+                rot1, trans = float(wrap_angle(rot1 - np.pi)), -trans
             rot2 = float(wrap_angle(d[2] - rot1))
             m = len(states)
             r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)
@@ -393,8 +422,40 @@ def grid_mcl(
     if progress is not None:
         progress(n, n)
     return GridMclResult(
-        log.stamps.copy(), out_p, out_c, out_n, seconds=time.perf_counter() - t_start
+        log.stamps.copy(),
+        out_p,
+        out_c,
+        out_n,
+        seconds=time.perf_counter() - t_start,
+        matched_increments=n_matched,
     )
+
+
+class _MapMatcher:
+    """The scan-matched proposal: odometry increments corrected against the map."""
+
+    def __init__(self, grid: GridMap, log: LaserLog, occupied: float = 0.65) -> None:
+        occ = np.argwhere(grid.probability() >= occupied)
+        self.field = LikelihoodField(
+            grid.cell_to_world(occ.astype(float)), resolution=grid.resolution, sigma=0.05
+        )
+        self.log = log
+        self.step = max(1, log.ranges.shape[1] // 180)
+
+    def __call__(self, est: np.ndarray, d: np.ndarray, i: int) -> tuple[np.ndarray, bool]:
+        log = self.log
+        p = scan_points_local(log.ranges[i], log.angles, log.max_range, step=self.step)
+        if len(p) < 20:
+            return d, False
+        prior = compose(est, d)
+        m = correlative_match(self.field, p, prior, window_xy=0.15, window_theta=0.1, min_score=0.3)
+        if m.status != Status.OK and m.score >= 0.3:
+            m = correlative_match(
+                self.field, p, prior, window_xy=0.8, window_theta=0.4, min_score=0.3
+            )
+        if m.status != Status.OK:
+            return d, False
+        return relative(est, m.pose), True
 
 
 def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -2,9 +2,12 @@
 
 Each particle carries its own trajectory of graph nodes (a node every ``node_distance`` m or
 ``node_angle`` rad of odometric motion, the same schedule for all particles) and with it its own
-map: the scan points of its nodes placed at its poses. Per node, each particle
+map: the scan points of its nodes placed at its poses. Per node, the odometry increment is
+checked by a correlative match of the scan in the heaviest particle's map and replaced by the
+matched one where they differ by more than 3 proposal sd (raw odometry jumps by more than any
+particle spread covers: 0.3-0.6 m on fr079); then each particle
 
-1. samples its pose from the odometry motion model (noise ``alphas``),
+1. samples its pose around that increment (noise ``alphas``),
 2. improves it by scan matching (Gauss-Newton on the likelihood field of its own map near the
    pose: the last ``recent_nodes`` nodes plus up to ``old_nodes`` older nodes within
    ``map_radius`` m — where a loop closes, implicitly), the scan-matched proposal,
@@ -26,6 +29,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
+from robopercept.core.status import Status
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.carmen import LaserLog
 from robopercept.slam.laser_slam import (
@@ -37,6 +41,7 @@ from robopercept.slam.laser_slam import (
 )
 from robopercept.slam.scan_matching import (
     LikelihoodField,
+    MatchResult,
     compose,
     correlative_match,
     relative,
@@ -125,19 +130,20 @@ def rbpf_slam(
     est = np.zeros((n_particles, k_total, 3))
     est[:, 0] = [0.0, 0.0, float(odo[0, 2])]  # map frame = odometry frame at the start
     lw = np.zeros(n_particles)
-    resamples = questionable = 0
+    resamples = questionable = corrected = 0
     a0, a1, a2, a3 = alphas
     for k in range(1, k_total):
         d = relative(odo[nodes[k - 1]], odo[nodes[k]])
+        best = int(np.argmax(lw))
+        p = pts[k]
+        sel = _map_nodes(
+            est[best], k, compose(est[best, k - 1], d), recent_nodes, old_nodes, map_radius
+        )
+        q = [s_ for s_ in sel if len(pts[s_])]
         tr, rot = float(np.hypot(d[0], d[1])), abs(float(d[2]))
         sd = np.array([a0 * tr + a1 * rot, a0 * tr + a1 * rot, a2 * rot + a3 * tr]) + _SD_FLOOR
-        noisy = d + rng.normal(0.0, 1.0, (n_particles, 3)) * sd
-        priors = compose(est[:, k - 1], noisy)
-        p = pts[k]
-        sel = _map_nodes(est[int(np.argmax(lw))], k, priors, recent_nodes, old_nodes, map_radius)
-        q = [s_ for s_ in sel if len(pts[s_])]
         if not q or len(p) < 10:
-            est[:, k] = priors
+            est[:, k] = compose(est[:, k - 1], d + rng.normal(0.0, 1.0, (n_particles, 3)) * sd)
             continue
         nid = np.concatenate([np.full(len(pts[s_]), s_) for s_ in q])
         local = np.vstack([pts[s_] for s_ in q])
@@ -150,17 +156,21 @@ def rbpf_slam(
             ],
             axis=-1,
         )
-        stack = _FieldStack(world, priors[:, :2].mean(axis=0), crop, resolution, sigma)
-        x, score = stack.refine(p, priors)
-        for j in np.flatnonzero(score < 0.3):  # lost locally: a wider correlative search
+        # odometry can be off by more than the particles' spread (0.3-0.6 m jumps on fr079): the
+        # heaviest particle's correlative match against its map corrects the increment first
+        m = _coarse_match(world[best], p, compose(est[best, k - 1], d), crop, resolution)
+        if m is None:
             questionable += 1
-            try:
-                f = LikelihoodField(world[j], resolution=resolution, sigma=sigma, margin=1.0)
-            except InvalidInputError:
-                continue
-            m = correlative_match(f, p, priors[j], window_xy=0.5, window_theta=0.3, min_score=0.3)
-            if m.score > score[j]:
-                x[j] = m.pose
+        else:
+            dm = relative(est[best, k - 1], m.pose)
+            off = np.abs(dm - d)
+            off[2] = abs(wrap_angle(off[2]))
+            if np.any(off > 3 * sd):  # odometry is off by more than the proposal covers
+                d = dm
+                corrected += 1
+        priors = compose(est[:, k - 1], d + rng.normal(0.0, 1.0, (n_particles, 3)) * sd)
+        stack = _FieldStack(world, priors[:, :2].mean(axis=0), crop, resolution, sigma)
+        x, _ = stack.refine(p, priors)
         est[:, k] = x
         val = stack.values(transform_points(x, p))
         lw += temper * np.sum(np.log(0.9 * val + 0.1), axis=1)
@@ -200,7 +210,7 @@ def rbpf_slam(
         0,
         questionable,
         time.perf_counter() - t0,
-        meta={"resamples": resamples, "particles": n_particles},
+        meta={"resamples": resamples, "particles": n_particles, "odometry_corrected": corrected},
     )
 
 
@@ -208,19 +218,36 @@ def _scan_pts(log: LaserLog, i: int, step: int) -> np.ndarray:
     return scan_points_local(log.ranges[i], log.angles, log.max_range, step=step)
 
 
+def _coarse_match(
+    world: np.ndarray, p: np.ndarray, prior: np.ndarray, crop: float, resolution: float
+) -> MatchResult | None:
+    """Correlative match of scan ``p`` in map points ``world`` near ``prior`` (None: no match).
+
+    A 0.3 m / 0.25 rad window, widened to 0.8 m / 0.4 rad when the best pose lies on its edge
+    (as the front end of :func:`robopercept.slam.laser_slam.laser_slam`).
+    """
+    w = world[np.abs(world - prior[:2]).max(axis=1) < crop]
+    if len(w) < 10:
+        return None
+    f = LikelihoodField(w, resolution=resolution, sigma=0.05, margin=1.0)
+    m = correlative_match(f, p, prior, window_xy=0.3, window_theta=0.25, min_score=0.3)
+    if m.status != Status.OK and m.score >= 0.3:
+        m = correlative_match(f, p, prior, window_xy=0.8, window_theta=0.4, min_score=0.3)
+    return m if m.status == Status.OK else None
+
+
 def _map_nodes(
-    traj: np.ndarray, k: int, priors: np.ndarray, recent: int, old: int, radius: float
+    traj: np.ndarray, k: int, prior: np.ndarray, recent: int, old: int, radius: float
 ) -> list[int]:
     """The nodes (before ``k``) of the particles' maps for matching at node ``k``.
 
-    The last ``recent`` ones and up to ``old`` older ones within ``radius`` m (on trajectory
-    ``traj``, the heaviest particle's, so that all particles match against the same nodes).
+    The last ``recent`` ones and up to ``old`` older ones within ``radius`` m of ``prior`` (on
+    trajectory ``traj``, the heaviest particle's: all particles match against the same nodes).
     """
     lo = max(0, k - recent)
     sel = list(range(lo, k))
     if lo > 0:
-        c = priors[:, :2].mean(axis=0)
-        near = np.flatnonzero(np.hypot(*(traj[:lo, :2] - c).T) < radius)
+        near = np.flatnonzero(np.hypot(*(traj[:lo, :2] - prior[:2]).T) < radius)
         if near.size > old:
             near = near[np.linspace(0, near.size - 1, old).astype(int)]
         sel = [*near.tolist(), *sel]
