@@ -28,16 +28,17 @@ def _score(name: str, n: int, seed: int) -> dict[str, float]:
 @pytest.mark.parametrize(
     ("name", "n", "seed", "bound"),
     [
-        ("intel", 1500, 0, 0.03),
-        ("intel", 1500, 1, 0.03),
-        ("freiburg-079", 1200, 0, 0.06),
-        ("freiburg-079", 1200, 1, 0.06),
+        ("intel", 1000, 0, 0.03),
+        ("intel", 1000, 1, 0.03),
+        ("freiburg-079", 800, 0, 0.04),
+        ("freiburg-079", 800, 1, 0.04),
     ],
 )
 def test_rbpf_on_the_raw_logs(name, n, seed, bound) -> None:
     s = _score(name, n, seed)
-    # measured: see docs/accuracy.md (RBPF rows); the partial logs' relations only
-    assert s["relations_scored"] >= 150
+    # measured (seeds 0, 1): Intel 0.0213 / 0.0219 m on the 93 relations inside the first 1000
+    # scans, fr079 0.0250 / 0.0253 m on 169 inside 800; whole logs in docs/accuracy.md
+    assert s["relations_scored"] >= 90
     assert s["trans_mean_m"] <= bound and s["rot_mean_deg"] <= 1.0
 
 

@@ -374,8 +374,6 @@ def grid_mcl(
         if i > 0 and moved:
             # sample_motion_model_odometry
             rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
-            if abs(rot1) > np.pi / 2:  # backward motion: turn less, drive back
-                rot1, trans = float(wrap_angle(rot1 - np.pi)), -trans
             rot2 = float(wrap_angle(d[2] - rot1))
             m = len(states)
             r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)

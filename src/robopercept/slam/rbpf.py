@@ -78,7 +78,7 @@ def rbpf_slam(
     old_nodes: int = 30,
     map_radius: float = 6.0,
     crop: float = 8.0,
-    temper: float = 0.05,
+    temper: float = 0.02,
     neff_ratio: float = 0.5,
     beam_step: int | None = None,
     seed: int | np.random.Generator = 0,
