@@ -115,7 +115,9 @@ def run_directory(
         try:
             yield staging
             (staging / MARKER).write_text("complete\n", encoding="utf-8")
-            with _signals_held():  # a Ctrl-C between the two renames would hide the old run
+            # a Ctrl-C between the two renames would hide the old run, and one delivered when
+            # the signals are released (before the old run is removed) would leave it behind
+            with _signals_held():
                 old = None
                 if target.exists():
                     old = Path(
@@ -123,8 +125,8 @@ def run_directory(
                     )
                     os.rename(target, old / "run")
                 os.rename(staging, target)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
+                if old is not None:
+                    shutil.rmtree(old, ignore_errors=True)
         except BaseException:
             shutil.rmtree(staging, ignore_errors=True)
             raise
