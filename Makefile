@@ -76,7 +76,7 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache
 
 test: lint
-	$(PY) -m pytest -q -n 2 --durations=25
+	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=25
 
 # coverage-guided fuzzing of every reader (atheris): FUZZ_SECONDS each, two at a time; a
 # crash reproducer lands in fuzz/out/crashes/TARGET (copy it to fuzz/crashes/TARGET to keep it)

@@ -10,6 +10,10 @@ import pytest
 
 from robopercept.pipelines.sweep import run_sweep
 
+# one worker runs the whole module (make test uses --dist loadgroup): its module-scoped sweep of
+# 10 seeds (~7 CPU-minutes) would otherwise be run once by each worker that gets one of its tests
+pytestmark = pytest.mark.xdist_group("range_sweep")
+
 CONFIGS = ("feature_gp", "pca_gp", "lda_gp", "feature_gp_gbp", "pca_gp_gbp", "lda_gp_gbp")
 
 
