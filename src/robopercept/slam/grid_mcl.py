@@ -464,10 +464,7 @@ def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """
     w = np.exp(lw - lw.max())
     w /= w.sum()
-    b = np.floor(np.column_stack([states[:, :2] / 0.5, states[:, 2] / np.radians(10)])).astype(
-        np.int64
-    )
-    _, inv = np.unique(b, axis=0, return_inverse=True)
+    _, inv = np.unique(_bin_keys(states, 0.5, np.radians(10)), return_inverse=True)
     mass = np.bincount(inv.ravel(), weights=w)
     top = inv.ravel() == int(np.argmax(mass))
     c = states[top][np.argmax(w[top])]

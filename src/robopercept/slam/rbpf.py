@@ -170,9 +170,8 @@ def rbpf_slam(
                 corrected += 1
         priors = compose(est[:, k - 1], d + rng.normal(0.0, 1.0, (n_particles, 3)) * sd)
         stack = _FieldStack(world, priors[:, :2].mean(axis=0), crop, resolution, sigma)
-        x, _ = stack.refine(p, priors)
+        x, val = stack.refine(p, priors)
         est[:, k] = x
-        val = stack.values(transform_points(x, p))
         lw += temper * np.sum(np.log(0.9 * val + 0.1), axis=1)
         lw -= lw.max()
         w = np.exp(lw)
@@ -313,7 +312,7 @@ class _FieldStack:
         """Gauss-Newton on ``sum (1 - field)^2`` for every particle at once.
 
         As :meth:`robopercept.slam.scan_matching.LikelihoodField.refine`: the poses ``(P, 3)``
-        and the mean field value ``(P,)`` of the laser-frame ``pts (M, 2)`` at them.
+        and the field values ``(P, M)`` of the laser-frame ``pts (M, 2)`` at them.
         """
         x = np.asarray(poses, float).copy()
         live = np.ones(len(x), bool)
@@ -336,4 +335,4 @@ class _FieldStack:
             if not live.any():
                 break
         x[:, 2] = wrap_angle(x[:, 2])
-        return x, self.values(transform_points(x, pts)).mean(axis=1)
+        return x, self.values(transform_points(x, pts))
