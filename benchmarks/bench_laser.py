@@ -1,5 +1,5 @@
-"""Laser mapping and SLAM speed: pose-graph solve (ours vs scipy's least_squares on the
-stored graphs), per-scan matching time (correlative + Gauss-Newton, point-to-line ICP),
+"""Laser mapping and SLAM speed: pose-graph solve (ours vs scipy's least_squares and gtsam's
+Levenberg-Marquardt on the stored graphs), per-scan matching time (correlative + Gauss-Newton, point-to-line ICP),
 occupancy integration per scan, one MCL sensor update with 5,000 particles (likelihood field
 and beam model, vectorised, vs a per-particle loop), and — with ``--full`` — whole-log graph
 SLAM, RBPF and scan matching on the raw Intel and fr079 logs against their duration (target
@@ -75,6 +75,40 @@ def bench_pose_graphs() -> None:
         print(
             f"{name:22s} ours chi2 {r.chi2:12.4f} in {ours:6.2f} s ({r.iterations} it) | scipy least_squares chi2 {2 * s.cost:12.4f} in {peer:6.1f} s | {peer / ours:5.0f}x"
         )
+        gt = _gtsam_lm(g, x0)
+        if gt is not None:
+            x, own, its, secs = gt
+            e, _, _ = edge_errors(x, g.edges, g.measurements)
+            ours_metric = float(np.einsum("ni,nij,nj->", e, g.information, e))
+            print(
+                f"{'':22s} gtsam LM from LAGO: own cost {own:12.4f} (ours {ours_metric:.4f}) in {secs:6.2f} s ({its} it) | {secs / ours:5.1f}x"
+            )
+
+
+def _gtsam_lm(g, x0: np.ndarray):
+    """gtsam's Levenberg-Marquardt (the field's reference solver), or None without gtsam."""
+    try:
+        import gtsam
+    except ImportError:
+        print("  (gtsam not installed: pip install gtsam for the peer)")
+        return None
+    t = time.perf_counter()
+    graph, vals = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    for i, p in enumerate(x0):
+        vals.insert(i, gtsam.Pose2(*p))
+    for i in np.flatnonzero(g.fixed):
+        prior = gtsam.noiseModel.Constrained.All(3)
+        graph.add(gtsam.PriorFactorPose2(int(i), gtsam.Pose2(*x0[i]), prior))
+    for (a, b), z, info in zip(g.edges, g.measurements, g.information, strict=True):
+        noise = gtsam.noiseModel.Gaussian.Information(info)
+        graph.add(gtsam.BetweenFactorPose2(int(a), int(b), gtsam.Pose2(*z), noise))
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, vals, gtsam.LevenbergMarquardtParams())
+    res = opt.optimize()
+    secs = time.perf_counter() - t
+    x = np.array(
+        [[res.atPose2(i).x(), res.atPose2(i).y(), res.atPose2(i).theta()] for i in range(len(x0))]
+    )
+    return x, 2 * graph.error(res), opt.iterations(), secs
 
 
 def bench_matching() -> None:

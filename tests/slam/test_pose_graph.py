@@ -59,3 +59,57 @@ def test_marginal_covariances_match_a_chain() -> None:
     np.testing.assert_allclose(cov[1:, 2, 2], [0.0025 * k for k in (1, 2, 3)], rtol=1e-9)
     # lateral variance of the last node: sum over steps of var_y + var_theta * lever^2
     assert cov[3, 1, 1] == pytest.approx(3 * 0.01 + 0.0025 * (1 + 4), rel=1e-9)
+
+
+def _gtsam_optimize(g: PoseGraph, x0: np.ndarray):
+    """gtsam's Levenberg-Marquardt on ``g`` from ``x0``: poses, its own 2 x error, iterations."""
+    gtsam = pytest.importorskip("gtsam")  # the dev extra installs it: a peer, not a dependency
+    graph, vals = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    for i, p in enumerate(x0):
+        vals.insert(i, gtsam.Pose2(*p))
+    for i in np.flatnonzero(g.fixed):
+        graph.add(
+            gtsam.PriorFactorPose2(int(i), gtsam.Pose2(*x0[i]), gtsam.noiseModel.Constrained.All(3))
+        )
+    for (a, b), z, info in zip(g.edges, g.measurements, g.information, strict=True):
+        noise = gtsam.noiseModel.Gaussian.Information(info)
+        graph.add(gtsam.BetweenFactorPose2(int(a), int(b), gtsam.Pose2(*z), noise))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, vals, params)
+    res = opt.optimize()
+    x = np.array(
+        [[res.atPose2(i).x(), res.atPose2(i).y(), res.atPose2(i).theta()] for i in range(len(x0))]
+    )
+    return x, 2 * graph.error(res), opt.iterations()
+
+
+def _chi2(g: PoseGraph, x: np.ndarray) -> float:
+    e, _, _ = edge_errors(x, g.edges, g.measurements)
+    return float(np.einsum("ni,nij,nj->", e, g.information, e))
+
+
+def test_m3500_agrees_with_gtsam() -> None:
+    g = read_pose_graph(need_dataset("laser_logs") / "pose_graphs" / "M3500_P_toro.graph")
+    ours = optimize_pose_graph(g)
+    x, own, _ = _gtsam_optimize(g, g.poses)
+    # gtsam's error is the Lie-algebra log of the edge residual, ours g2o's (translation in the
+    # measurement's frame): each solver reaches the lower value of its own cost (gtsam 3534.76
+    # in its terms, ours 3534.73 in ours; gtsam's poses score 3735.9 in ours) and the two
+    # optima lie within 6 mm / 1e-4 rad of each other (measured 4.8 mm, 5.4 mm)
+    assert own == pytest.approx(3534.76, rel=1e-4)
+    assert ours.chi2 <= _chi2(g, x)
+    d = x - ours.poses
+    d[:, 2] = (d[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(d[:, :2]).max() < 0.01 and np.abs(d[:, 2]).max() < 0.01
+
+
+def test_intel_g2o_ours_at_least_as_low_as_gtsam() -> None:
+    g = read_pose_graph(need_dataset("laser_logs") / "pose_graphs" / "input_INTEL_g2o.g2o")
+    ours = optimize_pose_graph(g).chi2
+    # measured with gtsam 4.3.0: its LM cannot decrease its cost from either start (0
+    # iterations; the stored information reaches 2.7e12 on pure-rotation edges, near-singular
+    # translation blocks written for g2o's error); ours reaches 215.83 from both
+    for x0 in (g.poses, initialize_lago(g)):
+        x, _, _ = _gtsam_optimize(g, x0)
+        assert ours <= _chi2(g, x) * 1.001

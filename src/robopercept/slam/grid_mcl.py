@@ -84,7 +84,10 @@ class LikelihoodFieldModel(_GridSensorModel):
 
     Each beam end point scores ``z_hit N(d; 0, sigma_hit) + (1 - z_hit) / max_range`` with
     ``d`` its distance (m) to the nearest obstacle; end points off the map score the floor;
-    no-return and longer-than-``max_range`` beams are not scored.
+    no-return and longer-than-``max_range`` beams are not scored. With ``beam_skip = (dist,
+    frac)`` (several states), beams whose end point is within ``dist`` m of an obstacle for
+    fewer than ``frac`` of the states are not scored either (unless fewer than 30 % would be
+    left): they hit something the map does not hold.
     """
 
     def __init__(
@@ -96,8 +99,16 @@ class LikelihoodFieldModel(_GridSensorModel):
         max_range: float = 30.0,
         occupied: float = 0.65,
         free: float = 0.35,
+        beam_skip: tuple[float, float] | None = None,
     ) -> None:
         super().__init__(grid, max_range=max_range, occupied=occupied, free=free)
+        if beam_skip is not None:
+            bs = tuple(float(v) for v in beam_skip)
+            if len(bs) != 2 or not (bs[0] > 0 and 0 < bs[1] <= 1):
+                raise InvalidInputError(
+                    f"beam_skip must be (distance > 0 m, 0 < fraction <= 1), got {beam_skip!r}"
+                )
+        self.beam_skip = beam_skip
         z_rand = 1.0 - z_hit
         lik = z_hit * norm.pdf(self.dist, 0.0, sigma_hit) + z_rand / max_range
         self.log_lik = np.log(lik).astype(np.float32)
@@ -118,6 +129,14 @@ class LikelihoodFieldModel(_GridSensorModel):
         y = states[:, 1, None] + s[:, None] * px + c[:, None] * py
         row, col, inside = self._cells(x, y)
         v = np.where(inside, self.log_lik[row, col], self.floor)
+        if self.beam_skip is not None and len(states) > 1:
+            # beams most particles cannot explain hit something the map does not hold
+            # (people, moved chairs): skipped, unless that would drop most of the scan
+            dist, frac = self.beam_skip
+            near = np.where(inside, self.dist[row, col], np.inf) < dist
+            keep = near.mean(axis=0) >= frac
+            if keep.mean() >= 0.3:
+                return v[:, keep].sum(axis=1), int(keep.sum())
         return v.sum(axis=1), int(ok.sum())
 
 
@@ -269,6 +288,8 @@ def grid_mcl(
     temper: float | None = None,
     max_inject: float = 0.05,
     usable_range: float = 30.0,
+    beam_skip: tuple[float, float] | None = (0.5, 0.3),
+    refine_start: bool = True,
     seed: int | np.random.Generator = 0,
     progress: Callable[[int, int], None] | None = None,
 ) -> GridMclResult:
@@ -311,6 +332,14 @@ def grid_mcl(
         Largest fraction of particles replaced by uniform ones per update (augmented MCL).
     usable_range : float
         m; longer readings are not scored (the map rarely holds walls that far).
+    beam_skip : (float, float) or None
+        Likelihood field only: (distance m, fraction) — a beam whose end point lies within
+        ``distance`` of an obstacle for fewer than ``fraction`` of the particles hit something
+        the map does not hold (people, moved chairs) and is not scored, unless that would
+        leave fewer than 30 % of the beams (AMCL's beam skipping); None scores every beam.
+    refine_start : bool
+        Global localization: the uniform start particles first climb the first scan's
+        likelihood field (5 Gauss-Newton steps), so the true pose's basin is populated.
     progress : callable, optional
         ``progress(done, total)`` every 100 scans.
     """
@@ -332,6 +361,8 @@ def grid_mcl(
     if model not in SENSOR_MODELS:
         raise InvalidInputError(f"model: expected one of {', '.join(SENSOR_MODELS)}, got {model!r}")
     kw = {} if sigma_hit is None else {"sigma_hit": sigma_hit}
+    if model == "likelihood-field":
+        kw["beam_skip"] = beam_skip
     sensor = SENSOR_MODELS[model](grid, max_range=min(log.max_range, usable_range), **kw)
     n = len(log)
     if initial is None:
@@ -371,6 +402,8 @@ def grid_mcl(
             d, ok = matcher(est, d, i)
             n_matched += ok
             trans = float(np.hypot(d[0], d[1]))
+        if i == 0 and glob and refine_start:
+            states = _climb(states, grid, log, i)
         if i > 0 and moved:
             # sample_motion_model_odometry
             rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
@@ -454,6 +487,27 @@ class _MapMatcher:
         if m.status != Status.OK:
             return d, False
         return relative(est, m.pose), True
+
+
+def _climb(states: np.ndarray, grid: GridMap, log: LaserLog, i: int) -> np.ndarray:
+    """``states`` after 5 Gauss-Newton steps up scan ``i``'s likelihood field (sigma 0.15 m).
+
+    Global localization's uniform start: a particle within ~0.3 m / 10 deg of the true pose
+    reaches it, so the true pose's basin is held even where the start cloud is sparse.
+    """
+    pts = scan_points_local(
+        log.ranges[i], log.angles, log.max_range, step=max(1, log.ranges.shape[1] // 40)
+    )
+    if len(pts) < 10:
+        return states
+    occ = np.argwhere(grid.probability() >= 0.65)
+    field = LikelihoodField(
+        grid.cell_to_world(occ.astype(float)), resolution=grid.resolution, sigma=0.15
+    )
+    out = np.empty_like(states)
+    for a in range(0, len(states), 10000):  # bounded memory: (chunk, points, 3) Jacobians
+        out[a : a + 10000] = field.refine_many(pts, states[a : a + 10000], iterations=3)[0]
+    return out
 
 
 def _estimate(states: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -44,8 +44,8 @@ from robopercept.slam.scan_matching import (
     MatchResult,
     compose,
     correlative_match,
+    refine_poses,
     relative,
-    transform_points,
 )
 
 __all__ = ["rbpf_slam"]
@@ -309,30 +309,5 @@ class _FieldStack:
     def refine(
         self, pts: np.ndarray, poses: np.ndarray, iterations: int = 10
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Gauss-Newton on ``sum (1 - field)^2`` for every particle at once.
-
-        As :meth:`robopercept.slam.scan_matching.LikelihoodField.refine`: the poses ``(P, 3)``
-        and the field values ``(P, M)`` of the laser-frame ``pts (M, 2)`` at them.
-        """
-        x = np.asarray(poses, float).copy()
-        live = np.ones(len(x), bool)
-        for _ in range(iterations):
-            val, grad = self.bilinear(transform_points(x, pts))
-            c, s = np.cos(x[:, 2, None]), np.sin(x[:, 2, None])
-            dwx = -s * pts[:, 0] - c * pts[:, 1]
-            dwy = c * pts[:, 0] - s * pts[:, 1]
-            jac = np.stack(
-                [grad[..., 0], grad[..., 1], grad[..., 0] * dwx + grad[..., 1] * dwy], -1
-            )
-            h = np.einsum("pmi,pmj->pij", jac, jac) + 1e-6 * np.eye(3)
-            dx = np.linalg.solve(h, np.einsum("pmi,pm->pi", jac, 1.0 - val)[..., None])[..., 0]
-            dx[~np.all(np.isfinite(dx), axis=1)] = 0.0
-            xn = x + dx
-            better = self.values(transform_points(xn, pts)).mean(axis=1) >= val.mean(axis=1)
-            step = live & better
-            x[step] = xn[step]
-            live &= better & ~((np.abs(dx[:, :2]).max(axis=1) < 1e-4) & (np.abs(dx[:, 2]) < 1e-4))
-            if not live.any():
-                break
-        x[:, 2] = wrap_angle(x[:, 2])
-        return x, self.values(transform_points(x, pts))
+        """Gauss-Newton for every particle at once (:func:`refine_poses`, own fields)."""
+        return refine_poses(self.bilinear, pts, poses, iterations)

@@ -10,6 +10,7 @@ its covariance comes from the score surface around the best candidate.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,10 +100,10 @@ class LikelihoodField:
         return self._pad[i, j]
 
     def bilinear(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bilinear field values ``(M,)`` and gradients ``(M, 2)`` (per m) at points ``(M, 2)``."""
+        """Bilinear field values ``(...)`` and gradients ``(..., 2)`` (per m) at ``(..., 2)``."""
         g = (xy - self.origin) / self.resolution - 0.5
-        j0, i0 = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
-        fx, fy = g[:, 0] - j0, g[:, 1] - i0
+        j0, i0 = np.floor(g[..., 0]).astype(np.int64), np.floor(g[..., 1]).astype(np.int64)
+        fx, fy = g[..., 0] - j0, g[..., 1] - i0
         i0c, j0c = np.clip(i0 + 1, 0, self.shape[0]), np.clip(j0 + 1, 0, self.shape[1])
         f = self._pad
         v00, v01 = f[i0c, j0c], f[i0c, j0c + 1]
@@ -110,7 +111,13 @@ class LikelihoodField:
         val = (1 - fy) * ((1 - fx) * v00 + fx * v01) + fy * ((1 - fx) * v10 + fx * v11)
         gx = ((1 - fy) * (v01 - v00) + fy * (v11 - v10)) / self.resolution
         gy = ((1 - fx) * (v10 - v00) + fx * (v11 - v01)) / self.resolution
-        return val, np.column_stack([gx, gy])
+        return val, np.stack([gx, gy], axis=-1)
+
+    def refine_many(
+        self, pts: np.ndarray, poses: np.ndarray, iterations: int = 10
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`refine` from every pose ``(P, 3)`` at once: the poses and values ``(P, M)``."""
+        return refine_poses(self.bilinear, pts, poses, iterations)
 
     def refine(
         self, pts: np.ndarray, pose: np.ndarray, iterations: int = 10
@@ -136,6 +143,40 @@ class LikelihoodField:
                 break
         x[2] = wrap_angle(x[2])
         return x, float(np.mean(self.bilinear(transform_points(x, pts))[0]))
+
+
+def refine_poses(
+    bilinear: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    pts: np.ndarray,
+    poses: np.ndarray,
+    iterations: int = 10,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on ``sum (1 - field)^2`` for many poses at once.
+
+    ``bilinear(xy (P, M, 2)) -> (values (P, M), gradients (P, M, 2))`` is the field; ``pts``
+    ``(M, 2)`` the laser-frame points. A pose moves only while its mean value improves. Returns
+    the poses ``(P, 3)`` and the field values ``(P, M)`` at them.
+    """
+    x = np.asarray(poses, float).copy()
+    live = np.ones(len(x), bool)
+    for _ in range(iterations):
+        val, grad = bilinear(transform_points(x, pts))
+        c, s = np.cos(x[:, 2, None]), np.sin(x[:, 2, None])
+        dwx = -s * pts[:, 0] - c * pts[:, 1]
+        dwy = c * pts[:, 0] - s * pts[:, 1]
+        jac = np.stack([grad[..., 0], grad[..., 1], grad[..., 0] * dwx + grad[..., 1] * dwy], -1)
+        h = np.einsum("pmi,pmj->pij", jac, jac) + 1e-6 * np.eye(3)
+        dx = np.linalg.solve(h, np.einsum("pmi,pm->pi", jac, 1.0 - val)[..., None])[..., 0]
+        dx[~np.all(np.isfinite(dx), axis=1)] = 0.0
+        xn = x + dx
+        better = bilinear(transform_points(xn, pts))[0].mean(axis=1) >= val.mean(axis=1)
+        step = live & better
+        x[step] = xn[step]
+        live &= better & ~((np.abs(dx[:, :2]).max(axis=1) < 1e-4) & (np.abs(dx[:, 2]) < 1e-4))
+        if not live.any():
+            break
+    x[:, 2] = wrap_angle(x[:, 2])
+    return x, bilinear(transform_points(x, pts))[0]
 
 
 def correlative_match(
