@@ -49,6 +49,27 @@ def test_localize_cli_on_a_raw_log_and_the_map_of_its_corrected_log(tmp_path) ->
     assert not (tmp_path / "o2").exists() and not (tmp_path / "o3").exists()
 
 
+def test_localize_cli_through_freiburg_079s_odometry_fault(tmp_path) -> None:
+    d = need_dataset("laser_logs")
+    raw = read_carmen(d / "freiburg-079-raw.log.gz")
+    cor_log = d / "freiburg-079-corrected.log.gz"
+    s0 = int(match_scans(read_carmen(cor_log), raw)[0])
+    raw_log = write_carmen(tmp_path / "fr079-raw.log", raw.subset(slice(s0, s0 + 1000)))
+    # walls marked to 50 m: with the 20 m default the long corridor's far walls are missing
+    map_args = ["map", str(cor_log), "--method", "given-poses", "--beam-range", "50"]
+    assert main([*map_args, "--out", str(tmp_path / "map"), "--quiet"]) == 0
+    # at scans 852-862 the raw odometry reports ~0.1 m per scan forward while the robot moves
+    # ~0.1 m per scan backward: only the scan-matched proposal carries the filter through
+    args = ["localize", str(raw_log), "--map", str(tmp_path / "map" / "map.yaml")]
+    args += ["--reference", str(cor_log), "--proposal", "scan-matched", "--max-beam-range", "50"]
+    assert main([*args, "--out", str(tmp_path / "loc"), "--quiet"]) == 0
+    m = json.loads((tmp_path / "loc" / "metrics.json").read_text())
+    # measured 0.074 m RMS, worst 0.51 m (one scan, recovered the next); the whole log (4,934
+    # scans) 0.163 m, worst 1.32 m; with the odometry proposal lost at scan 856
+    assert m["converged"] == 1 and m["position_rmse_m"] <= 0.10, m
+    assert m["position_max_m"] < 0.8
+
+
 @pytest.mark.parametrize("seed", [1, 2])
 def test_a_simulated_run_tracked_and_localized_globally(tmp_path, seed) -> None:
     from robopercept.sim.run import SimConfig, simulate

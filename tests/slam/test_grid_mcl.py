@@ -72,33 +72,6 @@ def test_global_localization_from_ten_start_points(intel, rng_offset) -> None:
     assert ok >= 9
 
 
-def test_tracking_through_freiburg_079s_odometry_fault() -> None:
-    d = need_dataset("laser_logs")
-    raw = read_carmen(d / "freiburg-079-raw.log.gz")
-    cor = read_carmen(d / "freiburg-079-corrected.log.gz")
-    # walls marked to 50 m (the 20 m default leaves the long corridor's far walls unmarked)
-    grid = occupancy_grid(
-        cor.laser_poses, cor.ranges, cor.angles, max_range=cor.max_range, clear_range=50.0
-    )
-    idx = match_scans(cor, raw)
-    s0, n = int(idx[0]), 1000
-    # at scans 852-862 the raw odometry reports ~0.1 m per scan forward while the robot moves
-    # ~0.1 m per scan backward: only the scan-matched proposal carries the filter through
-    res = grid_mcl(
-        raw.subset(slice(s0, s0 + n)),
-        grid=grid,
-        initial=cor.laser_poses[0],
-        proposal="scan-matched",
-        usable_range=50.0,
-        seed=0,
-    )
-    err, t, _ = _errors(res, idx, cor, s0, n)
-    # measured 0.074 m RMS, one scan at 0.51 m (scan 894, recovered the next scan); the whole
-    # log (4,934 scans) 0.163 m RMS, worst 1.32 m; with the odometry proposal lost at scan 856
-    assert np.sqrt(np.mean(err[t >= 10] ** 2)) <= 0.10
-    assert np.percentile(err, 99) < 0.3
-
-
 def test_bad_arguments(intel) -> None:
     raw, _, grid, _ = intel
     with pytest.raises(InvalidInputError):

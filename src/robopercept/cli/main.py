@@ -698,6 +698,14 @@ def force(
     help="Map cell size in m.",
 )
 @click.option(
+    "--beam-range",
+    default=20.0,
+    show_default=True,
+    type=Number(float, 0.1, 1000.0),
+    help="Beams are used up to this length in m (no-return beams clear that far; further walls "
+    "are not marked); ~50 for long corridors.",
+)
+@click.option(
     "--steps",
     default=900,
     show_default=True,
@@ -710,6 +718,7 @@ def map_cmd(
     method: str,
     relations: Path | None,
     resolution: float,
+    beam_range: float,
     steps: int,
     out: Path,
     seed: int,
@@ -730,6 +739,7 @@ def map_cmd(
             method=method,
             relations=relations,
             resolution=resolution,
+            beam_range=beam_range,
             steps=steps,
         )
     if not quiet:
@@ -792,6 +802,21 @@ def map_cmd(
     help="Least particle count of KLD-sampling while tracking.",
 )
 @click.option(
+    "--proposal",
+    type=click.Choice(["odometry", "scan-matched"]),
+    default="odometry",
+    show_default=True,
+    help="Tracking's motion increments: odometry, or odometry corrected by matching each scan "
+    "in the map (slower; survives odometry faults).",
+)
+@click.option(
+    "--max-beam-range",
+    default=30.0,
+    show_default=True,
+    type=Number(float, 0.5, 1000.0),
+    help="Longer readings are not scored (m).",
+)
+@click.option(
     "--steps",
     default=900,
     show_default=True,
@@ -807,6 +832,8 @@ def localize_cmd(
     reference: Path | None,
     model: str,
     particles: int,
+    proposal: str,
+    max_beam_range: float,
     steps: int,
     out: Path,
     seed: int,
@@ -830,6 +857,8 @@ def localize_cmd(
             reference=reference,
             model=model,
             particles=particles,
+            proposal=proposal,
+            max_beam_range=max_beam_range,
             steps=steps,
         )
     if not quiet:

@@ -114,6 +114,8 @@ def run_localization(
     reference: str | Path | None = None,
     model: str = "likelihood-field",
     particles: int = 1000,
+    proposal: str = "odometry",
+    max_beam_range: float = 30.0,
     steps: int = 900,
 ) -> PipelineRun[GridMclResult]:
     """Localize every scan of a laser log on an occupancy map.
@@ -140,9 +142,18 @@ def run_localization(
         MCL sensor model.
     particles : int
         Least particle count of KLD-sampling (tracking).
+    proposal : {"odometry", "scan-matched"}
+        Tracking's motion increments: odometry, or odometry corrected by a correlative match
+        of each scan in the map (slower; carries the filter through odometry faults).
+    max_beam_range : float
+        m; longer readings are not scored.
     """
     if model not in SENSOR_MODELS:
         raise InvalidInputError(f"model: expected one of {', '.join(SENSOR_MODELS)}, got {model!r}")
+    if proposal not in ("odometry", "scan-matched"):
+        raise InvalidInputError(
+            f"proposal: expected 'odometry' or 'scan-matched', got {proposal!r}"
+        )
     out = Path(out)
     x0 = _parse_initial(initial)
     truth, valid, ref_name = None, None, None
@@ -204,6 +215,8 @@ def run_localization(
         initial=None if global_localization else x0,
         n_particles=particles,
         model=model,
+        proposal=proposal,
+        usable_range=max_beam_range,
         seed=seed,
         progress=stage_progress(progress, "localize"),
     )
@@ -235,6 +248,9 @@ def run_localization(
         global_localization=global_localization,
         initial=None if global_localization else [float(v) for v in x0],
         model=model,
+        proposal=proposal,
+        max_beam_range=max_beam_range,
+        matched_increments=res.matched_increments,
         seed=seed,
         log_problems=log.problems,
     )

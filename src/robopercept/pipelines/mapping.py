@@ -94,6 +94,7 @@ def run_mapping(
     method: str = "graph",
     relations: str | Path | None = None,
     resolution: float = 0.05,
+    beam_range: float = 20.0,
     steps: int = 900,
 ) -> PipelineRun[LaserSlamResult | None]:
     """Build a map and the trajectory from a laser log.
@@ -111,11 +112,16 @@ def run_mapping(
         Benchmark relations to score against (default: a ``.relations`` beside the log).
     resolution : float
         Map cell size in m.
+    beam_range : float
+        m; the map uses each beam up to this length (a no-return beam clears that far; walls
+        further away are not marked). Long corridors (fr079) want ~50.
     """
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if not (np.isfinite(resolution) and 0.005 <= resolution <= 1.0):
         raise InvalidInputError(f"resolution must be in [0.005, 1] m, got {resolution!r}")
+    if not (np.isfinite(beam_range) and 0.1 <= beam_range <= 1000.0):
+        raise InvalidInputError(f"beam_range must be in [0.1, 1000] m, got {beam_range!r}")
     out = Path(out)
     truth = None
     if source is None:
@@ -152,7 +158,12 @@ def run_mapping(
     if progress:
         progress("map", 0, 1)
     grid = occupancy_grid(
-        poses, log.ranges, log.angles, max_range=log.max_range, resolution=resolution
+        poses,
+        log.ranges,
+        log.angles,
+        max_range=log.max_range,
+        resolution=resolution,
+        clear_range=beam_range,
     )
     metrics: dict[str, float] = {
         "scans": len(log),
@@ -200,6 +211,7 @@ def run_mapping(
         method=method,
         relations=str(relations) if relations is not None else None,
         resolution_m=resolution,
+        beam_range_m=beam_range,
         seed=seed,
         log_problems=log.problems,
     )
