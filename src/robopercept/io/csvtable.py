@@ -16,6 +16,7 @@ def read_text(path: str | os.PathLike[str]) -> str:
     """A UTF-8 text file's contents (gzip decompressed: by ``.gz`` or by its magic bytes); a
     missing, unreadable or undecodable file raises :class:`DatasetFormatError` naming it."""
     import gzip
+    import zlib
 
     p = Path(path)
     try:
@@ -27,7 +28,7 @@ def read_text(path: str | os.PathLike[str]) -> str:
     try:
         if p.suffix == ".gz" or raw[:2] == b"\x1f\x8b":  # by name or by gzip's magic bytes
             raw = gzip.decompress(raw)
-    except (OSError, EOFError, gzip.BadGzipFile) as exc:
+    except (OSError, EOFError, zlib.error) as exc:  # BadGzipFile is an OSError
         raise DatasetFormatError(f"cannot read (truncated or corrupt gzip: {exc})", p) from None
     try:
         return raw.decode("utf-8")
