@@ -339,7 +339,7 @@ def grid_mcl(
         leave fewer than 30 % of the beams (AMCL's beam skipping); None scores every beam.
     refine_start : bool
         Global localization: the uniform start particles first climb the first scan's
-        likelihood field (5 Gauss-Newton steps), so the true pose's basin is populated.
+        likelihood field (3 Gauss-Newton steps), so the true pose's basin is populated.
     progress : callable, optional
         ``progress(done, total)`` every 100 scans.
     """
@@ -490,7 +490,7 @@ class _MapMatcher:
 
 
 def _climb(states: np.ndarray, grid: GridMap, log: LaserLog, i: int) -> np.ndarray:
-    """``states`` after 5 Gauss-Newton steps up scan ``i``'s likelihood field (sigma 0.15 m).
+    """``states`` after 3 Gauss-Newton steps up scan ``i``'s likelihood field (sigma 0.15 m).
 
     Global localization's uniform start: a particle within ~0.3 m / 10 deg of the true pose
     reaches it, so the true pose's basin is held even where the start cloud is sparse.
