@@ -31,6 +31,7 @@ from robopercept.slam.scan_matching import (
     icp_point_to_line,
     transform_points,
 )
+from robopercept.testing.peers import run_gtsam_lm
 
 DATA = (
     Path(
@@ -88,27 +89,10 @@ def bench_pose_graphs() -> None:
 def _gtsam_lm(g, x0: np.ndarray):
     """gtsam's Levenberg-Marquardt (the field's reference solver), or None without gtsam."""
     try:
-        import gtsam
+        return run_gtsam_lm(g, x0)
     except ImportError:
         print("  (gtsam not installed: pip install gtsam for the peer)")
         return None
-    t = time.perf_counter()
-    graph, vals = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    for i, p in enumerate(x0):
-        vals.insert(i, gtsam.Pose2(*p))
-    for i in np.flatnonzero(g.fixed):
-        prior = gtsam.noiseModel.Constrained.All(3)
-        graph.add(gtsam.PriorFactorPose2(int(i), gtsam.Pose2(*x0[i]), prior))
-    for (a, b), z, info in zip(g.edges, g.measurements, g.information, strict=True):
-        noise = gtsam.noiseModel.Gaussian.Information(info)
-        graph.add(gtsam.BetweenFactorPose2(int(a), int(b), gtsam.Pose2(*z), noise))
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, vals, gtsam.LevenbergMarquardtParams())
-    res = opt.optimize()
-    secs = time.perf_counter() - t
-    x = np.array(
-        [[res.atPose2(i).x(), res.atPose2(i).y(), res.atPose2(i).theta()] for i in range(len(x0))]
-    )
-    return x, 2 * graph.error(res), opt.iterations(), secs
 
 
 def bench_matching() -> None:

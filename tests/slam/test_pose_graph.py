@@ -62,26 +62,11 @@ def test_marginal_covariances_match_a_chain() -> None:
 
 
 def _gtsam_optimize(g: PoseGraph, x0: np.ndarray):
-    """gtsam's Levenberg-Marquardt on ``g`` from ``x0``: poses, its own 2 x error, iterations."""
-    gtsam = pytest.importorskip("gtsam")  # the dev extra installs it: a peer, not a dependency
-    graph, vals = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    for i, p in enumerate(x0):
-        vals.insert(i, gtsam.Pose2(*p))
-    for i in np.flatnonzero(g.fixed):
-        graph.add(
-            gtsam.PriorFactorPose2(int(i), gtsam.Pose2(*x0[i]), gtsam.noiseModel.Constrained.All(3))
-        )
-    for (a, b), z, info in zip(g.edges, g.measurements, g.information, strict=True):
-        noise = gtsam.noiseModel.Gaussian.Information(info)
-        graph.add(gtsam.BetweenFactorPose2(int(a), int(b), gtsam.Pose2(*z), noise))
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(100)
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, vals, params)
-    res = opt.optimize()
-    x = np.array(
-        [[res.atPose2(i).x(), res.atPose2(i).y(), res.atPose2(i).theta()] for i in range(len(x0))]
-    )
-    return x, 2 * graph.error(res), opt.iterations()
+    """gtsam's LM on ``g`` from ``x0``: poses, its own 2 x error, iterations."""
+    pytest.importorskip("gtsam")  # the dev extra installs it: a peer, not a dependency
+    from robopercept.testing.peers import run_gtsam_lm
+
+    return run_gtsam_lm(g, x0)[:3]
 
 
 def _chi2(g: PoseGraph, x: np.ndarray) -> float:

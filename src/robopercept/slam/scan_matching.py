@@ -159,8 +159,8 @@ def refine_poses(
     """
     x = np.asarray(poses, float).copy()
     live = np.ones(len(x), bool)
+    val, grad = bilinear(transform_points(x, pts))
     for _ in range(iterations):
-        val, grad = bilinear(transform_points(x, pts))
         c, s = np.cos(x[:, 2, None]), np.sin(x[:, 2, None])
         dwx = -s * pts[:, 0] - c * pts[:, 1]
         dwy = c * pts[:, 0] - s * pts[:, 1]
@@ -169,9 +169,11 @@ def refine_poses(
         dx = np.linalg.solve(h, np.einsum("pmi,pm->pi", jac, 1.0 - val)[..., None])[..., 0]
         dx[~np.all(np.isfinite(dx), axis=1)] = 0.0
         xn = x + dx
-        better = bilinear(transform_points(xn, pts))[0].mean(axis=1) >= val.mean(axis=1)
+        val_n, grad_n = bilinear(transform_points(xn, pts))  # the next step's, where it moves
+        better = val_n.mean(axis=1) >= val.mean(axis=1)
         step = live & better
         x[step] = xn[step]
+        val[step], grad[step] = val_n[step], grad_n[step]
         live &= better & ~((np.abs(dx[:, :2]).max(axis=1) < 1e-4) & (np.abs(dx[:, 2]) < 1e-4))
         if not live.any():
             break

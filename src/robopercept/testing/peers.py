@@ -1,18 +1,21 @@
-"""Peer trackers run on exactly our detections (benchmarks and comparison tests only; installed
-by the Makefile with ``--no-deps`` so they cannot replace the contrib OpenCV)."""
+"""Peers for benchmarks and comparison tests only: trackers run on exactly our detections
+(installed by the Makefile with ``--no-deps`` so they cannot replace the contrib OpenCV) and
+gtsam's pose-graph optimiser on our graphs."""
 
 from __future__ import annotations
 
 import contextlib
 import io
+import time
 import warnings
 
 import numpy as np
 
 from robopercept.io.motchallenge import MotTable
+from robopercept.io.posegraph import PoseGraph
 from robopercept.types import Detections
 
-__all__ = ["run_bytetrack", "run_norfair", "table_from_rows"]
+__all__ = ["run_bytetrack", "run_gtsam_lm", "run_norfair", "table_from_rows"]
 
 
 def table_from_rows(rows: list[tuple]) -> MotTable:
@@ -66,3 +69,38 @@ def run_norfair(dets: list[Detections], distance_threshold: float = 0.7) -> MotT
             p = t.estimate
             rows.append((f, int(t.id), p[0, 0], p[0, 1], p[1, 0], p[1, 1]))
     return table_from_rows(rows)
+
+
+def run_gtsam_lm(
+    graph: PoseGraph, initial: np.ndarray, max_iterations: int = 100
+) -> tuple[np.ndarray, float, int, float]:
+    """gtsam's Levenberg-Marquardt on ``graph`` from ``initial`` (N, 3).
+
+    ``BetweenFactorPose2`` with the file's information matrices, fixed nodes as constrained
+    priors. Returns the poses (N, 3), gtsam's own cost (2 x its error: the SE(2) log of each
+    edge residual), its iteration count and the seconds taken. Raises ImportError without
+    gtsam (``pip install gtsam``).
+    """
+    import gtsam
+
+    t = time.perf_counter()
+    fg, vals = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    for i, p in enumerate(initial):
+        vals.insert(i, gtsam.Pose2(*p))
+    for i in np.flatnonzero(graph.fixed):
+        prior = gtsam.noiseModel.Constrained.All(3)
+        fg.add(gtsam.PriorFactorPose2(int(i), gtsam.Pose2(*initial[i]), prior))
+    for (a, b), z, info in zip(graph.edges, graph.measurements, graph.information, strict=True):
+        noise = gtsam.noiseModel.Gaussian.Information(info)
+        fg.add(gtsam.BetweenFactorPose2(int(a), int(b), gtsam.Pose2(*z), noise))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    opt = gtsam.LevenbergMarquardtOptimizer(fg, vals, params)
+    res = opt.optimize()
+    x = np.array(
+        [
+            [res.atPose2(i).x(), res.atPose2(i).y(), res.atPose2(i).theta()]
+            for i in range(len(initial))
+        ]
+    )
+    return x, 2 * fg.error(res), opt.iterations(), time.perf_counter() - t
