@@ -142,3 +142,25 @@ def test_sensor_settings_are_used(tmp_path):
 
     with np.load(tmp_path / "run" / "scans.npz") as z:
         assert z["range"].shape == (3, 90)
+
+
+def test_truth_occupancy_marks_shelves_and_products_and_nothing_else():
+    world = load_scenario("store")
+    grid = world.occupancy(0.05)
+    assert grid.shape == (200, 240)
+    occ = grid.probability() > 0.5
+    rng = np.random.default_rng(0)
+    xy = rng.uniform([0.2, 0.2], [11.8, 9.8], size=(4000, 2))
+    rc, inside = grid.world_to_cell(xy)
+    assert inside.all()
+    truth = (world.clearance(xy) < 0) | world.inside_solid(xy)
+    cell = occ[rc[:, 0], rc[:, 1]]
+    # inside geometry is always occupied; free points are occupied only within a cell of an edge
+    assert cell[truth].all()
+    near = world.clearance(xy) < 0.05 * np.sqrt(2)
+    assert not cell[~truth & ~near].any()
+    assert world.inside_solid(np.array([[6.0, 2.0], [3.0, 2.45], [1.0, 1.0]])).tolist() == [
+        True,
+        True,
+        False,
+    ]

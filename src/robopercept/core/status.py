@@ -32,6 +32,10 @@ class Status(StrEnum):
     DEGENERATE = "degenerate"
     #: computed, but the quality checks say it should not be trusted
     QUESTIONABLE = "questionable"
+    #: the start or goal lies inside an obstacle (planning), so nothing was searched
+    BLOCKED = "blocked"
+    #: the goal cannot be reached: no collision-free path exists, or an IK target is out of reach
+    UNREACHABLE = "unreachable"
     #: no usable result
     FAILED = "failed"
 

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.geometry import SE3, SO3
+from robopercept.geometry import SE2, SE3, SO3
 from robopercept.sim._yaml import MarkedDict, Where, load_marked
-from robopercept.types import Landmarks
+from robopercept.types import GridMap, Landmarks
 
 __all__ = [
     "SCENARIOS",
@@ -184,6 +184,43 @@ class World:
         return np.concatenate(
             [self.landmarks.xy, self.landmark_radius[:, None]], axis=1
         ), self.landmark_height
+
+    def inside_solid(self, xy: np.ndarray) -> np.ndarray:
+        """True ``(N,)`` for points ``(N, 2)`` inside a box footprint or a landmark cylinder."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        out = np.zeros(len(xy), dtype=bool)
+        for b in self.boxes:
+            f = b.footprint()
+            inside = np.ones(len(xy), dtype=bool)
+            for k in range(4):
+                e = f[(k + 1) % 4] - f[k]
+                inside &= (e[0] * (xy[:, 1] - f[k, 1]) - e[1] * (xy[:, 0] - f[k, 0])) >= 0
+            out |= inside
+        if len(self.landmarks):
+            d = np.linalg.norm(xy[:, None, :] - self.landmarks.xy[None], axis=2)
+            out |= np.any(d <= self.landmark_radius[None], axis=1)
+        return out
+
+    def extent(self) -> np.ndarray:
+        """Bounding box ``(2, 2)`` m (rows x, y; columns low, high) of walls and boxes."""
+        segs, _, _ = self.obstacles()
+        if not len(segs):
+            raise InvalidInputError(f"world {self.name!r} has no walls or boxes to bound it")
+        pts = np.concatenate([segs[:, :2], segs[:, 2:]])
+        return np.stack([pts.min(0), pts.max(0)], axis=1)
+
+    def occupancy(self, resolution: float = 0.05) -> GridMap:
+        """Truth occupancy ``GridMap`` over :meth:`extent`: a cell is occupied when its centre is
+        inside a solid or within half a cell diagonal of a wall or box edge (log-odds +-10)."""
+        ext = self.extent()
+        size = ext[:, 1] - ext[:, 0]
+        w, h = (int(np.ceil(v / resolution)) for v in size)
+        r, c = np.mgrid[0:h, 0:w]
+        xy = np.stack([c.ravel(), r.ravel()], 1) * resolution + resolution / 2 + ext[:, 0]
+        occ = (self.clearance(xy) <= resolution / np.sqrt(2)) | self.inside_solid(xy)
+        return GridMap(
+            SE2(*ext[:, 0], 0.0), resolution, log_odds=np.where(occ, 10.0, -10.0).reshape(h, w)
+        )
 
     def light_level(self, xy: np.ndarray) -> np.ndarray:
         """Lighting multiplier at world points ``(N, 2)``: the first matching region, else ambient."""
