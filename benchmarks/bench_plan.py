@@ -50,12 +50,16 @@ def bench_astar() -> None:
         grid = PlanningGrid(occ, 0.05, SE2())
         s, g = grid.cell_to_world(np.array([[0, 0], [999, 999]]))
         astar(grid, s, g)  # compile / load the cached kernel
-        ts, p = [], None
-        for _ in range(5):
-            p = astar(grid, s, g)
-            ts.append(p.seconds)
-        ours = float(np.median(ts))
-        line = f"  {name:12s} ours {ours * 1e3:7.1f} ms  expanded {p.expanded:7d}  length {p.length:7.2f} m"
+        runs = {}
+        for cut in (False, True):
+            ps = [astar(grid, s, g, corner_cutting=cut) for _ in range(5)]
+            runs[cut] = (float(np.median([p.seconds for p in ps])), ps[0])
+        (t_safe, p_safe), (t_cut, p_cut) = runs[False], runs[True]
+        print(
+            f"  {name:12s} ours, no corner cutting {t_safe * 1e3:6.1f} ms ({p_safe.expanded} expanded, "
+            f"{p_safe.length:.2f} m) | corner cutting {t_cut * 1e3:6.1f} ms ({p_cut.expanded} expanded, "
+            f"{p_cut.length:.2f} m)"
+        )
         if pyastar2d is not None:
             w = np.where(occ, np.inf, 1.0).astype(np.float32)
             tp = []
@@ -65,8 +69,10 @@ def bench_astar() -> None:
                 tp.append(time.perf_counter() - t)
             peer = float(np.median(tp))
             plen = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) * 0.05
-            line += f" | pyastar2d {peer * 1e3:7.1f} ms  length {plen:7.2f} m (Chebyshev-optimal)  ratio {ours / peer:5.2f}x"
-        print(line)
+            print(
+                f"  {'':12s} pyastar2d (cuts corners, diagonal cost 1) {peer * 1e3:6.1f} ms ({plen:.2f} m) "
+                f"| ratio on the same graph {t_cut / peer:4.2f}x"
+            )
 
 
 def _store() -> PlanningGrid:

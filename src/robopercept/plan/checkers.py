@@ -22,6 +22,8 @@ from scipy import ndimage
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import as_array, as_points, check_positive
 from robopercept.geometry import SE2
+from robopercept.plan._compiled import compiled as _compiled
+from robopercept.plan._compiled import use_numba
 from robopercept.types import GridMap
 
 __all__ = [
@@ -57,13 +59,18 @@ def segments_clearance(checker: CollisionChecker, a: np.ndarray, b: np.ndarray) 
     if len(a) == 0:
         return np.zeros(0)
     d = b - a
+    lip = float(getattr(checker, "lipschitz", 0.0))
+    if len(a) == 1:  # the planners' common case: skip the ragged bookkeeping
+        length = float(np.sqrt(d[0] @ d[0]))
+        k = max(int(np.ceil(length / checker.step)), 1)
+        pts = a[0] + (np.arange(k + 1) / k)[:, None] * d[0]
+        return np.array([checker.clearance(pts).min() - lip * 0.5 * length / k])
     n = np.maximum(np.ceil(np.linalg.norm(d, axis=1) / checker.step).astype(np.int64), 1) + 1
     seg = np.repeat(np.arange(len(a)), n)
     start = np.concatenate([[0], np.cumsum(n)[:-1]])
     t = (np.arange(n.sum()) - start[seg]) / (n[seg] - 1)
     pts = a[seg] + t[:, None] * d[seg]
     low = np.minimum.reduceat(checker.clearance(pts), start)
-    lip = float(getattr(checker, "lipschitz", 0.0))
     if lip:
         low = low - lip * 0.5 * np.linalg.norm(d, axis=1) / (n - 1)
     return low
@@ -130,6 +137,7 @@ class PlanningGrid:
         # world -> (col, row) cell coordinates, applied without validation in clearance()
         self._to_cell = np.array([[c, -s], [s, c]]).T / self.resolution
         self._to_cell_t = np.array([inv.x, inv.y]) / self.resolution - 0.5  # from cell centres
+        self._numba = use_numba()
 
     @classmethod
     def from_gridmap(
@@ -173,7 +181,14 @@ class PlanningGrid:
         """Distance beyond the robot radius ``(N,)`` m of points ``(N, 2)`` (nearest cell);
         ``-1`` outside the grid; bilinear between cell centres (edge cells extend to the
         border). Inner-loop method: ``q`` is not validated."""
-        f = np.asarray(q, dtype=np.float64) @ self._to_cell + self._to_cell_t  # (col, row)
+        q = np.asarray(q, dtype=np.float64)
+        if self._numba:
+            out = np.empty(len(q))
+            _compiled(_bilinear)(
+                self.distance, q, self._to_cell, self._to_cell_t, self.robot_radius, out
+            )
+            return out
+        f = q @ self._to_cell + self._to_cell_t  # (col, row)
         h, w = self.distance.shape
         inside = (f[:, 0] >= -0.5) & (f[:, 0] < w - 0.5) & (f[:, 1] >= -0.5) & (f[:, 1] < h - 0.5)
         fx = np.clip(f[:, 0], 0.0, w - 1.0)
@@ -187,6 +202,28 @@ class PlanningGrid:
             d[y1, x0] * (1 - tx) + d[y1, x1] * tx
         ) * ty
         return np.where(inside, val - self.robot_radius, -1.0)
+
+
+def _bilinear(d, q, a, t, radius, out):
+    """Compiled twin of :meth:`PlanningGrid.clearance`'s numpy path (same arithmetic)."""
+    h, w = d.shape
+    for i in range(q.shape[0]):
+        fx = q[i, 0] * a[0, 0] + q[i, 1] * a[1, 0] + t[0]
+        fy = q[i, 0] * a[0, 1] + q[i, 1] * a[1, 1] + t[1]
+        if not (fx >= -0.5 and fx < w - 0.5 and fy >= -0.5 and fy < h - 0.5):
+            out[i] = -1.0
+            continue
+        fx = min(max(fx, 0.0), w - 1.0)
+        fy = min(max(fy, 0.0), h - 1.0)
+        x0 = min(int(fx), max(w - 2, 0))
+        y0 = min(int(fy), max(h - 2, 0))
+        x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
+        tx, ty = fx - x0, fy - y0
+        out[i] = (
+            (d[y0, x0] * (1 - tx) + d[y0, x1] * tx) * (1 - ty)
+            + (d[y1, x0] * (1 - tx) + d[y1, x1] * tx) * ty
+            - radius
+        )
 
 
 @dataclass

@@ -12,17 +12,16 @@ about 100x slower.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
-from functools import cache
 
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.core.extras import available
 from robopercept.core.status import Status
 from robopercept.core.validate import as_array, check_positive
+from robopercept.plan._compiled import compiled as _compiled
+from robopercept.plan._compiled import use_numba
 from robopercept.plan.checkers import PlanningGrid
 
 __all__ = ["GridPath", "astar", "clearance_cost", "dijkstra"]
@@ -60,20 +59,21 @@ def clearance_cost(grid: PlanningGrid, *, weight: float = 1.0, scale: float = 0.
     return w * np.exp(-slack / s)
 
 
-def _search(blocked, cost, start, goal, use_h, res):
-    h, w = blocked.shape
-    n = h * w
+def _search(free, cost, has_cost, wp, start, goal, use_h, res, cut_corners):
+    """A* over a grid padded with one blocked cell on every side, flattened row-major with
+    padded width ``wp``: no bounds checks; neighbours are fixed index offsets."""
+    n = free.shape[0]
     g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
+    parent = np.full(n, -1, dtype=np.int32)
     closed = np.zeros(n, dtype=np.bool_)
     cap = 1024
-    hf = np.empty(cap)  # heap of (f, -g, cell)
+    hf = np.empty(cap)  # binary heap keyed by (f, -g): ties go to the deeper node
     hg = np.empty(cap)
     hi = np.empty(cap, dtype=np.int64)
-    size = 0
-    gr, gc = goal // w, goal % w
-    dr = np.array([-1, 1, 0, 0, -1, -1, 1, 1])
-    dc = np.array([0, 0, -1, 1, -1, 1, -1, 1])
+    gr, gc = goal // wp, goal % wp
+    off = np.array([-wp, wp, -1, 1, -wp - 1, -wp + 1, wp - 1, wp + 1])
+    side_a = np.array([0, 0, 0, 0, -wp, -wp, wp, wp])  # the two cells a diagonal passes between
+    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1])
     step = np.array([1.0, 1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2, _SQRT2]) * res
     g[start] = 0.0
     hf[0] = 0.0
@@ -108,23 +108,20 @@ def _search(blocked, cost, start, goal, use_h, res):
         expanded += 1
         if cur == goal:
             break
-        r, c0 = cur // w, cur % w
         for k in range(8):
-            nr, nc = r + dr[k], c0 + dc[k]
-            if nr < 0 or nr >= h or nc < 0 or nc >= w or blocked[nr, nc]:
+            nb = cur + off[k]
+            if not free[nb] or closed[nb]:
                 continue
-            if k >= 4 and (blocked[r + dr[k], c0] or blocked[r, c0 + dc[k]]):
+            if k >= 4 and not cut_corners and not (free[cur + side_a[k]] and free[cur + side_b[k]]):
                 continue  # no corner cutting
-            nb = nr * w + nc
-            if closed[nb]:
-                continue
-            ng = cur_g + step[k] * (1.0 + cost[nr, nc])
+            ng = cur_g + (step[k] * (1.0 + cost[nb]) if has_cost else step[k])
             if ng < g[nb]:
                 g[nb] = ng
                 parent[nb] = cur
                 f = ng
                 if use_h:
-                    ar, ac = abs(nr - gr), abs(nc - gc)
+                    ar = abs(nb // wp - gr)
+                    ac = abs(nb % wp - gc)
                     f += res * (max(ar, ac) + (_SQRT2 - 1.0) * min(ar, ac))
                 if size == cap:
                     cap *= 2
@@ -148,17 +145,17 @@ def _search(blocked, cost, start, goal, use_h, res):
     return parent, g[goal], expanded
 
 
-@cache
-def _kernel(compiled: bool):
-    if compiled:
-        import numba
-
-        return numba.njit(cache=True, nogil=True)(_search)
-    return _search
-
-
-def _use_numba() -> bool:
-    return os.environ.get("ROBOPERCEPT_NO_NUMBA", "") in ("", "0") and available("numba")
+def _padded_free(grid: PlanningGrid) -> np.ndarray:
+    """Free cells with a blocked border, flattened (cached on the grid, rebuilt if it changed)."""
+    key = (id(grid.blocked), grid.blocked.shape)
+    cached = getattr(grid, "_astar_free", None)
+    if cached is None or cached[0] != key:
+        h, w = grid.shape
+        free = np.zeros((h + 2, w + 2), dtype=np.bool_)
+        free[1:-1, 1:-1] = ~grid.blocked
+        cached = (key, free.ravel())
+        grid._astar_free = cached  # type: ignore[attr-defined]
+    return cached[1]
 
 
 def _endpoint(grid: PlanningGrid, xy: object, name: str) -> tuple[np.ndarray, int, bool, bool]:
@@ -177,6 +174,7 @@ def astar(
     *,
     cost: np.ndarray | None = None,
     heuristic: bool = True,
+    corner_cutting: bool = False,
     compiled: bool | None = None,
 ) -> GridPath:
     """Optimal 8-connected path from world point ``start (2,)`` to ``goal (2,)`` m.
@@ -184,13 +182,12 @@ def astar(
     ``cost (H, W)`` >= 0 is an extra cost per metre driven in a cell (e.g. :func:`clearance_cost`).
     Returns status ``blocked`` (start or goal outside the grid or in an inflated obstacle; the
     reason says which) or ``unreachable`` (no path) with an empty path; never raises for those.
-    ``compiled=False`` forces the plain-Python search (default: numba when installed).
+    ``corner_cutting=True`` also allows diagonal steps between two blocked cells (a disc robot
+    cannot take them; for comparison with planners that do). ``compiled=False`` forces the plain-Python search (default: numba when installed).
     """
     if not isinstance(grid, PlanningGrid):
         raise InvalidInputError(f"grid: expected a PlanningGrid, got {type(grid).__name__}")
-    if cost is None:
-        cost_arr = np.zeros(grid.shape)
-    else:
+    if cost is not None:
         cost_arr = as_array(cost, "cost", shape=grid.shape)
         if np.any(cost_arr < 0):
             raise InvalidInputError(
@@ -212,14 +209,24 @@ def astar(
                 f"({grid.robot_radius} m) of one"
             )
             return empty
-    compiled = _use_numba() if compiled is None else compiled
-    parent, total, expanded = _kernel(bool(compiled))(
-        np.ascontiguousarray(grid.blocked),
-        np.ascontiguousarray(cost_arr),
-        s,
-        g,
-        heuristic,
-        grid.resolution,
+    compiled = use_numba() if compiled is None else compiled
+    h, w = grid.shape
+    wp = w + 2
+    if (h + 2) * wp >= 2**31:
+        raise InvalidInputError(
+            f"grid: {h} x {w} cells is beyond the search's 2^31-cell index range"
+        )
+    free = _padded_free(grid)
+    if cost is None:
+        cost_p = np.zeros(1)
+    else:
+        cost_p = np.zeros((h + 2, wp))
+        cost_p[1:-1, 1:-1] = cost_arr
+        cost_p = cost_p.ravel()
+    ps = (s // w + 1) * wp + s % w + 1
+    pg = (g // w + 1) * wp + g % w + 1
+    parent, total, expanded = (_compiled(_search) if compiled else _search)(
+        free, cost_p, cost is not None, wp, ps, pg, heuristic, grid.resolution, corner_cutting
     )
     seconds = time.perf_counter() - t0
     if not np.isfinite(total):
@@ -227,11 +234,11 @@ def astar(
         empty.reason = "no collision-free path connects start and goal"
         empty.expanded, empty.seconds = int(expanded), seconds
         return empty
-    cells = [g]
-    while cells[-1] != s:
+    cells = [pg]
+    while cells[-1] != ps:
         cells.append(int(parent[cells[-1]]))
     idx = np.array(cells[::-1], dtype=np.int64)
-    rc = np.stack([idx // grid.shape[1], idx % grid.shape[1]], axis=1)
+    rc = np.stack([idx // wp - 1, idx % wp - 1], axis=1)
     xy = grid.cell_to_world(rc)
     xy[0], xy[-1] = s_xy, g_xy
     length = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
