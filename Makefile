@@ -12,6 +12,14 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/plan/__init__.py \
+	src/robopercept/plan/_compiled.py \
+	src/robopercept/plan/checkers.py \
+	src/robopercept/plan/grid.py \
+	src/robopercept/plan/smoothing.py \
+	src/robopercept/plan/sampling.py \
+	src/robopercept/plan/arm.py \
+	src/robopercept/plan/trajectory.py \
 	src/robopercept/track/scores.py \
 	src/robopercept/io/video.py \
 	src/robopercept/types/boxes.py \

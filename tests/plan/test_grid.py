@@ -16,6 +16,12 @@ from robopercept.sim.world import load_scenario
 
 def _graph_cost(grid: PlanningGrid, cost: np.ndarray, s_rc, g_rc) -> float:
     """Shortest cost by scipy's Dijkstra on the same 8-connected graph (no corner cutting)."""
+    w = grid.shape[1]
+    d = csgraph_dijkstra(_graph(grid, cost), indices=s_rc[0] * w + s_rc[1])
+    return float(d[g_rc[0] * w + g_rc[1]])
+
+
+def _graph(grid: PlanningGrid, cost: np.ndarray):
     h, w = grid.shape
     free = ~grid.blocked
     rows, cols, wts = [], [], []
@@ -30,11 +36,9 @@ def _graph_cost(grid: PlanningGrid, cost: np.ndarray, s_rc, g_rc) -> float:
         rows.append((r * w + c)[ok])
         cols.append((nr * w + nc)[ok])
         wts.append(step * (1 + cost[nr[ok], nc[ok]]))
-    m = coo_matrix(
+    return coo_matrix(
         (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w)
     ).tocsr()
-    d = csgraph_dijkstra(m, indices=s_rc[0] * w + s_rc[1])
-    return float(d[g_rc[0] * w + g_rc[1]])
 
 
 def _random_grid(seed: int, shape=(60, 80), density=0.3) -> PlanningGrid:
@@ -133,3 +137,33 @@ def test_blocked_and_unreachable_are_statuses_not_errors(store):
         astar(walled, (np.nan, 0.5), (0.6, 0.5))
     with pytest.raises(InvalidInputError, match="bool"):
         PlanningGrid(np.zeros((4, 4)), 0.1, SE2())
+
+
+@pytest.fixture(scope="module")
+def intel():
+    from tests.conftest import need_dataset
+
+    from robopercept.io.carmen import read_carmen
+    from robopercept.mapping.occupancy import occupancy_grid
+
+    log = read_carmen(need_dataset("laser_logs") / "intel-corrected.log.gz")
+    gm = occupancy_grid(
+        log.laser_poses, log.ranges, log.angles, max_range=log.max_range, resolution=0.1
+    )
+    return PlanningGrid.from_gridmap(gm, robot_radius=0.2), log.laser_poses[:, :2]
+
+
+@pytest.mark.realdata
+def test_astar_optimal_on_the_real_intel_map(intel):
+    grid, poses = intel
+    rng = np.random.default_rng(0)
+    cost = clearance_cost(grid, weight=1.0, scale=0.3)
+    graph = _graph(grid, cost)
+    w = grid.shape[1]
+    for i, j in rng.choice(len(poses), size=(6, 2), replace=False):
+        a = astar(grid, poses[i], poses[j], cost=cost)
+        assert a.ok, a.reason  # the robot drove there: both ends are known free
+        (s_rc, g_rc), _ = grid.world_to_cell(np.stack([poses[i], poses[j]]))
+        ref = csgraph_dijkstra(graph, indices=s_rc[0] * w + s_rc[1])[g_rc[0] * w + g_rc[1]]
+        assert a.cost == pytest.approx(ref, rel=1e-12)
+        assert not grid.blocked[a.rc[:, 0], a.rc[:, 1]].any()

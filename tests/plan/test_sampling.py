@@ -141,3 +141,27 @@ def test_joint_space_rrt_connect_avoids_a_shelf_with_the_whole_arm():
     assert np.all((fine >= arm.limits[:, 0]) & (fine <= arm.limits[:, 1]))
     sc = shortcut(checker, r.path)
     assert len(sc) <= len(r.path) and segments_free(checker, sc[:-1], sc[1:]).all()
+
+
+@pytest.mark.realdata
+def test_rrt_connect_on_the_real_intel_map_every_pair_and_seed():
+    from tests.conftest import need_dataset
+
+    from robopercept.io.carmen import read_carmen
+    from robopercept.mapping.occupancy import occupancy_grid
+
+    log = read_carmen(need_dataset("laser_logs") / "intel-corrected.log.gz")
+    gm = occupancy_grid(
+        log.laser_poses, log.ranges, log.angles, max_range=log.max_range, resolution=0.1
+    )
+    grid = PlanningGrid.from_gridmap(gm, robot_radius=0.2)
+    poses = log.laser_poses[:, :2]
+    rng = np.random.default_rng(1)
+    for i, j in rng.choice(len(poses), size=(6, 2), replace=False):
+        opt = astar(grid, poses[i], poses[j]).length
+        for seed in range(3):
+            r = rrt_connect(grid, poses[i], poses[j], step=1.0, seed=seed)
+            assert r.ok, r.reason
+            sc = shortcut(grid, r.path)
+            assert _dense_clear(grid, sc) >= 0
+            assert path_length(sc) >= 0.92 * opt  # any-angle can beat 8-connected by <= 8 %

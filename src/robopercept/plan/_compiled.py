@@ -1,5 +1,8 @@
-"""numba for the planners' inner loops when ``robopercept[fast]`` is installed (set
-``ROBOPERCEPT_NO_NUMBA=1`` to force the plain-Python/numpy path); the same source runs either way."""
+"""numba for the planners' inner loops when ``robopercept[fast]`` is installed.
+
+Set ``ROBOPERCEPT_NO_NUMBA=1`` to force the plain-Python/numpy path; the same source runs
+either way.
+"""
 
 from __future__ import annotations
 

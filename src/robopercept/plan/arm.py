@@ -1,6 +1,8 @@
-"""Serial arms with revolute joints: forward kinematics, the geometric Jacobian, inverse
-kinematics by damped least squares (joint limits, null-space secondary task), analytic IK for
-a planar 3-link arm, resolved-rate Cartesian control and reachability maps.
+"""Serial arms with revolute joints.
+
+Forward kinematics, the geometric Jacobian, inverse kinematics by damped least squares (joint
+limits, null-space secondary task), analytic IK for a planar 3-link arm, resolved-rate Cartesian
+control and reachability maps.
 
 An arm is a chain ``base @ origin_1 @ Rot(axis_1, q_1) @ origin_2 @ ... @ Rot(axis_n, q_n) @
 tool`` of fixed transforms and joint rotations, built from standard or modified (Craig) DH
@@ -83,9 +85,12 @@ def _rot_log(r: np.ndarray) -> np.ndarray:
 
 @dataclass
 class IKResult:
-    """Per target (batch ``B``): joint angles ``q (B, n)``, ``status (B,)`` (``ok`` or
-    ``unreachable``), position error m and orientation error rad at the returned ``q``,
-    iterations used; ``seconds`` for the whole batch."""
+    """Per target (batch ``B``).
+
+    Joint angles ``q (B, n)``, ``status (B,)`` (``ok`` or ``unreachable``), position error m and
+    orientation error rad at the returned ``q``, iterations used; ``seconds`` for the whole
+    batch.
+    """
 
     q: np.ndarray
     status: np.ndarray
@@ -96,14 +101,19 @@ class IKResult:
 
     @property
     def ok(self) -> np.ndarray:
+        """True when the status is ``ok``."""
         return self.status == Status.OK
 
 
 @dataclass
 class SerialArm:
-    """A chain of ``n`` revolute joints: ``origins (n, 4, 4)`` fixed transforms before each
-    joint, unit ``axes (n, 3)`` in the joint frame, ``limits (n, 2)`` rad, ``base`` and ``tool``
-    ``(4, 4)``. Joint ``i``'s zero angle is ``offsets[i]`` rad."""
+    """A chain of ``n`` revolute joints.
+
+    ``origins (n, 4, 4)`` fixed transforms before each joint, unit ``axes (n, 3)`` in the joint
+    frame, ``limits (n, 2)`` rad, ``base`` and ``tool`` ``(4, 4)``.
+
+    Joint ``i``'s zero angle is ``offsets[i]`` rad.
+    """
 
     origins: np.ndarray
     axes: np.ndarray
@@ -147,9 +157,11 @@ class SerialArm:
         base: np.ndarray | None = None,
         tool: np.ndarray | None = None,
     ) -> SerialArm:
-        """From DH rows ``(n, 4)`` = ``a, alpha, d, theta_offset`` (m, rad). Standard DH:
-        ``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` per link; ``modified=True`` (Craig):
-        ``Rx(alpha) Tx(a) Rz(theta) Tz(d)``."""
+        """From DH rows ``(n, 4)`` = ``a, alpha, d, theta_offset`` (m, rad).
+
+        Standard DH: ``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` per link; ``modified=True``
+        (Craig): ``Rx(alpha) Tx(a) Rz(theta) Tz(d)``.
+        """
         dh = as_array(dh, "dh", shape=(None, 4))
         n = len(dh)
 
@@ -180,8 +192,10 @@ class SerialArm:
 
     @classmethod
     def from_urdf(cls, path: str | Path, *, tip: str | None = None) -> SerialArm:
-        """The revolute chain of a URDF file from its root link to ``tip`` (default: the last
-        link); ``fixed`` joints fold into the transforms, other joint types are rejected."""
+        """The revolute chain of a URDF file from its root link to ``tip`` (default: the last link).
+
+        ``fixed`` joints fold into the transforms, other joint types are rejected.
+        """
         path = Path(path)
         try:
             root = ET.parse(path).getroot()
@@ -249,6 +263,7 @@ class SerialArm:
 
     @property
     def n_joints(self) -> int:
+        """Number of joints ``n``."""
         return len(self.origins)
 
     def _q(self, q: object) -> tuple[np.ndarray, bool]:
@@ -283,8 +298,11 @@ class SerialArm:
         return pose[0] if single else pose
 
     def link_points(self, q: object, per_link: int = 5) -> np.ndarray:
-        """Points ``(B, K, 3)`` m along the straight segments between consecutive joint origins
-        and the tool (``per_link`` per segment, base included): a skeleton for collision checks."""
+        """Skeleton points ``(B, K, 3)`` m for collision checks.
+
+        ``per_link`` points along each straight segment between consecutive joint origins and
+        the tool, base included.
+        """
         qa, _ = self._q(q)
         frames, tip = self._frames(qa)
         joints = np.concatenate(
@@ -303,8 +321,10 @@ class SerialArm:
         return np.concatenate([seg.reshape(len(qa), -1, 3), tip[:, None, :3, 3]], axis=1)
 
     def jacobian(self, q: object) -> np.ndarray:
-        """Geometric Jacobian ``(B, 6, n)``: rows ``v (3)`` m/rad then ``omega (3)``, in the base
-        frame, for the tool origin."""
+        """Geometric Jacobian ``(B, 6, n)``.
+
+        Rows ``v (3)`` m/rad then ``omega (3)``, in the base frame, for the tool origin.
+        """
         qa, single = self._q(q)
         jac = self._jacobian(qa)[0]
         return jac[0] if single else jac
@@ -330,15 +350,19 @@ class SerialArm:
         null_gain: float = 0.0,
         seed: int | np.random.Generator = 0,
     ) -> IKResult:
-        """Damped-least-squares IK for target tool poses ``(B, 4, 4)`` (or one ``(4, 4)``),
-        batched: ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with the damping raised when a step
-        does not reduce the error, steps clipped into the joint limits, and a null-space pull
-        toward mid-range of strength ``null_gain`` (off by default: on 1000 random Panda poses
-        0.1 lowers the success rate from 99.7 % to 99.0 %), joints at a limit that the step pushes
-        outward frozen for that step. Targets not within ``tol_position`` m and
-        ``tol_orientation`` rad after ``max_iterations`` retry from ``restarts`` random
-        configurations; those still failing come back with status ``unreachable`` (their best
-        ``q`` and its errors are kept). ``q0 (B, n)`` or ``(n,)`` defaults to mid-range."""
+        """Damped-least-squares IK for target tool poses ``(B, 4, 4)`` (or one ``(4, 4)``), batched.
+
+        ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with the damping raised when a step does not
+        reduce the error, steps clipped into the joint limits, and a null-space pull toward
+        mid-range of strength ``null_gain`` (off by default: on 1000 random Panda poses 0.1
+        lowers the success rate from 99.7 % to 99.0 %), joints at a limit that the step
+        pushes outward frozen for that step.
+
+        Targets not within ``tol_position`` m and ``tol_orientation`` rad after
+        ``max_iterations`` retry from ``restarts`` random configurations; those still
+        failing come back with status ``unreachable`` (their best ``q`` and its errors are
+        kept). ``q0 (B, n)`` or ``(n,)`` defaults to mid-range.
+        """
         t0 = time.perf_counter()
         tgt = as_array(target, "target")
         single = tgt.ndim == 2
@@ -472,9 +496,11 @@ class SerialArm:
 def resolved_rate_step(
     arm: SerialArm, q: object, twist: object, dt: float, *, damping: float = 0.01
 ) -> np.ndarray:
-    """One Cartesian teleoperation step: joint angles ``(n,)`` after moving the tool with
-    ``twist (6,)`` (v m/s, omega rad/s in the base frame) for ``dt`` s, by damped least squares,
-    clipped to the joint limits."""
+    """One Cartesian teleoperation step.
+
+    Joint angles ``(n,)`` after moving the tool with ``twist (6,)`` (v m/s, omega rad/s in the
+    base frame) for ``dt`` s, by damped least squares, clipped to the joint limits.
+    """
     qa, _ = arm._q(q)
     tw = as_array(twist, "twist", shape=(6,))
     dt = check_positive(dt, "dt")
@@ -491,9 +517,13 @@ def reachability_map(
     n_samples: int = 200_000,
     seed: int | np.random.Generator = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled reachable workspace: counts ``(X, Y, Z)`` of tool positions from uniform random
-    joint angles within the limits, on voxels of ``resolution`` m; returns ``(counts, lower
-    corner (3,) m)``. A voxel with count 0 was not reached by any sample."""
+    """Sampled reachable workspace.
+
+    Counts ``(X, Y, Z)`` of tool positions from uniform random joint angles within the limits,
+    on voxels of ``resolution`` m; returns ``(counts, lower corner (3,) m)``.
+
+    A voxel with count 0 was not reached by any sample.
+    """
     res = check_positive(resolution, "resolution")
     rng = make_rng(seed)
     lim = arm.limits
@@ -512,8 +542,11 @@ def reachability_map(
 
 
 def panda_arm() -> SerialArm:
-    """A 7-DoF arm with the Franka Emika Panda's published modified-DH parameters and joint
-    limits (flange 0.107 m beyond joint 7), like the course robot's mobile-manipulator arm."""
+    """A 7-DoF arm like the course robot's mobile-manipulator arm.
+
+    The Franka Emika Panda's published modified-DH parameters and joint limits, flange 0.107 m
+    beyond joint 7.
+    """
     dh = np.array(
         [
             [0.0, 0.0, 0.333, 0.0],
@@ -551,9 +584,12 @@ def planar_arm(lengths: object = (0.4, 0.3, 0.15), limits: object | None = None)
 
 
 def planar_ik(lengths: object, x: float, y: float, phi: float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form IK of a planar 3-link arm for tool position ``(x, y)`` m and heading ``phi``
-    rad: both elbow solutions ``q (2, 3)`` (elbow down, elbow up) and a ``valid (2,)`` mask
-    (False when the wrist point is out of reach)."""
+    """Closed-form IK of a planar 3-link arm.
+
+    For tool position ``(x, y)`` m and heading ``phi`` rad: both elbow solutions ``q (2, 3)``
+    (elbow down, elbow up) and a ``valid (2,)`` mask (False when the wrist point is out of
+    reach).
+    """
     l1, l2, l3 = as_array(lengths, "lengths", shape=(3,))
     wx, wy = x - l3 * np.cos(phi), y - l3 * np.sin(phi)
     c2 = (wx**2 + wy**2 - l1**2 - l2**2) / (2 * l1 * l2)

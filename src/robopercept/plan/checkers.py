@@ -1,5 +1,7 @@
-"""Collision checkers for planning: a grid's configuration space, a 2-D world of segments and
-circles for a disc robot, and any point test (joint space).
+"""Collision checkers for planning.
+
+A grid's configuration space, a 2-D world of segments and circles for a disc robot, and any point
+test (joint space).
 
 Every checker has ``dim``, ``bounds (dim, 2)`` (the sampling box) and ``clearance(q (N, dim)) ->
 (N,)``: how far a configuration is from collision (m for the 2-D checkers; free iff >= 0).
@@ -51,9 +53,11 @@ class CollisionChecker(Protocol):
 
 
 def segments_clearance(checker: CollisionChecker, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest clearance ``(N,)`` along segments ``a[i] -> b[i]`` (each ``(N, dim)``), sampled
-    every ``checker.step`` (end points included), lowered by ``lipschitz * spacing / 2`` so that
-    it bounds the continuous minimum from below."""
+    """Smallest clearance ``(N,)`` along segments ``a[i] -> b[i]`` (each ``(N, dim)``).
+
+    Sampled every ``checker.step`` (end points included) and lowered by ``lipschitz * spacing /
+    2``, so that it bounds the continuous minimum from below.
+    """
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     if len(a) == 0:
@@ -149,8 +153,11 @@ class PlanningGrid:
         free_below: float = 0.35,
         unknown: str = "blocked",
     ) -> PlanningGrid:
-        """C-space of an occupancy ``GridMap``: cells with probability > ``occupied_above`` are
-        obstacles; cells between the thresholds are unknown (``unknown="blocked"|"free"``)."""
+        """C-space of an occupancy ``GridMap``.
+
+        Cells with probability > ``occupied_above`` are obstacles; cells between the
+        thresholds are unknown (``unknown="blocked"|"free"``).
+        """
         if not isinstance(grid, GridMap):
             raise InvalidInputError(f"grid: expected a GridMap, got {type(grid).__name__}")
         if unknown not in ("blocked", "free"):
@@ -163,6 +170,7 @@ class PlanningGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """Grid shape ``(H, W)`` in cells."""
         return self.occupied.shape  # type: ignore[return-value]
 
     def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -178,9 +186,13 @@ class PlanningGrid:
         return self.origin.act((np.asarray(rc, dtype=np.float64)[:, ::-1] + 0.5) * self.resolution)
 
     def clearance(self, q: np.ndarray) -> np.ndarray:
-        """Distance beyond the robot radius ``(N,)`` m of points ``(N, 2)`` (nearest cell);
+        """Distance beyond the robot radius ``(N,)`` m of points ``(N, 2)`` (nearest cell).
+
         ``-1`` outside the grid; bilinear between cell centres (edge cells extend to the
-        border). Inner-loop method: ``q`` is not validated."""
+        border).
+
+        Inner-loop method: ``q`` is not validated.
+        """
         q = np.asarray(q, dtype=np.float64)
         if self._numba:
             out = np.empty(len(q))
@@ -228,8 +240,10 @@ def _bilinear(d, q, a, t, radius, out):
 
 @dataclass
 class DiscWorld:
-    """A 2-D world of line segments ``(S, 4)`` (x0 y0 x1 y1) and circles ``(C, 3)`` (x y r) for a
-    disc robot of ``robot_radius`` m, sampled within ``bounds (2, 2)``; exact point distances.
+    """A 2-D world of primitives for a disc robot, with exact point distances.
+
+    Line segments ``(S, 4)`` (x0 y0 x1 y1) and circles ``(C, 3)`` (x y r), a robot of
+    ``robot_radius`` m, sampled within ``bounds (2, 2)``.
 
     ``inside`` is an optional point test ``(N, 2) -> (N,) bool`` for solid regions (points inside
     a closed polygon such as a shelf footprint are in collision even far from its edges).
@@ -252,8 +266,10 @@ class DiscWorld:
         self.lipschitz = 1.0  # a distance field
 
     def clearance(self, q: np.ndarray) -> np.ndarray:
-        """Distance ``(N,)`` m from points ``(N, 2)`` to the nearest primitive minus the robot
-        radius; negative inside a solid region or outside ``bounds``."""
+        """Distance ``(N,)`` m from points ``(N, 2)`` to the nearest primitive minus the robot radius.
+
+        Negative inside a solid region or outside ``bounds``.
+        """
         xy = np.asarray(q, dtype=np.float64)
         d = np.full(len(xy), np.inf)
         for chunk in range(0, len(xy), 4096):
@@ -285,8 +301,11 @@ class DiscWorld:
 
 @dataclass
 class PointChecker:
-    """Any configuration space (an arm's joints): ``is_free(q (N, D)) -> (N,) bool`` within
-    ``bounds (D, 2)``, segments sampled every ``step`` (rad for joints)."""
+    """Any configuration space (an arm's joints).
+
+    ``is_free(q (N, D)) -> (N,) bool`` within ``bounds (D, 2)``, segments sampled every ``step``
+    (rad for joints).
+    """
 
     is_free: Callable[[np.ndarray], np.ndarray]
     bounds: np.ndarray

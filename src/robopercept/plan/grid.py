@@ -1,6 +1,8 @@
-"""Shortest paths on a grid: A* and Dijkstra, 8-connected without corner cutting, on a
-:class:`~robopercept.plan.checkers.PlanningGrid` (the occupancy map inflated by the robot
-radius), with an optional per-cell cost such as :func:`clearance_cost`.
+"""Shortest paths on a grid.
+
+A* and Dijkstra, 8-connected without corner cutting, on a
+:class:`~robopercept.plan.checkers.PlanningGrid` (the occupancy map inflated by the robot radius),
+with an optional per-cell cost such as :func:`clearance_cost`.
 
 A step to a neighbour costs its length (``resolution`` or ``sqrt(2) * resolution`` m) times
 ``1 + cost[cell entered]``; the octile-distance heuristic is then admissible and consistent, so
@@ -31,9 +33,12 @@ _SQRT2 = float(np.sqrt(2.0))
 
 @dataclass
 class GridPath:
-    """A path through grid cells: ``rc (K, 2)`` cells from start to goal, ``xy (K, 2)`` their
-    centres (the first and last replaced by the exact start and goal), ``length`` m, ``cost``
-    (the searched cost, = length without a cost map), ``expanded`` cells, ``seconds``."""
+    """A path through grid cells.
+
+    ``rc (K, 2)`` cells from start to goal, ``xy (K, 2)`` their centres (the first and last
+    replaced by the exact start and goal), ``length`` m, ``cost`` (the searched cost, = length
+    without a cost map), ``expanded`` cells, ``seconds``.
+    """
 
     status: Status
     rc: np.ndarray
@@ -47,12 +52,16 @@ class GridPath:
 
     @property
     def ok(self) -> bool:
+        """True when the status is ``ok``."""
         return self.status == Status.OK
 
 
 def clearance_cost(grid: PlanningGrid, *, weight: float = 1.0, scale: float = 0.5) -> np.ndarray:
-    """Per-cell cost ``(H, W)`` ``weight * exp(-(distance - robot_radius) / scale)``: paths keep
-    away from obstacles where room allows (ROS costmap-style inflation decay; ``scale`` m)."""
+    """Per-cell cost ``(H, W)`` ``weight * exp(-(distance - robot_radius) / scale)``.
+
+    Paths keep away from obstacles where room allows (ROS costmap-style inflation decay;
+    ``scale`` m).
+    """
     w = check_positive(weight, "weight", strict=False)
     s = check_positive(scale, "scale")
     slack = np.maximum(grid.distance - grid.robot_radius, 0.0)
@@ -60,8 +69,11 @@ def clearance_cost(grid: PlanningGrid, *, weight: float = 1.0, scale: float = 0.
 
 
 def _search(free, cost, has_cost, wp, start, goal, use_h, res, cut_corners):
-    """A* over a grid padded with one blocked cell on every side, flattened row-major with
-    padded width ``wp``: no bounds checks; neighbours are fixed index offsets."""
+    """A* over a grid padded with one blocked cell on every side.
+
+    Flattened row-major with padded width ``wp``: no bounds checks; neighbours are fixed index
+    offsets.
+    """
     n = free.shape[0]
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int32)

@@ -29,8 +29,11 @@ __all__ = ["PLANNERS", "SampledPath", "rrt", "rrt_connect", "rrt_star"]
 
 @dataclass
 class SampledPath:
-    """``path (K, D)`` from start to goal (empty unless ``ok``), its ``length``, the tree(s)
-    grown (``nodes (N, D)``, ``parent (N,)``; -1 marks a root), ``iterations`` and ``seconds``."""
+    """A sampling planner's result.
+
+    ``path (K, D)`` from start to goal (empty unless ``ok``), its ``length``, the tree(s) grown
+    (``nodes (N, D)``, ``parent (N,)``; -1 marks a root), ``iterations`` and ``seconds``.
+    """
 
     status: Status
     path: np.ndarray
@@ -45,6 +48,7 @@ class SampledPath:
 
     @property
     def ok(self) -> bool:
+        """True when the status is ``ok``."""
         return self.status == Status.OK
 
 
@@ -141,9 +145,13 @@ def rrt(
     max_iterations: int | None = None,
     seed: int | np.random.Generator = 0,
 ) -> SampledPath:
-    """Basic RRT (LaValle 1998): grow one tree from ``start`` in steps of ``step`` (default 5 %
-    of the bounds' diagonal), sampling the goal with probability ``goal_bias``; stops when the
-    goal connects. Status ``unreachable`` after ``max_nodes`` nodes or ``max_iterations``."""
+    """Basic RRT (LaValle 1998).
+
+    Grow one tree from ``start`` in steps of ``step`` (default 5 % of the bounds' diagonal),
+    sampling the goal with probability ``goal_bias``; stops when the goal connects.
+
+    Status ``unreachable`` after ``max_nodes`` nodes or ``max_iterations``.
+    """
     t0 = time.perf_counter()
     s, g, step, reason = _setup(checker, start, goal, step)
     if reason:
@@ -187,8 +195,11 @@ def rrt(
 def _extend_along(
     checker: CollisionChecker, tree: _Tree, i: int, target: np.ndarray, step: float
 ) -> tuple[int, bool]:
-    """Grow ``tree`` from node ``i`` straight toward ``target`` in steps of ``step`` until it
-    arrives or the next step collides; returns the last node and whether it arrived."""
+    """Grow ``tree`` from node ``i`` straight toward ``target`` in steps of ``step``.
+
+    Stops when it arrives or the next step collides; returns the last node and whether it
+    arrived.
+    """
     a = tree.x[i]
     d = target - a
     dist = float(np.linalg.norm(d))
@@ -218,8 +229,11 @@ def rrt_connect(
     max_iterations: int | None = None,
     seed: int | np.random.Generator = 0,
 ) -> SampledPath:
-    """RRT-Connect: a tree from each end; one extends a step toward a random sample, the other
-    then grows straight toward that new node until it arrives (connected) or collides."""
+    """RRT-Connect: a tree from each end.
+
+    One extends a step toward a random sample, the other then grows straight toward that new
+    node until it arrives (connected) or collides.
+    """
     t0 = time.perf_counter()
     s, g, step, reason = _setup(checker, start, goal, step)
     if reason:
@@ -294,10 +308,14 @@ def rrt_star(
     rewire_factor: float = 1.1,
     seed: int | np.random.Generator = 0,
 ) -> SampledPath:
-    """RRT*: each new node takes the cheapest collision-free parent among its neighbours and
-    rewires them through itself when that is shorter; runs until ``max_nodes`` (anytime) and
-    returns the best path to the goal found. ``meta["first_length"]`` is the first solution's
-    length, ``meta["first_iteration"]`` when it was found."""
+    """RRT* (anytime): runs until ``max_nodes`` and returns the best path to the goal found.
+
+    Each new node takes the cheapest collision-free parent among its neighbours and rewires
+    them through itself when that is shorter.
+
+    ``meta["first_length"]`` is the first solution's length, ``meta["first_iteration"]`` when it
+    was found.
+    """
     t0 = time.perf_counter()
     s, g, step, reason = _setup(checker, start, goal, step)
     if reason:

@@ -1,5 +1,7 @@
-"""Path post-processing for 2-D paths: line-of-sight shortcutting, then corner rounding with
-circular arcs into a curvature-bounded path, every piece re-checked against the checker.
+"""Path post-processing for 2-D paths.
+
+Line-of-sight shortcutting, then corner rounding with circular arcs into a curvature-bounded path,
+every piece re-checked against the checker.
 
 Shortcutting never brings the path closer to obstacles than the input path was locally (capped
 at ``margin`` m of slack), so a clearance-aware A* path stays clear after it. Each corner of
@@ -29,9 +31,12 @@ def path_length(xy: np.ndarray) -> float:
 
 
 def shortcut(checker: CollisionChecker, path: np.ndarray, *, margin: float = 0.0) -> np.ndarray:
-    """Greedy line-of-sight shortcutting of a path ``(K, D)``: from each kept vertex, jump to
-    the farthest later vertex whose straight connection keeps clearance >= ``min(margin,
-    smallest clearance of the skipped part of the input)``. Returns the kept vertices ``(J, D)``.
+    """Greedy line-of-sight shortcutting of a path ``(K, D)``.
+
+    From each kept vertex, jump to the farthest later vertex whose straight connection keeps
+    clearance >= ``min(margin, smallest clearance of the skipped part of the input)``.
+
+    Returns the kept vertices ``(J, D)``.
     """
     p = np.asarray(path, dtype=np.float64)
     if p.ndim != 2 or len(p) == 0:
@@ -63,9 +68,11 @@ def shortcut(checker: CollisionChecker, path: np.ndarray, *, margin: float = 0.0
 
 @dataclass
 class SmoothPath:
-    """A dense 2-D path ``xy (K, 2)`` m with ``heading (K,)`` rad and signed ``curvature (K,)``
-    1/m; ``radius (C,)`` m of each rounded corner of ``vertices (C + 2, 2)`` (0 = left sharp);
-    status ``ok`` when every corner has radius >= the minimum turn radius, else ``questionable``.
+    """A dense, curvature-bounded 2-D path.
+
+    ``xy (K, 2)`` m with ``heading (K,)`` rad and signed ``curvature (K,)`` 1/m; ``radius (C,)``
+    m of each rounded corner of ``vertices (C + 2, 2)`` (0 = left sharp); status ``ok`` when
+    every corner has radius >= the minimum turn radius, else ``questionable``.
     """
 
     status: Status
@@ -79,6 +86,7 @@ class SmoothPath:
 
     @property
     def ok(self) -> bool:
+        """True when the status is ``ok``."""
         return self.status == Status.OK
 
 
@@ -105,8 +113,10 @@ def smooth_path(
     max_radius: float = 2.0,
     step: float = 0.05,
 ) -> SmoothPath:
-    """Round the corners of a collision-free polyline ``vertices (K, 2)`` (e.g. from
-    :func:`shortcut`) into arcs; return the path sampled every ``step`` m."""
+    """Round the corners of a collision-free polyline ``vertices (K, 2)`` into arcs.
+
+    The input is typically :func:`shortcut`'s output; returns the path sampled every ``step`` m.
+    """
     v = as_points(vertices, "vertices", 2)
     if len(v) < 2:
         raise InvalidInputError(f"vertices: need at least 2 points, got {len(v)}")

@@ -1,6 +1,7 @@
-"""Joint-space trajectories between waypoints: synchronised trapezoidal velocity profiles and
-quintic polynomials (zero velocity and acceleration at both ends), each timed so that every
-joint respects its velocity and acceleration limits.
+"""Joint-space trajectories between waypoints.
+
+Synchronised trapezoidal velocity profiles and quintic polynomials (zero velocity and acceleration
+at both ends), each timed so that every joint respects its velocity and acceleration limits.
 """
 
 from __future__ import annotations
@@ -18,8 +19,11 @@ __all__ = ["JointTrajectory", "quintic", "trapezoidal"]
 
 @dataclass
 class JointTrajectory:
-    """Samples ``t (T,)`` s of positions ``q (T, n)`` rad, velocities ``qd`` rad/s and
-    accelerations ``qdd`` rad/s^2 through the waypoints (``segment_end (S,)`` s per leg)."""
+    """A sampled joint trajectory through waypoints.
+
+    Times ``t (T,)`` s, positions ``q (T, n)`` rad, velocities ``qd`` rad/s, accelerations
+    ``qdd`` rad/s^2, and ``segment_end (S,)`` s, when each leg ends.
+    """
 
     t: np.ndarray
     q: np.ndarray
@@ -29,6 +33,7 @@ class JointTrajectory:
 
     @property
     def duration(self) -> float:
+        """Total time s."""
         return float(self.t[-1])
 
 
@@ -65,9 +70,13 @@ def _stitch(legs: list[tuple[float, object]], w: np.ndarray, dt: float) -> Joint
 def trapezoidal(
     waypoints: object, *, v_max: object = 1.0, a_max: object = 2.0, dt: float = 0.01
 ) -> JointTrajectory:
-    """Stop-at-each-waypoint trapezoidal profiles, synchronised: per leg all joints follow one
-    minimum-time profile of the path fraction, limited by the tightest joint (triangular when
-    the leg is too short to reach cruise speed). Limits ``(n,)`` or scalars, rad/s, rad/s^2."""
+    """Stop-at-each-waypoint trapezoidal profiles, synchronised.
+
+    Per leg all joints follow one minimum-time profile of the path fraction, limited by the
+    tightest joint (triangular when the leg is too short to reach cruise speed).
+
+    Limits ``(n,)`` or scalars, rad/s, rad/s^2.
+    """
     w, v, a, dt = _inputs(waypoints, v_max, a_max, dt)
     legs = []
     for q0, q1 in itertools.pairwise(w):
@@ -118,9 +127,11 @@ def trapezoidal(
 def quintic(
     waypoints: object, *, v_max: object = 1.0, a_max: object = 2.0, dt: float = 0.01
 ) -> JointTrajectory:
-    """Rest-to-rest quintic legs ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``; each leg lasts
-    the shortest time at which every joint stays within ``v_max`` (peak ``1.875 d / T``) and
-    ``a_max`` (peak ``5.7735 d / T^2``)."""
+    """Rest-to-rest quintic legs ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``.
+
+    Each leg lasts the shortest time at which every joint stays within ``v_max`` (peak ``1.875 d
+    / T``) and ``a_max`` (peak ``5.7735 d / T^2``).
+    """
     w, v, a, dt = _inputs(waypoints, v_max, a_max, dt)
     legs = []
     for q0, q1 in itertools.pairwise(w):
