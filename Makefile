@@ -20,6 +20,8 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/plan/sampling.py \
 	src/robopercept/plan/arm.py \
 	src/robopercept/plan/trajectory.py \
+	src/robopercept/plan/tour.py \
+	src/robopercept/plan/follow.py \
 	src/robopercept/track/scores.py \
 	src/robopercept/io/video.py \
 	src/robopercept/types/boxes.py \

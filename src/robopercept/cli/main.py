@@ -870,6 +870,76 @@ def localize_cmd(
     _echo_done(out, res.report_path, quiet)
 
 
+@cli.command(name="shop")
+@click.argument("world", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--list",
+    "items",
+    default=None,
+    metavar="ITEMS",
+    help="Comma-separated products to collect (red, green, ..., red-2); default every product.",
+)
+@click.option(
+    "--planner",
+    type=click.Choice(["astar", "rrt", "rrt-connect", "rrtstar"]),
+    default="astar",
+    show_default=True,
+    help="Base path planner (smoothed: shortcutting + arcs).",
+)
+@click.option(
+    "--mapping",
+    type=click.Choice(["given"]),
+    default="given",
+    show_default=True,
+    help="Mapping tier: the world's map is given (exploration is not built yet).",
+)
+@click.option(
+    "--grasp-tolerance",
+    default=0.05,
+    show_default=True,
+    type=Number(float, 0.001, 1.0),
+    help="A grasp counts when the tool ends this close to the true grasp point (m).",
+)
+@run_options("out/shop")
+def shop_cmd(
+    world: Path | None,
+    items: str | None,
+    planner: str,
+    mapping: str,
+    grasp_tolerance: float,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """The course's grocery-shopper robot, closed loop in a simulated store: tour order, A* or
+    RRT paths, pure pursuit, MCL from odometry + laser, arm IK and joint-space RRT around the
+    shelves. WORLD: default the packaged store (11 products)."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.shop import run_shop
+
+    with progress_bar(quiet) as update:
+        res = run_shop(
+            world,
+            out=out,
+            seed=seed,
+            progress=update,
+            items=items,
+            planner=planner,
+            grasp_tolerance=grasp_tolerance,
+        )
+    if not quiet:
+        for k in (
+            "items_collected",
+            "items_requested",
+            "base_collisions",
+            "arm_collisions",
+            "localization_ate_m",
+            "arm_reach_error_max_m",
+        ):
+            click.echo(f"  {k}: {res.metrics[k]:.4g}")
+    _echo_done(out, res.report_path, quiet)
+
+
 #: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
 #: ``--help`` does not import the pipelines)
 _SWEEPABLE = (
@@ -882,6 +952,7 @@ _SWEEPABLE = (
     "force",
     "map",
     "localize",
+    "shop",
 )
 
 

@@ -12,6 +12,7 @@ from robopercept.pipelines.force import run_force
 from robopercept.pipelines.localization import run_localization
 from robopercept.pipelines.mapping import run_mapping
 from robopercept.pipelines.ranging import run_ranging
+from robopercept.pipelines.shop import run_shop
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.slam import run_slam_pipeline
 from robopercept.pipelines.tracking import run_tracking
@@ -31,6 +32,7 @@ PIPELINES = (
     "force",
     "map",
     "localize",
+    "shop",
 )
 
 
@@ -125,6 +127,13 @@ def run_demo(
             runs["map"].out / "sim", out=out / "localize", seed=seed, progress=progress
         ),
         lambda k: k in ("position_rmse_m", "heading_rmse_deg", "nees_median", "particles_mean"),
+    )
+    keep(
+        "shop",
+        run_shop(out=out / "shop", seed=seed, progress=progress),
+        lambda k: (
+            k in ("items_collected", "base_collisions", "arm_collisions", "localization_ate_m")
+        ),
     )
     meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}

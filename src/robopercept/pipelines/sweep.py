@@ -31,6 +31,7 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "force": ("force", "run_force"),
     "map": ("mapping", "run_mapping"),
     "localize": ("localization", "run_localization"),
+    "shop": ("shop", "run_shop"),
 }
 
 #: metrics shown first in the report's plot (the headline of each pipeline)

@@ -31,7 +31,14 @@ from robopercept.slam.scan_matching import (
 )
 from robopercept.types import GridMap
 
-__all__ = ["SENSOR_MODELS", "BeamModel", "GridMclResult", "LikelihoodFieldModel", "grid_mcl"]
+__all__ = [
+    "SENSOR_MODELS",
+    "BeamModel",
+    "GridMcl",
+    "GridMclResult",
+    "LikelihoodFieldModel",
+    "grid_mcl",
+]
 
 
 class _GridSensorModel:
@@ -380,7 +387,6 @@ def grid_mcl(
         ]
     temper = 1.0 if temper is None else float(temper)
     lw = np.zeros(len(states))
-    a1, a2, a3, a4 = alphas
     odo = log.odom_poses
     sel = np.linspace(0, log.ranges.shape[1] - 1, beams).astype(int)
     w_slow = w_fast = 0.0
@@ -405,17 +411,7 @@ def grid_mcl(
         if i == 0 and glob and refine_start:
             states = _climb(states, grid, log, i)
         if i > 0 and moved:
-            # sample_motion_model_odometry
-            rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
-            rot2 = float(wrap_angle(d[2] - rot1))
-            m = len(states)
-            r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)
-            tr = trans + rng.normal(0, np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2)), m)
-            r2 = rot2 + rng.normal(0, np.sqrt(a1 * rot2**2 + a2 * trans**2), m)
-            h = states[:, 2] + r1
-            states = np.column_stack(
-                [states[:, 0] + tr * np.cos(h), states[:, 1] + tr * np.sin(h), wrap_angle(h + r2)]
-            )
+            states = _sample_motion(states, d, trans, alphas, rng)
             last = i
             ll, used = sensor.loglik(states, log.ranges[i, sel].astype(float), log.angles[sel])
             if used >= 5:
@@ -427,21 +423,10 @@ def grid_mcl(
                 lw -= lw.max()
                 w = np.exp(lw)
                 w /= w.sum()
-                target = (
-                    _kld_count(states, 0.5, np.radians(10), 0.05, 2.326, n_particles, max_particles)
-                    if kld
-                    else len(states)
+                inject = max(0.0, 1.0 - w_fast / w_slow) if augmented and w_slow > 0 else None
+                states, lw = _resample(
+                    states, lw, w, kld, n_particles, max_particles, inject, max_inject, sensor, rng
                 )
-                if 1.0 / np.sum(w**2) < 0.5 * len(states) or target != len(states):
-                    u = (rng.random() + np.arange(target)) / target
-                    idx = np.minimum(np.searchsorted(np.cumsum(w), u), len(w) - 1)
-                    states = states[idx]
-                    if augmented and w_slow > 0:
-                        p_inject = max(0.0, 1.0 - w_fast / w_slow)
-                        k = rng.random(target) < min(p_inject, max_inject)
-                        if k.any():
-                            states[k] = sensor.uniform(int(k.sum()), rng)
-                    lw = np.zeros(len(states))
         # the estimate: weighted mean (circular for theta) and covariance
         if moved or i == 0:
             est, cov = _estimate(states, lw)
@@ -460,6 +445,173 @@ def grid_mcl(
         seconds=time.perf_counter() - t_start,
         matched_increments=n_matched,
     )
+
+
+class GridMcl:
+    """Online MCL on an occupancy grid, one step at a time (a robot's control loop).
+
+    The same filter as :func:`grid_mcl` (odometry motion model, likelihood field with beam
+    skipping, KLD-sampling, low-variance resampling), driven by the caller: :meth:`predict`
+    with each odometry increment, :meth:`update` with a scan (``beams`` of it, evenly
+    spread), :meth:`estimate` for the pose.
+    ``initial (3,)`` m, m, rad with spread ``initial_sd`` (m, rad); ``max_range`` m.
+    """
+
+    def __init__(
+        self,
+        grid: GridMap,
+        *,
+        initial: np.ndarray,
+        max_range: float,
+        initial_sd: tuple[float, float] = (0.2, 0.1),
+        n_particles: int = 500,
+        max_particles: int = 5000,
+        kld: bool = True,
+        alphas: tuple[float, float, float, float] = (0.05, 0.01, 0.02, 0.05),
+        sigma_hit: float = 0.1,
+        beam_skip: tuple[float, float] | None = (0.5, 0.3),
+        temper: float = 1.0,
+        beams: int = 30,
+        seed: int | np.random.Generator = 0,
+    ) -> None:
+        x0 = np.asarray(initial, float)
+        if x0.shape != (3,) or not np.all(np.isfinite(x0)):
+            raise InvalidInputError(f"initial must be a finite (3,) pose, got {initial!r}")
+        if not 1 <= n_particles <= max_particles <= 10**6:
+            raise InvalidInputError(
+                f"need 1 <= n_particles <= max_particles <= 1e6, got {n_particles}, {max_particles}"
+            )
+        self.rng = make_rng(seed)
+        self.sensor = LikelihoodFieldModel(
+            grid, max_range=max_range, sigma_hit=sigma_hit, beam_skip=beam_skip
+        )
+        sd = np.array([initial_sd[0], initial_sd[0], initial_sd[1]])
+        self.states = x0 + self.rng.normal(0, 1, (n_particles, 3)) * sd
+        self.lw = np.zeros(n_particles)
+        self.alphas = alphas
+        self.kld, self.n_particles, self.max_particles = kld, n_particles, max_particles
+        self.temper = float(temper)
+        self.beams = int(beams)
+        self.updates = 0
+        self.pending = np.zeros(3)
+
+    def predict(self, d: np.ndarray) -> None:
+        """Add the odometry increment ``d (3,)`` (robot frame) to the motion since the last update.
+
+        The particles move (with noise) at the next :meth:`update`.
+
+        Sampling tiny increments one by one would blow up the odometry model's rotation noise
+        (the direction of a 2 mm creep is arbitrary), so motion is applied in update-sized
+        pieces, as AMCL does.
+        """
+        self.pending = compose(self.pending, np.asarray(d, float))
+
+    @property
+    def moved(self) -> float:
+        """Odometric motion since the last update: translation m + rotation rad."""
+        return float(np.hypot(self.pending[0], self.pending[1]) + abs(self.pending[2]))
+
+    def update(self, ranges: np.ndarray, angles: np.ndarray) -> Status:
+        """Weight by one scan (``ranges``, ``angles`` (B,) m, rad, laser frame) and resample.
+
+        Returns ``skipped_nonfinite`` (nothing changed) when fewer than 5 beams are usable.
+        """
+        d = self.pending
+        if np.any(d != 0):
+            self.states = _sample_motion(
+                self.states, d, float(np.hypot(d[0], d[1])), self.alphas, self.rng
+            )
+            self.pending = np.zeros(3)
+        ranges, angles = np.asarray(ranges, float), np.asarray(angles, float)
+        if len(ranges) > self.beams:  # evenly spread beams: neighbours are not independent
+            sel = np.linspace(0, len(ranges) - 1, self.beams).astype(int)
+            ranges, angles = ranges[sel], angles[sel]
+        ll, used = self.sensor.loglik(self.states, ranges, angles)
+        if used < 5:
+            return Status.SKIPPED_NONFINITE
+        self.lw = self.lw + self.temper * ll
+        self.lw -= self.lw.max()
+        w = np.exp(self.lw)
+        w /= w.sum()
+        self.states, self.lw = _resample(
+            self.states,
+            self.lw,
+            w,
+            self.kld,
+            self.n_particles,
+            self.max_particles,
+            None,
+            0.0,
+            self.sensor,
+            self.rng,
+        )
+        self.updates += 1
+        return Status.OK
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pose ``(3,)`` and covariance ``(3, 3)`` of the dominant mode.
+
+        The pose is moved by the odometry since the last update.
+        """
+        est, cov = _estimate(self.states, self.lw)
+        return compose(est, self.pending), cov
+
+
+def _sample_motion(
+    states: np.ndarray,
+    d: np.ndarray,
+    trans: float,
+    alphas: tuple[float, float, float, float],
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """sample_motion_model_odometry for the relative increment ``d (3,)`` (Thrun et al.)."""
+    a1, a2, a3, a4 = alphas
+    # below 1 cm the direction of travel is noise (a turn on the spot creeps): rotation only,
+    # as AMCL does; otherwise rot1 could be anything up to pi and its noise with it
+    rot1 = float(np.arctan2(d[1], d[0])) if trans > 0.01 else 0.0
+    rot2 = float(wrap_angle(d[2] - rot1))
+    m = len(states)
+    r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)
+    tr = trans + rng.normal(0, np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2)), m)
+    r2 = rot2 + rng.normal(0, np.sqrt(a1 * rot2**2 + a2 * trans**2), m)
+    h = states[:, 2] + r1
+    return np.column_stack(
+        [states[:, 0] + tr * np.cos(h), states[:, 1] + tr * np.sin(h), wrap_angle(h + r2)]
+    )
+
+
+def _resample(
+    states: np.ndarray,
+    lw: np.ndarray,
+    w: np.ndarray,
+    kld: bool,
+    n_particles: int,
+    max_particles: int,
+    inject: float | None,
+    max_inject: float,
+    sensor: _GridSensorModel,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Low-variance resampling to the KLD count when the ESS drops below half.
+
+    Also when the count changes; with ``inject`` (augmented MCL) that fraction, capped, is
+    replaced by uniform particles.
+    """
+    target = (
+        _kld_count(states, 0.5, np.radians(10), 0.05, 2.326, n_particles, max_particles)
+        if kld
+        else len(states)
+    )
+    if 1.0 / np.sum(w**2) < 0.5 * len(states) or target != len(states):
+        u = (rng.random() + np.arange(target)) / target
+        idx = np.minimum(np.searchsorted(np.cumsum(w), u), len(w) - 1)
+        states = states[idx]
+        if inject is not None:
+            k = rng.random(target) < min(inject, max_inject)
+            if k.any():
+                states[k] = sensor.uniform(int(k.sum()), rng)
+        lw = np.zeros(len(states))
+    return states, lw
 
 
 class _MapMatcher:
