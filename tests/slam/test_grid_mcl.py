@@ -11,7 +11,8 @@ from robopercept.errors import InvalidInputError
 from robopercept.geometry.se2 import SE2
 from robopercept.io.carmen import match_scans, read_carmen
 from robopercept.mapping.occupancy import occupancy_grid
-from robopercept.slam.grid_mcl import BeamModel, grid_mcl
+from robopercept.slam.grid_mcl import BeamModel, GridMcl, grid_mcl
+from robopercept.slam.scan_matching import compose, relative
 from robopercept.types import GridMap
 
 
@@ -122,3 +123,33 @@ def test_beam_model_likelihood_peaks_at_the_true_pose() -> None:
     assert used == 31 and int(np.argmax(ll)) == 0
     with pytest.raises(InvalidInputError):
         BeamModel(grid, weights=(0.5, 0.5, 0.5, 0.5))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_online_filter_tracks_the_intel_log_step_by_step(intel, seed) -> None:
+    """GridMcl (the control-loop form): each scan's odometry increment fed as it comes, an
+    update after every 5 cm / 0.05 rad; scored like grid_mcl's tracking test."""
+    raw, cor, grid, idx = intel
+    s0, n = int(idx[0]), 2000
+    f = GridMcl(grid, initial=cor.laser_poses[0], max_range=30.0, n_particles=1000, seed=seed)
+    est = np.zeros((n, 3))
+    est[0] = f.estimate()[0]
+    for i in range(1, n):
+        f.predict(relative(raw.odom_poses[s0 + i - 1], raw.odom_poses[s0 + i]))
+        if f.moved > 0.05:
+            f.update(raw.ranges[s0 + i], raw.angles)
+        est[i] = f.estimate()[0]
+    m = (idx >= s0) & (idx < s0 + n)
+    err = np.hypot(*(est[idx[m] - s0, :2] - cor.laser_poses[m, :2]).T)
+    t = raw.stamps[idx[m]] - raw.stamps[s0]
+    assert np.sqrt(np.mean(err[t >= 10] ** 2)) <= 0.10 and err.max() < 1.0
+    assert f.updates > 300
+    # tiny increments accumulate exactly: ten 1 cm / 0.01 rad steps are one composed motion
+    g = GridMcl(grid, initial=cor.laser_poses[0], max_range=30.0, seed=0)
+    total = np.zeros(3)
+    for _ in range(10):
+        g.predict([0.01, 0.0, 0.01])
+        total = compose(total, np.array([0.01, 0.0, 0.01]))
+    assert np.allclose(g.pending, total) and g.moved == pytest.approx(np.hypot(*total[:2]) + 0.1)
+    with pytest.raises(InvalidInputError, match="initial"):
+        GridMcl(grid, initial=[0.0, np.nan, 0.0], max_range=30.0)
