@@ -291,10 +291,11 @@ def _arm_reach(
         return _arm_free(arm, est_boxes, est_pose, q)
 
     checker = PointChecker(free_est, arm.limits, step=0.04)
-    pre = arm.ik(_grasp_target(grasp, est_pose, 0.12), q0=_Q_HOME, seed=seed)
+    # one target, so restarts are cheap: 30 random ones before calling a pose out of reach
+    pre = arm.ik(_grasp_target(grasp, est_pose, 0.12), q0=_Q_HOME, restarts=30, seed=seed)
     if not pre.ok[0]:
         return "arm: pre-grasp pose out of reach", np.nan, time.perf_counter() - t0, 0.0, 0
-    final = arm.ik(_grasp_target(grasp, est_pose, 0.0), q0=pre.q, seed=seed)
+    final = arm.ik(_grasp_target(grasp, est_pose, 0.0), q0=pre.q, restarts=30, seed=seed)
     if not final.ok[0]:
         return "arm: grasp pose out of reach", np.nan, time.perf_counter() - t0, 0.0, 0
     go = rrt_connect(checker, _Q_HOME, pre.q, step=0.3, seed=seed, max_nodes=4000)

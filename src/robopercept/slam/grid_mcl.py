@@ -519,7 +519,7 @@ class GridMcl:
         d = self.pending
         if np.any(d != 0):
             self.states = _sample_motion(
-                self.states, d, float(np.hypot(d[0], d[1])), self.alphas, self.rng
+                self.states, d, float(np.hypot(d[0], d[1])), self.alphas, self.rng, creep=0.01
             )
             self.pending = np.zeros(3)
         ranges, angles = np.asarray(ranges, float), np.asarray(angles, float)
@@ -563,17 +563,20 @@ def _sample_motion(
     trans: float,
     alphas: tuple[float, float, float, float],
     rng: np.random.Generator,
+    creep: float = 0.0,
 ) -> np.ndarray:
     """sample_motion_model_odometry for the relative increment ``d (3,)`` (Thrun et al.)."""
     a1, a2, a3, a4 = alphas
-    # below 1 cm the direction of travel is noise (a turn on the spot creeps): rotation only,
-    # as AMCL does; otherwise rot1 could be anything up to pi and its noise with it
-    rot1 = float(np.arctan2(d[1], d[0])) if trans > 0.01 else 0.0
+    rot1 = float(np.arctan2(d[1], d[0])) if trans > 1e-3 else 0.0
     rot2 = float(wrap_angle(d[2] - rot1))
+    # the noise of rot1 / rot2; below ``creep`` m the direction of travel is itself noise (a
+    # turn on the spot creeps a few mm any way), so the rotation noise follows the heading
+    # change alone instead of an arbitrary rot1 of up to pi
+    n1, n2 = (0.0, abs(float(d[2]))) if trans < creep else (rot1, rot2)
     m = len(states)
-    r1 = rot1 + rng.normal(0, np.sqrt(a1 * rot1**2 + a2 * trans**2), m)
-    tr = trans + rng.normal(0, np.sqrt(a3 * trans**2 + a4 * (rot1**2 + rot2**2)), m)
-    r2 = rot2 + rng.normal(0, np.sqrt(a1 * rot2**2 + a2 * trans**2), m)
+    r1 = rot1 + rng.normal(0, np.sqrt(a1 * n1**2 + a2 * trans**2), m)
+    tr = trans + rng.normal(0, np.sqrt(a3 * trans**2 + a4 * (n1**2 + n2**2)), m)
+    r2 = rot2 + rng.normal(0, np.sqrt(a1 * n2**2 + a2 * trans**2), m)
     h = states[:, 2] + r1
     return np.column_stack(
         [states[:, 0] + tr * np.cos(h), states[:, 1] + tr * np.sin(h), wrap_angle(h + r2)]
