@@ -10,8 +10,7 @@ from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.geometry import SE2
-from robopercept.plan import DiscWorld, PlanningGrid, astar, clearance_cost, dijkstra
-from robopercept.sim.world import load_scenario
+from robopercept.plan import PlanningGrid, astar, clearance_cost, dijkstra
 
 
 def _graph_cost(grid: PlanningGrid, cost: np.ndarray, s_rc, g_rc) -> float:
@@ -82,22 +81,12 @@ def test_plain_python_search_equals_compiled():
     assert a.expanded == b.expanded
 
 
-@pytest.fixture(scope="module")
-def store():
-    world = load_scenario("store")
-    segs, _, _ = world.obstacles()
-    truth = DiscWorld(
-        segs, world.circles()[0], world.extent(), robot_radius=0.25, inside=world.inside_solid
-    )
-    return world, PlanningGrid.from_gridmap(world.occupancy(0.05), robot_radius=0.25), truth
-
-
 @pytest.mark.parametrize(
     ("start", "goal"),
     [((1.0, 1.0), (10.5, 8.5)), ((11.0, 3.2), (1.0, 5.8)), ((6.5, 1.0), (5.5, 8.6))],
 )
 def test_store_paths_keep_the_robot_clear_of_true_geometry(store, start, goal):
-    _, grid, truth = store
+    grid, truth = store
     for cost in (None, clearance_cost(grid, weight=1.0, scale=0.3)):
         p = astar(grid, start, goal, cost=cost)
         assert p.ok, p.reason
@@ -111,7 +100,7 @@ def test_store_paths_keep_the_robot_clear_of_true_geometry(store, start, goal):
 
 
 def test_clearance_cost_keeps_away_from_shelves(store):
-    _, grid, truth = store
+    grid, truth = store
     plain = astar(grid, (1.0, 1.0), (10.5, 8.5))
     kept = astar(grid, (1.0, 1.0), (10.5, 8.5), cost=clearance_cost(grid, weight=2.0, scale=0.3))
     assert np.median(truth.clearance(kept.xy)) > np.median(truth.clearance(plain.xy)) + 0.1
@@ -119,7 +108,7 @@ def test_clearance_cost_keeps_away_from_shelves(store):
 
 
 def test_blocked_and_unreachable_are_statuses_not_errors(store):
-    _, grid, _ = store
+    grid, _ = store
     inside_shelf = astar(grid, (6.0, 2.0), (1.0, 1.0))
     assert inside_shelf.status == Status.BLOCKED and "start" in inside_shelf.reason
     off_map = astar(grid, (1.0, 1.0), (50.0, 1.0))
@@ -137,20 +126,6 @@ def test_blocked_and_unreachable_are_statuses_not_errors(store):
         astar(walled, (np.nan, 0.5), (0.6, 0.5))
     with pytest.raises(InvalidInputError, match="bool"):
         PlanningGrid(np.zeros((4, 4)), 0.1, SE2())
-
-
-@pytest.fixture(scope="module")
-def intel():
-    from tests.conftest import need_dataset
-
-    from robopercept.io.carmen import read_carmen
-    from robopercept.mapping.occupancy import occupancy_grid
-
-    log = read_carmen(need_dataset("laser_logs") / "intel-corrected.log.gz")
-    gm = occupancy_grid(
-        log.laser_poses, log.ranges, log.angles, max_range=log.max_range, resolution=0.1
-    )
-    return PlanningGrid.from_gridmap(gm, robot_radius=0.2), log.laser_poses[:, :2]
 
 
 @pytest.mark.realdata

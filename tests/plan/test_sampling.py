@@ -10,24 +10,12 @@ import pytest
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
-from robopercept.plan import DiscWorld, PlanningGrid, PointChecker, astar, segments_free
+from robopercept.plan import PointChecker, astar, segments_free
 from robopercept.plan.arm import panda_arm
 from robopercept.plan.sampling import rrt, rrt_connect, rrt_star
 from robopercept.plan.smoothing import path_length, shortcut, smooth_path
-from robopercept.sim.world import load_scenario
 
 PAIRS = [((1.0, 1.0), (10.5, 8.5)), ((11.0, 3.2), (1.0, 5.8)), ((3.0, 3.25), (8.5, 6.0))]
-
-
-@pytest.fixture(scope="module")
-def store():
-    world = load_scenario("store")
-    segs, _, _ = world.obstacles()
-    truth = DiscWorld(
-        segs, world.circles()[0], world.extent(), robot_radius=0.25, inside=world.inside_solid
-    )
-    grid = PlanningGrid.from_gridmap(world.occupancy(0.05), robot_radius=0.25)
-    return grid, truth
 
 
 def _dense_clear(checker, path: np.ndarray) -> float:
@@ -144,18 +132,8 @@ def test_joint_space_rrt_connect_avoids_a_shelf_with_the_whole_arm():
 
 
 @pytest.mark.realdata
-def test_rrt_connect_on_the_real_intel_map_every_pair_and_seed():
-    from tests.conftest import need_dataset
-
-    from robopercept.io.carmen import read_carmen
-    from robopercept.mapping.occupancy import occupancy_grid
-
-    log = read_carmen(need_dataset("laser_logs") / "intel-corrected.log.gz")
-    gm = occupancy_grid(
-        log.laser_poses, log.ranges, log.angles, max_range=log.max_range, resolution=0.1
-    )
-    grid = PlanningGrid.from_gridmap(gm, robot_radius=0.2)
-    poses = log.laser_poses[:, :2]
+def test_rrt_connect_on_the_real_intel_map_every_pair_and_seed(intel):
+    grid, poses = intel
     rng = np.random.default_rng(1)
     for i, j in rng.choice(len(poses), size=(6, 2), replace=False):
         opt = astar(grid, poses[i], poses[j]).length

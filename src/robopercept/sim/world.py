@@ -190,12 +190,7 @@ class World:
         xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
         out = np.zeros(len(xy), dtype=bool)
         for b in self.boxes:
-            f = b.footprint()
-            inside = np.ones(len(xy), dtype=bool)
-            for k in range(4):
-                e = f[(k + 1) % 4] - f[k]
-                inside &= (e[0] * (xy[:, 1] - f[k, 1]) - e[1] * (xy[:, 0] - f[k, 0])) >= 0
-            out |= inside
+            out |= _in_footprint(b.footprint(), xy)
         if len(self.landmarks):
             d = np.linalg.norm(xy[:, None, :] - self.landmarks.xy[None], axis=2)
             out |= np.any(d <= self.landmark_radius[None], axis=1)
@@ -252,12 +247,7 @@ class World:
             proj = a + t[..., None] * ab
             d = np.linalg.norm(xy[:, None, :] - proj, axis=2).min(axis=1)
         for b in self.boxes:
-            f = b.footprint()
-            inside = np.ones(len(xy), dtype=bool)
-            for k in range(4):
-                e = f[(k + 1) % 4] - f[k]
-                inside &= (e[0] * (xy[:, 1] - f[k, 1]) - e[1] * (xy[:, 0] - f[k, 0])) >= 0
-            d = np.where(inside, -d, d)
+            d = np.where(_in_footprint(b.footprint(), xy), -d, d)
         if len(self.landmarks):
             dl = (
                 np.linalg.norm(xy[:, None, :] - self.landmarks.xy[None], axis=2)
@@ -265,6 +255,15 @@ class World:
             )
             d = np.minimum(d, dl.min(axis=1))
         return d
+
+
+def _in_footprint(f: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """True ``(N,)`` for points ``(N, 2)`` inside the counter-clockwise quadrilateral ``f (4, 2)``."""
+    inside = np.ones(len(xy), dtype=bool)
+    for k in range(4):
+        e = f[(k + 1) % 4] - f[k]
+        inside &= (e[0] * (xy[:, 1] - f[k, 1]) - e[1] * (xy[:, 0] - f[k, 0])) >= 0
+    return inside
 
 
 # ------------------------------------------------------------------------------------------------
