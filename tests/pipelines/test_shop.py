@@ -108,3 +108,13 @@ def test_an_unreachable_shelf_is_a_status_and_the_rest_is_collected(tmp_path):
     assert by_name["red"].status.startswith("unreachable") and not by_name["red"].collected
     assert by_name["green"].collected and by_name["orange"].collected
     assert run.metrics["items_collected"] == 2 and run.metrics["base_collisions"] == 0
+
+
+def test_a_users_broken_or_missing_world_file_is_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "my_store.yaml"
+    bad.write_text("name: mine\nboxes:\n  - {center: [1, 2], size: oops}\n")
+    assert main(["shop", str(bad), "--out", str(tmp_path / "a"), "--quiet"]) == 2
+    assert "my_store.yaml" in capsys.readouterr().err
+    assert main(["shop", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "b"), "--quiet"]) == 2
+    assert "nope.yaml" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from robopercept.core.atomic import atomic_write_text
+from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.core.status import Status
@@ -561,8 +561,6 @@ def _write(out, res, world, gmap, wanted, planner, seed, seconds, tol) -> Pipeli
         )
     files["items"] = atomic_write_text(out / "items.csv", "\n".join(rows) + "\n")
     figs = {"shop.png": _map_figure(gmap, res, world), "frames.png": _frames_figure(gmap, res)}
-    from robopercept.core.atomic import atomic_write_bytes
-
     for name, png in figs.items():
         files[name] = atomic_write_bytes(out / name, png)
     report = Report(
