@@ -12,6 +12,11 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/sim/products.py \
+	src/robopercept/learn/pixel_classifier.py \
+	src/robopercept/detect/products.py \
+	src/robopercept/vision/locate.py \
+	src/robopercept/pipelines/recognition.py \
 	src/robopercept/plan/__init__.py \
 	src/robopercept/plan/_compiled.py \
 	src/robopercept/plan/checkers.py \

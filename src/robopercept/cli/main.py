@@ -940,6 +940,63 @@ def shop_cmd(
     _echo_done(out, res.report_path, quiet)
 
 
+@cli.command(name="recognize")
+@click.argument("world", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--train",
+    default=20,
+    show_default=True,
+    type=Number(int, 1, 10000),
+    help="Rendered training views per lighting level.",
+)
+@click.option(
+    "--test",
+    default=40,
+    show_default=True,
+    type=Number(int, 1, 10000),
+    help="Rendered test views per lighting level (other poses).",
+)
+@click.option(
+    "--classifiers",
+    default="hsv,logreg,svm,knn,kmeans",
+    show_default=True,
+    metavar="NAMES",
+    help="Comma-separated: hsv (HSV thresholds), logreg, svm, knn, kmeans (scikit-learn).",
+)
+@run_options("out/recognize")
+def recognize_cmd(
+    world: Path | None, train: int, test: int, classifiers: str, out: Path, seed: int, quiet: bool
+) -> None:
+    """Product recognition in the store under its lighting levels (the course robot's vision
+    tier): HSV thresholds vs scikit-learn pixel classifiers, blob detection, precision/recall
+    per product, 3-D localization of each product's front face. WORLD: default the store."""
+    import numpy as np
+
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.recognition import run_recognition
+
+    with progress_bar(quiet) as update:
+        res = run_recognition(
+            world,
+            out=out,
+            seed=seed,
+            progress=update,
+            train=train,
+            test=test,
+            classifiers=classifiers,
+        )
+    if not quiet:
+        for name in res.result.classifiers:
+            lv = res.result.levels[-1]
+            cc = res.result.counts[(name, lv)]
+            click.echo(
+                f"  {name}: darkest light ({lv:g}) min precision {np.nanmin(cc.precision):.3f}, "
+                f"min recall {np.nanmin(cc.recall):.3f}"
+            )
+        click.echo(f"  located (depth) median: {res.metrics['located_depth_median_m']:.3f} m")
+    _echo_done(out, res.report_path, quiet)
+
+
 #: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
 #: ``--help`` does not import the pipelines)
 _SWEEPABLE = (
@@ -953,6 +1010,7 @@ _SWEEPABLE = (
     "map",
     "localize",
     "shop",
+    "recognize",
 )
 
 

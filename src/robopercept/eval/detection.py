@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import dataclass
+
 import numpy as np
 
 from robopercept.types.boxes import box_iou
 
-__all__ = ["assign_detections", "average_precision", "match_detections"]
+__all__ = [
+    "ClassCounts",
+    "assign_detections",
+    "average_precision",
+    "class_counts",
+    "match_detections",
+]
 
 
 def assign_detections(
@@ -95,3 +104,66 @@ def average_precision(
         "num_gt": n_gt,
         "num_det": len(s),
     }
+
+
+@dataclass(frozen=True)
+class ClassCounts:
+    """Per-class true positives, false positives and ground-truth counts ``(C,)``, and for each
+    image which ground-truth boxes were matched (``matched[i] (M_i,)`` bool)."""
+
+    tp: np.ndarray
+    fp: np.ndarray
+    n_gt: np.ndarray
+    matched: list[np.ndarray]
+
+    @property
+    def precision(self) -> np.ndarray:
+        """``tp / (tp + fp)`` per class; NaN for a class with no detections."""
+        d = self.tp + self.fp
+        return np.where(d > 0, self.tp / np.maximum(d, 1), np.nan)
+
+    @property
+    def recall(self) -> np.ndarray:
+        """``tp / n_gt`` per class; NaN for a class with no ground truth."""
+        return np.where(self.n_gt > 0, self.tp / np.maximum(self.n_gt, 1), np.nan)
+
+    @property
+    def f1(self) -> np.ndarray:
+        """Harmonic mean of precision and recall per class (NaN where either is)."""
+        p, r = self.precision, self.recall
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = 2 * p * r / (p + r)
+        return np.where(p + r == 0, 0.0, f)
+
+
+def class_counts(
+    per_image: Iterable[
+        tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+    ],
+    n_classes: int,
+    iou: float = 0.5,
+) -> ClassCounts:
+    """Per-class matching of ``(det_xyxy, det_score, det_class, gt_xyxy, gt_class, gt_ignore)``
+    per image with :func:`assign_detections`; a ground-truth box of class -1 is an ignore region
+    for every class (ground truth of another class is not)."""
+    tp = np.zeros(n_classes, np.int64)
+    fp = np.zeros(n_classes, np.int64)
+    n_gt = np.zeros(n_classes, np.int64)
+    matched = []
+    for dx, ds, dc, gx, gc, gi in per_image:
+        dx, gx = np.asarray(dx, float).reshape(-1, 4), np.asarray(gx, float).reshape(-1, 4)
+        dc, gc = np.asarray(dc), np.asarray(gc)
+        ign = np.zeros(len(gx), bool) if gi is None else np.asarray(gi, bool)
+        hit = np.zeros(len(gx), bool)
+        for c in range(n_classes):
+            d = dc == c
+            g = np.flatnonzero((gc == c) | (gc == -1))
+            m, ignored = assign_detections(
+                dx[d], np.asarray(ds)[d], gx[g], iou, ign[g] | (gc[g] == -1)
+            )
+            tp[c] += int(np.sum(m >= 0))
+            fp[c] += int(np.sum((m < 0) & ~ignored))
+            n_gt[c] += int(np.sum((gc == c) & ~ign))
+            hit[g[m[m >= 0]]] = True
+        matched.append(hit)
+    return ClassCounts(tp, fp, n_gt, matched)

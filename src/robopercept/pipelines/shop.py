@@ -43,6 +43,7 @@ from robopercept.plan.sampling import PLANNERS, rrt_connect
 from robopercept.plan.smoothing import path_length, shortcut, smooth_path
 from robopercept.plan.tour import order_visits
 from robopercept.plan.trajectory import quintic
+from robopercept.sim.products import front_normal, product_names
 from robopercept.slam.grid_mcl import GridMcl
 from robopercept.slam.scan_matching import relative
 from robopercept.types import Trajectory
@@ -52,15 +53,6 @@ __all__ = ["PLANNER_CHOICES", "ShopResult", "product_names", "run_shop"]
 
 #: ``--planner`` choices
 PLANNER_CHOICES = ("astar", "rrt", "rrt-connect", "rrtstar")
-_COLOURS = {
-    "red": (220, 30, 30),
-    "green": (30, 160, 40),
-    "blue": (30, 60, 220),
-    "yellow": (240, 200, 20),
-    "orange": (240, 120, 20),
-    "purple": (150, 40, 200),
-    "cyan": (20, 190, 190),
-}
 _Q_HOME = np.array([0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.8])  # tucked above the base
 _Q_BASKET = np.array([2.6, -0.2, 0.0, -2.3, 0.0, 2.1, 0.8])  # over the basket behind the arm
 _ARM_HEIGHT = 0.35  # m, arm base above the floor on the robot
@@ -101,30 +93,13 @@ class ShopResult:
     min_clearance_m: float = float("inf")
 
 
-def product_names(world: Any) -> list[str]:
-    """Names of the world's products: colour, numbered when a colour repeats (``red``, ``red-2``)."""
-    names, seen = [], {}
-    for b in world.boxes:
-        if b.kind != "product":
-            continue
-        c = np.asarray(b.surface.color, float)
-        name = min(_COLOURS, key=lambda k: float(np.sum((np.array(_COLOURS[k]) - c) ** 2)))
-        seen[name] = seen.get(name, 0) + 1
-        names.append(name if seen[name] == 1 else f"{name}-{seen[name]}")
-    return names
-
-
 def _products(world: Any) -> list[Any]:
     return [b for b in world.boxes if b.kind == "product"]
 
 
 def _approach(world: Any, box: Any) -> tuple[np.ndarray, np.ndarray]:
     """Robot pose ``(3,)`` facing the product from the aisle, and the true grasp point ``(3,)``."""
-    shelves = [b for b in world.boxes if b.kind != "product"]
-    shelf = min(shelves, key=lambda s: float(np.linalg.norm(s.center - box.center)))
-    c, s = np.cos(box.yaw), np.sin(box.yaw)
-    axis = np.array([-s, c])  # the product's short axis
-    normal = axis if axis @ (box.center - shelf.center) > 0 else -axis
+    normal = front_normal(world, box)
     xy = box.center + normal * _APPROACH
     grasp = np.r_[box.center + normal * (box.size[1] / 2), _GRASP_Z]
     return np.r_[xy, np.arctan2(-normal[1], -normal[0])], grasp

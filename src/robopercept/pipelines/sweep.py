@@ -32,6 +32,7 @@ PIPELINES: dict[str, tuple[str, str]] = {
     "map": ("mapping", "run_mapping"),
     "localize": ("localization", "run_localization"),
     "shop": ("shop", "run_shop"),
+    "recognize": ("recognition", "run_recognition"),
 }
 
 #: metrics shown first in the report's plot (the headline of each pipeline)

@@ -13,7 +13,7 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.validate import check_image
 
-__all__ = ["HsvRange", "blur", "hsv_mask", "learn_hsv_range"]
+__all__ = ["HsvClassifier", "HsvRange", "blur", "hsv_mask", "learn_hsv_range"]
 
 
 @dataclass(frozen=True)
@@ -123,3 +123,54 @@ def learn_hsv_range(
         int(max(0, v_lo - margin)),
         int(min(255, v_hi + margin)),
     )
+
+
+class HsvClassifier:
+    """The course's colour filter as a classifier: one :class:`HsvRange` per class learnt from
+    its training pixels (:func:`learn_hsv_range`), applied to the Gaussian-blurred image; a pixel
+    inside several ranges takes the class whose hue centre is nearest. Labels as
+    :class:`robopercept.learn.pixel_classifier.PixelClassifier`: 0 background, ``k + 1`` class k.
+    """
+
+    def __init__(
+        self, blur: int = 5, percentiles: tuple[float, float] = (2.0, 98.0), margin: int = 5
+    ) -> None:
+        self.blur, self.percentiles, self.margin = int(blur), percentiles, int(margin)
+        self.ranges_: dict[int, HsvRange] = {}
+
+    def fit(self, pixels: np.ndarray, labels: np.ndarray) -> HsvClassifier:
+        """Learn a range per label > 0 from blurred ``(N, 3)`` BGR pixels. Returns self."""
+        x = np.asarray(pixels, np.uint8)
+        y = np.asarray(labels)
+        if x.ndim != 2 or x.shape[1] != 3 or len(x) != len(y):
+            raise InvalidInputError(
+                f"pixels/labels: expected (N, 3) colours and (N,) labels, got {x.shape} and {y.shape}"
+            )
+        self.ranges_ = {
+            int(c): learn_hsv_range(x[y == c][:, None, :], None, self.percentiles, self.margin)
+            for c in np.unique(y)
+            if c > 0
+        }
+        if not self.ranges_:
+            raise InvalidInputError("labels: no class other than background (0) to learn")
+        return self
+
+    def predict_image(self, image: np.ndarray) -> np.ndarray:
+        """``(H, W)`` uint8 label map of a BGR image."""
+        import cv2
+
+        if not self.ranges_:
+            raise InvalidInputError("HsvClassifier: call fit first")
+        img = blur(_colour(image), "gaussian", self.blur)
+        hue = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)[..., 0].astype(np.int64)
+        out = np.zeros(img.shape[:2], np.uint8)
+        best = np.full(img.shape[:2], 1000)
+        for c, r in self.ranges_.items():
+            m = hsv_mask(img, r)
+            hi = r.hue_hi + (180 if r.wraps else 0)
+            centre = (r.hue_lo + hi) / 2.0
+            d = np.abs((hue - centre + 90) % 180 - 90)
+            take = m & (d < best)
+            out[take] = c
+            best[take] = d[take]
+        return out
