@@ -26,6 +26,9 @@ def test_default_list_every_seed_collects_and_never_collides(tmp_path, seed):
     assert m["min_clearance_m"] > 0
     assert m["localization_ate_m"] < 0.05 and m["localization_max_m"] < 0.15
     assert m["arm_reach_error_max_m"] <= 0.05
+    # the grasp point comes from the shelf camera, in the robot's frame: MCL's error drops out
+    assert m["vision_error_max_m"] < 0.01 and m["arm_reach_error_max_m"] < 0.01
+    assert "RGB-D shelf camera" in run.meta["tiers"]["vision"]
     # smoothed any-angle paths: never longer than 8-connected A* by more than a few %
     assert 0.9 < m["planned_over_optimal"] < 1.05
     # the truth and estimate really differ (the robot localizes, it is not told its pose)
@@ -42,6 +45,43 @@ def test_sampling_planners_drive_the_same_tour(tmp_path, planner, seed):
     assert m["items_collected"] >= 10
     assert m["base_collisions"] == 0 and m["arm_collisions"] == 0
     assert m["planned_over_optimal"] < 1.15
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_darkest_lighting_level_through_the_cli(tmp_path, seed):
+    out = tmp_path / "dark"
+    args = ["shop", "--lighting", "0.2", "--seed", str(seed), "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["items_collected"] >= 10 and m["base_collisions"] == 0 and m["arm_collisions"] == 0
+    assert m["vision_error_max_m"] < 0.01 and m["meta"]["lighting"] == 0.2
+
+
+def test_map_mode_carries_the_localization_error_into_the_arm(tmp_path):
+    m = run_shop(out=tmp_path / "map", seed=0, vision="map").metrics
+    assert m["items_collected"] >= 10 and m["arm_collisions"] == 0
+    assert np.isnan(m["vision_error_max_m"])
+    # the map's grasp point seen from the MCL estimate: its error is the localization error
+    assert 0.01 < m["arm_reach_error_max_m"] <= 0.05
+
+
+def test_a_wrong_or_missing_camera_detection_is_a_status_not_a_grasp(tmp_path, monkeypatch):
+    from robopercept.pipelines import shop
+
+    def far(self, true_pose, est_pose, box, rng):
+        return np.r_[box.center + np.array([0.3, 0.0]), 0.3], ""
+
+    monkeypatch.setattr(shop._ShelfCamera, "locate", far)
+    run = run_shop(out=tmp_path / "a", items=["red", "green"])
+    for o in run.result.items:
+        assert o.status.startswith("vision: the") and "from where the map puts it" in o.status
+        assert not o.collected and o.arm_motion_s == 0.0
+    assert run.metrics["arm_collisions"] == 0
+    monkeypatch.setattr(
+        shop._ShelfCamera, "locate", lambda *a: (None, "no red product in the shelf camera's view")
+    )
+    run = run_shop(out=tmp_path / "b", items=["red"])
+    assert run.result.items[0].status == "vision: no red product in the shelf camera's view"
 
 
 def test_shop_cli_as_a_user_runs_it(tmp_path):
@@ -86,6 +126,11 @@ def test_unknown_item_and_bad_start_are_clear_errors(tmp_path, capsys):
         run_shop(out=tmp_path / "b", start=(6.0, 2.0, 0.0))  # inside a shelf
     with pytest.raises(InvalidInputError, match="planner"):
         run_shop(out=tmp_path / "c", planner="teleport")
+    with pytest.raises(InvalidInputError, match="vision"):
+        run_shop(out=tmp_path / "d", vision="lidar")
+    with pytest.raises(InvalidInputError, match="lighting"):
+        run_shop(out=tmp_path / "e", lighting=float("nan"))
+    assert main(["shop", "--lighting", "0", "--out", str(tmp_path / "f"), "--quiet"]) == 2
 
 
 def test_an_unreachable_shelf_is_a_status_and_the_rest_is_collected(tmp_path):

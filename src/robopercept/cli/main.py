@@ -900,6 +900,20 @@ def localize_cmd(
     type=Number(float, 0.001, 1.0),
     help="A grasp counts when the tool ends this close to the true grasp point (m).",
 )
+@click.option(
+    "--vision",
+    type=click.Choice(["camera", "map"]),
+    default="camera",
+    show_default=True,
+    help="Grasp point from the robot's RGB-D shelf camera (classifier + blobs + depth) or the map.",
+)
+@click.option(
+    "--lighting",
+    default=1.0,
+    show_default=True,
+    type=Number(float, 0.0, 10.0, low_open=True),
+    help="Multiplier of the store's lights for the camera (0.2: the darkest tested level).",
+)
 @run_options("out/shop")
 def shop_cmd(
     world: Path | None,
@@ -907,13 +921,16 @@ def shop_cmd(
     planner: str,
     mapping: str,
     grasp_tolerance: float,
+    vision: str,
+    lighting: float,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """The course's grocery-shopper robot, closed loop in a simulated store: tour order, A* or
-    RRT paths, pure pursuit, MCL from odometry + laser, arm IK and joint-space RRT around the
-    shelves. WORLD: default the packaged store (11 products)."""
+    RRT paths, pure pursuit, MCL from odometry + laser, the shelf camera's product detection and
+    3-D localization, arm IK and joint-space RRT around the shelves. WORLD: default the packaged
+    store (11 products)."""
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.shop import run_shop
 
@@ -926,6 +943,8 @@ def shop_cmd(
             items=items,
             planner=planner,
             grasp_tolerance=grasp_tolerance,
+            vision=vision,
+            lighting=lighting,
         )
     if not quiet:
         for k in (

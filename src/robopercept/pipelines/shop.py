@@ -49,15 +49,18 @@ from robopercept.slam.scan_matching import relative
 from robopercept.types import Trajectory
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["PLANNER_CHOICES", "ShopResult", "product_names", "run_shop"]
+__all__ = ["PLANNER_CHOICES", "VISION_CHOICES", "ShopResult", "product_names", "run_shop"]
 
 #: ``--planner`` choices
 PLANNER_CHOICES = ("astar", "rrt", "rrt-connect", "rrtstar")
+#: ``--vision`` choices
+VISION_CHOICES = ("camera", "map")
 _Q_HOME = np.array([0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.8])  # tucked above the base
 _Q_BASKET = np.array([2.6, -0.2, 0.0, -2.3, 0.0, 2.1, 0.8])  # over the basket behind the arm
 _ARM_HEIGHT = 0.35  # m, arm base above the floor on the robot
 _APPROACH = 0.62  # m, robot centre to product centre when grasping
 _GRASP_Z = 0.3  # m, grasp height on the product's face
+_VISION_GATE = 0.15  # m: a camera grasp point further than this from the map's is rejected
 
 
 @dataclass
@@ -75,6 +78,7 @@ class ItemOutcome:
     arm_plan_s: float = 0.0
     arm_motion_s: float = 0.0
     localization_error_m: float = float("nan")
+    vision_error_m: float = float("nan")
 
 
 @dataclass
@@ -138,6 +142,13 @@ def _arm_free(
     return ~(inside | below).any(axis=1)
 
 
+def _in_base(xy: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
+    """World point ``(2,)`` in the frame of the base at ``base_pose``."""
+    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+    d = np.asarray(xy) - base_pose[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
 def _grasp_target(grasp_world: np.ndarray, base_pose: np.ndarray, back: float) -> np.ndarray:
     """Tool pose ``(4, 4)`` in the arm base frame: pointing at the grasp point horizontally,
     ``back`` m short of it."""
@@ -150,6 +161,68 @@ def _grasp_target(grasp_world: np.ndarray, base_pose: np.ndarray, back: float) -
     t[:3, :3] = np.array([[0.0, -sh, ch], [0.0, ch, sh], [-1.0, 0.0, 0.0]])
     t[:3, 3] = [local[0] - back * ch, local[1] - back * sh, grasp_world[2] - _ARM_HEIGHT]
     return t
+
+
+class _ShelfCamera:
+    """The robot's RGB-D camera (behind the base centre, tilted at the shelf) and its product
+    detector, trained at the start of the run on rendered store views at every lighting level."""
+
+    _MOUNT = (-0.15, 1.1, 0.9)  # m behind the centre, m high, rad down
+    _DEPTH_NOISE = 0.01
+
+    def __init__(self, world, lighting: float, seed: int, progress: Progress | None) -> None:
+        from robopercept.camera.pinhole import PinholeCamera
+        from robopercept.detect.products import ProductDetector
+        from robopercept.learn.pixel_classifier import PixelClassifier, labelled_pixels
+        from robopercept.sim.products import dimmed, product_classes, product_views
+        from robopercept.sim.render import scene_from_world
+
+        if progress:
+            progress("train vision", 0, 1)
+        self.world = world
+        self.classes = product_classes(world)
+        views = product_views(world, 8, seed=seed + 1000, min_product_px=300)
+        x, y = labelled_pixels(
+            [v.image for v in views],
+            [v.class_map(world, self.classes) for v in views],
+            [v.ignore for v in views],
+            seed=seed,
+        )
+        self.detector = ProductDetector(PixelClassifier("logreg").fit(x, y), self.classes)
+        self.scene = scene_from_world(dimmed(world, lighting))
+        self.camera = PinholeCamera(
+            [[260.0, 0, 160.0], [0, 260.0, 120.0], [0, 0, 1]], size=(320, 240)
+        )
+        if progress:
+            progress("train vision", 1, 1)
+
+    def _pose(self, base: np.ndarray):
+        from robopercept.sim.products import aisle_camera_pose
+
+        back, height, pitch = self._MOUNT
+        c, s = np.cos(base[2]), np.sin(base[2])
+        return aisle_camera_pose(base[0] + back * c, base[1] + back * s, base[2], height, pitch)
+
+    def locate(self, true_pose, est_pose, box, rng) -> tuple[np.ndarray | None, str]:
+        """Grasp point ``(3,)`` of ``box``'s product class in the world (estimated frame), or
+        None and why."""
+        from robopercept.sim.products import front_normal, product_class
+        from robopercept.sim.render import render
+        from robopercept.vision.locate import front_face_centre, mask_points
+
+        view = render(self.scene, self.camera, self._pose(true_pose), noise_std=2.0, rng=rng)
+        dets = self.detector(view.image)
+        want = self.classes.index(product_class(box))
+        sel = np.flatnonzero(dets.class_id == want)
+        if not len(sel):
+            return None, f"no {self.classes[want]} product in the shelf camera's view"
+        i = sel[np.argmax(dets.data["area"][sel])]
+        depth = view.depth * (1.0 + self._DEPTH_NOISE * rng.standard_normal(view.depth.shape))
+        pts = mask_points(dets.mask[i], depth, self.camera, self._pose(est_pose))
+        xy, n = front_face_centre(pts, front_normal(self.world, box))
+        if n < 20 or not np.all(np.isfinite(xy)):
+            return None, "too few depth points on the product"
+        return np.r_[xy, _GRASP_Z], ""
 
 
 class _Robot:
@@ -253,12 +326,14 @@ def _arm_reach(
     true_boxes: np.ndarray,
     est_pose: np.ndarray,
     true_pose: np.ndarray,
+    target: np.ndarray,
     grasp: np.ndarray,
     target_box: int,
     seed: int,
 ) -> tuple[str, float, float, float, int]:
-    """Plan and execute home -> pre-grasp -> grasp -> basket; returns (status, reach error m,
-    planning s, motion s, collision checks failed against the truth)."""
+    """Plan and execute home -> pre-grasp -> grasp -> basket towards ``target`` (world, in the
+    estimated frame); returns (status, reach error m from the true ``grasp`` point, planning s,
+    motion s, collision checks failed against the truth)."""
     t0 = time.perf_counter()
     others = np.delete(est_boxes, target_box, axis=0)
 
@@ -267,10 +342,10 @@ def _arm_reach(
 
     checker = PointChecker(free_est, arm.limits, step=0.04)
     # one target, so restarts are cheap: 30 random ones before calling a pose out of reach
-    pre = arm.ik(_grasp_target(grasp, est_pose, 0.12), q0=_Q_HOME, restarts=30, seed=seed)
+    pre = arm.ik(_grasp_target(target, est_pose, 0.12), q0=_Q_HOME, restarts=30, seed=seed)
     if not pre.ok[0]:
         return "arm: pre-grasp pose out of reach", np.nan, time.perf_counter() - t0, 0.0, 0
-    final = arm.ik(_grasp_target(grasp, est_pose, 0.0), q0=pre.q, restarts=30, seed=seed)
+    final = arm.ik(_grasp_target(target, est_pose, 0.0), q0=pre.q, restarts=30, seed=seed)
     if not final.ok[0]:
         return "arm: grasp pose out of reach", np.nan, time.perf_counter() - t0, 0.0, 0
     go = rrt_connect(checker, _Q_HOME, pre.q, step=0.3, seed=seed, max_nodes=4000)
@@ -327,6 +402,8 @@ def run_shop(
     grasp_tolerance: float = 0.05,
     particles: int = 300,
     start: tuple[float, float, float] | None = None,
+    vision: str = "camera",
+    lighting: float = 1.0,
 ) -> PipelineRun[ShopResult]:
     """Run the grocery-shopper robot through a shopping list.
 
@@ -346,9 +423,22 @@ def run_shop(
         MCL's least particle count.
     start : (x, y, theta), optional
         Start pose (default: the world's robot start).
+    vision : {"camera", "map"}
+        Where the grasp point comes from: the robot's RGB-D camera at the shelf (a logistic-
+        regression pixel classifier trained on rendered views at the start of the run, blob
+        detection of the item's colour, front-face localization from depth, in the robot's
+        frame) or the map's product position (seen from the estimated pose).
+    lighting : float
+        Multiplier of the store's lights for the camera images (0.2: the darkest level).
     """
     from robopercept.sim.world import load_scenario, load_world
 
+    if vision not in VISION_CHOICES:
+        raise InvalidInputError(
+            f"vision: expected one of {', '.join(VISION_CHOICES)}, got {vision!r}"
+        )
+    if not np.isfinite(lighting) or lighting <= 0:
+        raise InvalidInputError(f"lighting: expected a positive multiplier, got {lighting!r}")
     if planner not in PLANNER_CHOICES:
         raise InvalidInputError(
             f"planner: expected one of {', '.join(PLANNER_CHOICES)}, got {planner!r}"
@@ -403,6 +493,7 @@ def run_shop(
             outcomes[n].status = "unreachable: no path to its shelf"
     order = [wanted[k - 1] for k in order_visits(d)]
     robot = _Robot(world, gmap, x0, rng, particles=particles)
+    camera = _ShelfCamera(world, lighting, seed, progress) if vision == "camera" else None
     arm = panda_arm()
     true_boxes = _aabbs(world, 0.0)
     est_boxes = _aabbs(world, 0.03)  # the arm plans with a 3 cm margin
@@ -433,8 +524,22 @@ def run_shop(
             continue
         o.localization_error_m = float(np.hypot(*(robot.est[:2] - robot.pose[:2])))
         idx = all_boxes[box_index[n]]
+        if camera is None:  # the map's grasp point, seen from the estimated pose
+            target = grasp
+        else:
+            target, why = camera.locate(robot.pose, robot.est, boxes[box_index[n]], rng)
+            if target is None:
+                o.status = f"vision: {why}"
+                continue
+            # the error in the robot's frame (what the arm acts on): the camera's, not MCL's
+            seen = _in_base(target[:2], robot.est)
+            o.vision_error_m = float(np.linalg.norm(seen - _in_base(grasp[:2], robot.pose)))
+            off = float(np.linalg.norm(target[:2] - grasp[:2]))  # what the robot can check
+            if off > _VISION_GATE:  # a gross misdetection: trust neither it nor the arm's luck
+                o.status = f"vision: the {n} seen {off:.2f} m from where the map puts it"
+                continue
         st, err, arm_s, motion_s, hits = _arm_reach(
-            arm, est_boxes, true_boxes, robot.est, robot.pose, grasp, idx, seed + done
+            arm, est_boxes, true_boxes, robot.est, robot.pose, target, grasp, idx, seed + done
         )
         o.arm_plan_s, o.arm_motion_s = arm_s, motion_s
         o.reach_error_m = err
@@ -466,15 +571,28 @@ def run_shop(
         min_clearance_m=float(robot.min_clear),
     )
     return _write(
-        out, res, world, gmap, wanted, planner, seed, time.perf_counter() - t_run, check_tol
+        out,
+        res,
+        world,
+        gmap,
+        wanted,
+        planner,
+        seed,
+        time.perf_counter() - t_run,
+        check_tol,
+        vision,
+        lighting,
     )
 
 
-def _write(out, res, world, gmap, wanted, planner, seed, seconds, tol) -> PipelineRun[ShopResult]:
+def _write(
+    out, res, world, gmap, wanted, planner, seed, seconds, tol, vision, lighting
+) -> PipelineRun[ShopResult]:
     items = res.items
     collected = sum(o.collected for o in items)
     err = np.hypot(*(res.estimate[:, :2] - res.truth[:, :2]).T)
     reach = np.array([o.reach_error_m for o in items if np.isfinite(o.reach_error_m)])
+    seen = np.array([o.vision_error_m for o in items if np.isfinite(o.vision_error_m)])
     opt = np.array([o.optimal_m for o in items if np.isfinite(o.optimal_m) and o.planned_m > 0])
     planned = np.array([o.planned_m for o in items if np.isfinite(o.optimal_m) and o.planned_m > 0])
     metrics: dict[str, float] = {
@@ -492,13 +610,20 @@ def _write(out, res, world, gmap, wanted, planner, seed, seconds, tol) -> Pipeli
         "localization_max_m": float(err.max()),
         "arm_reach_error_mean_m": float(reach.mean()) if len(reach) else float("nan"),
         "arm_reach_error_max_m": float(reach.max()) if len(reach) else float("nan"),
+        "vision_error_mean_m": float(seen.mean()) if len(seen) else float("nan"),
+        "vision_error_max_m": float(seen.max()) if len(seen) else float("nan"),
         "mission_s": float(res.stamps[-1]),
         "seconds": seconds,
     }
     tiers = {
         "mapping": "given map (truth occupancy grid); exploration not built",
         "localization": "MCL on the map (likelihood field, KLD), odometry + laser",
-        "vision": "not in the loop: item poses come from the map (colour detection is separate)",
+        "vision": (
+            "RGB-D shelf camera: logistic-regression pixel classifier (trained on rendered "
+            f"views), colour blobs, front face from depth; lights x{lighting:g}"
+            if vision == "camera"
+            else "not in the loop: item poses come from the map"
+        ),
         "planning": f"{planner} + shortcutting + arc smoothing, pure pursuit",
         "manipulation": "IK (DLS) + joint-space RRT-Connect around the shelves, quintic timing",
     }
@@ -509,13 +634,15 @@ def _write(out, res, world, gmap, wanted, planner, seed, seconds, tol) -> Pipeli
         planner=planner,
         seed=seed,
         grasp_tolerance=tol,
+        vision=vision,
+        lighting=lighting,
         tiers=tiers,
     )
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}
     files["trajectory"] = write_tum(out / "trajectory.tum", Trajectory(res.stamps, res.estimate))
     files["groundtruth"] = write_tum(out / "groundtruth.tum", Trajectory(res.stamps, res.truth))
     rows = [
-        "name,status,collected,planned_m,optimal_m,driven_m,plan_s,localization_error_m,reach_error_m,arm_plan_s,arm_motion_s"
+        "name,status,collected,planned_m,optimal_m,driven_m,plan_s,localization_error_m,vision_error_m,reach_error_m,arm_plan_s,arm_motion_s"
     ]
     for o in items:
         vals = [
@@ -524,6 +651,7 @@ def _write(out, res, world, gmap, wanted, planner, seed, seconds, tol) -> Pipeli
             o.drive_m,
             o.plan_s,
             o.localization_error_m,
+            o.vision_error_m,
             o.reach_error_m,
             o.arm_plan_s,
             o.arm_motion_s,

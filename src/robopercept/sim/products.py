@@ -34,6 +34,7 @@ __all__ = [
     "front_face_centre_truth",
     "front_normal",
     "product_boxes",
+    "product_class",
     "product_classes",
     "product_names",
     "product_views",
@@ -66,6 +67,11 @@ def product_boxes(world: World) -> list[Box]:
 def _colour_name(color: np.ndarray) -> str:
     c = np.asarray(color, float)
     return min(COLOURS, key=lambda k: float(np.sum((np.array(COLOURS[k]) - c) ** 2)))
+
+
+def product_class(box: Box) -> str:
+    """The product's class: the name of its nearest colour in :data:`COLOURS`."""
+    return _colour_name(box.surface.color)
 
 
 def product_names(world: World) -> list[str]:

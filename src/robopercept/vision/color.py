@@ -78,15 +78,21 @@ def hsv_mask(image: np.ndarray, rng: HsvRange, blur_ksize: int = 1) -> np.ndarra
     import cv2
 
     img = blur(_colour(image), "gaussian", blur_ksize)
-    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
-    h, s, v = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    sv = (s >= rng.sat_lo) & (s <= rng.sat_hi) & (v >= rng.val_lo) & (v <= rng.val_hi)
-    hue = (
-        ((h >= rng.hue_lo) | (h <= rng.hue_hi))
-        if rng.wraps
-        else ((h >= rng.hue_lo) & (h <= rng.hue_hi))
+    return _in_range(cv2.cvtColor(img, cv2.COLOR_BGR2HSV), rng)
+
+
+def _in_range(hsv: np.ndarray, rng: HsvRange) -> np.ndarray:
+    """``(H, W)`` bool: pixels of an OpenCV HSV image inside ``rng`` (wrap-around handled)."""
+    import cv2
+
+    lo = (rng.hue_lo if not rng.wraps else 0, rng.sat_lo, rng.val_lo)
+    hi = (rng.hue_hi if not rng.wraps else 179, rng.sat_hi, rng.val_hi)
+    if not rng.wraps:
+        return cv2.inRange(hsv, lo, hi) > 0
+    both = cv2.inRange(hsv, (rng.hue_lo, rng.sat_lo, rng.val_lo), hi) | cv2.inRange(
+        hsv, lo, (rng.hue_hi, rng.sat_hi, rng.val_hi)
     )
-    return sv & hue
+    return both > 0
 
 
 def learn_hsv_range(
@@ -162,14 +168,15 @@ class HsvClassifier:
         if not self.ranges_:
             raise InvalidInputError("HsvClassifier: call fit first")
         img = blur(_colour(image), "gaussian", self.blur)
-        hue = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)[..., 0].astype(np.int64)
+        hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+        hue = hsv[..., 0].astype(np.int16)
         out = np.zeros(img.shape[:2], np.uint8)
-        best = np.full(img.shape[:2], 1000)
+        best = np.full(img.shape[:2], 1000, np.int16)
         for c, r in self.ranges_.items():
-            m = hsv_mask(img, r)
+            m = _in_range(hsv, r)
             hi = r.hue_hi + (180 if r.wraps else 0)
             centre = (r.hue_lo + hi) / 2.0
-            d = np.abs((hue - centre + 90) % 180 - 90)
+            d = np.abs((hue - np.int16(round(centre)) + 90) % 180 - 90)
             take = m & (d < best)
             out[take] = c
             best[take] = d[take]
