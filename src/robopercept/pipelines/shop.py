@@ -5,15 +5,19 @@ starts at the world's start pose with the store's map (the truth occupancy grid:
 mapping tier), orders the visits (nearest neighbour + 2-opt on A* path lengths), and for each
 item plans a path to the shelf (A* with a clearance cost, or a sampling planner), smooths it
 (shortcutting + arcs), drives it with pure pursuit while MCL localizes it from noisy odometry
-and a simulated laser, turns to the shelf, plans the 7-DoF arm from its tucked pose to the
-product around the shelf (IK + joint-space RRT-Connect against the shelves and products),
-reaches in, "grasps" when the tool is within ``grasp_tolerance`` of the true grasp point,
+and a simulated laser, turns to the shelf, looks with its RGB-D camera (``vision="camera"``: a
+logistic-regression pixel classifier trained on rendered views at the start of the run finds
+the item's colour; the product's front face is located from depth in the robot's frame, and
+rejected when it is more than 0.15 m from where the map puts it) or takes the map's grasp point
+(``vision="map"``), plans the 7-DoF arm from its tucked pose to the product around the shelf
+(IK + joint-space RRT-Connect against the shelves and products), reaches in, "grasps" when the
+tool is within ``grasp_tolerance`` of the true grasp point,
 drops the item in the basket and goes on. Every motion is re-checked against the *true* world
 (base disc vs walls/shelves/products, arm link points vs shelf boxes) and collisions are
 counted, never hidden.
 
 Outputs: ``metrics.json`` (items collected, collisions, path length vs the A* optimum, planning
-times, localization error, arm reach error, tier table), ``trajectory.tum`` (MCL estimate),
+times, localization error, camera grasp-point error, arm reach error, tier table), ``trajectory.tum`` (MCL estimate),
 ``groundtruth.tum``, ``items.csv`` (per-item outcome), ``shop.png`` (map, plans, driven path),
 ``frames.png`` (top-down frame strip) and ``report.html``.
 """
