@@ -84,6 +84,21 @@ def test_a_wrong_or_missing_camera_detection_is_a_status_not_a_grasp(tmp_path, m
     assert run.result.items[0].status == "vision: no red product in the shelf camera's view"
 
 
+def test_exploring_the_store_first_maps_it_then_shops(tmp_path):
+    from robopercept.mapping.occupancy import load_map_server
+
+    out = tmp_path / "ex"
+    assert main(["shop", "--mapping", "explore", "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    # measured (seed 0): 11/11, coverage 1.000, occupied F1 0.998, explored in 150-200 sim s
+    assert m["items_collected"] >= 10 and m["base_collisions"] == 0 and m["arm_collisions"] == 0
+    assert m["map_coverage"] > 0.97 and m["map_occupied_f1"] > 0.9
+    assert m["explore_s"] < 600 and m["localization_ate_m"] < 0.05
+    assert m["meta"]["mapping"] == "explore" and "frontier" in m["meta"]["tiers"]["mapping"]
+    grid = load_map_server(out / "map.yaml")
+    assert grid.shape == (210, 250)  # the store's 12 x 10 m plus 0.5 m around, at 5 cm
+
+
 def test_shop_cli_as_a_user_runs_it(tmp_path):
     out = tmp_path / "run"
     assert (
@@ -126,6 +141,8 @@ def test_unknown_item_and_bad_start_are_clear_errors(tmp_path, capsys):
         run_shop(out=tmp_path / "b", start=(6.0, 2.0, 0.0))  # inside a shelf
     with pytest.raises(InvalidInputError, match="planner"):
         run_shop(out=tmp_path / "c", planner="teleport")
+    with pytest.raises(InvalidInputError, match="mapping"):
+        run_shop(out=tmp_path / "g", mapping="slam")
     with pytest.raises(InvalidInputError, match="vision"):
         run_shop(out=tmp_path / "d", vision="lidar")
     with pytest.raises(InvalidInputError, match="lighting"):

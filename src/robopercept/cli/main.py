@@ -888,10 +888,10 @@ def localize_cmd(
 )
 @click.option(
     "--mapping",
-    type=click.Choice(["given"]),
+    type=click.Choice(["given", "explore"]),
     default="given",
     show_default=True,
-    help="Mapping tier: the world's map is given (exploration is not built yet).",
+    help="Mapping tier: the world's map is given, or explored first (frontiers + online mapping).",
 )
 @click.option(
     "--grasp-tolerance",
@@ -943,6 +943,7 @@ def shop_cmd(
             items=items,
             planner=planner,
             grasp_tolerance=grasp_tolerance,
+            mapping=mapping,
             vision=vision,
             lighting=lighting,
         )
@@ -954,8 +955,11 @@ def shop_cmd(
             "arm_collisions",
             "localization_ate_m",
             "arm_reach_error_max_m",
+            "map_coverage",
+            "map_occupied_f1",
         ):
-            click.echo(f"  {k}: {res.metrics[k]:.4g}")
+            if k in res.metrics:
+                click.echo(f"  {k}: {res.metrics[k]:.4g}")
     _echo_done(out, res.report_path, quiet)
 
 

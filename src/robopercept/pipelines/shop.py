@@ -1,8 +1,10 @@
 """The course robot's grocery-shopper run in the simulated ``store``: every tier, closed loop.
 
-``robopercept shop [WORLD] --list ITEMS --planner astar|rrt|rrt-connect|rrtstar``: the robot
-starts at the world's start pose with the store's map (the truth occupancy grid: the "given"
-mapping tier), orders the visits (nearest neighbour + 2-opt on A* path lengths), and for each
+``robopercept shop [WORLD] --list ITEMS --planner astar|rrt|rrt-connect|rrtstar --mapping
+given|explore``: the robot starts at the world's start pose with the store's map (the truth
+occupancy grid: the "given" mapping tier) or explores the store first (frontier exploration
+with online scan-to-map mapping, the "autonomous" tier; MCL and the planners then use the
+explored map; the product catalogue, where each product stands, is known either way), orders the visits (nearest neighbour + 2-opt on A* path lengths), and for each
 item plans a path to the shelf (A* with a clearance cost, or a sampling planner), smooths it
 (shortcutting + arcs), drives it with pure pursuit while MCL localizes it from noisy odometry
 and a simulated laser, turns to the shelf, looks with its RGB-D camera (``vision="camera"``: a
@@ -18,7 +20,8 @@ counted, never hidden.
 
 Outputs: ``metrics.json`` (items collected, collisions, path length vs the A* optimum, planning
 times, localization error, camera grasp-point error, arm reach error, tier table), ``trajectory.tum`` (MCL estimate),
-``groundtruth.tum``, ``items.csv`` (per-item outcome), ``shop.png`` (map, plans, driven path),
+``groundtruth.tum``, ``items.csv`` (per-item outcome), ``map.pgm``/``map.yaml`` (the explored
+map), ``shop.png`` (map, plans, driven path),
 ``frames.png`` (top-down frame strip) and ``report.html``.
 """
 
@@ -42,6 +45,7 @@ from robopercept.io.tum import write_tum
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.plan import PlanningGrid, PointChecker, astar, clearance_cost
 from robopercept.plan.arm import SerialArm, panda_arm
+from robopercept.plan.checkers import segments_free
 from robopercept.plan.follow import PurePursuit
 from robopercept.plan.sampling import PLANNERS, rrt_connect
 from robopercept.plan.smoothing import path_length, shortcut, smooth_path
@@ -53,10 +57,19 @@ from robopercept.slam.scan_matching import relative
 from robopercept.types import Trajectory
 from robopercept.viz import Report, new_figure, save_figure
 
-__all__ = ["PLANNER_CHOICES", "VISION_CHOICES", "ShopResult", "product_names", "run_shop"]
+__all__ = [
+    "MAPPING_CHOICES",
+    "PLANNER_CHOICES",
+    "VISION_CHOICES",
+    "ShopResult",
+    "product_names",
+    "run_shop",
+]
 
 #: ``--planner`` choices
 PLANNER_CHOICES = ("astar", "rrt", "rrt-connect", "rrtstar")
+#: ``--mapping`` choices
+MAPPING_CHOICES = ("given", "explore")
 #: ``--vision`` choices
 VISION_CHOICES = ("camera", "map")
 _Q_HOME = np.array([0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.8])  # tucked above the base
@@ -64,6 +77,9 @@ _Q_BASKET = np.array([2.6, -0.2, 0.0, -2.3, 0.0, 2.1, 0.8])  # over the basket b
 _ARM_HEIGHT = 0.35  # m, arm base above the floor on the robot
 _APPROACH = 0.62  # m, robot centre to product centre when grasping
 _GRASP_Z = 0.3  # m, grasp height on the product's face
+_EXPLORE_PLATEAU_S = 60.0  # s: exploration ends when this long added < 1 % known cells
+_EXPLORE_MARGIN = 0.1  # m of C-space inflation beyond the radius while the map is growing
+_MAP_MARGIN = 0.5  # m around the store's outer walls in an explored map
 _VISION_GATE = 0.15  # m: a camera grasp point further than this from the map's is rejected
 
 
@@ -99,6 +115,7 @@ class ShopResult:
     base_collisions: int = 0
     arm_collisions: int = 0
     min_clearance_m: float = float("inf")
+    exploration: Any = None  # Exploration when the map was explored
 
 
 def _products(world: Any) -> list[Any]:
@@ -232,9 +249,7 @@ class _ShelfCamera:
 class _Robot:
     """The simulated base: true pose, noisy execution and odometry, laser, MCL, collisions."""
 
-    def __init__(
-        self, world, grid_map, start, rng, *, rate=10.0, particles=300, sigma_hit=0.05, beams=60
-    ) -> None:
+    def __init__(self, world, start, rng, *, rate=10.0) -> None:
         from robopercept.sim.scene2d import ObstacleTable
         from robopercept.sim.sensors import LaserScanner
 
@@ -243,22 +258,30 @@ class _Robot:
         self.laser = LaserScanner(beams=180, max_range=8.0, sigma=0.01)
         self.table = ObstacleTable.from_world(world)
         self.pose = np.asarray(start, float).copy()
-        self.mcl = GridMcl(
+        self.est = self.pose.copy()
+        self.loc: Any = None
+        self.t = 0.0
+        self.log_t, self.log_true, self.log_est = [0.0], [self.pose.copy()], [self.est.copy()]
+        self.collisions = 0
+        self.min_clear = float("inf")
+
+    def localize_on(self, grid_map, initial, particles=300, sigma_hit=0.05, beams=60) -> None:
+        """Track the pose with MCL on ``grid_map`` from ``initial`` (3,)."""
+        self.loc = GridMcl(
             grid_map,
-            initial=self.pose,
+            initial=np.asarray(initial, float),
             initial_sd=(0.05, 0.02),
             max_range=self.laser.max_range,
             n_particles=particles,
             max_particles=3000,
             sigma_hit=sigma_hit,
             beams=beams,
-            seed=rng,
+            seed=self.rng,
         )
-        self.est, _ = self.mcl.estimate()
-        self.t = 0.0
-        self.log_t, self.log_true, self.log_est = [0.0], [self.pose.copy()], [self.est.copy()]
-        self.collisions = 0
-        self.min_clear = float("inf")
+        self.est, _ = self.loc.estimate()
+
+    def _estimate(self) -> np.ndarray:
+        return self.loc.estimate()[0] if isinstance(self.loc, GridMcl) else self.loc.pose.copy()
 
     def step(self, v: float, w: float) -> None:
         # execution noise grows with the command (wheel slip); standing still stays still
@@ -270,11 +293,11 @@ class _Robot:
         noisy = d * (1 + self.rng.normal(0, [0.02, 0.02, 0.02]))
         self.pose = new
         self.t += self.dt
-        self.mcl.predict(noisy)
-        if self.mcl.moved > 0.05:
+        self.loc.predict(noisy)
+        if self.loc.moved > 0.05:
             scan, _ = self.laser.scan(self.pose, self.world, self.rng, table=self.table)
-            self.mcl.update(scan.range, scan.bearing)
-        self.est, _ = self.mcl.estimate()
+            self.loc.update(scan.range, scan.bearing)
+        self.est = self._estimate()
         clear = float(self.world.clearance(self.pose[None, :2])[0]) - self.radius
         self.min_clear = min(self.min_clear, clear)
         self.collisions += clear < 0
@@ -300,6 +323,124 @@ class _Robot:
                 return True
             self.step(0.0, float(np.clip(1.5 * err, -1.0, 1.0)))
         return False
+
+
+@dataclass
+class Exploration:
+    """The autonomous-mapping tier's result: the map built, the truth poses driven while
+    mapping ``(T, 3)``, sim seconds, frontier goals reached / tried, and why it stopped."""
+
+    grid: Any
+    driven: np.ndarray
+    seconds: float
+    goals_tried: int
+    goals_reached: int
+    stop: str
+    scans: int
+    matched: int
+
+
+def _escape(pg: PlanningGrid, xy: np.ndarray, reach: float = 0.4) -> np.ndarray | None:
+    """``xy`` when it is free in the C-space, else the nearest free cell centre within
+    ``reach`` m (a newly seen obstacle can put the robot inside its inflation), else None."""
+    rc, inside = pg.world_to_cell(np.asarray(xy, float)[None])
+    if inside[0] and not pg.blocked[rc[0, 0], rc[0, 1]]:
+        return xy
+    r = int(np.ceil(reach / pg.resolution))
+    r0, c0 = rc[0]
+    h, w = pg.shape
+    rows, cols = np.mgrid[max(r0 - r, 0) : min(r0 + r + 1, h), max(c0 - r, 0) : min(c0 + r + 1, w)]
+    ok = ~pg.blocked[rows, cols]
+    if not ok.any():
+        return None
+    cand = pg.origin.act((np.column_stack([cols[ok], rows[ok]]) + 0.5) * pg.resolution)
+    d = np.linalg.norm(cand - xy, axis=1)
+    return cand[np.argmin(d)] if d.min() <= reach else None
+
+
+def _explore(
+    robot: _Robot, world: Any, radius: float, progress: Progress | None, max_s: float = 900.0
+) -> Exploration:
+    """Frontier exploration from the robot's pose with an :class:`OnlineMapper` (the map frame
+    is the start's frame): spin once, then drive to the best reachable frontier, re-planning
+    every 4 s, until no frontier is left or ``max_s`` sim seconds passed."""
+    from robopercept.mapping.online import OnlineMapper
+    from robopercept.plan.explore import find_frontiers, frontier_goals
+
+    ext = world.extent() + np.array([[-_MAP_MARGIN, _MAP_MARGIN], [-_MAP_MARGIN, _MAP_MARGIN]])
+    mapper = OnlineMapper(
+        (ext[0, 0], ext[1, 0], ext[0, 1], ext[1, 1]), robot.pose, max_range=robot.laser.max_range
+    )
+    robot.loc = mapper
+    start_log = len(robot.log_true)
+    scan, _ = robot.laser.scan(robot.pose, world, robot.rng, table=robot.table)
+    mapper.update(scan.range, scan.bearing)
+    for _ in range(4):  # one turn on the spot to see all around
+        robot.turn_to(robot.est[2] + np.pi / 2, max_s=6.0)
+    tried = reached = 0
+    stop = f"time budget ({max_s:.0f} s) used up"
+    t_start = robot.t
+    t_end = robot.t + max_s
+    failed: list[np.ndarray] = []
+    known: list[tuple[float, int]] = []
+    old = (robot.t, 0)
+    while robot.t < t_end:
+        if progress:
+            progress("explore", int(robot.t), int(t_end))
+        pg = PlanningGrid.from_gridmap(mapper.grid, robot_radius=radius + _EXPLORE_MARGIN)
+        goals = [
+            (g, f)
+            for g, f in frontier_goals(find_frontiers(mapper.grid, min_size=0.4), pg, robot.est[:2])
+            if all(np.linalg.norm(g - b) > 0.3 for b in failed)
+            and np.linalg.norm(g - robot.est[:2]) > 0.3  # a frontier under the robot is seen
+        ]
+        path = None
+        start = _escape(pg, robot.est[:2])
+        for g, _f in goals:
+            tried += 1
+            p = astar(pg, start, g) if start is not None else None
+            if p is not None and p.ok and len(p.xy) > 1:
+                path = p.xy if start is robot.est[:2] else np.vstack([robot.est[:2], p.xy])
+                break
+            failed.append(g)
+        if path is None:
+            stop = "no reachable frontier left" if not goals else "no path to any frontier"
+            break
+        sm = smooth_path(
+            pg, shortcut(pg, path, margin=0.1), min_turn_radius=0.15, max_radius=1.0
+        ).xy
+        t0 = robot.t
+        arrived = False
+        for _ in range(4):  # 1 s legs; stop when what the map shows now blocks the rest
+            if robot.follow(sm, max_s=1.0):
+                arrived = True
+                break
+            now = PlanningGrid.from_gridmap(mapper.grid, robot_radius=radius + 0.02)
+            if not segments_free(now, sm[:-1], sm[1:]).all():
+                break
+        if arrived:
+            reached += 1
+            failed.clear()
+        if robot.t - t0 < robot.dt / 2:  # arrived without moving: never pick it again
+            failed.append(sm[-1])
+        known.append((robot.t, int(np.count_nonzero(mapper.grid.log_odds))))
+        while known and known[0][0] < robot.t - _EXPLORE_PLATEAU_S:
+            old = known.pop(0)
+        if robot.t - t_start > _EXPLORE_PLATEAU_S and known[-1][1] < 1.01 * old[1]:
+            stop = f"map complete (< 1 % more cells known in the last {_EXPLORE_PLATEAU_S:.0f} s)"
+            break
+    if progress:
+        progress("explore", int(t_end), int(t_end))
+    return Exploration(
+        mapper.grid,
+        np.array(robot.log_true[start_log:]),
+        float(robot.t),
+        tried,
+        reached,
+        stop,
+        mapper.scans,
+        mapper.matched,
+    )
 
 
 def _plan_base(
@@ -403,6 +544,7 @@ def run_shop(
     progress: Progress | None = None,
     items: str | list[str] | None = None,
     planner: str = "astar",
+    mapping: str = "given",
     grasp_tolerance: float = 0.05,
     particles: int = 300,
     start: tuple[float, float, float] | None = None,
@@ -421,6 +563,10 @@ def run_shop(
         every product of the world.
     planner : {"astar", "rrt", "rrt-connect", "rrtstar"}
         Base path planner (smoothed either way).
+    mapping : {"given", "explore"}
+        The store's map: given (the truth occupancy grid), or explored first (frontier
+        exploration from the start pose with online scan-to-map mapping; MCL and the planners
+        then use the explored map).
     grasp_tolerance : float
         m; a grasp counts when the tool ends within this distance of the true grasp point.
     particles : int
@@ -437,6 +583,10 @@ def run_shop(
     """
     from robopercept.sim.world import load_scenario, load_world
 
+    if mapping not in MAPPING_CHOICES:
+        raise InvalidInputError(
+            f"mapping: expected one of {', '.join(MAPPING_CHOICES)}, got {mapping!r}"
+        )
     if vision not in VISION_CHOICES:
         raise InvalidInputError(
             f"vision: expected one of {', '.join(VISION_CHOICES)}, got {vision!r}"
@@ -484,8 +634,17 @@ def run_shop(
     box_index = {n: i for i, (n, b) in enumerate(zip(names, boxes, strict=True))}
     all_boxes = [i for i, b in enumerate(world.boxes) if b.kind == "product"]
     outcomes = {n: ItemOutcome(n) for n in wanted}
+    robot = _Robot(world, x0, rng)
+    explored = None
+    if mapping == "explore":
+        explored = _explore(robot, world, radius, progress)
+        gmap = explored.grid
+        # an explored wall is one cell thick where the truth grid's is two: keep a wider margin
+        grid = PlanningGrid.from_gridmap(gmap, robot_radius=radius + _EXPLORE_MARGIN)
+        cost = clearance_cost(grid, weight=1.0, scale=0.3)
+    robot.localize_on(gmap, robot.est, particles=particles)
     # the tour: A* lengths between start and every item's approach pose
-    places = [x0[:2]] + [poses[n][0][:2] for n in wanted]
+    places = [robot.est[:2]] + [poses[n][0][:2] for n in wanted]
     d = np.full((len(places), len(places)), np.inf)
     np.fill_diagonal(d, 0.0)
     for i in range(len(places)):
@@ -496,7 +655,6 @@ def run_shop(
         if not np.isfinite(d[0, k]):
             outcomes[n].status = "unreachable: no path to its shelf"
     order = [wanted[k - 1] for k in order_visits(d)]
-    robot = _Robot(world, gmap, x0, rng, particles=particles)
     camera = _ShelfCamera(world, lighting, seed, progress) if vision == "camera" else None
     arm = panda_arm()
     true_boxes = _aabbs(world, 0.0)
@@ -573,6 +731,7 @@ def run_shop(
         base_collisions=int(robot.collisions),
         arm_collisions=arm_collisions,
         min_clearance_m=float(robot.min_clear),
+        exploration=explored,
     )
     return _write(
         out,
@@ -586,11 +745,12 @@ def run_shop(
         check_tol,
         vision,
         lighting,
+        mapping,
     )
 
 
 def _write(
-    out, res, world, gmap, wanted, planner, seed, seconds, tol, vision, lighting
+    out, res, world, gmap, wanted, planner, seed, seconds, tol, vision, lighting, mapping
 ) -> PipelineRun[ShopResult]:
     items = res.items
     collected = sum(o.collected for o in items)
@@ -619,8 +779,15 @@ def _write(
         "mission_s": float(res.stamps[-1]),
         "seconds": seconds,
     }
+    ex = res.exploration
+    if ex is not None:
+        metrics.update(_exploration_metrics(ex, world))
     tiers = {
-        "mapping": "given map (truth occupancy grid); exploration not built",
+        "mapping": (
+            "frontier exploration with online scan-to-map mapping, then MCL on that map"
+            if mapping == "explore"
+            else "given map (truth occupancy grid)"
+        ),
         "localization": "MCL on the map (likelihood field, KLD), odometry + laser",
         "vision": (
             "RGB-D shelf camera: logistic-regression pixel classifier (trained on rendered "
@@ -640,6 +807,8 @@ def _write(
         grasp_tolerance=tol,
         vision=vision,
         lighting=lighting,
+        mapping=mapping,
+        exploration_stop=ex.stop if ex is not None else None,
         tiers=tiers,
     )
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}
@@ -667,6 +836,10 @@ def _write(
             )
         )
     files["items"] = atomic_write_text(out / "items.csv", "\n".join(rows) + "\n")
+    if ex is not None:  # the explored map, for map_server / robopercept localize --map
+        from robopercept.mapping.occupancy import save_map_server
+
+        files["map_pgm"], files["map"] = save_map_server(ex.grid, out / "map.yaml")
     figs = {"shop.png": _map_figure(gmap, res, world), "frames.png": _frames_figure(gmap, res)}
     for name, png in figs.items():
         files[name] = atomic_write_bytes(out / name, png)
@@ -699,6 +872,38 @@ def _write(
     return PipelineRun(
         out, metrics, files["report"], files, res, report, status=status, meta=meta, truth=res.truth
     )
+
+
+def _exploration_metrics(ex: Exploration, world: Any) -> dict[str, float]:
+    """The explored map against the truth: occupied precision/recall (1-cell tolerance) and
+    coverage (share of the store's free cells the map observed as free)."""
+    from robopercept.eval.maps import compare_maps
+
+    truth = world.occupancy(ex.grid.resolution, margin=_MAP_MARGIN)
+    cmp = compare_maps(ex.grid, truth, tolerance=1)
+    h, w = truth.shape
+    rc = np.argwhere(np.ones((h, w), bool))
+    xy = truth.origin.act((rc[:, ::-1] + 0.5) * truth.resolution).reshape(h, w, 2)
+    e = world.extent()
+    inside = (
+        (xy[..., 0] > e[0, 0])
+        & (xy[..., 0] < e[0, 1])
+        & (xy[..., 1] > e[1, 0])
+        & (xy[..., 1] < e[1, 1])
+    )
+    free_truth = inside & (truth.probability() < 0.5)
+    seen_free = ex.grid.probability() < 0.35
+    return {
+        "explore_s": ex.seconds,
+        "explore_driven_m": float(path_length(ex.driven[:, :2])) if len(ex.driven) > 1 else 0.0,
+        "explore_goals_reached": ex.goals_reached,
+        "explore_goals_tried": ex.goals_tried,
+        "explore_scans_matched_fraction": ex.matched / max(ex.scans, 1),
+        "map_coverage": float(np.mean(seen_free[free_truth])),
+        "map_occupied_precision": cmp["occupied_precision"],
+        "map_occupied_recall": cmp["occupied_recall"],
+        "map_occupied_f1": cmp["occupied_f1"],
+    }
 
 
 def _draw_map(ax, gmap) -> None:

@@ -204,10 +204,11 @@ class World:
         pts = np.concatenate([segs[:, :2], segs[:, 2:]])
         return np.stack([pts.min(0), pts.max(0)], axis=1)
 
-    def occupancy(self, resolution: float = 0.05) -> GridMap:
-        """Truth occupancy ``GridMap`` over :meth:`extent`: a cell is occupied when its centre is
-        inside a solid or within half a cell diagonal of a wall or box edge (log-odds +-10)."""
-        ext = self.extent()
+    def occupancy(self, resolution: float = 0.05, margin: float = 0.0) -> GridMap:
+        """Truth occupancy ``GridMap`` over :meth:`extent` grown by ``margin`` m: a cell is
+        occupied when its centre is inside a solid or within half a cell diagonal of a wall or
+        box edge (log-odds +-10)."""
+        ext = self.extent() + np.array([[-margin, margin], [-margin, margin]])
         size = ext[:, 1] - ext[:, 0]
         w, h = (int(np.ceil(v / resolution)) for v in size)
         r, c = np.mgrid[0:h, 0:w]
