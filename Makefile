@@ -12,6 +12,8 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/plan/explore.py \
+	src/robopercept/mapping/online.py \
 	src/robopercept/sim/products.py \
 	src/robopercept/learn/pixel_classifier.py \
 	src/robopercept/detect/products.py \

@@ -96,7 +96,7 @@ def test_exploring_the_store_first_maps_it_then_shops(tmp_path):
     assert m["explore_s"] < 600 and m["localization_ate_m"] < 0.05
     assert m["meta"]["mapping"] == "explore" and "frontier" in m["meta"]["tiers"]["mapping"]
     grid = load_map_server(out / "map.yaml")
-    assert grid.shape == (210, 250)  # the store's 12 x 10 m plus 0.5 m around, at 5 cm
+    assert grid.shape == (220, 260)  # the store's 12 x 10 m plus 0.5 m around, at 5 cm
 
 
 def test_shop_cli_as_a_user_runs_it(tmp_path):
@@ -130,6 +130,16 @@ def test_shop_cli_as_a_user_runs_it(tmp_path):
         assert (out / f).stat().st_size > 0, f
     rows = (out / "items.csv").read_text().splitlines()
     assert rows[0].startswith("name,status") and len(rows) == 3 and ',"collected",1,' in rows[1]
+    arm = np.genfromtxt(
+        out / "arm_motions.csv", delimiter=",", skip_header=1, dtype=None, encoding="utf-8"
+    )
+    names = {r[0] for r in arm}
+    assert names == {"red", "blue-2"}
+    for name in names:  # 20 Hz, from rest at t = 0, increasing, within the joint limits
+        q = np.array([list(r)[2:] for r in arm if r[0] == name], float)
+        t = np.array([r[1] for r in arm if r[0] == name], float)
+        assert t[0] == 0.0 and np.all(np.diff(t) >= 0) and 5.0 < t[-1] < 60.0
+        assert np.all(np.abs(q) < 3.1)
     assert "Grocery shopper" in (out / "report.html").read_text()
 
 

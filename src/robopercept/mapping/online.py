@@ -113,9 +113,11 @@ class OnlineMapper:
         return self._sums / self._counts[:, None]
 
     def _match(self, tree, ref: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, float]:
-        """Point-to-line Gauss-Newton with the odometry prior: minimises
-        ``sum (n . (p - a))^2 / sd^2 + |x - prior|^2_info`` over the pairs within 0.2 m;
-        returns the pose and the fraction of points paired."""
+        """Point-to-line Gauss-Newton with the odometry prior.
+
+        Minimises ``sum (n . (p - a))^2 / sd^2 + |x - prior|^2_info`` over the pairs within
+        0.2 m; returns the pose and the fraction of points paired.
+        """
         prior = self.pose
         x = prior.copy()
         frac = 0.0
@@ -148,8 +150,10 @@ class OnlineMapper:
         return x, frac
 
     def update(self, ranges: np.ndarray, angles: np.ndarray) -> np.ndarray:
-        """Match the scan ``ranges (B,)`` at beam ``angles (B,)`` to the map, add it; returns
-        the corrected pose ``(3,)``."""
+        """Match a scan to the map, then add it; returns the corrected pose ``(3,)``.
+
+        ``ranges (B,)`` m at beam ``angles (B,)`` rad in the robot frame.
+        """
         r = np.asarray(ranges, float)
         a = np.asarray(angles, float)
         if r.shape != a.shape or r.ndim != 1:

@@ -20,7 +20,8 @@ counted, never hidden.
 
 Outputs: ``metrics.json`` (items collected, collisions, path length vs the A* optimum, planning
 times, localization error, camera grasp-point error, arm reach error, tier table), ``trajectory.tum`` (MCL estimate),
-``groundtruth.tum``, ``items.csv`` (per-item outcome), ``map.pgm``/``map.yaml`` (the explored
+``groundtruth.tum``, ``items.csv`` (per-item outcome), ``arm_motions.csv`` (each item's
+executed joint trajectory, 20 Hz), ``map.pgm``/``map.yaml`` (the explored
 map), ``shop.png`` (map, plans, driven path),
 ``frames.png`` (top-down frame strip) and ``report.html``.
 """
@@ -99,6 +100,7 @@ class ItemOutcome:
     arm_motion_s: float = 0.0
     localization_error_m: float = float("nan")
     vision_error_m: float = float("nan")
+    arm_trajectory: np.ndarray | None = None  # (T, 8): t s from the arm's start, q rad
 
 
 @dataclass
@@ -475,6 +477,7 @@ def _arm_reach(
     grasp: np.ndarray,
     target_box: int,
     seed: int,
+    record: list[np.ndarray] | None = None,
 ) -> tuple[str, float, float, float, int]:
     """Plan and execute home -> pre-grasp -> grasp -> basket towards ``target`` (world, in the
     estimated frame); returns (status, reach error m from the true ``grasp`` point, planning s,
@@ -517,9 +520,13 @@ def _arm_reach(
         )
     plan_s = time.perf_counter() - t0
     legs = [go_path, reach, reach[::-1], shortcut(checker, back.path)]
-    motion_s = sum(
-        quintic(leg, v_max=1.0, a_max=2.0, dt=0.05).duration for leg in legs if len(leg) > 1
-    )
+    trajs = [quintic(leg, v_max=1.0, a_max=2.0, dt=0.05) for leg in legs if len(leg) > 1]
+    motion_s = sum(tr.duration for tr in trajs)
+    if record is not None:  # the executed joint trajectory, legs end to end: (T, 1 + n)
+        t0_leg = 0.0
+        for tr in trajs:
+            record.append(np.column_stack([tr.t + t0_leg, tr.q]))
+            t0_leg += tr.duration
     # what actually happened: the joint motion executed from the true base pose
     dense = np.concatenate(
         [
@@ -700,9 +707,21 @@ def run_shop(
             if off > _VISION_GATE:  # a gross misdetection: trust neither it nor the arm's luck
                 o.status = f"vision: the {n} seen {off:.2f} m from where the map puts it"
                 continue
+        motion: list[np.ndarray] = []
         st, err, arm_s, motion_s, hits = _arm_reach(
-            arm, est_boxes, true_boxes, robot.est, robot.pose, target, grasp, idx, seed + done
+            arm,
+            est_boxes,
+            true_boxes,
+            robot.est,
+            robot.pose,
+            target,
+            grasp,
+            idx,
+            seed + done,
+            motion,
         )
+        if motion:
+            o.arm_trajectory = np.concatenate(motion)
         o.arm_plan_s, o.arm_motion_s = arm_s, motion_s
         o.reach_error_m = err
         arm_hits = hits
@@ -836,6 +855,13 @@ def _write(
             )
         )
     files["items"] = atomic_write_text(out / "items.csv", "\n".join(rows) + "\n")
+    arm_rows = ["item,t,q1,q2,q3,q4,q5,q6,q7"] + [
+        o.name + "," + ",".join(f"{v:.4f}" for v in row)
+        for o in items
+        if o.arm_trajectory is not None
+        for row in o.arm_trajectory
+    ]
+    files["arm_motions"] = atomic_write_text(out / "arm_motions.csv", "\n".join(arm_rows) + "\n")
     if ex is not None:  # the explored map, for map_server / robopercept localize --map
         from robopercept.mapping.occupancy import save_map_server
 
