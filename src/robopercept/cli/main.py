@@ -29,6 +29,14 @@ def _load_camera(path: Path):
     return load_camera(path)
 
 
+def _echo_metrics(metrics: dict[str, float], keys: tuple[str, ...], quiet: bool) -> None:
+    """Print the headline ``keys`` of a run's metrics that it has (not with ``--quiet``)."""
+    if not quiet:
+        for k in keys:
+            if k in metrics:
+                click.echo(f"  {k}: {metrics[k]:.4g}")
+
+
 def _echo_done(out: Path, report: Path, quiet: bool) -> None:
     if not quiet:
         click.echo(f"wrote {out}/")
@@ -319,10 +327,7 @@ def track(
             frame_every=frame_every,
             config=TrackerConfig(score_scale=score_scale),
         )
-    if not quiet:
-        for k in ("mota", "idf1", "hota", "id_switches", "tracks"):
-            if k in run.metrics:
-                click.echo(f"  {k}: {run.metrics[k]:.4g}")
+    _echo_metrics(run.metrics, ("mota", "idf1", "hota", "id_switches", "tracks"), quiet)
     _echo_done(out, run.report_path, quiet)
 
 
@@ -418,8 +423,9 @@ def drone(
             distance=distance,
             labels=labels,
         )
-    if not quiet:
-        for k in (
+    _echo_metrics(
+        run.metrics,
+        (
             "labelled_frames",
             "window_recall",
             "window_precision",
@@ -429,9 +435,9 @@ def drone(
             "area_err_median_pct",
             "area_err_reference_median_pct",
             "proceed",
-        ):
-            if k in run.metrics:
-                click.echo(f"  {k}: {run.metrics[k]:.4g}")
+        ),
+        quiet,
+    )
     _echo_done(out, run.report_path, quiet)
 
 
@@ -559,17 +565,18 @@ def slam(
             known_association=not unknown_association,
             calibrate_noise=calibrate_noise,
         )
-    if not quiet:
-        for k in (
+    _echo_metrics(
+        res.metrics,
+        (
             "ate_rmse_m",
             "landmark_rmse_m",
             "gps_rms_m",
             "nees_mean",
             "noise_nees_before",
             "landmarks_mapped",
-        ):
-            if k in res.metrics:
-                click.echo(f"  {k}: {res.metrics[k]:.4g}")
+        ),
+        quiet,
+    )
     _echo_done(out, res.report_path, quiet)
 
 
@@ -947,8 +954,9 @@ def shop_cmd(
             vision=vision,
             lighting=lighting,
         )
-    if not quiet:
-        for k in (
+    _echo_metrics(
+        res.metrics,
+        (
             "items_collected",
             "items_requested",
             "base_collisions",
@@ -957,9 +965,9 @@ def shop_cmd(
             "arm_reach_error_max_m",
             "map_coverage",
             "map_occupied_f1",
-        ):
-            if k in res.metrics:
-                click.echo(f"  {k}: {res.metrics[k]:.4g}")
+        ),
+        quiet,
+    )
     _echo_done(out, res.report_path, quiet)
 
 

@@ -12,6 +12,7 @@ from robopercept.pipelines.force import run_force
 from robopercept.pipelines.localization import run_localization
 from robopercept.pipelines.mapping import run_mapping
 from robopercept.pipelines.ranging import run_ranging
+from robopercept.pipelines.recognition import run_recognition
 from robopercept.pipelines.shop import run_shop
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.slam import run_slam_pipeline
@@ -33,6 +34,7 @@ PIPELINES = (
     "map",
     "localize",
     "shop",
+    "recognize",
 )
 
 
@@ -134,6 +136,11 @@ def run_demo(
         lambda k: (
             k in ("items_collected", "base_collisions", "arm_collisions", "localization_ate_m")
         ),
+    )
+    keep(  # the shopper's vision tier compared: HSV thresholds vs the scikit-learn classifiers
+        "recognize",
+        run_recognition(out=out / "recognize", seed=seed, progress=progress, train=12, test=10),
+        lambda k: k.endswith("light20_f1_mean") or k.startswith("located_depth"),
     )
     meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}
