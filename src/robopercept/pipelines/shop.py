@@ -52,7 +52,7 @@ from robopercept.plan.sampling import PLANNERS, rrt_connect
 from robopercept.plan.smoothing import path_length, shortcut, smooth_path
 from robopercept.plan.tour import order_visits
 from robopercept.plan.trajectory import quintic
-from robopercept.sim.products import front_normal, product_names
+from robopercept.sim.products import front_face_centre_truth, front_normal, product_names
 from robopercept.slam.grid_mcl import GridMcl
 from robopercept.slam.scan_matching import relative
 from robopercept.types import Trajectory
@@ -128,7 +128,7 @@ def _approach(world: Any, box: Any) -> tuple[np.ndarray, np.ndarray]:
     """Robot pose ``(3,)`` facing the product from the aisle, and the true grasp point ``(3,)``."""
     normal = front_normal(world, box)
     xy = box.center + normal * _APPROACH
-    grasp = np.r_[box.center + normal * (box.size[1] / 2), _GRASP_Z]
+    grasp = np.r_[front_face_centre_truth(world, box), _GRASP_Z]
     return np.r_[xy, np.arctan2(-normal[1], -normal[0])], grasp
 
 

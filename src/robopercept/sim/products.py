@@ -22,6 +22,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3, SO3
 from robopercept.sim.render import render, scene_from_world
+from robopercept.sim.run import ROBOT_T_OPTICAL
 from robopercept.sim.world import Box, Light, World
 
 __all__ = [
@@ -54,9 +55,6 @@ COLOURS: dict[str, tuple[int, int, int]] = {
 #: multipliers of the world's lights for the recognition tests: as built, two dimmer shop
 #: states and the darkest (a fifth of the light: products' brightest channel ~40 of 255)
 LIGHTING_LEVELS: tuple[float, ...] = (1.0, 0.6, 0.35, 0.2)
-
-#: robot frame (x forward, y left, z up) -> camera optical frame (x right, y down, z forward)
-_ROBOT_T_OPTICAL = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
 
 
 def product_boxes(world: World) -> list[Box]:
@@ -136,7 +134,7 @@ def aisle_camera_pose(
     ``pitch`` rad.
     """
     return SE3(
-        SO3.exp([0.0, 0.0, yaw]) @ SO3.exp([0.0, pitch, 0.0]) @ _ROBOT_T_OPTICAL, [x, y, height]
+        SO3.exp([0.0, 0.0, yaw]) @ SO3.exp([0.0, pitch, 0.0]) @ ROBOT_T_OPTICAL, [x, y, height]
     )
 
 
