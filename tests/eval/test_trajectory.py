@@ -113,3 +113,20 @@ def test_landmark_rmse_after_alignment_and_nees() -> None:
     n = nees(e, np.tile(C, (20000, 1, 1)))
     lo, hi = mean_nees_interval(2, 20000)
     assert lo < n.mean() < hi
+
+
+def test_se3_ate_alignment_rotates_every_pose() -> None:
+    """SE(3) trajectories align like their planar versions (the rotation of every row's
+    orientation used to raise: SO3.from_quat took one quaternion)."""
+    est, ref = _pair(1)
+    e3, r3 = (Trajectory(t.stamp, se2_to_tum(t.poses)) for t in (est, ref))
+    a2 = absolute_trajectory_error(est, ref, "rigid")
+    a3 = absolute_trajectory_error(e3, r3, "rigid")
+    assert a3.rmse == pytest.approx(a2.rmse, rel=0.02)
+    yaw = 2 * np.arctan2(a3.aligned.poses[:, 5], a3.aligned.poses[:, 6])
+    err = np.angle(np.exp(1j * (yaw - ref.poses[:, 2])))
+    assert np.sqrt(np.mean(err**2)) < 0.02
+    r2 = relative_pose_error(est, ref, delta=5)
+    r3 = relative_pose_error(e3, r3, delta=5)  # the SE(3) path named E.t / E.R: AttributeError
+    assert r3.trans_rmse == pytest.approx(r2.trans_rmse, rel=1e-6)
+    assert r3.rot_rmse == pytest.approx(r2.rot_rmse, rel=1e-6)

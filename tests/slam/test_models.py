@@ -8,12 +8,16 @@ import pytest
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.geometry import SE3, SO3
 from robopercept.geometry.angles import wrap_angle
+from robopercept.core.errors import InvalidInputError
 from robopercept.slam.models import (
+    BearingElevationModel,
     BearingOnlyModel,
     OdometryMotionModel,
     PinholePixelModel,
     RangeBearingModel,
     VelocityMotionModel,
+    depth_from_height,
+    triangulate_rays,
 )
 
 
@@ -179,3 +183,100 @@ def test_models_implement_the_protocols() -> None:
     assert isinstance(BearingOnlyModel(), MeasurementModel)
     cam = PinholeCamera([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]], np.zeros(5), (640, 480))
     assert isinstance(PinholePixelModel(cam), MeasurementModel)
+
+
+def test_bearing_elevation_model_jacobians_and_convention() -> None:
+    optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+    m = BearingElevationModel(SE3(optical, [0.1, 0.05, 1.0]))
+    lm = np.array([[4.0, 1.5, 1.6], [3.0, -1.0, 0.2], [0.5, 2.0, 1.0]])
+    st = np.array([[0.2, 0.1, 0.05], [0.0, 0.3, -0.1], [0.1, 0.0, 1.2]])
+    Hx, Hm = m.jacobians(st, lm)
+    for i in range(3):
+        assert np.allclose(
+            Hx[i], _fd(lambda x, i=i: m.predict(x, lm[i])[0], st[i]), rtol=1e-5, atol=1e-6
+        )
+        assert np.allclose(
+            Hm[i], _fd(lambda p, i=i: m.predict(st[i], p)[0], lm[i]), rtol=1e-5, atol=1e-6
+        )
+    # a landmark to the left and above the camera has positive bearing and elevation
+    z = m.predict(np.zeros(3), np.array([3.0, 1.0, 2.0]))[0]
+    assert z[0] == pytest.approx(np.arctan2(0.95, 2.9), abs=1e-12)
+    assert z[1] == pytest.approx(np.arctan2(1.0, np.hypot(2.9, 0.95)), abs=1e-12)
+
+
+def test_pixel_rays_pass_through_the_landmark() -> None:
+    cam = PinholeCamera(np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), np.zeros(5), (640, 480))
+    optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+    m = PinholePixelModel(cam, SE3(optical, [0.1, 0.0, 1.0]))
+    st = np.array([[0.0, 0.0, 0.3], [1.0, -0.5, 0.6]])
+    lm = np.array([4.0, 2.0, 0.75])
+    c, d = m.rays(st, m.predict(st, np.tile(lm, (2, 1))))
+    for k in range(2):
+        v = lm - c[k]
+        assert np.linalg.norm(np.cross(v, d[k])) < 1e-9 and v @ d[k] > 0
+    x, _ = triangulate_rays(c, d, 1e-3)
+    assert np.allclose(x, lm, atol=1e-9)
+
+
+def test_two_view_triangulation_is_consistent_with_its_covariance() -> None:
+    """A bearing-only landmark initialised from two noisy views lies inside its predicted
+    covariance: the NEES over 2000 trials is chi-square(3) (mean and 95 % coverage)."""
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(3)
+    lm = np.array([5.0, 1.0, 0.8])
+    c = np.array([[0.0, 0.0, 1.0], [1.0, -0.4, 1.0]])
+    sig = 2e-3
+    nees = []
+    for _ in range(2000):
+        d = lm - c
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        # perturb each ray by an isotropic angular error of sigma sig per axis
+        d = d + rng.normal(0.0, sig, size=d.shape)
+        x, C = triangulate_rays(c, d, sig)
+        e = x - lm
+        nees.append(e @ np.linalg.solve(C, e))
+    nees = np.array(nees)
+    assert 2.7 < nees.mean() < 3.4
+    assert 0.93 < np.mean(nees < chi2.ppf(0.95, 3)) < 0.97
+    assert np.all(np.isnan(triangulate_rays(c, -(lm - c), sig)[0]))  # behind the cameras
+    assert np.all(np.isnan(triangulate_rays(c[:1], (lm - c)[:1], sig)[0]))  # one view
+
+
+def test_depth_from_known_height() -> None:
+    z, var = depth_from_height(np.array([100.0, 50.0]), 1.5, 500.0, 1.0)
+    assert np.allclose(z, [7.5, 15.0])
+    assert np.allclose(np.sqrt(var), z * np.sqrt(2) / [100.0, 50.0])
+    with pytest.raises(InvalidInputError, match="height_px"):
+        depth_from_height(np.array([0.0]), 1.5, 500.0)
+
+
+def test_inverse_depth_model_jacobians_and_point() -> None:
+    from robopercept.slam.models import InverseDepthPixelModel
+
+    cam = PinholeCamera(
+        np.array([[500.0, 0, 320], [0, 510.0, 240], [0, 0, 1]]),
+        [0.1, -0.05, 0.001, 0.002, 0.01],
+        (640, 480),
+    )
+    optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+    T = SE3(optical, [0.1, 0.05, 0.8])
+    idp = InverseDepthPixelModel(cam, T)
+    pix = PinholePixelModel(cam, T)
+    st = np.array([[0.2, 0.1, 0.05], [0.0, 0.3, -0.1]])
+    uv = np.array([[300.0, 250.0], [350.0, 200.0]])
+    y, Jx, Ju = idp.initial(st, uv, 0.25)
+    assert np.allclose(idp.predict(st, y), uv, atol=1e-6)  # a new landmark re-projects
+    # the same point from another pose: the inverse-depth and the xyz models agree
+    y[:, 5] = [0.2, 0.4]
+    p, Jp = idp.to_xyz(y)
+    st2 = st + [[0.3, -0.2, 0.1], [0.2, 0.1, 0.05]]
+    assert np.allclose(idp.predict(st2, y), pix.predict(st2, p), atol=1e-8)
+    Hx, Hm = idp.jacobians(st2, y)
+    for i in range(2):
+        assert np.allclose(Hx[i], _fd(lambda x, i=i: idp.predict(x, y[i])[0], st2[i]), atol=1e-4)
+        assert np.allclose(Hm[i], _fd(lambda m, i=i: idp.predict(st2[i], m)[0], y[i]), atol=1e-3)
+        assert np.allclose(Jp[i], _fd(lambda m: idp.to_xyz(m)[0][0], y[i]), atol=1e-5)
+    # a point at infinity (rho = 0) still projects, along its first ray's direction
+    y[:, 5] = 0.0
+    assert np.all(np.isfinite(idp.predict(st2, y))) and np.all(np.isnan(idp.to_xyz(y)[0]))

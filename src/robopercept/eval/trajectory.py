@@ -99,11 +99,11 @@ def _apply(traj: Trajectory, R: np.ndarray, t: np.ndarray, s: float) -> Trajecto
         p[:, :2] = s * p[:, :2] @ R.T + t
         p[:, 2] = wrap_angle(p[:, 2] + np.arctan2(R[1, 0], R[0, 0]))
     else:
-        from robopercept.geometry import SO3
+        from scipy.spatial.transform import Rotation
 
         p[:, :3] = s * p[:, :3] @ R.T + t
-        q = SO3(R) @ SO3.from_quat(p[:, 3:])  # type: ignore[arg-type]
-        p[:, 3:] = q.as_quat()
+        # every row's orientation (SO3.from_quat takes one quaternion: this raised before)
+        p[:, 3:] = (Rotation.from_matrix(R) * Rotation.from_quat(p[:, 3:])).as_quat()
     return Trajectory(traj.stamp, p, frame_id=traj.frame_id)
 
 
@@ -188,8 +188,8 @@ def relative_pose_error(
             E = (ref.pose(ii).inverse() @ ref.pose(jj)).inverse() @ (
                 est.pose(ii).inverse() @ est.pose(jj)
             )  # type: ignore[operator]
-            te[k] = np.linalg.norm(E.t)  # type: ignore[union-attr]
-            re[k] = np.linalg.norm(E.R.log())  # type: ignore[union-attr]
+            te[k] = np.linalg.norm(E.translation)  # type: ignore[union-attr]
+            re[k] = np.linalg.norm(E.rotation.log())  # type: ignore[union-attr]
     return RpeResult(float(np.sqrt(np.mean(te**2))), float(np.sqrt(np.mean(re**2))), te, re, delta)
 
 

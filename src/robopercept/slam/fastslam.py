@@ -36,7 +36,7 @@ from robopercept.slam._common import (
     initial_covariance,
 )
 from robopercept.slam._driver import drive, usable_sightings
-from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
+from robopercept.slam.models import OdometryMotionModel, RangeBearingModel, robot_to_world
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, ParticleSet, Trajectory
 
@@ -77,14 +77,18 @@ class FastSlam:
             raise InvalidInputError(f"version: expected 1 or 2, got {version}")
         if n_particles < 1:
             raise InvalidInputError(f"n_particles: expected >= 1, got {n_particles}")
+        if sensor.dim != 2:
+            raise InvalidInputError(f"sensor: expected 2-D measurements, got dim {sensor.dim}")
         self.M, self.version = n_particles, version
         self.motion, self.sensor, self.rng = motion, sensor, rng
+        #: landmark dimension: 2 (planar points) or 3 (``sensor.landmark_dim``, e.g. pixels)
+        self.ld = ld = int(getattr(sensor, "landmark_dim", 2))
         self.X = rng.multivariate_normal(
             start, initial_covariance(initial_cov), size=n_particles, method="eigh"
         )
         self.lw = np.full(n_particles, -np.log(n_particles))
-        self.mu = np.zeros((n_particles, capacity, 2))
-        self.Sg = np.zeros((n_particles, capacity, 2, 2))
+        self.mu = np.zeros((n_particles, capacity, ld))
+        self.Sg = np.zeros((n_particles, capacity, ld, ld))
         self.has = np.zeros((n_particles, capacity), dtype=bool)
         self.n_lm = np.zeros(n_particles, dtype=np.int64)
         self.gate_streak = np.zeros(capacity, dtype=np.int64)
@@ -103,8 +107,9 @@ class FastSlam:
             return
         new = max(c, 2 * cap)
         pad = new - cap
-        self.mu = np.concatenate([self.mu, np.zeros((self.M, pad, 2))], axis=1)
-        self.Sg = np.concatenate([self.Sg, np.zeros((self.M, pad, 2, 2))], axis=1)
+        ld = self.ld
+        self.mu = np.concatenate([self.mu, np.zeros((self.M, pad, ld))], axis=1)
+        self.Sg = np.concatenate([self.Sg, np.zeros((self.M, pad, ld, ld))], axis=1)
         self.has = np.concatenate([self.has, np.zeros((self.M, pad), dtype=bool)], axis=1)
         self.gate_streak = np.concatenate([self.gate_streak, np.zeros(pad, dtype=np.int64)])
 
@@ -177,10 +182,10 @@ class FastSlam:
             y, Hm, Qi, logdet = pre
         K = Sg @ np.swapaxes(Hm, 1, 2) @ Qi
         self.mu[rows, cols] = mu + np.einsum("nij,nj->ni", K, y)
-        IKH = np.eye(2) - K @ Hm
+        IKH = np.eye(self.ld) - K @ Hm
         S = IKH @ Sg @ np.swapaxes(IKH, 1, 2) + K @ self.sensor.R @ np.swapaxes(K, 1, 2)
         if self.landmark_var > 0:
-            S = S + self.landmark_var * np.eye(2)
+            S = S + self.landmark_var * np.eye(self.ld)
         self.Sg[rows, cols] = 0.5 * (S + np.swapaxes(S, 1, 2))
         return -0.5 * (_quad(y, Qi) + logdet) - _LOG2PI
 
@@ -209,8 +214,8 @@ class FastSlam:
             X = np.repeat(self._Xhat if fs2 else self.X, k, axis=0)  # type: ignore[arg-type]
             y, Hx, Hm, Q, Qi, logdet = self._innov(
                 X,
-                self.mu[:, oc].reshape(-1, 2),
-                self.Sg[:, oc].reshape(-1, 2, 2),
+                self.mu[:, oc].reshape(-1, self.ld),
+                self.Sg[:, oc].reshape(-1, self.ld, self.ld),
                 np.tile(oz, (M, 1)),
             )
             # outliers are judged against the whole belief (particle spread + own noise), not
@@ -262,6 +267,33 @@ class FastSlam:
                 np.repeat(np.arange(M), len(nc)), np.tile(nc, M), np.tile(nz, (M, 1))
             )
 
+    def start_landmarks(self, cols: np.ndarray, rel: np.ndarray, rel_cov: np.ndarray) -> None:
+        """Start 3-D landmarks ``cols (K,)`` at points ``rel (K, 3)`` m given in the robot frame
+        (x forward, y left, z up) with covariances ``rel_cov (K, 3, 3)``: in every particle at
+        that particle's pose (delayed initialisation of bearing-only landmarks)."""
+        if self.ld != 3:
+            raise InvalidInputError("start_landmarks: needs a sensor with 3-D landmarks")
+        self._sample_if_pending()
+        cols = np.asarray(cols, dtype=np.int64).reshape(-1)
+        self.reserve(int(cols.max()) + 1)
+        M, K = self.M, len(cols)
+        rows = np.repeat(np.arange(M), K)
+        m, Rz = robot_to_world(np.repeat(self.X, K, axis=0), np.tile(rel, (M, 1)))
+        C = np.tile(np.asarray(rel_cov, dtype=np.float64).reshape(K, 3, 3), (M, 1, 1))
+        cc = np.tile(cols, M)
+        self.mu[rows, cc] = m
+        self.Sg[rows, cc] = Rz @ C @ np.swapaxes(Rz, 1, 2)
+        self.has[rows, cc] = True
+        self.n_lm = np.maximum(self.n_lm, int(cols.max()) + 1)
+
+    def set_landmark(self, col: int, mu: np.ndarray, Sg: np.ndarray) -> None:
+        """Set landmark column ``col`` in every particle: means ``(M, ld)``, covariances
+        ``(M, ld, ld)``."""
+        self.reserve(col + 1)
+        self.mu[:, col], self.Sg[:, col] = mu, 0.5 * (Sg + np.swapaxes(Sg, 1, 2))
+        self.has[:, col] = True
+        self.n_lm = np.maximum(self.n_lm, col + 1)
+
     def _sample_if_pending(self) -> None:
         if self.version == 2 and self._Xhat is not None:
             self.X = self._sample_proposal(self._Xhat, self._Pm)  # type: ignore[arg-type]
@@ -284,8 +316,8 @@ class FastSlam:
         Xr = np.repeat(X, C, axis=0)
         y, Hx, Hm, Q, Qi, logdet = self._innov(
             Xr,
-            self.mu[:, :C].reshape(-1, 2),
-            self.Sg[:, :C].reshape(-1, 2, 2),
+            self.mu[:, :C].reshape(-1, self.ld),
+            self.Sg[:, :C].reshape(-1, self.ld, self.ld),
             np.tile(z, (M * C, 1)),
         )
         if self.version == 2:  # associate under the predicted pose's uncertainty too
@@ -383,7 +415,7 @@ class FastSlam:
         if len(cols) < 2:
             return None
         w = np.exp(self.lw)
-        P = self.mu[:, cols]  # (M, K, 2)
+        P = self.mu[:, cols, :2]  # (M, K, 2): the map's planar frame
         Q = np.einsum("m,mkd->kd", w, P)
         c = Q.mean(axis=0)
         Pc = P - P.mean(axis=1, keepdims=True)

@@ -18,11 +18,17 @@ from robopercept.geometry.angles import wrap_angle
 from robopercept.geometry.kinematics import odometry_noise_var, unicycle_step
 
 __all__ = [
+    "BearingElevationModel",
     "BearingOnlyModel",
+    "InverseDepthPixelModel",
     "OdometryMotionModel",
     "PinholePixelModel",
     "RangeBearingModel",
     "VelocityMotionModel",
+    "depth_from_height",
+    "robot_to_world",
+    "triangulate_rays",
+    "world_to_robot",
 ]
 
 
@@ -264,6 +270,95 @@ class BearingOnlyModel:
         return x, self.sigma_bearing**2 * np.linalg.inv((n * w[:, None]).T @ n)
 
 
+def _camera_points(
+    states: np.ndarray, landmarks: np.ndarray, robot_T_camera: SE3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """3-D landmarks ``(M, 3)`` in the optical frame of a camera mounted at ``robot_T_camera`` on
+    planar robots ``(M, 3)``: the points ``pc (M, 3)`` and their Jacobians ``d pc / d state
+    (M, 3, 3)`` and ``d pc / d landmark (M, 3, 3)``."""
+    s = _b(states)
+    m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 3)
+    c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+    d = m - np.column_stack([s[:, 0], s[:, 1], np.zeros(len(s))])
+    pr = np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
+    Ci = robot_T_camera.inverse()
+    Rc = Ci.rotation.matrix
+    pc = pr @ Rc.T + Ci.translation
+    n = len(pc)
+    Rw = np.zeros((n, 3, 3))  # d pr / d m = R(theta)^T
+    Rw[:, 0, 0], Rw[:, 0, 1], Rw[:, 1, 0], Rw[:, 1, 1], Rw[:, 2, 2] = c, sn, -sn, c, 1.0
+    dpr_dx = np.zeros((n, 3, 3))
+    dpr_dx[:, :, :2] = -Rw[:, :, :2]
+    dpr_dx[:, 0, 2] = -sn * d[:, 0] + c * d[:, 1]
+    dpr_dx[:, 1, 2] = -c * d[:, 0] - sn * d[:, 1]
+    return pc, Rc @ dpr_dx, Rc @ Rw
+
+
+def world_to_robot(state: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """World points ``(K, 3)`` in the frame of planar pose ``state (3,)`` (z unchanged)."""
+    x, y, th = np.asarray(state, dtype=np.float64)
+    c, sn = np.cos(th), np.sin(th)
+    d = np.asarray(points, dtype=np.float64).reshape(-1, 3) - [x, y, 0.0]
+    return np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
+
+
+def robot_to_world(states: np.ndarray, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-frame points ``rel (M, 3)`` at planar poses ``(M, 3)`` -> world points ``(M, 3)``
+    and the rotations ``(M, 3, 3)`` that carry robot-frame covariances to the world."""
+    s = _b(states)
+    r = np.asarray(rel, dtype=np.float64).reshape(-1, 3)
+    c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+    out = np.column_stack(
+        [s[:, 0] + c * r[:, 0] - sn * r[:, 1], s[:, 1] + sn * r[:, 0] + c * r[:, 1], r[:, 2]]
+    )
+    Rz = np.zeros((len(s), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -sn, sn, c, 1.0
+    return out, Rz
+
+
+def triangulate_rays(
+    origins: np.ndarray, directions: np.ndarray, sigma_angle: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares intersection ``(3,)`` of rays and its covariance ``(3, 3)``.
+
+    ``origins (K, 3)`` are the camera centres and ``directions (K, 3)`` the rays (any length)
+    in one frame; ``sigma_angle`` (rad) is each ray's angular noise, so the point's distance to
+    ray ``k`` has the standard deviation ``range_k * sigma_angle``. The weights ``1 / range²``
+    are re-estimated twice; the covariance is the inverse of the weighted normal matrix.
+    Returns NaN and an infinite covariance when the rays are (nearly) parallel or the point
+    lies behind any camera.
+    """
+    c = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    proj = np.eye(3) - d[:, :, None] * d[:, None, :]  # (K, 3, 3) projectors off each ray
+    w = np.ones(len(c))
+    x = np.zeros(3)
+    A = np.eye(3)
+    for _ in range(3):
+        A = np.einsum("k,kij->ij", w, proj) / sigma_angle**2
+        if len(c) < 2 or np.linalg.cond(A) > 1e12:
+            return np.full(3, np.nan), np.full((3, 3), np.inf)
+        x = np.linalg.solve(A, np.einsum("k,kij,kj->i", w, proj, c) / sigma_angle**2)
+        w = 1.0 / np.maximum(np.sum((x - c) ** 2, axis=1), 1e-6)
+    if not np.all(np.sum((x - c) * d, axis=1) > 0):
+        return np.full(3, np.nan), np.full((3, 3), np.inf)
+    return x, np.linalg.inv(A)
+
+
+def depth_from_height(
+    height_px: np.ndarray, height_m: float, fy: float, sigma_px: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth along the optical axis (m) of an upright object of known ``height_m`` whose image
+    is ``height_px`` tall (pinhole, object facing the camera), and its variance (m²) from a
+    box-height error of ``sigma_px`` (the two box edges, each ``sigma_px``)."""
+    h = np.asarray(height_px, dtype=np.float64)
+    if np.any(h <= 0):
+        raise InvalidInputError(f"height_px: expected > 0 px, got {h[h <= 0][:3]}")
+    z = fy * height_m / h
+    return z, (z * np.sqrt(2.0) * sigma_px / h) ** 2
+
+
 @dataclass(frozen=True)
 class PinholePixelModel:
     """Pixel ``uv`` of a 3-D landmark seen by a camera on a planar robot.
@@ -281,35 +376,301 @@ class PinholePixelModel:
     def R(self) -> np.ndarray:
         return np.eye(2) * self.sigma_px**2
 
-    def _cam(self, states: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, ...]:
-        s = _b(states)
-        m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 3)
-        c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
-        d = m - np.column_stack([s[:, 0], s[:, 1], np.zeros(len(s))])
-        pr = np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
-        Ci = self.robot_T_camera.inverse()
-        Rc = Ci.rotation.matrix
-        pc = pr @ Rc.T + Ci.translation
-        return s, d, c, sn, pr, Rc, pc
+    landmark_dim = 3
 
     def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-        pc = self._cam(states, landmarks)[-1]
+        pc = _camera_points(states, landmarks, self.robot_T_camera)[0]
         uv, _ = self.camera.project(pc)
         return uv
 
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
-        s, d, c, sn, _pr, Rc, pc = self._cam(state, landmark)
+        pc, dx, dm = _camera_points(state, landmark, self.robot_T_camera)
         _, _, J = self.camera.project_jacobian(pc)
-        n = len(s)
-        Rw = np.zeros((n, 3, 3))  # d pr / d m = R(theta)^T
-        Rw[:, 0, 0], Rw[:, 0, 1], Rw[:, 1, 0], Rw[:, 1, 1], Rw[:, 2, 2] = c, sn, -sn, c, 1.0
-        dpr_dx = np.zeros((n, 3, 3))
-        dpr_dx[:, :, :2] = -Rw[:, :, :2]
-        dpr_dx[:, 0, 2] = -sn * d[:, 0] + c * d[:, 1]
-        dpr_dx[:, 1, 2] = -c * d[:, 0] - sn * d[:, 1]
-        JR = J @ Rc
-        return JR @ dpr_dx, JR @ Rw
+        return J @ dx, J @ dm
+
+    def depth(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        """Depth ``(M,)`` m of the landmarks along the optical axis (<= 0: behind the camera)."""
+        return _camera_points(states, landmarks, self.robot_T_camera)[0][:, 2]
+
+    def rays(self, states: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Camera centres ``(M, 3)`` and unit viewing rays ``(M, 3)`` in the world of pixels
+        ``uv (M, 2)`` seen from planar poses ``(M, 3)``."""
+        s = _b(states)
+        T = self.robot_T_camera
+        ray_cam = self.camera.bearing(np.asarray(uv, dtype=np.float64).reshape(-1, 2))
+        ray_robot = ray_cam @ T.rotation.matrix.T
+        centres, Rz = robot_to_world(s, np.broadcast_to(T.translation, (len(s), 3)))
+        return centres, np.einsum("mij,mj->mi", Rz, ray_robot)
 
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         return np.asarray(z, dtype=np.float64) - z_hat
+
+
+@dataclass(frozen=True)
+class BearingElevationModel:
+    """``z = (bearing, elevation)`` (rad) of a 3-D landmark in the optical frame of a camera
+    mounted at ``robot_T_camera`` on a planar robot: bearing positive to the left, elevation
+    positive up (the landmark table's convention); noise ``diag(sb², se²)``."""
+
+    robot_T_camera: SE3 = field(default_factory=lambda: SE3.identity())
+    sigma_bearing: float = 0.005
+    sigma_elevation: float = 0.005
+    dim: int = 2
+    landmark_dim = 3
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.diag([self.sigma_bearing**2, self.sigma_elevation**2])
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        pc = _camera_points(states, landmarks, self.robot_T_camera)[0]
+        rho = np.hypot(pc[:, 0], pc[:, 2])
+        return np.column_stack([np.arctan2(-pc[:, 0], pc[:, 2]), np.arctan2(-pc[:, 1], rho)])
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
+        pc, dx, dm = _camera_points(state, landmark, self.robot_T_camera)
+        x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+        rho2 = np.maximum(x * x + z * z, 1e-18)
+        rho = np.sqrt(rho2)
+        r2 = rho2 + y * y
+        J = np.zeros((len(pc), 2, 3))
+        J[:, 0, 0], J[:, 0, 2] = -z / rho2, x / rho2
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x / (rho * r2), -rho / r2, y * z / (rho * r2)
+        return J @ dx, J @ dm
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        d = np.asarray(z, dtype=np.float64) - z_hat
+        d[..., 0] = wrap_angle(d[..., 0])
+        return d
+
+
+@dataclass(frozen=True)
+class BearingElevationModel:
+    """``z = (bearing, elevation)`` (rad) of a 3-D landmark in the optical frame of a camera
+    mounted at ``robot_T_camera`` on a planar robot: bearing positive to the left, elevation
+    positive up (the landmark table's convention); noise ``diag(sb², se²)``."""
+
+    robot_T_camera: SE3 = field(default_factory=lambda: SE3.identity())
+    sigma_bearing: float = 0.005
+    sigma_elevation: float = 0.005
+    dim: int = 2
+    landmark_dim = 3
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.diag([self.sigma_bearing**2, self.sigma_elevation**2])
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        pc = _camera_points(states, landmarks, self.robot_T_camera)[0]
+        rho = np.hypot(pc[:, 0], pc[:, 2])
+        return np.column_stack([np.arctan2(-pc[:, 0], pc[:, 2]), np.arctan2(-pc[:, 1], rho)])
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
+        pc, dx, dm = _camera_points(state, landmark, self.robot_T_camera)
+        x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+        rho2 = np.maximum(x * x + z * z, 1e-18)
+        rho = np.sqrt(rho2)
+        r2 = rho2 + y * y
+        J = np.zeros((len(pc), 2, 3))
+        J[:, 0, 0], J[:, 0, 2] = -z / rho2, x / rho2
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x / (rho * r2), -rho / r2, y * z / (rho * r2)
+        return J @ dx, J @ dm
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        d = np.asarray(z, dtype=np.float64) - z_hat
+        d[..., 0] = wrap_angle(d[..., 0])
+        return d
+
+
+def two_view_point(
+    model: PinholePixelModel, x1: np.ndarray, uv1: np.ndarray, x2: np.ndarray, uv2: np.ndarray
+) -> np.ndarray:
+    """Landmarks ``(M, 3)`` at the closest approach of the rays of pixels ``uv1``, ``uv2``
+    ``(M, 2)`` (or ``(2,)``) seen from planar poses ``x1``, ``x2`` ``(M, 3)`` (the midpoint of the
+    common perpendicular); NaN where the rays are parallel."""
+    X1, X2 = _b(x1), _b(x2)
+    M = max(len(X1), len(X2))
+    X1, X2 = np.broadcast_to(X1, (M, 3)), np.broadcast_to(X2, (M, 3))
+    c1, d1 = model.rays(X1, np.broadcast_to(np.asarray(uv1, dtype=np.float64), (M, 2)))
+    c2, d2 = model.rays(X2, np.broadcast_to(np.asarray(uv2, dtype=np.float64), (M, 2)))
+    w = c1 - c2
+    b = np.einsum("mi,mi->m", d1, d2)
+    d, e = np.einsum("mi,mi->m", d1, w), np.einsum("mi,mi->m", d2, w)
+    den = 1.0 - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1 = np.where(den > 1e-12, (b * e - d) / den, np.nan)
+        s2 = np.where(den > 1e-12, (e - b * d) / den, np.nan)
+    return 0.5 * (c1 + s1[:, None] * d1 + c2 + s2[:, None] * d2)
+
+
+def two_view_jacobians(
+    model: PinholePixelModel,
+    x1: np.ndarray,
+    uv1: np.ndarray,
+    x2: np.ndarray,
+    uv2: np.ndarray,
+    eps: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`two_view_point` and its Jacobian ``(M, 3, 10)`` w.r.t. ``(x1, x2, uv1, uv2)``
+    (central differences, vectorised over the ``M`` pose pairs)."""
+    X1, X2 = np.array(_b(x1)), np.array(_b(x2))
+    M = max(len(X1), len(X2))
+    X1, X2 = np.broadcast_to(X1, (M, 3)).copy(), np.broadcast_to(X2, (M, 3)).copy()
+    u1 = np.broadcast_to(np.asarray(uv1, dtype=np.float64), (M, 2)).copy()
+    u2 = np.broadcast_to(np.asarray(uv2, dtype=np.float64), (M, 2)).copy()
+    p = two_view_point(model, X1, u1, X2, u2)
+    J = np.empty((M, 3, 10))
+    args = [X1, X2, u1, u2]
+    col = 0
+    for a in range(4):
+        for i in range(args[a].shape[1]):
+            h = eps * (1.0 if a < 2 else 1e3)
+            hi = [v.copy() for v in args]
+            lo = [v.copy() for v in args]
+            hi[a][:, i] += h
+            lo[a][:, i] -= h
+            f_hi = two_view_point(model, hi[0], hi[2], hi[1], hi[3])
+            f_lo = two_view_point(model, lo[0], lo[2], lo[1], lo[3])
+            J[:, :, col] = (f_hi - f_lo) / (2 * h)
+            col += 1
+    return p, J
+
+
+def _rot_z(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R_z(theta) (M, 3, 3)`` and its derivative."""
+    c, sn = np.cos(theta), np.sin(theta)
+    R = np.zeros((len(c), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
+    D = np.zeros((len(c), 3, 3))
+    D[:, 0, 0], D[:, 0, 1], D[:, 1, 0], D[:, 1, 1] = -sn, -c, c, -sn
+    return R, D
+
+
+@dataclass(frozen=True)
+class InverseDepthPixelModel:
+    """Pixel ``uv`` of a landmark in inverse-depth form (Civera et al. 2008) seen by a camera
+    mounted at ``robot_T_camera`` on a planar robot.
+
+    A landmark is ``(cx, cy, cz, azimuth, elevation, rho)``: the world position of the camera
+    that first saw it, the world direction of that ray (azimuth about z from x, elevation up
+    from the xy plane, rad) and the inverse of the depth along it (1/m). The point is
+    ``c + m(azimuth, elevation) / rho``; the model uses ``R_cw (rho (c - c_cam) + m)``, which
+    projects to the same pixel and stays finite for points at infinity (``rho = 0``), so a
+    single sighting initialises a landmark with an honest, nearly Gaussian depth uncertainty.
+    """
+
+    camera: PinholeCamera
+    robot_T_camera: SE3 = field(default_factory=lambda: SE3.identity())
+    sigma_px: float = 1.0
+    dim: int = 2
+    landmark_dim = 6
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.eye(2) * self.sigma_px**2
+
+    def _parts(self, states: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, ...]:
+        s = _b(states)
+        y = np.asarray(landmarks, dtype=np.float64).reshape(-1, 6)
+        Rz, dRz = _rot_z(s[:, 2])
+        Rrc = self.robot_T_camera.rotation.matrix
+        t = self.robot_T_camera.translation
+        ccam = np.column_stack([s[:, 0], s[:, 1], np.zeros(len(s))]) + Rz @ t
+        az, el, rho = y[:, 3], y[:, 4], y[:, 5]
+        ce, se, ca, sa = np.cos(el), np.sin(el), np.cos(az), np.sin(az)
+        m = np.column_stack([ce * ca, ce * sa, se])
+        q = rho[:, None] * (y[:, :3] - ccam) + m  # world, scaled by rho
+        Rcw = Rrc.T @ np.swapaxes(Rz, 1, 2)  # (M, 3, 3) world -> optical
+        pc = np.einsum("mij,mj->mi", Rcw, q)
+        return s, y, Rz, dRz, Rrc, t, ccam, m, q, Rcw, pc, (ce, se, ca, sa)
+
+    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        pc = self._parts(states, landmarks)[10]
+        return self.camera.project(pc)[0]
+
+    def in_front(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        """Whether each landmark lies in front of the camera ``(M,)`` (points at infinity and
+        beyond count by their direction)."""
+        return self._parts(states, landmarks)[10][:, 2] > 0
+
+    def depth(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        """Depth ``(M,)`` m along the optical axis (inf for ``rho <= 0`` in front)."""
+        pc = self._parts(states, landmarks)[10]
+        rho = np.asarray(landmarks, dtype=np.float64).reshape(-1, 6)[:, 5]
+        with np.errstate(divide="ignore"):
+            return np.where(rho > 0, pc[:, 2] / np.maximum(rho, 1e-300), np.where(pc[:, 2] > 0, np.inf, -np.inf))
+
+    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 6)``."""
+        s, y, Rz, dRz, Rrc, t, ccam, m, q, Rcw, pc, (ce, se, ca, sa) = self._parts(state, landmark)
+        _, _, Jp = self.camera.project_jacobian(pc)
+        rho = y[:, 5]
+        n = len(s)
+        dq = np.zeros((n, 3, 6))
+        dq[:, 0, 0] = dq[:, 1, 1] = dq[:, 2, 2] = rho
+        dq[:, :, 3] = np.column_stack([-ce * sa, ce * ca, np.zeros(n)])
+        dq[:, :, 4] = np.column_stack([-se * ca, -se * sa, ce])
+        dq[:, :, 5] = y[:, :3] - ccam
+        Hm = Jp @ Rcw @ dq
+        dccam = np.zeros((n, 3, 3))
+        dccam[:, 0, 0] = dccam[:, 1, 1] = 1.0
+        dccam[:, :, 2] = dRz @ t
+        dq_dx = -rho[:, None, None] * dccam
+        dpc = Rcw @ dq_dx
+        dpc[:, :, 2] += np.einsum("ij,mkj,mk->mi", Rrc.T, dRz, q)  # d R_z^T / d theta q
+        return Jp @ dpc, Hm
+
+    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
+        return np.asarray(z, dtype=np.float64) - z_hat
+
+    def initial(
+        self, states: np.ndarray, uv: np.ndarray, rho: float | np.ndarray, eps: float = 1e-6
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A landmark ``(M, 6)`` from pixels ``uv (M, 2)`` seen from poses ``(M, 3)`` at inverse
+        depth ``rho``, with its Jacobians w.r.t. the pose ``(M, 6, 3)`` and the pixel
+        ``(M, 6, 2)`` (central differences; the ``rho`` row is zero in both)."""
+        s = _b(states)
+        u = np.broadcast_to(np.asarray(uv, dtype=np.float64).reshape(-1, 2), (len(s), 2))
+        r = np.broadcast_to(np.asarray(rho, dtype=np.float64), (len(s),))
+
+        def f(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+            c, d = PinholePixelModel(self.camera, self.robot_T_camera).rays(x, z)
+            az = np.arctan2(d[:, 1], d[:, 0])
+            el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+            return np.column_stack([c, az, el, r])
+
+        y = f(s, u)
+        Jx, Ju = np.zeros((len(s), 6, 3)), np.zeros((len(s), 6, 2))
+        for i in range(3):
+            d = np.zeros(3)
+            d[i] = eps
+            dy = f(s + d, u) - f(s - d, u)
+            dy[:, 3] = wrap_angle(dy[:, 3])
+            Jx[:, :, i] = dy / (2 * eps)
+        for i in range(2):
+            d = np.zeros(2)
+            d[i] = 1e-3
+            dy = f(s, u + d) - f(s, u - d)
+            dy[:, 3] = wrap_angle(dy[:, 3])
+            Ju[:, :, i] = dy / 2e-3
+        return y, Jx, Ju
+
+    @staticmethod
+    def to_xyz(landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points ``(M, 3)`` (NaN for ``rho <= 0``) and ``d point / d landmark (M, 3, 6)``."""
+        y = np.asarray(landmarks, dtype=np.float64).reshape(-1, 6)
+        az, el, rho = y[:, 3], y[:, 4], y[:, 5]
+        ce, se, ca, sa = np.cos(el), np.sin(el), np.cos(az), np.sin(az)
+        m = np.column_stack([ce * ca, ce * sa, se])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(rho > 0, 1.0 / rho, np.nan)
+        p = y[:, :3] + inv[:, None] * m
+        J = np.zeros((len(y), 3, 6))
+        J[:, 0, 0] = J[:, 1, 1] = J[:, 2, 2] = 1.0
+        J[:, :, 3] = inv[:, None] * np.column_stack([-ce * sa, ce * ca, np.zeros(len(y))])
+        J[:, :, 4] = inv[:, None] * np.column_stack([-se * ca, -se * sa, ce])
+        J[:, :, 5] = -(inv**2)[:, None] * m
+        return p, J
