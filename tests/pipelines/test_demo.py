@@ -21,6 +21,7 @@ def test_demo_writes_combined_report(tmp_path):
         "force",
         "map",
         "localize",
+        "visual",
         "shop",
         "recognize",
     ]

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from robopercept.camera.pinhole import PinholeCamera
+from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3, SO3
 from robopercept.geometry.angles import wrap_angle
-from robopercept.core.errors import InvalidInputError
 from robopercept.slam.models import (
     BearingElevationModel,
     BearingOnlyModel,
@@ -205,7 +205,9 @@ def test_bearing_elevation_model_jacobians_and_convention() -> None:
 
 
 def test_pixel_rays_pass_through_the_landmark() -> None:
-    cam = PinholeCamera(np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), np.zeros(5), (640, 480))
+    cam = PinholeCamera(
+        np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]), np.zeros(5), (640, 480)
+    )
     optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
     m = PinholePixelModel(cam, SE3(optical, [0.1, 0.0, 1.0]))
     st = np.array([[0.0, 0.0, 0.3], [1.0, -0.5, 0.6]])
@@ -267,10 +269,15 @@ def test_inverse_depth_model_jacobians_and_point() -> None:
     uv = np.array([[300.0, 250.0], [350.0, 200.0]])
     y, Jx, Ju = idp.initial(st, uv, 0.25)
     assert np.allclose(idp.predict(st, y), uv, atol=1e-6)  # a new landmark re-projects
+    assert np.all(Jx[:, 5] == 0) and np.all(Ju[:, 5] == 0)  # rho comes from the prior alone
+    for i in range(2):
+        assert np.allclose(
+            Jx[i], _fd(lambda x, i=i: idp.initial(x, uv[i], 0.25)[0][0], st[i]), atol=1e-5
+        )
     # the same point from another pose: the inverse-depth and the xyz models agree
     y[:, 5] = [0.2, 0.4]
     p, Jp = idp.to_xyz(y)
-    st2 = st + [[0.3, -0.2, 0.1], [0.2, 0.1, 0.05]]
+    st2 = st + np.array([[0.3, -0.2, 0.1], [0.2, 0.1, 0.05]])
     assert np.allclose(idp.predict(st2, y), pix.predict(st2, p), atol=1e-8)
     Hx, Hm = idp.jacobians(st2, y)
     for i in range(2):

@@ -764,8 +764,77 @@ def map_cmd(
     _echo_done(out, res.report_path, quiet)
 
 
+def _parse_aspect(text: str) -> tuple[float, float] | None:
+    """``--aspect LO,HI`` or ``none``."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(
+            f"expected LO,HI or none, got {text!r}", param_hint="--aspect"
+        ) from None
+    if not (0 < lo < hi < float("inf")):
+        raise click.BadParameter(f"expected 0 < LO < HI, got {text!r}", param_hint="--aspect")
+    return lo, hi
+
+
 @cli.command(name="localize")
 @click.argument("log", required=False, type=click.Path(path_type=Path))
+@click.option(
+    "--camera",
+    "camera",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="camera.yaml of the frames: LOG is then a folder of images or a video, localized with "
+    "visual SLAM (needs --odometry).",
+)
+@click.option(
+    "--odometry",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Visual: odometry.csv (rot1,trans,rot2 per frame after the first).",
+)
+@click.option(
+    "--method",
+    type=click.Choice(["ekf-slam", "fastslam2"]),
+    default="ekf-slam",
+    show_default=True,
+    help="Visual: the SLAM estimator.",
+)
+@click.option(
+    "--camera-height",
+    default=0.75,
+    show_default=True,
+    type=Number(float, 0.0, 100.0),
+    help="Visual: height of the forward-looking, level camera (m).",
+)
+@click.option(
+    "--miss-rate",
+    default=0.0,
+    show_default=True,
+    type=Number(float, 0.0, 0.99),
+    help="Visual: fraction of detections dropped (robustness tests).",
+)
+@click.option(
+    "--switch-rate",
+    default=0.0,
+    show_default=True,
+    type=Number(float, 0.0, 0.99),
+    help="Visual: fraction of tracks given an identity switch (robustness tests).",
+)
+@click.option(
+    "--aspect",
+    default="6,9",
+    show_default=True,
+    metavar="LO,HI|none",
+    help="Visual: box height/width range of a usable observation (the posts: 7.5); none: all.",
+)
+@click.option(
+    "--laser",
+    is_flag=True,
+    help="With no LOG: the simulated laser run (MCL) instead of the visual fly-through.",
+)
 @click.option(
     "--map",
     "map_path",
@@ -792,7 +861,7 @@ def map_cmd(
     type=click.Path(path_type=Path),
     default=None,
     help="A log with the reference poses of the same scans (e.g. the corrected log) to score "
-    "errors and NEES against.",
+    "errors and NEES against; visual: a TUM file of the frames' true poses.",
 )
 @click.option(
     "--model",
@@ -842,14 +911,52 @@ def localize_cmd(
     proposal: str,
     max_beam_range: float,
     steps: int,
+    camera: Path | None,
+    odometry: Path | None,
+    method: str,
+    camera_height: float,
+    miss_rate: float,
+    switch_rate: float,
+    aspect: str,
+    laser: bool,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
-    """Monte Carlo localization of a CARMEN laser log on an occupancy map (likelihood-field or
-    beam model, KLD-sampling, augmented MCL): the trajectory, its errors against a reference
-    and a report. LOG: default a simulated office run on the map of its true poses."""
+    """Localize a robot: a CARMEN laser log on an occupancy map (--map: Monte Carlo
+    localization, likelihood-field or beam model, KLD-sampling, augmented MCL), or camera frames
+    with odometry (--camera, --odometry: objects detected and tracked, their box centres as
+    landmark observations, EKF-SLAM or FastSLAM 2.0). LOG: default the simulated visual
+    fly-through of the office (--laser: a simulated laser run on the map of its true poses)."""
     from robopercept.cli._progress import progress_bar
+
+    visual = camera is not None or odometry is not None or (log is None and not laser)
+    if visual:
+        from robopercept.pipelines.visual_localization import run_visual_localization
+
+        with progress_bar(quiet) as update:
+            lo_hi = _parse_aspect(aspect)
+            vres = run_visual_localization(
+                log,
+                out=out,
+                seed=seed,
+                progress=update,
+                camera=camera,
+                odometry=odometry,
+                reference=reference,
+                method=method,
+                camera_height=camera_height,
+                miss_rate=miss_rate,
+                switch_rate=switch_rate,
+                aspect=lo_hi,
+            )
+        _echo_metrics(
+            vres.metrics,
+            ("ate_m", "ate_dead_reckoning_m", "nees_mean", "landmarks", "merged", "split"),
+            quiet,
+        )
+        _echo_done(out, vres.report_path, quiet)
+        return
     from robopercept.pipelines.localization import run_localization
 
     with progress_bar(quiet) as update:

@@ -17,6 +17,7 @@ from robopercept.pipelines.shop import run_shop
 from robopercept.pipelines.simulation import run_simulation
 from robopercept.pipelines.slam import run_slam_pipeline
 from robopercept.pipelines.tracking import run_tracking
+from robopercept.pipelines.visual_localization import run_visual_localization
 from robopercept.sim.run import SimConfig
 from robopercept.viz import Report
 
@@ -33,6 +34,7 @@ PIPELINES = (
     "force",
     "map",
     "localize",
+    "visual",
     "shop",
     "recognize",
 )
@@ -129,6 +131,20 @@ def run_demo(
             runs["map"].out / "sim", out=out / "localize", seed=seed, progress=progress
         ),
         lambda k: k in ("position_rmse_m", "heading_rmse_deg", "nees_median", "particles_mean"),
+    )
+    keep(  # the visual fly-through at half resolution (320x240) to keep the demo short
+        "visual",
+        run_visual_localization(out=out / "visual", seed=seed, progress=progress, image_scale=0.5),
+        lambda k: (
+            k
+            in (
+                "ate_m",
+                "ate_dead_reckoning_m",
+                "nees_mean",
+                "landmark_rmse_m",
+                "association_purity",
+            )
+        ),
     )
     keep(
         "shop",

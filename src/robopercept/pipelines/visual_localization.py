@@ -24,11 +24,23 @@ from scipy.stats import chi2
 from robopercept.camera import PinholeCamera, load_camera
 from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
 from robopercept.core.errors import InvalidInputError
-from robopercept.eval.trajectory import absolute_trajectory_error, landmark_rmse, nees, relative_pose_error
+from robopercept.eval.trajectory import (
+    absolute_trajectory_error,
+    landmark_rmse,
+    nees,
+    relative_pose_error,
+)
 from robopercept.geometry import SE3
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.tum import read_tum, write_tum
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, stage_progress, staged, write_metrics
+from robopercept.pipelines._common import (
+    PipelineRun,
+    Progress,
+    run_meta,
+    stage_progress,
+    staged,
+    write_metrics,
+)
 from robopercept.sim.run import ROBOT_T_OPTICAL
 from robopercept.slam.result import SlamResult
 from robopercept.slam.sightings import SightingCollector
@@ -62,7 +74,9 @@ def read_odometry(path: str | Path, n_frames: int) -> np.ndarray:
     try:
         cols = [head.index(c) for c in ("rot1", "trans", "rot2")]
     except ValueError:
-        raise InvalidInputError(f"{p}:1: expected a header with rot1,trans,rot2, got {lines[0]!r}") from None
+        raise InvalidInputError(
+            f"{p}:1: expected a header with rot1,trans,rot2, got {lines[0]!r}"
+        ) from None
     rows = []
     for n, line in enumerate(lines[1:], 2):
         if not line.strip():
@@ -71,7 +85,9 @@ def read_odometry(path: str | Path, n_frames: int) -> np.ndarray:
         try:
             vals = [float(parts[c]) for c in cols]
         except (ValueError, IndexError):
-            raise InvalidInputError(f"{p}:{n}: expected numbers in rot1,trans,rot2, got {line!r}") from None
+            raise InvalidInputError(
+                f"{p}:{n}: expected numbers in rot1,trans,rot2, got {line!r}"
+            ) from None
         if not all(np.isfinite(vals)):
             raise InvalidInputError(f"{p}:{n}: odometry is not finite: {line!r}")
         rows.append(vals)
@@ -118,7 +134,7 @@ def _user_log(
     odo = read_odometry(odometry_path, len(frames))
     s = cam.size[0] / 640.0
     det = ColorBlobDetector(min_area=max(int(60 * s * s), 8))
-    col = SightingCollector(det, cam.size, frame_rate=src.frame_rate or 10.0, class_key="hue_bin", **collector_args)  # type: ignore[arg-type]
+    col = SightingCollector(det, cam.size, class_key="hue_bin", **collector_args)  # type: ignore[arg-type]
     for k, fr in enumerate(frames):
         col.add(k, fr.image)
         if progress:
@@ -145,8 +161,9 @@ def _user_log(
 
 def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
     """ATE (rigid SE(3) alignment of the camera path), RPE, dead reckoning's ATE, NEES and, with
-    true object ids, the landmark RMSE (each landmark named by the object most of its sightings
-    show; duplicates counted) and the association purity."""
+    true object ids, the landmark RMSE over the localised landmarks (:func:`localised`; each
+    named by the object most of its sightings show, the most-seen one per object; duplicates
+    counted) and the association purity."""
     out: dict[str, float] = {}
     if log.truth_poses is None:
         return out
@@ -161,13 +178,19 @@ def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
         ate_max_m=ate.max,
         ate_dead_reckoning_m=ate_dr.rmse,
         ate_ratio_to_dead_reckoning=ate.rmse / max(ate_dr.rmse, 1e-12),
-        rpe_1s_m=relative_pose_error(est, truth, delta=max(int(round(1.0 / np.median(np.diff(log.stamp)))), 1)).trans_rmse,
+        rpe_1s_m=relative_pose_error(
+            est, truth, delta=max(round(1.0 / float(np.median(np.diff(log.stamp)))), 1)
+        ).trans_rmse,
     )
     e = res.trajectory.poses - log.truth_poses
     e[:, 2] = wrap_angle(e[:, 2])
     ne = nees(e, res.trajectory.cov)
     lo, hi = chi2.ppf([0.025, 0.975], 3)
-    out.update(nees_mean=float(np.mean(ne)), nees_median=float(np.median(ne)), nees_in_95=float(np.mean((ne >= lo) & (ne <= hi))))
+    out.update(
+        nees_mean=float(np.mean(ne)),
+        nees_median=float(np.median(ne)),
+        nees_in_95=float(np.mean((ne >= lo) & (ne <= hi))),
+    )
     if log.true_id is not None and log.truth_landmarks is not None:
         lab = res.meta["association"]
         used = (lab >= 0) & (log.true_id >= 0)
@@ -177,8 +200,21 @@ def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
             if len(t):
                 v, c = np.unique(t, return_counts=True)
                 named[int(lid)] = int(v[np.argmax(c)])
-        out["association_purity"] = float(np.mean([named.get(int(a), -2) == int(t) for a, t in zip(lab[used], log.true_id[used], strict=True)])) if used.any() else float("nan")
-        sel = [n for n, lid in enumerate(res.landmarks.ids) if int(lid) in named]
+        out["association_purity"] = (
+            float(
+                np.mean(
+                    [
+                        named.get(int(a), -2) == int(t)
+                        for a, t in zip(lab[used], log.true_id[used], strict=True)
+                    ]
+                )
+            )
+            if used.any()
+            else float("nan")
+        )
+        loc = localised(res.landmarks)
+        out["landmarks_localised"] = int(loc.sum())
+        sel = [n for n, lid in enumerate(res.landmarks.ids) if int(lid) in named and loc[n]]
         if sel:
             tid = np.array([named[int(res.landmarks.ids[n])] for n in sel])
             sightings = res.landmarks.data["sightings"][sel]
@@ -189,15 +225,38 @@ def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
             R, t = ate.rotation, ate.translation
             lm = Landmarks(lm.ids, xyz=lm.xyz @ R.T + t)  # type: ignore[operator]
             rmse, n, _ = landmark_rmse(lm, log.truth_landmarks, align=False)
-            out.update(landmark_rmse_m=rmse, landmarks_matched=n, duplicate_landmarks=len(sel) - len(first))
-            out["objects_seen"] = int(len(np.unique(log.true_id[log.true_id >= 0])))
+            out.update(
+                landmark_rmse_m=rmse, landmarks_matched=n, duplicate_landmarks=len(sel) - len(first)
+            )
+            out["objects_seen"] = len(np.unique(log.true_id[log.true_id >= 0]))
     return out
+
+
+#: a landmark is "localised" when its position's largest standard deviation is at most this (m)
+LOCALISED_SD = 0.5
+
+
+def localised(lm: Landmarks) -> np.ndarray:
+    """Mask ``(L,)`` of the landmarks whose largest position sd is at most ``LOCALISED_SD``."""
+    if not len(lm) or lm.cov is None:
+        return np.zeros(len(lm), dtype=bool)
+    return np.sqrt(np.linalg.eigvalsh(lm.cov)[:, -1]) <= LOCALISED_SD
 
 
 def _se3(traj: Trajectory, height: float) -> Trajectory:
     p = traj.poses
     half = 0.5 * p[:, 2]
-    rows = np.column_stack([p[:, 0], p[:, 1], np.full(len(p), height), np.zeros(len(p)), np.zeros(len(p)), np.sin(half), np.cos(half)])
+    rows = np.column_stack(
+        [
+            p[:, 0],
+            p[:, 1],
+            np.full(len(p), height),
+            np.zeros(len(p)),
+            np.zeros(len(p)),
+            np.sin(half),
+            np.cos(half),
+        ]
+    )
     return Trajectory(traj.stamp, rows)
 
 
@@ -221,6 +280,7 @@ def run_visual_localization(
     miss_rate: float = 0.0,
     switch_rate: float = 0.0,
     image_scale: float = 1.0,
+    aspect: tuple[float, float] | None = (6.0, 9.0),
 ) -> PipelineRun[SlamResult]:
     """Localize a camera from its frames and odometry with visual SLAM.
 
@@ -240,6 +300,9 @@ def run_visual_localization(
         Box-centre standard deviation per axis at 640 px image width (scaled with the width).
     camera_height : float
         m; the camera looks forward, level, at this height (user input).
+    aspect : (lo, hi) or None
+        Only boxes with height / width in this range are observations (the colour posts are
+        7.5: a box of another shape is a partial occlusion or two posts merged); None keeps all.
     miss_rate, switch_rate : float
         Injected missed detections and identity switches (see
         :class:`~robopercept.slam.sightings.SightingCollector`).
@@ -256,12 +319,26 @@ def run_visual_localization(
         from robopercept.sim.flythrough import make_flythrough, scaled_camera
 
         cam = scaled_camera(SIM_CAMERA, image_scale) if image_scale != 1.0 else SIM_CAMERA
-        fl = make_flythrough(world, seed=seed, length=length, rate=rate, camera=cam, camera_height=camera_height)
-        log, col = fl.visual_log(miss_rate=miss_rate, switch_rate=switch_rate, progress=stage_progress(progress, "render+detect+track"))
+        fl = make_flythrough(
+            world, seed=seed, length=length, rate=rate, camera=cam, camera_height=camera_height
+        )
+        log, col = fl.visual_log(
+            aspect=aspect,
+            miss_rate=miss_rate,
+            switch_rate=switch_rate,
+            progress=stage_progress(progress, "render+detect+track"),
+        )
         name = f"simulated {world} fly-through ({fl.path_length:.1f} m, seed {seed})"
     else:
-        args = {k: v for k, v in faults.items()}
-        log, col = _user_log(Path(source), Path(camera) if camera else None, Path(odometry) if odometry else None, camera_height, args, progress)
+        args = {**faults, "aspect": aspect}
+        log, col = _user_log(
+            Path(source),
+            Path(camera) if camera else None,
+            Path(odometry) if odometry else None,
+            camera_height,
+            args,
+            progress,
+        )
         name = str(source)
         if reference is not None:
             ref = read_tum(reference, planar=True)
@@ -271,13 +348,20 @@ def run_visual_localization(
             log.start = ref.poses[0].copy()
     sig = sigma_px * log.camera.size[0] / 640.0
     t0 = time.perf_counter()
-    res = visual_slam(log, method=method, sigma_px=sig, n_particles=particles, seed=seed, progress=stage_progress(progress, "slam"))
+    res = visual_slam(
+        log,
+        method=method,
+        sigma_px=sig,
+        n_particles=particles,
+        seed=seed,
+        progress=stage_progress(progress, "slam"),
+    )
     secs = time.perf_counter() - t0
     c = res.counters
     metrics: dict[str, float] = {
         "frames": log.steps,
         "sightings": len(log.step),
-        "tracks": int(len(np.unique(log.track))),
+        "tracks": len(np.unique(log.track)),
         "landmarks": len(res.landmarks),
         "merged": c.get("merged", 0),
         "split": c.get("split", 0),
@@ -287,7 +371,11 @@ def run_visual_localization(
         "injected_swaps": sum(e.kind == "swap" for e in col.injected),
     }
     metrics.update(score_visual(log, res))
-    files = {"trajectory": write_tum(out / "trajectory.tum", _se3(res.trajectory, log.robot_T_camera.translation[2]))}
+    files = {
+        "trajectory": write_tum(
+            out / "trajectory.tum", _se3(res.trajectory, log.robot_T_camera.translation[2])
+        )
+    }
     files["landmarks"] = _write_landmarks(out / "landmarks.csv", res.landmarks)
     files["tracks"] = col.write_tracks(out / "tracks.txt")
     meta = run_meta(
@@ -306,7 +394,10 @@ def run_visual_localization(
     figs = {"trajectory.png": _trajectory_figure(log, res), "errors.png": _error_figure(log, res)}
     for fname, png in figs.items():
         files[fname] = atomic_write_bytes(out / fname, png)
-    report = Report("robopercept localize (visual)", meta={"method": method, "version": meta["robopercept_version"]})
+    report = Report(
+        "robopercept localize (visual)",
+        meta={"method": method, "version": meta["robopercept_version"]},
+    )
     s = report.section(f"Visual localization: {method} on {name}")
     txt = f"{log.steps} frames, {len(log.step)} sightings of {metrics['tracks']} tracks, {len(res.landmarks)} landmarks"
     if "ate_m" in metrics:
@@ -324,27 +415,37 @@ def run_visual_localization(
 
 
 def _write_landmarks(path: Path, lm: Landmarks) -> Path:
-    lines = ["id,x,y,z,cov_xx,cov_xy,cov_xz,cov_yy,cov_yz,cov_zz,sightings,tracks"]
+    lines = ["id,x,y,z,cov_xx,cov_xy,cov_xz,cov_yy,cov_yz,cov_zz,sightings,tracks,localised"]
     if len(lm):
+        loc = localised(lm)
         for n, i in enumerate(lm.ids):
             p, C = lm.xyz[n], lm.cov[n]  # type: ignore[index]
             vals = [*p, C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]]
-            lines.append(f"{int(i)}," + ",".join(f"{v:.6g}" for v in vals) + f",{int(lm.data['sightings'][n])},{int(lm.data['tracks'][n])}")
+            lines.append(
+                f"{int(i)},"
+                + ",".join(f"{v:.6g}" for v in vals)
+                + f",{int(lm.data['sightings'][n])},{int(lm.data['tracks'][n])},{int(loc[n])}"
+            )
     return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def _trajectory_figure(log: VisualLog, res: SlamResult) -> bytes:
     fig, ax = new_figure(size=(8.0, 6.5))
     if log.truth_poses is not None:
-        ax.plot(log.truth_poses[:, 0], log.truth_poses[:, 1], color="tab:green", lw=1.2, label="truth")
+        ax.plot(
+            log.truth_poses[:, 0], log.truth_poses[:, 1], color="tab:green", lw=1.2, label="truth"
+        )
     dr = log.dead_reckoning()
     ax.plot(dr[:, 0], dr[:, 1], color="tab:gray", lw=0.8, ls="--", label="dead reckoning")
     p = res.trajectory.poses
     ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.0, label=res.method)
     lm = res.landmarks
+    lm = lm[localised(lm)] if len(lm) else lm
     if len(lm):
         xyz = lm.xyz
-        ax.scatter(xyz[:, 0], xyz[:, 1], s=10, color="tab:red", label="landmarks", zorder=3)  # type: ignore[index]
+        ax.scatter(
+            xyz[:, 0], xyz[:, 1], s=10, color="tab:red", label="localised landmarks", zorder=3
+        )  # type: ignore[index]
         t = np.linspace(0, 2 * np.pi, 40)
         circ = np.stack([np.cos(t), np.sin(t)])
         for n in range(len(lm)):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -79,22 +80,59 @@ class Flythrough:
             self._scene = scene_from_world(self.world)
         rng = make_rng(self.seed + 7919)
         for k in range(self.steps):
-            yield k, render(
-                self._scene,
-                self.camera,
-                self.camera_pose(k),
-                supersample=1,
-                noise_std=self.noise_std,
-                rng=rng,
+            yield (
+                k,
+                render(
+                    self._scene,
+                    self.camera,
+                    self.camera_pose(k),
+                    supersample=1,
+                    noise_std=self.noise_std,
+                    rng=rng,
+                ),
             )
 
+    def write(self, out: str | Path) -> dict[str, Path]:
+        """Write the run as a user's recording would look: ``images/frame_NNNNN.png``,
+        ``camera.yaml``, ``odometry.csv`` (t, rot1, trans, rot2 per frame after the first),
+        ``groundtruth.tum`` (the camera body frame) and ``landmarks.csv`` (true centres)."""
+        import cv2
+
+        from robopercept.camera import save_camera
+        from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
+        from robopercept.io.tum import write_tum
+        from robopercept.types import Trajectory
+
+        out = Path(out)
+        files: dict[str, Path] = {}
+        for k, res in self.frames():
+            _, buf = cv2.imencode(".png", res.image)
+            files[f"frame{k}"] = atomic_write_bytes(
+                out / "images" / f"frame_{k:05d}.png", buf.tobytes()
+            )
+        files["camera"] = save_camera(self.camera, out / "camera.yaml")
+        rows = ["t,rot1,trans,rot2"] + [
+            f"{t:.6f},{u[0]:.9f},{u[1]:.9f},{u[2]:.9f}"
+            for t, u in zip(self.stamp[1:], self.odometry, strict=True)
+        ]
+        files["odometry"] = atomic_write_text(out / "odometry.csv", "\n".join(rows) + "\n")
+        files["groundtruth"] = write_tum(
+            out / "groundtruth.tum", Trajectory(self.stamp, self.truth)
+        )
+        lm = self.landmarks
+        lines = ["id,x,y,z"] + [
+            f"{int(i)},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f}"
+            for i, p in zip(lm.ids, lm.xyz, strict=True)
+        ]  # type: ignore[arg-type]
+        files["landmarks"] = atomic_write_text(out / "landmarks.csv", "\n".join(lines) + "\n")
+        return files
 
     def visual_log(
         self,
         *,
         miss_rate: float = 0.0,
         switch_rate: float = 0.0,
-        aspect: tuple[float, float] = (6.0, 9.0),
+        aspect: tuple[float, float] | None = (6.0, 9.0),
         progress: Callable[[int, int], None] | None = None,
     ) -> tuple[VisualLog, SightingCollector]:
         """Render every frame, detect the colour posts (:class:`ColorBlobDetector`, class =
@@ -156,8 +194,22 @@ def object_ids(result: RenderResult, boxes: np.ndarray) -> np.ndarray:
     return out
 
 
+#: twelve hues 30 deg apart, one per hue bin of the colour blob detector (S 0.85, V 0.9)
 PALETTE = np.array(
-    [[230, 40, 40], [40, 200, 60], [40, 80, 230], [230, 200, 30], [200, 40, 200], [30, 200, 200]],
+    [
+        [230, 34, 34],
+        [230, 132, 34],
+        [230, 230, 34],
+        [132, 230, 34],
+        [34, 230, 34],
+        [34, 230, 132],
+        [34, 230, 230],
+        [34, 132, 230],
+        [34, 34, 230],
+        [132, 34, 230],
+        [230, 34, 230],
+        [230, 34, 132],
+    ],
     dtype=float,
 )
 
@@ -167,7 +219,10 @@ def _crosses(segs: np.ndarray, p: np.ndarray, q: np.ndarray) -> bool:
     a, b = segs[:, :2], segs[:, 2:]
 
     def orient(u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
-        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
+        return np.sign(
+            (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1])
+            - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
+        )
 
     o1, o2 = orient(p, q, a), orient(p, q, b)
     o3, o4 = orient(a, b, p), orient(a, b, q)
@@ -233,7 +288,10 @@ def with_posts(
         landmark_radius=np.concatenate([world.landmark_radius, np.full(n, radius)]),
         landmark_height=np.concatenate([world.landmark_height, np.full(n, height)]),
         landmark_color=np.vstack(
-            [np.asarray(world.landmark_color).reshape(-1, 3), PALETTE[rng.integers(0, 6, n)]]
+            [
+                np.asarray(world.landmark_color).reshape(-1, 3),
+                PALETTE[rng.integers(0, len(PALETTE), n)],
+            ]
         ),
     )
 
@@ -266,7 +324,7 @@ def make_flythrough(
     drive = drive_waypoints(w.robot, steps, rate, command_noise=command_noise, rng=rng)
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(drive.poses[:, :2], axis=0).T))])
     T = int(np.searchsorted(dist, length)) + 1
-    if T > len(dist):
+    if len(dist) < T:
         raise InvalidInputError(f"{w.name}: the waypoints give less than {length} m of path")
     poses = drive.poses[:T]
     if posts:

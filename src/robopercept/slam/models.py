@@ -446,99 +446,6 @@ class BearingElevationModel:
         return d
 
 
-@dataclass(frozen=True)
-class BearingElevationModel:
-    """``z = (bearing, elevation)`` (rad) of a 3-D landmark in the optical frame of a camera
-    mounted at ``robot_T_camera`` on a planar robot: bearing positive to the left, elevation
-    positive up (the landmark table's convention); noise ``diag(sb², se²)``."""
-
-    robot_T_camera: SE3 = field(default_factory=lambda: SE3.identity())
-    sigma_bearing: float = 0.005
-    sigma_elevation: float = 0.005
-    dim: int = 2
-    landmark_dim = 3
-
-    @property
-    def R(self) -> np.ndarray:
-        return np.diag([self.sigma_bearing**2, self.sigma_elevation**2])
-
-    def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-        pc = _camera_points(states, landmarks, self.robot_T_camera)[0]
-        rho = np.hypot(pc[:, 0], pc[:, 2])
-        return np.column_stack([np.arctan2(-pc[:, 0], pc[:, 2]), np.arctan2(-pc[:, 1], rho)])
-
-    def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``H_x (M, 2, 3)`` and ``H_m (M, 2, 3)``."""
-        pc, dx, dm = _camera_points(state, landmark, self.robot_T_camera)
-        x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
-        rho2 = np.maximum(x * x + z * z, 1e-18)
-        rho = np.sqrt(rho2)
-        r2 = rho2 + y * y
-        J = np.zeros((len(pc), 2, 3))
-        J[:, 0, 0], J[:, 0, 2] = -z / rho2, x / rho2
-        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = y * x / (rho * r2), -rho / r2, y * z / (rho * r2)
-        return J @ dx, J @ dm
-
-    def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
-        d = np.asarray(z, dtype=np.float64) - z_hat
-        d[..., 0] = wrap_angle(d[..., 0])
-        return d
-
-
-def two_view_point(
-    model: PinholePixelModel, x1: np.ndarray, uv1: np.ndarray, x2: np.ndarray, uv2: np.ndarray
-) -> np.ndarray:
-    """Landmarks ``(M, 3)`` at the closest approach of the rays of pixels ``uv1``, ``uv2``
-    ``(M, 2)`` (or ``(2,)``) seen from planar poses ``x1``, ``x2`` ``(M, 3)`` (the midpoint of the
-    common perpendicular); NaN where the rays are parallel."""
-    X1, X2 = _b(x1), _b(x2)
-    M = max(len(X1), len(X2))
-    X1, X2 = np.broadcast_to(X1, (M, 3)), np.broadcast_to(X2, (M, 3))
-    c1, d1 = model.rays(X1, np.broadcast_to(np.asarray(uv1, dtype=np.float64), (M, 2)))
-    c2, d2 = model.rays(X2, np.broadcast_to(np.asarray(uv2, dtype=np.float64), (M, 2)))
-    w = c1 - c2
-    b = np.einsum("mi,mi->m", d1, d2)
-    d, e = np.einsum("mi,mi->m", d1, w), np.einsum("mi,mi->m", d2, w)
-    den = 1.0 - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1 = np.where(den > 1e-12, (b * e - d) / den, np.nan)
-        s2 = np.where(den > 1e-12, (e - b * d) / den, np.nan)
-    return 0.5 * (c1 + s1[:, None] * d1 + c2 + s2[:, None] * d2)
-
-
-def two_view_jacobians(
-    model: PinholePixelModel,
-    x1: np.ndarray,
-    uv1: np.ndarray,
-    x2: np.ndarray,
-    uv2: np.ndarray,
-    eps: float = 1e-6,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`two_view_point` and its Jacobian ``(M, 3, 10)`` w.r.t. ``(x1, x2, uv1, uv2)``
-    (central differences, vectorised over the ``M`` pose pairs)."""
-    X1, X2 = np.array(_b(x1)), np.array(_b(x2))
-    M = max(len(X1), len(X2))
-    X1, X2 = np.broadcast_to(X1, (M, 3)).copy(), np.broadcast_to(X2, (M, 3)).copy()
-    u1 = np.broadcast_to(np.asarray(uv1, dtype=np.float64), (M, 2)).copy()
-    u2 = np.broadcast_to(np.asarray(uv2, dtype=np.float64), (M, 2)).copy()
-    p = two_view_point(model, X1, u1, X2, u2)
-    J = np.empty((M, 3, 10))
-    args = [X1, X2, u1, u2]
-    col = 0
-    for a in range(4):
-        for i in range(args[a].shape[1]):
-            h = eps * (1.0 if a < 2 else 1e3)
-            hi = [v.copy() for v in args]
-            lo = [v.copy() for v in args]
-            hi[a][:, i] += h
-            lo[a][:, i] -= h
-            f_hi = two_view_point(model, hi[0], hi[2], hi[1], hi[3])
-            f_lo = two_view_point(model, lo[0], lo[2], lo[1], lo[3])
-            J[:, :, col] = (f_hi - f_lo) / (2 * h)
-            col += 1
-    return p, J
-
-
 def _rot_z(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``R_z(theta) (M, 3, 3)`` and its derivative."""
     c, sn = np.cos(theta), np.sin(theta)
@@ -601,11 +508,15 @@ class InverseDepthPixelModel:
         pc = self._parts(states, landmarks)[10]
         rho = np.asarray(landmarks, dtype=np.float64).reshape(-1, 6)[:, 5]
         with np.errstate(divide="ignore"):
-            return np.where(rho > 0, pc[:, 2] / np.maximum(rho, 1e-300), np.where(pc[:, 2] > 0, np.inf, -np.inf))
+            return np.where(
+                rho > 0, pc[:, 2] / np.maximum(rho, 1e-300), np.where(pc[:, 2] > 0, np.inf, -np.inf)
+            )
 
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 6)``."""
-        s, y, Rz, dRz, Rrc, t, ccam, m, q, Rcw, pc, (ce, se, ca, sa) = self._parts(state, landmark)
+        s, y, _Rz, dRz, Rrc, t, ccam, _m, q, Rcw, pc, (ce, se, ca, sa) = self._parts(
+            state, landmark
+        )
         _, _, Jp = self.camera.project_jacobian(pc)
         rho = y[:, 5]
         n = len(s)

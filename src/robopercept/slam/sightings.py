@@ -111,7 +111,11 @@ class SightingCollector:
         idx = np.flatnonzero(keep)
         det = det[idx]
         if self.class_key is not None:
-            det = Detections(det.xyxy, score=np.ones(len(det)), class_id=np.asarray(det.data[self.class_key], dtype=np.int64))
+            det = Detections(
+                det.xyxy,
+                score=np.ones(len(det)),
+                class_id=np.asarray(det.data[self.class_key], dtype=np.int64),
+            )
         else:
             det = Detections(det.xyxy, score=np.ones(len(det)), class_id=det.class_id)
         tr = self.tracker.update(det, image)

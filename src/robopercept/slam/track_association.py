@@ -54,14 +54,15 @@ class AssociationConfig:
     quantiles of the pixel innovation)."""
 
     gate_prob: float = 0.999
-    merge_after: int = 2
+    merge_after: int = 3
+    merge_prob: float = 0.99  # the joint test a track's sightings must pass to merge
     split_after: int = 3
     max_depth_sd: float = 0.1  # fast merges need landmarks localised this well (x distance)
     max_rays: int = 40
-    hold: int = 6  # sightings a new track inside a known landmark's gate waits for a merge
-    recent: int = 5  # frames: a landmark updated this recently merges without being localised
+    hold: int = 10  # sightings a new track inside a known landmark's gate waits for a merge
+    recent: int = 10  # frames: only a landmark updated this recently can take a new track
     object_height: float | None = None  # m; the inverse-depth prior from the box height
-    rho: tuple[float, float] = (0.25, 0.25)  # inverse-depth prior (mean, sd), 1/m
+    rho: tuple[float, float] = (0.3, 0.5)  # inverse-depth prior (mean, sd), 1/m
     link_px: float = 0.06  # unknown association: fraction of the image width
     min_depth: float = 0.2  # m; a landmark closer than this to the camera is not matched
     size_tol: float = 0.3  # merge only when the box height is within this log-ratio of the
@@ -207,11 +208,13 @@ class TrackAssociation:
         # fast merge: a well-localised landmark of the right apparent size that every sighting
         # of the track fits (a pixel gate alone cannot tell objects along one ray apart)
         gated = cand[est.nis(cand, z) <= self.gate] if len(cand) else cand
-        # ... or one seen moments ago (a fragmented track), however poorly localised yet
+        # ... and seen moments ago: a fragmented track. Re-identifying a landmark after a long
+        # absence from its position alone merged distinct objects of one colour (measured)
         fast = [
             int(lid)
             for lid in gated
-            if self._fits(est, int(lid), p, sized=True)
+            if k - self.lid_last.get(int(lid), -(10**9)) <= self.cfg.recent
+            and self._fits(est, int(lid), p, sized=True)
         ]
         need = 1 if t < -1 else self.cfg.merge_after
         if len(fast) == 1 and len(gated) == 1 and len(p.poses) >= need:
@@ -238,7 +241,9 @@ class TrackAssociation:
         if self.cfg.object_height is None or not np.isfinite(box_h) or box_h <= 2:
             return self.cfg.rho
         sig = float(np.sqrt(self.model.R[0, 0]))
-        d, var = depth_from_height(np.array([box_h]), self.cfg.object_height, self.model.camera.K[1, 1], sig)
+        d, var = depth_from_height(
+            np.array([box_h]), self.cfg.object_height, self.model.camera.K[1, 1], sig
+        )
         return 1.0 / float(d[0]), float(np.sqrt(var[0])) / float(d[0]) ** 2
 
     def learn_sizes(self, est: LandmarkMap, lids: np.ndarray, heights: np.ndarray) -> None:
@@ -249,7 +254,10 @@ class TrackAssociation:
                 continue
             m, Pm = est.landmark(int(lid))
             dist = float(np.linalg.norm(m[:2] - x[:2]))
-            if np.all(np.isfinite(m)) and np.sqrt(np.max(np.linalg.eigvalsh(Pm))) <= self.cfg.max_depth_sd * dist:
+            if (
+                np.all(np.isfinite(m))
+                and np.sqrt(np.max(np.linalg.eigvalsh(Pm))) <= self.cfg.max_depth_sd * dist
+            ):
                 self.lid_size[int(lid)] = float(h * self.model.depth(x, m)[0])
 
     def _merge(
@@ -302,4 +310,4 @@ class TrackAssociation:
         S = Hm @ Pm @ np.swapaxes(Hm, 1, 2) + Hx @ Px @ np.swapaxes(Hx, 1, 2) + self.model.R
         y = np.array(p.uv) - zh
         d2 = float(np.sum(np.einsum("ki,ki->k", y, np.linalg.solve(S, y[..., None])[..., 0])))
-        return d2 <= float(chi2.ppf(self.cfg.gate_prob, 2 * len(X)))
+        return d2 <= float(chi2.ppf(self.cfg.merge_prob, 2 * len(X)))

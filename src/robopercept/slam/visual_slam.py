@@ -202,7 +202,9 @@ class _FastSlamMap:
         landmark_var: float,
     ) -> None:
         self.idp = InverseDepthPixelModel(model.camera, model.robot_T_camera, model.sigma_px)
-        self.fs = FastSlam(start, n_particles, 2, motion, self.idp, rng, capacity=32, initial_cov=P0)
+        self.fs = FastSlam(
+            start, n_particles, 2, motion, self.idp, rng, capacity=32, initial_cov=P0
+        )
         self.fs.landmark_var = landmark_var
         self.fs.gate = np.inf  # the association gates, on the whole belief
         self.model = model
@@ -245,7 +247,9 @@ class _FastSlamMap:
         y = np.nan_to_num(y, nan=0.0)
         yb = np.einsum("m,mki->ki", w, y)
         d = y - yb
-        Sb = np.einsum("m,mkij->kij", w, S.reshape(M, K, 2, 2)) + np.einsum("m,mki,mkj->kij", w, d, d)
+        Sb = np.einsum("m,mkij->kij", w, S.reshape(M, K, 2, 2)) + np.einsum(
+            "m,mki,mkj->kij", w, d, d
+        )
         return np.where(ok, _nis(yb, Sb), np.inf)
 
     def _xyz(self, col: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -270,7 +274,9 @@ class _FastSlamMap:
 
     def update(self, lids: list[int], uv: list[np.ndarray]) -> None:
         if lids:
-            self.fs.observe_known(np.array(lids, dtype=np.int64), np.array(uv), np.zeros(len(lids), dtype=bool))
+            self.fs.observe_known(
+                np.array(lids, dtype=np.int64), np.array(uv), np.zeros(len(lids), dtype=bool)
+            )
 
     def start(self, lid: int, uv: np.ndarray, rho: float, sd_rho: float) -> None:
         """Per particle, an inverse-depth landmark from the particle's own (sampled) pose."""
@@ -301,7 +307,9 @@ class _FastSlamMap:
 class _VisualStep:
     """The per-step filter :func:`drive` runs: association, then the estimator's updates."""
 
-    def __init__(self, log: VisualLog, est: _EkfMap | _FastSlamMap, assoc: TrackAssociation) -> None:
+    def __init__(
+        self, log: VisualLog, est: _EkfMap | _FastSlamMap, assoc: TrackAssociation
+    ) -> None:
         self.log, self.est, self.assoc = log, est, assoc
 
     def predict(self, u: np.ndarray, dt: float) -> None:
@@ -312,7 +320,13 @@ class _VisualStep:
         if len(sightings):
             h = log.box_height[sightings]  # type: ignore[index]
             updates, starts = self.assoc.frame(
-                k, self.est, sightings, log.track[sightings], log.cls[sightings], log.uv[sightings], h
+                k,
+                self.est,
+                sightings,
+                log.track[sightings],
+                log.cls[sightings],
+                log.uv[sightings],
+                h,
             )
             self.est.update([u[0] for u in updates], [u[1] for u in updates])
             for lid, uv, rho, sd in starts:
@@ -372,7 +386,11 @@ def visual_slam(
     ids, xyz, cov = est.landmarks()
     labels = assoc.labels
     n_sight = np.array([int(np.sum(labels == i)) for i in ids], dtype=np.int64)
-    n_tracks = np.array([len({t for t, l in assoc.track_lid.items() if l == i}) for i in ids], dtype=np.int64)
+    joined: dict[int, set[int]] = {}
+    for _, kind, t, lid in assoc.events:
+        if kind in ("initialised", "merged"):
+            joined.setdefault(lid, set()).add(t)
+    n_tracks = np.array([len(joined.get(int(i), ())) for i in ids], dtype=np.int64)
     lm = Landmarks(ids, xyz=xyz, cov=cov, data={"sightings": n_sight, "tracks": n_tracks})
     counters.update(assoc.counters)
     counters.update(est.counters)
@@ -386,5 +404,7 @@ def visual_slam(
         dict(counters),
         nis,
         meta={"association": labels, "events": list(assoc.events), "sigma_px": sigma_px},
-        particles=ParticleSet(est.fs.X.copy(), est.fs.lw.copy()) if isinstance(est, _FastSlamMap) else None,
+        particles=ParticleSet(est.fs.X.copy(), est.fs.lw.copy())
+        if isinstance(est, _FastSlamMap)
+        else None,
     )
