@@ -224,9 +224,12 @@ def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
             # align the map with the trajectory's alignment (not its own), as SLAM maps are scored
             R, t = ate.rotation, ate.translation
             lm = Landmarks(lm.ids, xyz=lm.xyz @ R.T + t)  # type: ignore[operator]
-            rmse, n, _ = landmark_rmse(lm, log.truth_landmarks, align=False)
+            rmse, n, errs = landmark_rmse(lm, log.truth_landmarks, align=False)
             out.update(
-                landmark_rmse_m=rmse, landmarks_matched=n, duplicate_landmarks=len(sel) - len(first)
+                landmark_rmse_m=rmse,
+                landmark_median_m=float(np.median(errs)) if len(errs) else float("nan"),
+                landmarks_matched=n,
+                duplicate_landmarks=len(sel) - len(first),
             )
             out["objects_seen"] = len(np.unique(log.true_id[log.true_id >= 0]))
     return out
