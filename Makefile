@@ -12,6 +12,12 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/pipelines/visual_localization.py \
+	src/robopercept/slam/visual_slam.py \
+	src/robopercept/slam/track_association.py \
+	src/robopercept/slam/visual_log.py \
+	src/robopercept/slam/sightings.py \
+	src/robopercept/sim/flythrough.py \
 	src/robopercept/plan/explore.py \
 	src/robopercept/mapping/online.py \
 	src/robopercept/sim/products.py \

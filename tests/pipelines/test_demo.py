@@ -27,6 +27,9 @@ def test_demo_writes_combined_report(tmp_path):
     ]
     assert m["map_ate_rmse_m"] < 0.05 and m["map_map_occupied_f1"] >= 0.95
     assert m["localize_position_rmse_m"] < 0.06 and "Laser localization" in html
+    # the visual fly-through at 320x240 (seed 0: ATE 0.17 m, 0.82 of dead reckoning's)
+    assert m["visual_association_purity"] >= 0.98 and m["visual_ate_m"] <= 0.35
+    assert m["visual_nees_mean"] <= 6 and "Visual localization: ekf-slam" in html
     assert m["shop_items_collected"] >= 10 and m["shop_base_collisions"] == 0
     assert "Grocery shopper" in html
     # a small demo set (12 training, 10 test views per level): the full test asserts >= 0.95

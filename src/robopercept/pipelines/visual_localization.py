@@ -61,9 +61,12 @@ SIM_CAMERA = PinholeCamera(
 
 
 def read_odometry(path: str | Path, n_frames: int) -> np.ndarray:
-    """Odometry increments ``(n_frames - 1, 3)`` (rot1, trans, rot2) from a CSV with a header
+    """Read odometry increments from a CSV file.
+
+    Odometry increments ``(n_frames - 1, 3)`` (rot1, trans, rot2) from a CSV with a header
     naming ``rot1,trans,rot2`` (as ``robopercept sim`` writes ``odometry.csv``): one row per
-    frame after the first. Errors name the file and line."""
+    frame after the first. Errors name the file and line.
+    """
     p = Path(path)
     if not p.is_file():
         raise InvalidInputError(f"odometry: no such file {p}")
@@ -160,10 +163,13 @@ def _user_log(
 
 
 def score_visual(log: VisualLog, res: SlamResult) -> dict[str, float]:
-    """ATE (rigid SE(3) alignment of the camera path), RPE, dead reckoning's ATE, NEES and, with
+    """Score a visual SLAM result against the log's truth.
+
+    ATE (rigid SE(3) alignment of the camera path), RPE, dead reckoning's ATE, NEES and, with
     true object ids, the landmark RMSE over the localised landmarks (:func:`localised`; each
     named by the object most of its sightings show, the most-seen one per object; duplicates
-    counted) and the association purity."""
+    counted) and the association purity.
+    """
     out: dict[str, float] = {}
     if log.truth_poses is None:
         return out

@@ -43,10 +43,13 @@ def scaled_camera(camera: PinholeCamera, scale: float) -> PinholeCamera:
 
 @dataclass
 class Flythrough:
-    """A simulated camera run: ``stamp (T,)`` s, true planar poses ``truth (T, 3)`` of the robot
+    """A simulated camera run with its truth.
+
+    A simulated camera run: ``stamp (T,)`` s, true planar poses ``truth (T, 3)`` of the robot
     carrying the camera at ``robot_T_camera``, noisy odometry increments ``odometry (T-1, 3)``
     (rot1, trans, rot2) and the true 3-D landmark centres ``landmarks`` (ids of the world's
-    cylinders, ``data["height"]`` m). :meth:`frames` renders the images."""
+    cylinders, ``data["height"]`` m). :meth:`frames` renders the images.
+    """
 
     world: World
     camera: PinholeCamera
@@ -62,6 +65,7 @@ class Flythrough:
 
     @property
     def steps(self) -> int:
+        """Number of frames ``T``."""
         return len(self.stamp)
 
     @property
@@ -93,9 +97,12 @@ class Flythrough:
             )
 
     def write(self, out: str | Path) -> dict[str, Path]:
-        """Write the run as a user's recording would look: ``images/frame_NNNNN.png``,
+        """Write the run as files.
+
+        Write the run as a user's recording would look: ``images/frame_NNNNN.png``,
         ``camera.yaml``, ``odometry.csv`` (t, rot1, trans, rot2 per frame after the first),
-        ``groundtruth.tum`` (the camera body frame) and ``landmarks.csv`` (true centres)."""
+        ``groundtruth.tum`` (the camera body frame) and ``landmarks.csv`` (true centres).
+        """
         import cv2
 
         from robopercept.camera import save_camera
@@ -135,9 +142,12 @@ class Flythrough:
         aspect: tuple[float, float] | None = (6.0, 9.0),
         progress: Callable[[int, int], None] | None = None,
     ) -> tuple[VisualLog, SightingCollector]:
-        """Render every frame, detect the colour posts (:class:`ColorBlobDetector`, class =
+        """Render, detect and track every frame into a visual log.
+
+        Render every frame, detect the colour posts (:class:`ColorBlobDetector`, class =
         hue bin, boxes of the posts' shape ``aspect``), track them and return the
-        :class:`VisualLog` with truth, and the collector (its ``injected`` faults)."""
+        :class:`VisualLog` with truth, and the collector (its ``injected`` faults).
+        """
         from robopercept.detect.colorblobs import ColorBlobDetector
 
         s = self.camera.size[0] / 640.0
@@ -179,8 +189,11 @@ class Flythrough:
 
 
 def object_ids(result: RenderResult, boxes: np.ndarray) -> np.ndarray:
-    """The world landmark id each box ``(N, 4)`` mostly shows in a rendered frame (-1 when
-    most of the box's pixels show something else: a false positive)."""
+    """Name the object each box shows.
+
+    The world landmark id each box ``(N, 4)`` mostly shows in a rendered frame (-1 when
+    most of the box's pixels show something else: a false positive).
+    """
     lid = {k: int(v.split(":")[1]) for k, v in result.labels.items() if v.startswith("landmark:")}
     out = np.full(len(boxes), -1, dtype=np.int64)
     for n, (x1, y1, x2, y2) in enumerate(np.round(boxes).astype(int)):
@@ -240,10 +253,13 @@ def with_posts(
     radius: float = 0.1,
     height: float = 1.5,
 ) -> World:
-    """``world`` with ``n`` more landmark cylinders (colours from :data:`PALETTE`), each
+    """Add coloured landmark posts along a path.
+
+    ``world`` with ``n`` more landmark cylinders (colours from :data:`PALETTE`), each
     ``offset`` m to the side of a random point of ``path (K, 2)``, in free space with
     ``spacing`` m of clearance to walls, boxes and other landmarks and at least ``offset[0]``
-    from every stretch of the path."""
+    from every stretch of the path.
+    """
     loop = np.asarray(path, dtype=np.float64).reshape(-1, 2)
     seg = np.diff(loop, axis=0)
     seglen = np.hypot(seg[:, 0], seg[:, 1])

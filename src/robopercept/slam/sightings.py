@@ -28,9 +28,12 @@ __all__ = ["InjectedSwitch", "SightingCollector", "point_like"]
 def point_like(
     det: Detections, size: tuple[int, int], aspect: tuple[float, float] | None, border: float = 1.0
 ) -> np.ndarray:
-    """Mask of boxes whose centre is a good point observation: not touching the image border
+    """Select the boxes usable as point observations.
+
+    Mask of boxes whose centre is a good point observation: not touching the image border
     (a truncated box's centre is biased) and, with ``aspect = (lo, hi)``, whose height / width
-    lies in that range (a box of the wrong shape is a partial occlusion or two merged objects)."""
+    lies in that range (a box of the wrong shape is a partial occlusion or two merged objects).
+    """
     b = det.xyxy
     w, h = size
     ok = (b[:, 0] > border) & (b[:, 1] > border) & (b[:, 2] < w - border) & (b[:, 3] < h - border)
@@ -42,8 +45,11 @@ def point_like(
 
 @dataclass(frozen=True)
 class InjectedSwitch:
-    """An identity fault injected at ``frame``: ``kind`` ``fragment`` (track ``old`` continues
-    as ``new``) or ``swap`` (tracks ``old`` and ``new`` exchange ids from this frame)."""
+    """An injected identity fault.
+
+    An identity fault injected at ``frame``: ``kind`` ``fragment`` (track ``old`` continues
+    as ``new``) or ``swap`` (tracks ``old`` and ``new`` exchange ids from this frame).
+    """
 
     frame: int
     kind: str
@@ -101,8 +107,11 @@ class SightingCollector:
         self.kept = 0
 
     def add(self, k: int, image: np.ndarray, extra: np.ndarray | None = None) -> Tracks:
-        """Detect, filter, track frame ``k``; ``extra (N,)`` is a per-detection value carried
-        to the sightings (e.g. the simulator's true object id). Returns the frame's tracks."""
+        """Add one frame.
+
+        Detect, filter, track frame ``k``; ``extra (N,)`` is a per-detection value carried
+        to the sightings (e.g. the simulator's true object id). Returns the frame's tracks.
+        """
         det = self.detector(image)
         self.detections += len(det)
         keep = point_like(det, self.size, self.aspect)
@@ -159,8 +168,11 @@ class SightingCollector:
         return ids
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """``step, track, cls (N,)``, ``uv (N, 2)``, ``box_height (N,)``, ``xyxy (N, 4)`` and
-        ``extra (N,)``."""
+        """The sightings as arrays.
+
+        ``step, track, cls (N,)``, ``uv (N, 2)``, ``box_height (N,)``, ``xyxy (N, 4)`` and
+        ``extra (N,)``.
+        """
         r = np.concatenate(self.rows) if self.rows else np.zeros((0, 10))
         e = np.concatenate(self.extra) if self.extra else np.zeros(0)
         return {
@@ -174,8 +186,11 @@ class SightingCollector:
         }
 
     def write_tracks(self, path: str | os.PathLike[str]) -> Path:
-        """The kept tracks in MOTChallenge format (``frame`` 1-based, ``id``, left, top,
-        width, height, 1, -1, -1, -1), with the ids as reported (after injected faults)."""
+        """Write the kept tracks.
+
+        The kept tracks in MOTChallenge format (``frame`` 1-based, ``id``, left, top,
+        width, height, 1, -1, -1, -1), with the ids as reported (after injected faults).
+        """
         a = self.arrays()
         b = a["xyxy"]
         lines = [

@@ -50,8 +50,11 @@ class LandmarkMap(Protocol):
 
 @dataclass(frozen=True)
 class AssociationConfig:
-    """Gates and patience of :class:`TrackAssociation` (gate probabilities are chi-square 2-dof
-    quantiles of the pixel innovation)."""
+    """Association gates and patience.
+
+    Gates and patience of :class:`TrackAssociation` (gate probabilities are chi-square 2-dof
+    quantiles of the pixel innovation).
+    """
 
     gate_prob: float = 0.999
     merge_after: int = 3
@@ -236,8 +239,11 @@ class TrackAssociation:
         self.events.append((k, "initialised", t, lid))
 
     def _rho_prior(self, box_h: float) -> tuple[float, float]:
-        """Inverse-depth prior ``(mean, sd)`` 1/m: from the box height when the object's
-        height is known (delta method on ``1 / depth``), else ``config.rho``."""
+        """The inverse-depth prior of a new landmark.
+
+        Inverse-depth prior ``(mean, sd)`` 1/m: from the box height when the object's
+        height is known (delta method on ``1 / depth``), else ``config.rho``.
+        """
         if self.cfg.object_height is None or not np.isfinite(box_h) or box_h <= 2:
             return self.cfg.rho
         sig = float(np.sqrt(self.model.R[0, 0]))
@@ -282,11 +288,14 @@ class TrackAssociation:
         self.events.append((k, "merged", t, lid))
 
     def _fits(self, est: LandmarkMap, lid: int, p: _Pending, sized: bool = False) -> bool:
-        """Whether all of a pending track's sightings fit landmark ``lid`` (joint NIS at the
+        """Test whether a pending track is landmark ``lid``.
+
+        Whether all of a pending track's sightings fit landmark ``lid`` (joint NIS at the
         poses they were seen from, under the landmark's and the current pose's uncertainty).
         With ``sized``, also require a well-localised landmark (depth standard deviation at most
         ``max_depth_sd`` of its distance); the boxes' heights must match its apparent size when
-        both are known."""
+        both are known.
+        """
         m, Pm = est.landmark(lid)
         if not (np.all(np.isfinite(m)) and np.all(np.isfinite(Pm))):
             return False  # an inverse-depth landmark still at (or beyond) infinity

@@ -107,6 +107,7 @@ class VisualLog:
 
     @property
     def steps(self) -> int:
+        """Number of frames ``T``."""
         return len(self.stamp)
 
     def burst_bounds(self) -> np.ndarray:

@@ -1,4 +1,6 @@
-"""Visual SLAM over a :class:`VisualLog`: EKF-SLAM or FastSLAM 2.0 with 3-D point landmarks
+"""Visual SLAM over a :class:`VisualLog`.
+
+Visual SLAM over a :class:`VisualLog`: EKF-SLAM or FastSLAM 2.0 with 3-D point landmarks
 observed in pixels from a camera on a planar robot (the camera's height and tilt are the fixed
 mount ``robot_T_camera``).
 
@@ -38,8 +40,11 @@ def _nis(y: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 
 class _EkfMap:
-    """Joint Gaussian over the pose and every landmark: ``(x, y, theta)`` then, per landmark,
-    6 inverse-depth parameters until its depth is well known, 3 world coordinates after."""
+    """EKF-SLAM map over inverse-depth and xyz landmarks.
+
+    Joint Gaussian over the pose and every landmark: ``(x, y, theta)`` then, per landmark,
+    6 inverse-depth parameters until its depth is well known, 3 world coordinates after.
+    """
 
     def __init__(
         self,
@@ -187,9 +192,12 @@ class _EkfMap:
 
 
 class _FastSlamMap:
-    """FastSLAM 2.0 particles (:class:`FastSlam`), each with one 6-D inverse-depth EKF per
+    """FastSLAM 2.0 over inverse-depth landmarks.
+
+    FastSLAM 2.0 particles (:class:`FastSlam`), each with one 6-D inverse-depth EKF per
     landmark: given a particle's path, a landmark's depth is exactly as uncertain as its
-    pixels say, and the inverse-depth model stays linear enough on the way."""
+    pixels say, and the inverse-depth model stays linear enough on the way.
+    """
 
     def __init__(
         self,
@@ -225,8 +233,11 @@ class _FastSlamMap:
         return x, P
 
     def nis(self, lids: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        """Moment-matched NIS over the particle mixture (each particle's predicted pose
-        uncertainty and landmark covariance, plus the spread of the particles' predictions)."""
+        """NIS of a pixel against landmarks over the particle mixture.
+
+        Moment-matched NIS over the particle mixture (each particle's predicted pose
+        uncertainty and landmark covariance, plus the spread of the particles' predictions).
+        """
         fs = self.fs
         K, M = len(lids), fs.M
         if K == 0:
