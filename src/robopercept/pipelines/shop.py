@@ -649,6 +649,15 @@ def run_shop(
         # an explored wall is one cell thick where the truth grid's is two: keep a wider margin
         grid = PlanningGrid.from_gridmap(gmap, robot_radius=radius + _EXPLORE_MARGIN)
         cost = clearance_cost(grid, weight=1.0, scale=0.3)
+        # exploration can stop with the robot inside the wider margin of a wall it just mapped
+        # (measured: 1.8 cm of clearance, every item then "unreachable"): step out of it first,
+        # to a cell 0.1 m inside the free space so that the estimate lands clear of the margin
+        deep = PlanningGrid.from_gridmap(gmap, robot_radius=radius + _EXPLORE_MARGIN + 0.1)
+        rc, _ = grid.world_to_cell(robot.est[None, :2])
+        if grid.blocked[rc[0, 0], rc[0, 1]]:
+            free = _escape(deep, robot.est[:2], reach=0.8)
+            if free is not None:
+                robot.follow(np.vstack([robot.est[:2], free]), max_s=10.0)
     robot.localize_on(gmap, robot.est, particles=particles)
     # the tour: A* lengths between start and every item's approach pose
     places = [robot.est[:2]] + [poses[n][0][:2] for n in wanted]
