@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
-from robopercept.filters.gaussian import check_cov
+from robopercept.filters.gaussian import check_cov, symmetrize
 from robopercept.geometry.angles import wrap_angle
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.types import Landmarks
@@ -89,6 +90,22 @@ class GateStreak:
 
     def record(self, lid: int, rejected: bool) -> None:
         self.streak[lid] = self.streak.get(lid, 0) + 1 if rejected else 0
+
+
+def predict_pose_block(
+    x: np.ndarray, P: np.ndarray, motion: Any, u: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF prediction of a state whose first 3 entries are the pose and the rest static
+    (landmarks): only the pose rows and columns of ``P`` change (O(n)). ``x`` and ``P`` are
+    updated in place and returned (``P`` symmetrised)."""
+    G, V = motion.jacobians(x[:3], u, dt)
+    G, V = G[0], V[0]
+    P[:3, :3] = G @ P[:3, :3] @ G.T + V @ motion.noise_cov(u, dt) @ V.T
+    P[:3, 3:] = G @ P[:3, 3:]
+    P[3:, :3] = P[:3, 3:].T
+    P = symmetrize(P)
+    x[:3] = motion.predict(x[:3], u)[0]
+    return x, P
 
 
 def pose_add(a: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from scipy.stats import chi2
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.filters.ekf import ekf_update
-from robopercept.filters.gaussian import ensure_pd, symmetrize
+from robopercept.filters.gaussian import ensure_pd
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.slam._common import (
     DelayedInit,
@@ -19,6 +19,7 @@ from robopercept.slam._common import (
     Progress,
     initial_covariance,
     pose_add,
+    predict_pose_block,
 )
 from robopercept.slam._driver import drive, usable_sightings
 from robopercept.slam.models import BearingOnlyModel, OdometryMotionModel, RangeBearingModel
@@ -134,14 +135,7 @@ class _EkfSlam:
         self.labels = np.full(len(log.meas_id), -1, dtype=np.int64)
 
     def predict(self, u: np.ndarray, dt: float) -> None:
-        x, P = self.x, self.P
-        G, V = self.motion.jacobians(x[:3], u, dt)
-        G, V = G[0], V[0]
-        P[:3, :3] = G @ P[:3, :3] @ G.T + V @ self.motion.noise_cov(u, dt) @ V.T
-        P[:3, 3:] = G @ P[:3, 3:]
-        P[3:, :3] = P[:3, 3:].T
-        self.P = symmetrize(P)
-        x[:3] = self.motion.predict(x[:3], u)[0]
+        self.x, self.P = predict_pose_block(self.x, self.P, self.motion, u, dt)
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         return self.x[:3], self.P[:3, :3]

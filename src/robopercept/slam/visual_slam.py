@@ -15,13 +15,20 @@ intersect well (delayed bearing-only initialisation).
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.filters.gaussian import ensure_pd, symmetrize
-from robopercept.slam._common import Progress, circular_mean_pose, initial_covariance, pose_add
+from robopercept.slam._common import (
+    Progress,
+    circular_mean_pose,
+    initial_covariance,
+    pose_add,
+    predict_pose_block,
+)
 from robopercept.slam._driver import drive
 from robopercept.slam.fastslam import FastSlam
 from robopercept.slam.models import InverseDepthPixelModel, OdometryMotionModel, PinholePixelModel
@@ -37,6 +44,22 @@ METHODS = ("ekf-slam", "fastslam2")
 
 def _nis(y: np.ndarray, S: np.ndarray) -> np.ndarray:
     return np.einsum("ki,ki->k", y, np.linalg.solve(S, y[..., None])[..., 0])
+
+
+def _finite(
+    lids: list[int], landmark: Callable[[int], tuple[np.ndarray, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ids, xyz ``(L, 3)`` and PD covariances of the landmarks with a finite position."""
+    ids, xyz, cov = [], [], []
+    for lid in lids:
+        m, C = landmark(lid)
+        if np.all(np.isfinite(m)) and np.all(np.isfinite(C)):
+            ids.append(lid)
+            xyz.append(m)
+            cov.append(ensure_pd(C)[0])
+    if not ids:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3))
+    return np.array(ids, dtype=np.int64), np.array(xyz), np.array(cov)
 
 
 class _EkfMap:
@@ -63,14 +86,7 @@ class _EkfMap:
         self.counters: Counter[str] = Counter()
 
     def predict(self, u: np.ndarray, dt: float) -> None:
-        x, P = self.x, self.P
-        G, V = self.motion.jacobians(x[:3], u, dt)
-        G, V = G[0], V[0]
-        P[:3, :3] = G @ P[:3, :3] @ G.T + V @ self.motion.noise_cov(u, dt) @ V.T
-        P[:3, 3:] = G @ P[:3, 3:]
-        P[3:, :3] = P[:3, 3:].T
-        self.P = symmetrize(P)
-        x[:3] = self.motion.predict(x[:3], u)[0]
+        self.x, self.P = predict_pose_block(self.x, self.P, self.motion, u, dt)
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         return self.x[:3].copy(), self.P[:3, :3].copy()
@@ -179,16 +195,7 @@ class _EkfMap:
 
     def landmarks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ids, xyz ``(L, 3)`` and covariances of the landmarks with a finite position."""
-        ids, xyz, cov = [], [], []
-        for lid in sorted(self.slot):
-            m, C = self.landmark(lid)
-            if np.all(np.isfinite(m)):
-                ids.append(lid)
-                xyz.append(m)
-                cov.append(ensure_pd(C)[0])
-        if not ids:
-            return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3))
-        return np.array(ids, dtype=np.int64), np.array(xyz), np.array(cov)
+        return _finite(sorted(self.slot), self.landmark)
 
 
 class _FastSlamMap:
@@ -303,16 +310,8 @@ class _FastSlamMap:
         self.fs.maybe_resample(0.5, "systematic")
 
     def landmarks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        ids, xyz, cov = [], [], []
-        for col in np.flatnonzero(self.fs.has.all(axis=0)):
-            m, C = self.landmark(int(col))
-            if np.all(np.isfinite(m)) and np.all(np.isfinite(C)):
-                ids.append(int(col))
-                xyz.append(m)
-                cov.append(ensure_pd(C)[0])
-        if not ids:
-            return np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3))
-        return np.array(ids, dtype=np.int64), np.array(xyz), np.array(cov)
+        """Ids, xyz ``(L, 3)`` and covariances of the landmarks every particle has."""
+        return _finite([int(c) for c in np.flatnonzero(self.fs.has.all(axis=0))], self.landmark)
 
 
 class _VisualStep:
