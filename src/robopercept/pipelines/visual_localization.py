@@ -32,7 +32,7 @@ from robopercept.eval.trajectory import (
 )
 from robopercept.geometry import SE3
 from robopercept.geometry.angles import wrap_angle
-from robopercept.io.tum import read_tum, write_tum
+from robopercept.io.tum import read_tum, se2_to_tum, write_tum
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
@@ -253,19 +253,9 @@ def localised(lm: Landmarks) -> np.ndarray:
 
 
 def _se3(traj: Trajectory, height: float) -> Trajectory:
-    p = traj.poses
-    half = 0.5 * p[:, 2]
-    rows = np.column_stack(
-        [
-            p[:, 0],
-            p[:, 1],
-            np.full(len(p), height),
-            np.zeros(len(p)),
-            np.zeros(len(p)),
-            np.sin(half),
-            np.cos(half),
-        ]
-    )
+    """Planar poses as TUM rows of a frame ``height`` m above the floor."""
+    rows = se2_to_tum(traj.poses)
+    rows[:, 2] = height
     return Trajectory(traj.stamp, rows)
 
 

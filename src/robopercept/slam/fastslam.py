@@ -36,7 +36,7 @@ from robopercept.slam._common import (
     initial_covariance,
 )
 from robopercept.slam._driver import drive, usable_sightings
-from robopercept.slam.models import OdometryMotionModel, RangeBearingModel, robot_to_world
+from robopercept.slam.models import OdometryMotionModel, RangeBearingModel
 from robopercept.slam.result import SlamResult
 from robopercept.types import Landmarks, ParticleSet, Trajectory
 
@@ -266,25 +266,6 @@ class FastSlam:
             self._init_landmarks(
                 np.repeat(np.arange(M), len(nc)), np.tile(nc, M), np.tile(nz, (M, 1))
             )
-
-    def start_landmarks(self, cols: np.ndarray, rel: np.ndarray, rel_cov: np.ndarray) -> None:
-        """Start 3-D landmarks ``cols (K,)`` at points ``rel (K, 3)`` m given in the robot frame
-        (x forward, y left, z up) with covariances ``rel_cov (K, 3, 3)``: in every particle at
-        that particle's pose (delayed initialisation of bearing-only landmarks)."""
-        if self.ld != 3:
-            raise InvalidInputError("start_landmarks: needs a sensor with 3-D landmarks")
-        self._sample_if_pending()
-        cols = np.asarray(cols, dtype=np.int64).reshape(-1)
-        self.reserve(int(cols.max()) + 1)
-        M, K = self.M, len(cols)
-        rows = np.repeat(np.arange(M), K)
-        m, Rz = robot_to_world(np.repeat(self.X, K, axis=0), np.tile(rel, (M, 1)))
-        C = np.tile(np.asarray(rel_cov, dtype=np.float64).reshape(K, 3, 3), (M, 1, 1))
-        cc = np.tile(cols, M)
-        self.mu[rows, cc] = m
-        self.Sg[rows, cc] = Rz @ C @ np.swapaxes(Rz, 1, 2)
-        self.has[rows, cc] = True
-        self.n_lm = np.maximum(self.n_lm, int(cols.max()) + 1)
 
     def set_landmark(self, col: int, mu: np.ndarray, Sg: np.ndarray) -> None:
         """Set landmark column ``col`` in every particle: means ``(M, ld)``, covariances

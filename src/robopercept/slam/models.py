@@ -28,7 +28,6 @@ __all__ = [
     "depth_from_height",
     "robot_to_world",
     "triangulate_rays",
-    "world_to_robot",
 ]
 
 
@@ -292,14 +291,6 @@ def _camera_points(
     dpr_dx[:, 0, 2] = -sn * d[:, 0] + c * d[:, 1]
     dpr_dx[:, 1, 2] = -c * d[:, 0] - sn * d[:, 1]
     return pc, Rc @ dpr_dx, Rc @ Rw
-
-
-def world_to_robot(state: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """World points ``(K, 3)`` in the frame of planar pose ``state (3,)`` (z unchanged)."""
-    x, y, th = np.asarray(state, dtype=np.float64)
-    c, sn = np.cos(th), np.sin(th)
-    d = np.asarray(points, dtype=np.float64).reshape(-1, 3) - [x, y, 0.0]
-    return np.column_stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]])
 
 
 def robot_to_world(states: np.ndarray, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
