@@ -179,11 +179,17 @@ def detect_board(
     """
     import cv2
 
-    if isinstance(image, np.ndarray) and (image.dtype != np.uint8 or image.ndim not in (2, 3)):
+    if isinstance(image, np.ndarray) and (
+        image.dtype != np.uint8 or image.ndim not in (2, 3) or min(image.shape[:2]) < 1
+    ):
         return BoardDetection(
             name,
             None,
             reason=f"expected a uint8 (H, W) or (H, W, 3) image, got {image.dtype} {image.shape}",
+        )
+    if not isinstance(image, (np.ndarray, str, bytes, os.PathLike)):
+        raise InvalidInputError(
+            f"{name}: expected an image array or a path, got {type(image).__name__}"
         )
     gray, why = _load_gray(image)
     if gray is None:

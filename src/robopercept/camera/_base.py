@@ -19,9 +19,12 @@ __all__ = ["KCamera", "check_K", "check_principal_point", "check_size"]
 def check_size(size: object) -> tuple[int, int]:
     """``(width, height)`` as positive ints, else InvalidInputError."""
     try:
-        w, h = (int(v) for v in size)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
+        vals = [float(v) for v in size]  # type: ignore[union-attr]
+        w, h = (int(v) for v in vals)
+    except (TypeError, ValueError, OverflowError):
         raise InvalidInputError(f"size: expected (width, height) in px, got {size!r}") from None
+    if vals != [w, h]:  # reliability D17: 640.5 was truncated to 640
+        raise InvalidInputError(f"size: expected whole pixels (width, height), got {size!r}")
     if w <= 0 or h <= 0:
         raise InvalidInputError(f"size: expected positive (width, height), got {size!r}")
     return w, h

@@ -26,7 +26,7 @@ __all__ = ["PinholeCamera"]
 
 
 def _check_dist(dist: object) -> np.ndarray:
-    d = as_array(np.ravel(np.asarray(dist, dtype=np.float64)), "dist")
+    d = np.ravel(as_array(dist, "dist"))
     if len(d) in (4, 5):
         return np.concatenate([d, np.zeros(5 - len(d))])
     if len(d) in (8, 12, 14) and not np.any(d[5:]):

@@ -35,7 +35,12 @@ def atomic_open(
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        with os.fdopen(fd, mode, encoding=None if "b" in mode else encoding) as fh:
+        # surrogateescape: a non-UTF-8 file name (kept by os.listdir as lone surrogates) is
+        # written back as its own bytes instead of failing the run (reliability D1)
+        text = "b" not in mode
+        with os.fdopen(
+            fd, mode, encoding=encoding if text else None, errors="surrogateescape" if text else None
+        ) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())

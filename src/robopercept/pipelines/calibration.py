@@ -25,7 +25,7 @@ from robopercept.pipelines._common import (
     staged,
     write_metrics,
 )
-from robopercept.viz import Report, new_figure, save_figure
+from robopercept.viz import Report, new_figure, printable, save_figure
 
 __all__ = ["run_calibration"]
 
@@ -58,7 +58,7 @@ def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[s
 
 def _residual_figure(res: CalibrationResult) -> bytes:
     fig, (ax1, ax2) = new_figure(1, 2, size=(10.5, 4.0))
-    names = [Path(n).name for n in res.used]
+    names = [printable(Path(n).name) for n in res.used]
     ax1.bar(range(len(names)), res.per_view_rms_px, color="#4477aa")
     ax1.axhline(res.rms_px, color="k", ls="--", lw=1, label=f"overall RMS {res.rms_px:.3f} px")
     ax1.set_xticks(range(len(names)), names, rotation=70, fontsize=7)
@@ -201,7 +201,7 @@ def run_calibration(
         "coverage.png": (_coverage_figure(res), "Where the used corners fall in the image"),
         "undistorted.png": (
             _undistort_figure(res, first),
-            f"{Path(res.used[0]).name} before and after undistortion",
+            f"{printable(Path(res.used[0]).name)} before and after undistortion",
         ),
     }
     from robopercept.core.atomic import atomic_write_bytes

@@ -115,6 +115,8 @@ def edge_features(
     600 training columns, trained with three world variants). Thresholds are the ``quantile`` of each response over the image."""
     import cv2
 
+    if not isinstance(pano, np.ndarray):
+        raise InvalidInputError(f"pano: expected a numpy image, got {type(pano).__name__}")
     if pano.ndim < 2 or pano.shape[0] < 8 or pano.shape[1] < 3:  # reliability D30
         raise InvalidInputError(
             f"pano: expected a panorama of at least 3x8 px, got shape {pano.shape}"

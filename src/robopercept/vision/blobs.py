@@ -30,7 +30,12 @@ def split_touching(mask: np.ndarray, min_distance: float = 0.5) -> np.ndarray:
     distance transform (seeds: maxima above ``min_distance`` x the blob's largest distance)."""
     import cv2
 
-    m = mask.astype(np.uint8)
+    if not isinstance(mask, np.ndarray) or mask.ndim != 2 or mask.dtype.kind not in "biu":
+        raise InvalidInputError(
+            f"mask: expected a (H, W) bool or integer mask, got "
+            f"{getattr(mask, 'dtype', type(mask).__name__)} {getattr(mask, 'shape', '')}"
+        )
+    m = (mask != 0).astype(np.uint8)
     dist = cv2.distanceTransform(m, cv2.DIST_L2, 5)
     n, labels = cv2.connectedComponents(m)
     seeds = np.zeros_like(labels)

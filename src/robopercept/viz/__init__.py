@@ -1,6 +1,6 @@
 """Reports and figures."""
 
-from robopercept.viz.figures import new_figure, save_figure
+from robopercept.viz.figures import new_figure, printable, save_figure
 from robopercept.viz.report import Report, Section
 
-__all__ = ["Report", "Section", "new_figure", "save_figure"]
+__all__ = ["Report", "Section", "new_figure", "printable", "save_figure"]

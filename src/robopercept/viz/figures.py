@@ -9,7 +9,16 @@ from typing import Any
 
 from robopercept.core.atomic import atomic_write_bytes
 
-__all__ = ["new_figure", "save_figure"]
+__all__ = ["new_figure", "printable", "save_figure"]
+
+
+def printable(text: str) -> str:
+    """``text`` with undecodable bytes of file names (surrogate escapes) shown as ``\\xff``.
+
+    ``os.listdir`` keeps a non-UTF-8 name's bytes as lone surrogates; matplotlib and UTF-8
+    output refuse those (reliability D1, the calibration plots).
+    """
+    return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
 
 
 def new_figure(

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from robopercept.core.atomic import atomic_write_bytes, atomic_write_text
+from robopercept.viz.figures import printable
 
 __all__ = ["Report", "Section"]
 
@@ -37,7 +38,7 @@ def _fmt(v: Any) -> tuple[str, bool]:
         return f"{v:d}", True
     if isinstance(v, float):
         return (f"{v:.6g}" if abs(v) < 1e6 else f"{v:.4e}"), True
-    return html.escape(str(v)), False
+    return html.escape(printable(str(v))), False
 
 
 @dataclass
@@ -48,7 +49,7 @@ class Section:
 
     def text(self, text: str, note: bool = False) -> Section:
         cls = ' class="note"' if note else ""
-        self.blocks.append(f"<p{cls}>{html.escape(text)}</p>")
+        self.blocks.append(f"<p{cls}>{html.escape(printable(text))}</p>")
         return self
 
     def table(
@@ -75,6 +76,7 @@ class Section:
 
     def figure(self, png: bytes | str | os.PathLike[str], caption: str = "") -> Section:
         """Embed a PNG given as bytes or a file path."""
+        caption = printable(caption)
         data = png if isinstance(png, bytes) else Path(png).read_bytes()
         self.pngs.append((caption or self.title, data))
         uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
