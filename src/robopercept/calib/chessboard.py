@@ -180,12 +180,15 @@ def detect_board(
     import cv2
 
     if isinstance(image, np.ndarray) and (
-        image.dtype != np.uint8 or image.ndim not in (2, 3) or min(image.shape[:2]) < 1
+        image.dtype != np.uint8
+        or image.ndim not in (2, 3)
+        or (image.ndim == 3 and image.shape[2] not in (1, 3, 4))
+        or min(image.shape[:2]) < 1
     ):
         return BoardDetection(
             name,
             None,
-            reason=f"expected a uint8 (H, W) or (H, W, 3) image, got {image.dtype} {image.shape}",
+            reason=f"expected a uint8 (H, W) or (H, W, 1|3|4) image, got {image.dtype} {image.shape}",
         )
     if not isinstance(image, (np.ndarray, str, bytes, os.PathLike)):
         raise InvalidInputError(

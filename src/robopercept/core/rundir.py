@@ -50,7 +50,7 @@ def _inside(child: Path, parent: Path) -> bool:
 def check_out_dir(
     out: str | os.PathLike[str], inputs: Sequence[str | os.PathLike[str]] = ()
 ) -> Path:
-    """Refuse an ``out`` that is a file, holds a user's files, or contains/is an input.
+    """Refuse an ``out`` that is a file, holds a user's files, contains or is an input, or lies inside an input folder.
 
     Returns the absolute ``out``; raises :class:`InvalidInputError` naming the problem.
     """
@@ -64,6 +64,10 @@ def check_out_dir(
         if _inside(Path(inp), p):
             raise InvalidInputError(
                 f"--out {p}: it contains the input {inp}; outputs would overwrite or mix with it, choose another --out"
+            )
+        if Path(inp).is_dir() and _inside(p, Path(inp)):  # the next run would read it back
+            raise InvalidInputError(
+                f"--out {p}: it is inside the input folder {inp}; a later run on that folder would mix outputs with inputs, choose another --out"
             )
     if p.is_dir() and any(p.iterdir()) and not is_run_directory(p):
         raise InvalidInputError(
