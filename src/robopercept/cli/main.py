@@ -210,7 +210,7 @@ def calibrate(
     "--rate",
     default=10.0,
     show_default=True,
-    type=Number(float, 0, 1000, low_open=True),
+    type=Number(float, 0.001, 1000),  # 1e-300 Hz gave 300-digit stamps (reliability D16)
     help="Step rate in Hz.",
 )
 @click.option(

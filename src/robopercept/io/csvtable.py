@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -13,7 +14,7 @@ __all__ = ["read_numeric_csv", "read_numeric_table", "read_text"]
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
-    """A UTF-8 text file's contents (gzip decompressed: by ``.gz`` or by its magic bytes); a
+    """A UTF-8 text file's contents (a leading byte-order mark dropped; gzip decompressed: by ``.gz`` or by its magic bytes); a
     missing, unreadable or undecodable file raises :class:`DatasetFormatError` naming it."""
     import gzip
     import zlib
@@ -31,13 +32,18 @@ def read_text(path: str | os.PathLike[str]) -> str:
     except (OSError, EOFError, zlib.error) as exc:  # BadGzipFile is an OSError
         raise DatasetFormatError(f"cannot read (truncated or corrupt gzip: {exc})", p) from None
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not data
     except UnicodeDecodeError as exc:
         raise DatasetFormatError(f"cannot read ({exc})", p) from None
 
 
-def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> np.ndarray:
-    """Read a CSV whose header starts with ``columns``; returns ``(N, len(columns))`` float64."""
+def read_numeric_csv(
+    path: str | os.PathLike[str], columns: tuple[str, ...], finite: bool = True
+) -> np.ndarray:
+    """Read a CSV whose header starts with ``columns``; returns ``(N, len(columns))`` float64.
+
+    With ``finite`` a NaN or Inf raises :class:`DatasetFormatError` naming the file and line.
+    """
     p = Path(path)
     lines = read_text(p).splitlines()
     if not lines:
@@ -58,6 +64,8 @@ def read_numeric_csv(path: str | os.PathLike[str], columns: tuple[str, ...]) -> 
             rows.append([float(v) for v in parts[: len(columns)]])
         except ValueError:
             raise DatasetFormatError(f"not a number in {line!r}", p, n) from None
+        if finite and not all(math.isfinite(v) for v in rows[-1]):
+            raise DatasetFormatError(f"non-finite value in {line!r}", p, n)
     return np.array(rows, dtype=np.float64).reshape(-1, len(columns))
 
 

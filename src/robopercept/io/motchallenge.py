@@ -95,7 +95,8 @@ def read_mot(path: str | os.PathLike[str]) -> MotTable:
     """Read a MOTChallenge gt/det/result file. Errors name the file and the line."""
     p = Path(path)
     text = read_text(p)
-    rows = []
+    rows: list[list[float]] = []
+    line_no: list[int] = []
     for n, line in enumerate(text.splitlines(), 1):
         s = line.strip()
         if not s or s.startswith("#"):
@@ -128,7 +129,19 @@ def read_mot(path: str | os.PathLike[str]) -> MotTable:
         if len(parts) < 9 or vals[8] < 0:
             vals[8] = 1.0
         rows.append(vals[:9])
+        line_no.append(n)
     a = np.array(rows, dtype=np.float64).reshape(-1, 9)
+    ided = np.flatnonzero(a[:, 1] >= 0)  # det files use id -1 on every row
+    if len(ided):
+        _, first, counts = np.unique(
+            a[ided][:, :2], axis=0, return_index=True, return_counts=True
+        )
+        if np.any(counts > 1):  # one box per id and frame; a second one is a broken file
+            dup = a[ided[first[np.argmax(counts > 1)]]]
+            again = ided[(a[ided, 0] == dup[0]) & (a[ided, 1] == dup[1])][1]
+            raise DatasetFormatError(
+                f"id {int(dup[1])} has a second box in frame {int(dup[0])}", p, line_no[again]
+            )
     xyxy = xywh_to_xyxy(a[:, 2:6])
     return MotTable(
         a[:, 0].astype(np.int64),
@@ -170,9 +183,9 @@ def read_seqinfo(path: str | os.PathLike[str], default_rate: float = 25.0) -> Se
         return None
     cp = configparser.ConfigParser()
     try:
-        cp.read(p, encoding="utf-8")
+        cp.read_string(read_text(p), source=str(p))
         s = cp["Sequence"]
-        return SeqInfo(
+        info = SeqInfo(
             s.get("name", p.parent.name),
             float(s.get("frameRate", default_rate)),
             int(s.get("seqLength", 0)),
@@ -182,4 +195,13 @@ def read_seqinfo(path: str | os.PathLike[str], default_rate: float = 25.0) -> Se
             s.get("imExt", ".jpg"),
         )
     except (configparser.Error, KeyError, ValueError) as exc:
-        raise DatasetFormatError(f"invalid seqinfo.ini ({exc})", p) from None
+        why = " ".join(str(exc).split())  # configparser's messages span lines
+        raise DatasetFormatError(f"invalid seqinfo.ini ({why})", p) from None
+    if not (np.isfinite(info.frame_rate) and 0 < info.frame_rate <= 1e4):
+        raise DatasetFormatError(f"frameRate must be in (0, 10000] fps, got {info.frame_rate}", p)
+    if info.length < 0 or info.width < 0 or info.height < 0:
+        raise DatasetFormatError(
+            f"seqLength, imWidth and imHeight must be >= 0, got {info.length}, {info.width}, {info.height}",
+            p,
+        )
+    return info

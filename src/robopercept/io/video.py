@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from robopercept.core.errors import InvalidInputError
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.types import Frame
 
 if TYPE_CHECKING:
@@ -201,6 +201,13 @@ def _file_source(name: str, kind: str, files: list[str], rate: float, **known: A
             if img is None:
                 src.bad.append((label, why))
                 continue
+            if kind == "mot" and src.size is not None and src.size != (img.shape[1], img.shape[0]):
+                # the sequence's boxes are in seqinfo.ini's image size (reliability probe)
+                w, h = src.size
+                src.bad.append(
+                    (label, f"image size {img.shape[1]}x{img.shape[0]} differs from the sequence's {w}x{h}")
+                )
+                continue
             cam = src.camera
             if cam is not None and tuple(cam.size) != (img.shape[1], img.shape[0]):
                 cam = None  # the camera model describes other images
@@ -255,6 +262,11 @@ def _mot_source(p: Path) -> ImageSource:
     from robopercept.io.motchallenge import read_mot, read_seqinfo
 
     info = read_seqinfo(p / "seqinfo.ini")
+    img = (p / info.img_dir).resolve() if info is not None else None
+    if img is not None and (not img.is_dir() or p.resolve() not in img.parents):
+        raise DatasetFormatError(
+            f"imDir {info.img_dir!r} is not a folder of the sequence", p / "seqinfo.ini"
+        )
     img_dir = next(
         (d for d in (p / (info.img_dir if info else "img1"), p / "img1", p / "img") if d.is_dir()),
         p,

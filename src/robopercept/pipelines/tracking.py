@@ -219,6 +219,7 @@ def run_tracking(
         "bad_frames": src.bad_frames,
         "detections_outside_image": outside,
         "detections_over_cap": tracker.dropped_detections,
+        "duplicate_detections": tracker.duplicate_detections,
         "tracks": len(np.unique(result.id)),
         "max_live_tracks": n_live_max,
     }

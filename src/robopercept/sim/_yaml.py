@@ -103,10 +103,9 @@ def load_marked(path: str | Path, text: str | None = None) -> tuple[Any, Where]:
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 if exc.problem_mark else "?"
         raise InvalidInputError(f"{p}:{line}: invalid YAML: {exc.problem}") from None
-    except yaml.YAMLError as exc:
-        raise InvalidInputError(f"{p}: invalid YAML: {exc}") from None
-    except (TypeError, ValueError, RecursionError) as exc:  # fuzzing: e.g. a list as a key
-        raise InvalidInputError(f"{p}: invalid YAML: {exc}") from None
+    except (yaml.YAMLError, TypeError, ValueError, RecursionError) as exc:
+        # TypeError etc.: fuzzing found e.g. a list as a key; messages can span lines
+        raise InvalidInputError(f"{p}: invalid YAML: {' '.join(str(exc).split())}") from None
     if _expanded_size(data, MAX_NODES) > MAX_NODES:
         raise InvalidInputError(
             f"{p}: invalid YAML: expands to more than {MAX_NODES} values through aliases (an alias bomb?)"

@@ -34,7 +34,7 @@ class Detections(ItemContainer):
     _lists: ClassVar[tuple[str, ...]] = ("polygon",)
 
     def __post_init__(self) -> None:
-        xyxy = np.asarray(self.xyxy, dtype=np.float64)
+        xyxy = as_array(self.xyxy, "Detections.xyxy", finite=False)
         if xyxy.size == 0:
             xyxy = xyxy.reshape(0, 4)
         self.xyxy = as_array(xyxy, "Detections.xyxy", shape=(None, 4))

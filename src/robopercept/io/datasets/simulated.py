@@ -83,7 +83,7 @@ def load_simulated(path: str | os.PathLike[str]) -> SimulatedRun:
             meta,
             read_tum(p / "groundtruth.tum"),
             camera,
-            ranges=read_numeric_csv(p / "ranges.csv", ("t", "range_m")),
+            ranges=read_numeric_csv(p / "ranges.csv", ("t", "range_m"), finite=False),
         )
     if kind != "robot":
         raise DatasetFormatError(f"unknown run kind {kind!r}", p / "meta.json")
