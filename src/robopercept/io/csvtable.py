@@ -69,11 +69,13 @@ def read_numeric_csv(
     return np.array(rows, dtype=np.float64).reshape(-1, len(columns))
 
 
-def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
+def read_numeric_table(
+    path: str | os.PathLike[str], ncols: int, finite: bool = False
+) -> np.ndarray:
     """Read a whitespace-separated numeric table with ``#`` comments (``.gz`` read transparently).
 
-    Returns ``(N, ncols)`` float64. A row with the wrong field count or a non-number raises
-    :class:`DatasetFormatError` naming the file and line.
+    Returns ``(N, ncols)`` float64. A row with the wrong field count or a non-number (with
+    ``finite``: also NaN or Inf) raises :class:`DatasetFormatError` naming the file and line.
     """
     p = Path(path)
     text = read_text(p)
@@ -84,7 +86,8 @@ def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
     except ValueError:
         out = None
     if out is not None and (out.size == 0 or out.shape[1] == ncols):
-        return out.reshape(-1, ncols)
+        if not finite or np.isfinite(out).all():
+            return out.reshape(-1, ncols)
     # slow path only to locate the offending line
     for n, line in enumerate(text.splitlines(), 1):
         s = line.split("#", 1)[0].split()
@@ -93,7 +96,9 @@ def read_numeric_table(path: str | os.PathLike[str], ncols: int) -> np.ndarray:
         if len(s) != ncols:
             raise DatasetFormatError(f"expected {ncols} fields, got {len(s)}: {line!r}", p, n)
         try:
-            [float(v) for v in s]
+            vals = [float(v) for v in s]
         except ValueError:
             raise DatasetFormatError(f"not a number in {line!r}", p, n) from None
+        if finite and not all(math.isfinite(v) for v in vals):
+            raise DatasetFormatError(f"non-finite value in {line!r}", p, n)
     raise DatasetFormatError("unreadable numeric table", p)

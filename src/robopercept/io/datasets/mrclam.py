@@ -52,6 +52,8 @@ def _rebuild_time(t: np.ndarray) -> np.ndarray:
 
 #: largest plausible commanded speed (m/s) or turn rate (rad/s) of a MRCLAM robot
 MAX_SPEED = 100.0
+#: raw-form odometry gap (s) beyond which a command is not held (the real logs: <= 1.33 s)
+MAX_ODOMETRY_GAP = 2.0
 
 
 def _check_barcodes(bc: np.ndarray, path: Path) -> None:
@@ -94,14 +96,14 @@ def load_mrclam(
     _check_barcodes(bc_raw, bc_path)  # type: ignore[arg-type]
     bc = bc_raw.astype(np.int64)
     lg_path = _file(root, "Landmark_Groundtruth")
-    lg = read_numeric_table(lg_path, 5)  # type: ignore[arg-type]
+    lg = read_numeric_table(lg_path, 5, finite=True)  # type: ignore[arg-type]
     if len(lg) == 0:  # reliability D24
         raise DatasetFormatError("no landmark rows (subject x y sd_x sd_y)", lg_path)
     odo_path = _file(root, f"Robot{robot}_Odometry")
     odo = read_numeric_table(odo_path, 3)  # type: ignore[arg-type]
     meas = read_numeric_table(_file(root, f"Robot{robot}_Measurement"), 4)  # type: ignore[arg-type]
     gt_path = _file(root, f"Robot{robot}_Groundtruth", required=False)
-    gt = read_numeric_table(gt_path, 4) if gt_path is not None else None
+    gt = read_numeric_table(gt_path, 4, finite=True) if gt_path is not None else None
     if len(odo) < 2:
         raise DatasetFormatError("fewer than 2 odometry rows", odo_path)
     if gt is not None and len(gt) == 0:  # fuzzing: an empty file was an IndexError
@@ -120,6 +122,15 @@ def load_mrclam(
         order = np.argsort(odo[:, 0], kind="stable")
         counters["odometry_out_of_order"] = int(np.sum(np.diff(odo[:, 0]) < 0))
         odo = odo[order]
+        dt = np.diff(odo[:, 0])
+        counters["odometry_duplicate_stamps"] = int(np.sum(dt == 0))
+        gaps = np.flatnonzero(dt > MAX_ODOMETRY_GAP)
+        counters["odometry_gaps"] = len(gaps)
+        if len(gaps):  # a command holds for at most MAX_ODOMETRY_GAP, then the robot is stopped
+            stop = np.column_stack(
+                [odo[gaps, 0] + MAX_ODOMETRY_GAP, np.zeros(len(gaps)), np.zeros(len(gaps))]
+            )
+            odo = np.insert(odo, gaps + 1, stop, axis=0)
         odo_t = odo[:, 0] - t0
         meas_t = meas[:, 0] - t0
         if gt is not None:

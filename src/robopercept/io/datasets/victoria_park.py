@@ -24,6 +24,8 @@ __all__ = ["load_victoria_park", "read_victoria_gps"]
 _H, _L = 0.76, 2.83  # encoder offset and wheelbase, m (info.txt)
 _A, _B = 0.95, 0.5  # laser (and GPS antenna) ahead of the front axle and to the left, m
 MAX_STEP = 1000.0  # largest plausible |dx|, |dy| (m) or |dtheta| (rad) of one odometry record
+#: largest plausible sighting range (m); the SICK LMS 200 reaches 80 m
+MAX_RANGE = 1000.0
 
 
 def _parse(
@@ -69,7 +71,17 @@ def _loadmat(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
 
     try:
         m = scipy.io.loadmat(path)
-    except (OSError, ValueError, NotImplementedError, scipy.io.matlab.MatReadError) as exc:
+    except (  # scipy's reader raises any of these on a damaged or foreign file
+        OSError,
+        ValueError,
+        IndexError,
+        KeyError,
+        TypeError,
+        EOFError,
+        UnicodeDecodeError,
+        NotImplementedError,
+        scipy.io.matlab.MatReadError,
+    ) as exc:
         raise DatasetFormatError(f"not a readable MATLAB file ({exc})", path) from None
     missing = [k for k in keys if k not in m]
     if missing:
@@ -122,13 +134,17 @@ def load_victoria_park(path: str | os.PathLike[str]) -> SlamLog:
     rot1 = np.where(back, wrap_angle(rot1 + np.pi), rot1)
     trans = np.where(back, -trans, trans)
     rot2 = wrap_angle(d[:, 2] - rot1)
-    counters = {"sightings_unknown_pose": 0}
+    counters = {"sightings_unknown_pose": 0, "sightings_invalid": 0}
     rows = []
     for pid, k, x, y in lms:
         if pid not in index:
             counters["sightings_unknown_pose"] += 1
             continue
-        rows.append((index[pid], k, np.hypot(x, y), np.arctan2(y, x)))
+        r = float(np.hypot(x, y))
+        if k < 0 or not (0.0 < r <= MAX_RANGE):  # NaN, 0, 1e300 m or the "unknown" id -1
+            counters["sightings_invalid"] += 1
+            continue
+        rows.append((index[pid], k, r, np.arctan2(y, x)))
     m = np.array(rows, dtype=np.float64).reshape(-1, 4)
     o = np.argsort(m[:, 0], kind="stable")
     m = m[o]
