@@ -20,6 +20,7 @@ import pytest
 from robopercept.cli.main import main
 from robopercept.errors import RoboperceptError
 
+
 @dataclass
 class Result:
     """One CLI run: exit code, stdout and stderr."""

@@ -53,8 +53,20 @@ def sim_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A simulated office run (30 steps) with panoramas every 5 steps, as `sim` writes it."""
     out = tmp_path_factory.mktemp("sim") / "run"
     assert (
-        main(["sim", "--steps", "30", "--image-every", "5", "--no-pinhole", "--quiet"]
-             + ["--out", str(out)]) == 0
+        main(
+            [
+                "sim",
+                "--steps",
+                "30",
+                "--image-every",
+                "5",
+                "--no-pinhole",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
     )
     return out
 

@@ -155,7 +155,7 @@ def _views(n: int = 8) -> tuple[np.ndarray, list[np.ndarray]]:
 def test_cal10_calibrate_from_points_bad_points(board_dir: Path) -> None:
     obj, img = _views()
     api_error(lambda: calibrate_from_points(obj[:, :2], img, (640, 480)), "object_points")
-    api_error(lambda: calibrate_from_points(obj, [img[0][:10]] + img[1:], (640, 480)), "view")
+    api_error(lambda: calibrate_from_points(obj, [img[0][:10], *img[1:]], (640, 480)), "view")
     api_error(lambda: calibrate_from_points(obj, img[:1], (640, 480)), "view")
     api_error(lambda: calibrate_from_points(obj, img, (0, 480)), "size")
 
@@ -217,11 +217,11 @@ def test_cal16_unicode_and_spaces_in_paths(probe: Probe, board_dir: Path) -> Non
 
 
 def _image_functions() -> dict[str, object]:
+    from robopercept.camera import PinholeCamera
     from robopercept.vision.background import BackgroundModel
     from robopercept.vision.blobs import find_blobs, split_touching
     from robopercept.vision.color import HsvRange, blur, hsv_mask, learn_hsv_range
     from robopercept.vision.locate import floor_contact_points
-    from robopercept.camera import PinholeCamera
 
     cam = PinholeCamera(np.array([[300.0, 0, 32], [0, 300, 24], [0, 0, 1]]), size=(64, 48))
     bg = BackgroundModel()
@@ -266,7 +266,7 @@ def test_cal17_image_api_bad_arrays_get_named_errors(fn: str) -> None:
     for name, a in BAD_ARRAYS.items():
         try:
             api_clean(lambda f=f, a=a: f(a))
-        except Exception as exc:  # noqa: BLE001 - the case is that nothing else escapes
+        except Exception as exc:
             raise AssertionError(f"{fn}({name}): {type(exc).__name__}: {exc}") from exc
 
 
@@ -334,7 +334,7 @@ def test_cam01_bad_intrinsics_points_and_yaml_are_refused(tmp_path: Path) -> Non
     cam = PinholeCamera(K)
     for pts in (np.zeros((3, 4)), np.full((2, 3), np.nan), "p"):
         api_clean(lambda p=pts: cam.project(p))
-        with pytest.raises(Exception) as ei:  # noqa: PT011 - the type is checked below
+        with pytest.raises(Exception) as ei:
             cam.project(pts)
         assert type(ei.value).__module__.startswith("robopercept"), ei.value
     yamls = {

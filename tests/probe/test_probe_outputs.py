@@ -57,8 +57,9 @@ def test_out03_disk_full_leaves_no_partial_run(probe: Probe) -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (40 * 1024, 40 * 1024))
 
     out = probe.path("run")
-    r = probe.sub("sim", "--steps", "60", "--image-every", "5", "--quiet", "--out", out,
-                  preexec=small_disk)
+    r = probe.sub(
+        "sim", "--steps", "60", "--image-every", "5", "--quiet", "--out", out, preexec=small_disk
+    )
     assert r.rc == 2 and r.err.count("\n") == 1 and "Traceback" not in r.err, r.err
     assert "too large" in r.err.lower() or "no space" in r.err.lower(), r.err
     assert not out.exists() and _leftovers(probe.tmp) == []
@@ -77,8 +78,9 @@ def test_out05_slam_out_equal_to_its_input_run(probe: Probe) -> None:
     r = probe.path("r")
     assert probe.run(*SIM, "--out", r).rc == 0
     before = _hashes(r)
-    probe.refused("slam", r, "--method", "ekf-slam", "--out", r, "--quiet",
-                  names=["contains the input"])
+    probe.refused(
+        "slam", r, "--method", "ekf-slam", "--out", r, "--quiet", names=["contains the input"]
+    )
     assert _hashes(r) == before
     probe.runs("slam", r, "--method", "ekf-slam", "--out", probe.path("s"), "--quiet")
 
@@ -90,14 +92,17 @@ def test_out06_sigint_while_writing_keeps_one_complete_run(probe: Probe) -> None
     for delay in (0.3, 0.9, 1.6):
         p = subprocess.Popen(
             [sys.executable, "-m", "robopercept.cli", *SIM, "--seed", "2", "--out", str(out)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
         )
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         p.communicate(timeout=120)
         now = _hashes(out)
-        seeds = {json.loads((out / "meta.json").read_text())["seed"],
-                 strict_json(out / "metrics.json")["meta"]["seed"]}
+        seeds = {
+            json.loads((out / "meta.json").read_text())["seed"],
+            strict_json(out / "metrics.json")["meta"]["seed"],
+        }
         assert (out / MARKER).is_file() and (now == old or seeds == {2}), (delay, seeds)
         assert _leftovers(probe.tmp) == []
     slam = probe.path("s")
@@ -106,11 +111,19 @@ def test_out06_sigint_while_writing_keeps_one_complete_run(probe: Probe) -> None
 
 def test_out07_rerun_with_fewer_frames_leaves_nothing_stale(probe: Probe) -> None:
     out = probe.path("r")
-    assert probe.run("sim", "--steps", "60", "--image-every", "5", "--no-pinhole", "--quiet",
-                     "--out", out).rc == 0
+    assert (
+        probe.run(
+            "sim", "--steps", "60", "--image-every", "5", "--no-pinhole", "--quiet", "--out", out
+        ).rc
+        == 0
+    )
     n60 = len(list(out.rglob("*.png")))
-    assert probe.run("sim", "--steps", "30", "--image-every", "5", "--no-pinhole", "--quiet",
-                     "--out", out).rc == 0
+    assert (
+        probe.run(
+            "sim", "--steps", "30", "--image-every", "5", "--no-pinhole", "--quiet", "--out", out
+        ).rc
+        == 0
+    )
     n30 = len(list(out.rglob("*.png")))
     assert n30 < n60 and strict_json(out / "metrics.json")["meta"]["steps"] == 30
 
@@ -118,9 +131,22 @@ def test_out07_rerun_with_fewer_frames_leaves_nothing_stale(probe: Probe) -> Non
 def test_out08_two_runs_on_one_out(probe: Probe) -> None:
     out = probe.path("r")
     p = subprocess.Popen(
-        [sys.executable, "-m", "robopercept.cli", "sim", "--steps", "400", "--image-every", "0",
-         "--no-pinhole", "--quiet", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [
+            sys.executable,
+            "-m",
+            "robopercept.cli",
+            "sim",
+            "--steps",
+            "400",
+            "--image-every",
+            "0",
+            "--no-pinhole",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     try:
         t0 = time.time()

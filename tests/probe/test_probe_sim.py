@@ -116,8 +116,9 @@ def run(probe: Probe, sim_run: Path) -> Path:
 
 
 def _slam(probe: Probe, run: Path, *names: str) -> str:
-    return probe.refused("slam", run, "--method", "ekf-slam", "--quiet", "--out",
-                         probe.path("s"), names=names)
+    return probe.refused(
+        "slam", run, "--method", "ekf-slam", "--quiet", "--out", probe.path("s"), names=names
+    )
 
 
 MALFORMED_RUN_FILES = {
@@ -191,8 +192,16 @@ def test_run04_scans_npz_truncated_or_inconsistent(probe: Probe, run: Path) -> N
 def test_run05_zero_byte_panorama(probe: Probe, run: Path) -> None:
     pano = sorted((run / "images").glob("panorama_*.png"))[1]
     pano.write_bytes(b"")
-    probe.refused("range", run, "--train", run, "--quiet", "--out", probe.path("o"),
-                  names=[pano.name, "empty file"])
+    probe.refused(
+        "range",
+        run,
+        "--train",
+        run,
+        "--quiet",
+        "--out",
+        probe.path("o"),
+        names=[pano.name, "empty file"],
+    )
 
 
 def test_run06_panorama_of_another_size_and_empty_features(probe: Probe, run: Path) -> None:
@@ -201,8 +210,9 @@ def test_run06_panorama_of_another_size_and_empty_features(probe: Probe, run: Pa
     pano = sorted((run / "images").glob("panorama_*.png"))[2]
     img = cv2.imread(str(pano))
     cv2.imwrite(str(pano), cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2)))
-    probe.refused("range", run, "--train", run, "--quiet", "--out", probe.path("o"),
-                  names=[pano.name])
+    probe.refused(
+        "range", run, "--train", run, "--quiet", "--out", probe.path("o"), names=[pano.name]
+    )
     probe.refused("range", run, "--features", ",", "--out", probe.path("o"), names=["features"])
 
 
@@ -215,10 +225,12 @@ def test_run07_a_fly_by_run_as_slam_input(probe: Probe) -> None:
 
 
 def test_run08_bad_feature_no_npz_no_images(probe: Probe, run: Path) -> None:
-    probe.refused("range", run, "--train", run, "--features", "hog", "--out", probe.path("o"),
-                  names=["hog"])
+    probe.refused(
+        "range", run, "--train", run, "--features", "hog", "--out", probe.path("o"), names=["hog"]
+    )
     shutil.rmtree(run / "images")
-    probe.refused("range", run, "--train", run, "--quiet", "--out", probe.path("o"),
-                  names=["image"])
+    probe.refused(
+        "range", run, "--train", run, "--quiet", "--out", probe.path("o"), names=["image"]
+    )
     (run / "scans.npz").unlink()
     _slam(probe, run, "scans.npz")

@@ -138,8 +138,13 @@ def test_mrc04_bad_sightings_are_dropped_and_counted(probe: Probe, mr: Path) -> 
 
 
 def test_mrc05_loader_counters_reach_metrics(mr_baseline: dict) -> None:
-    for k in ("loader_unknown_barcode", "loader_robot_sightings", "loader_invalid_measurements",
-              "loader_outside_time_range", "loader_measurements_out_of_order"):
+    for k in (
+        "loader_unknown_barcode",
+        "loader_robot_sightings",
+        "loader_invalid_measurements",
+        "loader_outside_time_range",
+        "loader_measurements_out_of_order",
+    ):
         assert isinstance(mr_baseline[k], int), k
 
 
@@ -167,7 +172,9 @@ def test_mrc07_nan_in_truth_is_refused(probe: Probe, mr: Path, name: str) -> Non
     _slam_refused(probe, mr, name)
 
 
-def test_mrc08_shifted_50hz_truth_time_is_rebuilt(probe: Probe, mr: Path, mr_baseline: dict) -> None:
+def test_mrc08_shifted_50hz_truth_time_is_rebuilt(
+    probe: Probe, mr: Path, mr_baseline: dict
+) -> None:
     gt = mr / "Robot1_Groundtruth.dat"
     lines, body = _rows(gt)
     for i in body:
@@ -231,8 +238,12 @@ def test_mrc11_raw_form_time_problems_are_counted(probe: Probe, raw6: Path, case
         assert r.err.count("\n") == 1 and "Robot1_Odometry" in r.err, r.err
         return
     m = strict_json(probe.path("o") / "metrics.json")
-    flagged = (m.get("loader_odometry_out_of_order", 0) + m.get("count_large_time_gaps", 0)
-               + m.get("loader_odometry_duplicate_stamps", 0) + m.get("loader_odometry_gaps", 0))
+    flagged = (
+        m.get("loader_odometry_out_of_order", 0)
+        + m.get("count_large_time_gaps", 0)
+        + m.get("loader_odometry_duplicate_stamps", 0)
+        + m.get("loader_odometry_gaps", 0)
+    )
     assert flagged > 0, {k: v for k, v in m.items() if k.startswith(("loader", "count"))}
     assert m["ate_rmse_m"] < 3 * base["ate_rmse_m"] + 0.1, (m["ate_rmse_m"], base["ate_rmse_m"])
 
@@ -243,7 +254,7 @@ def test_mrc12_dataset1_swap_fix_follows_the_folder_name(probe: Probe, mrclam_sh
     a = probe.runs("slam", mrclam_short, *SLAM, "--out", probe.path("a"))
     b = probe.runs("slam", d, *SLAM, "--out", probe.path("b"))
     # documented (README, the loader): Dataset1's swap is fixed only when the folder says so
-    assert a["meta"]["landmark_swap_fixed"] if "landmark_swap_fixed" in a["meta"] else True
+    assert a["meta"].get("landmark_swap_fixed", True)
     assert a["landmark_rmse_m"] != b["landmark_rmse_m"]
 
 
@@ -251,20 +262,40 @@ def test_mrc12_dataset1_swap_fix_follows_the_folder_name(probe: Probe, mrclam_sh
     "args",
     [("--particles", "0"), ("--particles", "-5"), ("--robot", "9"), ("--steps", "0")],
 )
-def test_mrc13_bad_options_and_file_as_dataset(probe: Probe, mr: Path, args: tuple[str, str]) -> None:
+def test_mrc13_bad_options_and_file_as_dataset(
+    probe: Probe, mr: Path, args: tuple[str, str]
+) -> None:
     target = () if args[0] == "--steps" else (mr,)
-    probe.refused("slam", *target, "--method", "mcl", *args, "--out", probe.path("o"),
-                  names=[args[0]] if args[0] != "--robot" else ["robot", "9"])
+    probe.refused(
+        "slam",
+        *target,
+        "--method",
+        "mcl",
+        *args,
+        "--out",
+        probe.path("o"),
+        names=[args[0]] if args[0] != "--robot" else ["robot", "9"],
+    )
 
 
 def test_mrc13b_a_file_as_the_dataset(probe: Probe, mr: Path) -> None:
-    probe.refused("slam", mr / "Barcodes.dat", *SLAM, "--out", probe.path("o"),
-                  names=["Barcodes.dat"])
+    probe.refused(
+        "slam", mr / "Barcodes.dat", *SLAM, "--out", probe.path("o"), names=["Barcodes.dat"]
+    )
 
 
 def test_mrc14_particles_1e8(probe: Probe, mr: Path) -> None:
-    probe.refused("slam", mr, "--method", "fastslam1", "--particles", "100000000",
-                  "--out", probe.path("o"), names=["--particles"])
+    probe.refused(
+        "slam",
+        mr,
+        "--method",
+        "fastslam1",
+        "--particles",
+        "100000000",
+        "--out",
+        probe.path("o"),
+        names=["--particles"],
+    )
 
 
 def test_mrc15_steps_1(probe: Probe) -> None:
@@ -295,7 +326,7 @@ def vp(probe: Probe, vp_short: Path) -> Path:
     return d
 
 
-def _vp_edit(vp: Path, fn) -> None:  # noqa: ANN001 - a small local helper
+def _vp_edit(vp: Path, fn) -> None:
     p = vp / "victoria_park.txt"
     lines = p.read_text().splitlines()
     fn(lines)

@@ -38,12 +38,12 @@ def baseline(mot_seq: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 
 MALFORMED_DET = {
-    "short line": lambda r: r[:3] + ["1,-1,500,158"] + r[3:],
-    "NaN": lambda r: r[:3] + ["2,-1,nan,158,30,70,50,-1,-1,-1"] + r[3:],
-    "Inf": lambda r: r[:3] + ["2,-1,500,158,inf,70,50,-1,-1,-1"] + r[3:],
-    "negative width": lambda r: r[:3] + ["2,-1,500,158,-30,70,50,-1,-1,-1"] + r[3:],
-    "frame 0": lambda r: ["0,-1,500,158,30,70,50,-1,-1,-1"] + r,
-    "frame 3.5": lambda r: r[:3] + ["3.5,-1,500,158,30,70,50,-1,-1,-1"] + r[3:],
+    "short line": lambda r: [*r[:3], "1,-1,500,158", *r[3:]],
+    "NaN": lambda r: [*r[:3], "2,-1,nan,158,30,70,50,-1,-1,-1", *r[3:]],
+    "Inf": lambda r: [*r[:3], "2,-1,500,158,inf,70,50,-1,-1,-1", *r[3:]],
+    "negative width": lambda r: [*r[:3], "2,-1,500,158,-30,70,50,-1,-1,-1", *r[3:]],
+    "frame 0": lambda r: ["0,-1,500,158,30,70,50,-1,-1,-1", *r],
+    "frame 3.5": lambda r: [*r[:3], "3.5,-1,500,158,30,70,50,-1,-1,-1", *r[3:]],
     "non-UTF-8": None,
 }
 
@@ -90,7 +90,9 @@ def test_mot01b_format_variants_of_det_txt(
 def test_mot02_zero_area_and_1e300_boxes(probe: Probe, mot_seq: Path, baseline: dict) -> None:
     seq = fresh_mot(mot_seq, probe.tmp)
     rows = _det_rows(seq)
-    _write_det(seq, rows + ["4,-1,100,100,0,0,50,-1,-1,-1", "5,-1,1e300,1e300,1e300,1e300,50,-1,-1,-1"])
+    _write_det(
+        seq, [*rows, "4,-1,100,100,0,0,50,-1,-1,-1", "5,-1,1e300,1e300,1e300,1e300,50,-1,-1,-1"]
+    )
     m = _track(probe, seq)
     assert m["detections_outside_image"] == 2 and m["mota"] == pytest.approx(baseline["mota"])
 
@@ -134,7 +136,7 @@ def test_mot05_mot06_scores_on_any_scale(
 
 def test_mot07_detections_beyond_the_sequence(probe: Probe, mot_seq: Path, baseline: dict) -> None:
     seq = fresh_mot(mot_seq, probe.tmp)
-    _write_det(seq, _det_rows(seq) + ["40,-1,500,158,30,70,50,-1,-1,-1"])
+    _write_det(seq, [*_det_rows(seq), "40,-1,500,158,30,70,50,-1,-1,-1"])
     m = _track(probe, seq)
     assert m["frames"] == 12 and m["mota"] == pytest.approx(baseline["mota"])
 
@@ -152,7 +154,9 @@ def test_mot09_duplicate_gt_row(probe: Probe, mot_seq: Path, baseline: dict) -> 
     gt = (seq / "gt" / "gt.txt").read_text().splitlines()
     (seq / "gt" / "gt.txt").write_text("\n".join(gt + gt[:1]) + "\n")
     n = len(gt) + 1
-    probe.refused("track", seq, *TRACK, "--out", probe.path("o"), names=[f"gt.txt:{n}", "second box"])
+    probe.refused(
+        "track", seq, *TRACK, "--out", probe.path("o"), names=[f"gt.txt:{n}", "second box"]
+    )
 
 
 def test_mot10_empty_gt_txt(probe: Probe, mot_seq: Path) -> None:
@@ -240,9 +244,12 @@ def test_mot16_mixed_sizes_gray16_rgba_no_images(probe: Probe, mot_seq: Path) ->
         d.mkdir()
         for k in range(3):
             cv2.imwrite(str(d / f"f{k}.png"), im)
-        assert probe.runs("track", d, "--frame-every", "0", "--quiet", "--out", d.with_suffix(".o"))[
-            "frames"
-        ] == 3
+        assert (
+            probe.runs("track", d, "--frame-every", "0", "--quiet", "--out", d.with_suffix(".o"))[
+                "frames"
+            ]
+            == 3
+        )
     shutil.rmtree(seq / "img1")
     (seq / "img1").mkdir()
     probe.refused("track", seq, *TRACK, "--out", probe.path("x"), names=["no images"])
@@ -260,26 +267,38 @@ def test_mot16_mixed_sizes_gray16_rgba_no_images(probe: Probe, mot_seq: Path) ->
     ],
 )
 def test_mot17_bad_detector_and_gt_noise_args(probe: Probe, args: tuple[str, ...]) -> None:
-    probe.refused("track", *args, "--quiet", "--out", probe.path("o"),
-                  names=[args[-1].removeprefix("onnx:")])
+    probe.refused(
+        "track", *args, "--quiet", "--out", probe.path("o"), names=[args[-1].removeprefix("onnx:")]
+    )
 
 
 def test_mot18_jitter_nan(probe: Probe) -> None:
-    probe.refused("track", "--detector", "gt-noise", "--jitter", "nan", "--out", probe.path("o"),
-                  names=["--jitter"])
+    probe.refused(
+        "track",
+        "--detector",
+        "gt-noise",
+        "--jitter",
+        "nan",
+        "--out",
+        probe.path("o"),
+        names=["--jitter"],
+    )
 
 
 def test_mot19_fp_1e12(probe: Probe) -> None:
-    probe.refused("track", "--detector", "gt-noise", "--fp", "1e12", "--out", probe.path("o"),
-                  names=["--fp"])
+    probe.refused(
+        "track", "--detector", "gt-noise", "--fp", "1e12", "--out", probe.path("o"), names=["--fp"]
+    )
 
 
 def test_mot20_100k_boxes_per_frame_are_capped(probe: Probe, mot_seq: Path) -> None:
     seq = fresh_mot(mot_seq, probe.tmp)
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 700, (100_000, 2))
-    many = [f"1,-1,{x:.1f},{y:.1f},20,40,{s:.3f},-1,-1,-1"
-            for (x, y), s in zip(xy, rng.uniform(0, 1, len(xy)), strict=True)]
+    many = [
+        f"1,-1,{x:.1f},{y:.1f},20,40,{s:.3f},-1,-1,-1"
+        for (x, y), s in zip(xy, rng.uniform(0, 1, len(xy)), strict=True)
+    ]
     _write_det(seq, many + _det_rows(seq))
     m = _track(probe, seq)
     # boxes below the image (y > 576) and exact duplicates (0.1 px grid) are dropped first;
@@ -368,8 +387,9 @@ def strict_json_line(line: str) -> object:
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-5", "0"])
 def test_drn02_distance_nan_inf(probe: Probe, facade_photos: Path, value: str) -> None:
-    probe.refused("drone", facade_photos, "--distance", value, "--out", probe.path("o"),
-                  names=["--distance"])
+    probe.refused(
+        "drone", facade_photos, "--distance", value, "--out", probe.path("o"), names=["--distance"]
+    )
 
 
 @pytest.mark.parametrize("value", ["0", "-3"])
@@ -388,8 +408,9 @@ def test_drn04_k_0_and_no_detector_never_proceed(probe: Probe) -> None:
 
 
 def test_drn05_person_threshold_nan(probe: Probe) -> None:
-    probe.refused("drone", "--person-threshold", "nan", "--out", probe.path("o"),
-                  names=["--person-threshold"])
+    probe.refused(
+        "drone", "--person-threshold", "nan", "--out", probe.path("o"), names=["--person-threshold"]
+    )
 
 
 def test_drn06_references_negative(probe: Probe) -> None:
@@ -398,8 +419,9 @@ def test_drn06_references_negative(probe: Probe) -> None:
 
 def test_drn07_bad_person_and_camera(probe: Probe) -> None:
     probe.refused("drone", "--person", "yeti", "--out", probe.path("o"), names=["yeti"])
-    probe.refused("drone", "--camera", probe.path("none.yaml"), "--out", probe.path("o"),
-                  names=["none.yaml"])
+    probe.refused(
+        "drone", "--camera", probe.path("none.yaml"), "--out", probe.path("o"), names=["none.yaml"]
+    )
 
 
 def test_drn08_folder_of_mixed_sizes(probe: Probe, facade_photos: Path) -> None:
@@ -419,5 +441,14 @@ def test_drn09_camera_yaml_of_another_size(probe: Probe, facade_photos: Path) ->
         PinholeCamera(np.array([[500.0, 0, 160], [0, 500, 120], [0, 0, 1]]), size=(320, 240)),
         probe.path("cam.yaml"),
     )
-    probe.refused("drone", facade_photos, "--camera", cam, "--distance", "8",
-                  "--out", probe.path("o"), names=["320x240"])
+    probe.refused(
+        "drone",
+        facade_photos,
+        "--camera",
+        cam,
+        "--distance",
+        "8",
+        "--out",
+        probe.path("o"),
+        names=["320x240"],
+    )

@@ -39,7 +39,10 @@ def atomic_open(
         # written back as its own bytes instead of failing the run (reliability D1)
         text = "b" not in mode
         with os.fdopen(
-            fd, mode, encoding=encoding if text else None, errors="surrogateescape" if text else None
+            fd,
+            mode,
+            encoding=encoding if text else None,
+            errors="surrogateescape" if text else None,
         ) as fh:
             yield fh
             fh.flush()

@@ -45,14 +45,13 @@ def check_finite(a: np.ndarray, name: str) -> None:
         bad = np.argwhere(~np.isfinite(a))[0]
         idx = tuple(int(i) for i in bad)
         v = complex(a[idx]) if a.dtype.kind == "c" else float(a[idx])
+        where = f" at index {idx if len(idx) > 1 else idx[0]}" if idx else ""
         shown = (
             "NaN"
             if v != v
             else ("Inf" if v == float("inf") else "-Inf" if v == -float("inf") else repr(v))
         )
-        raise InvalidInputError(
-            f"{name}: expected finite values, got {shown} at index {idx if len(idx) > 1 else idx[0]}"
-        )
+        raise InvalidInputError(f"{name}: expected finite values, got {shown}{where}")
 
 
 def as_array(
@@ -63,6 +62,11 @@ def as_array(
     finite: bool = True,
 ) -> np.ndarray:
     """Convert ``x`` to an ndarray of ``dtype`` and check its shape and finiteness."""
+    if x is None:  # numpy would make it a 0-d NaN
+        raise InvalidInputError(f"{name}: expected an array, got None")
+    kind = getattr(x, "dtype", None)
+    if kind is not None and np.dtype(kind).kind == "c" and np.dtype(dtype).kind != "c":
+        raise InvalidInputError(f"{name}: expected real values, got a complex array")
     try:
         a = np.asarray(x, dtype=dtype)
     except (TypeError, ValueError) as exc:

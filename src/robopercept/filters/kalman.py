@@ -55,6 +55,16 @@ def kf_update(
     PHt = P @ H.T  # (N, D, M)
     S = H @ PHt + R
     S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    singular = np.zeros(len(x), dtype=bool)
+    try:
+        np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:  # some S not positive definite (R < 0, NaN): those rows keep
+        with np.errstate(invalid="ignore"):  # their prior (reliability D30: a LinAlgError)
+            finite = np.isfinite(S).all(axis=(1, 2))
+            ev = np.linalg.eigvalsh(np.where(finite[:, None, None], S, np.eye(S.shape[-1])))
+        singular = ~finite | (ev[:, 0] <= 0)
+        S = np.where(singular[:, None, None], np.eye(S.shape[-1]), S)
+        bad = bad | singular
     K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H^T S^-1
     xn = x + np.einsum("ndm,nm->nd", K, y)
     I_KH = np.eye(x.shape[1])[None] - K @ H
@@ -65,6 +75,7 @@ def kf_update(
     if bad.any():
         xn[bad], Pn[bad], nis[bad] = x[bad], P[bad], np.nan
         status[bad] = Status.SKIPPED_NONFINITE
+        status[singular] = Status.SINGULAR_INNOVATION
     return UpdateResult(xn, Pn, y, S, nis, status)  # type: ignore[arg-type]
 
 
@@ -85,6 +96,10 @@ class KalmanFilter:
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
         """``x = F x``, ``P = F P F^T + Q`` with ``F, Q (D, D)``."""
         n = len(self.x)
+        if type(F) is not np.ndarray or F.shape != (n, n):  # reliability D30: raw numpy errors
+            F = as_array(F, "F", shape=(n, n), finite=False)
+        if type(Q) is not np.ndarray or Q.shape != (n, n):
+            Q = as_array(Q, "Q", shape=(n, n), finite=False)
         if compiled.AVAILABLE and n <= compiled.MAX_DIM and F.shape == Q.shape == (n, n):
             try:
                 x, P = compiled.kf_predict_step(self.x, self.P, F, Q)
@@ -102,9 +117,16 @@ class KalmanFilter:
         Returns the :class:`~robopercept.filters.gaussian.UpdateResult` (as :func:`ekf_update`);
         its ``status`` is ``ok``, ``repaired_covariance``, ``skipped_nonfinite`` or
         ``singular_innovation``, and the filter's state changes only when ``applied``."""
-        if type(z) is not np.ndarray or z.ndim != 1:
-            z = np.asarray(z, dtype=np.float64).reshape(-1)
-        n, m = len(self.x), len(z)
+        if z is not None and (type(z) is not np.ndarray or z.ndim != 1):
+            z = as_array(z, "z", finite=False).reshape(-1)
+        n = len(self.x)
+        m = len(z) if z is not None else (np.shape(H)[0] if np.ndim(H) == 2 else 0)
+        if type(H) is not np.ndarray or H.shape != (m, n):  # reliability D30
+            H = as_array(H, "H", shape=(m, n), finite=False)
+        if type(R) is not np.ndarray or R.shape != (m, m):
+            R = as_array(R, "R", shape=(m, m), finite=False)
+        if z is None:
+            z = np.full(m, np.nan)  # documented: skipped_nonfinite
         if compiled.AVAILABLE and n <= compiled.MAX_DIM and H.shape == (m, n) and R.shape == (m, m):
             try:
                 xn, Pn, y, S, nis, code = compiled.kf_update_step(

@@ -11,6 +11,7 @@ from scipy.special import logsumexp
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.status import Status
+from robopercept.core.validate import as_array
 
 __all__ = [
     "ParticleFilter",
@@ -128,9 +129,11 @@ class ParticleFilter:
         ess_threshold: float = 0.5,
         roughening: float = 0.0,
     ) -> None:
-        self.states = np.asarray(states, dtype=np.float64).copy()
+        self.states = as_array(states, "states").copy()
         if self.states.ndim != 2 or len(self.states) == 0:
             raise InvalidInputError(f"states: expected (M, D) with M >= 1, got {self.states.shape}")
+        if method not in _SCHEMES:  # else only the first resampling would say so
+            raise InvalidInputError(f"method: expected one of {sorted(_SCHEMES)}, got {method!r}")
         self.log_weights = np.full(len(self.states), -np.log(len(self.states)))
         self.rng, self.method = rng, method
         self.ess_threshold, self.roughening = ess_threshold, roughening

@@ -85,9 +85,12 @@ def read_numeric_table(
         out = np.loadtxt(text.splitlines(), comments="#", dtype=np.float64, ndmin=2)
     except ValueError:
         out = None
-    if out is not None and (out.size == 0 or out.shape[1] == ncols):
-        if not finite or np.isfinite(out).all():
-            return out.reshape(-1, ncols)
+    if (
+        out is not None
+        and (out.size == 0 or out.shape[1] == ncols)
+        and (not finite or np.isfinite(out).all())
+    ):
+        return out.reshape(-1, ncols)
     # slow path only to locate the offending line
     for n, line in enumerate(text.splitlines(), 1):
         s = line.split("#", 1)[0].split()

@@ -133,9 +133,7 @@ def read_mot(path: str | os.PathLike[str]) -> MotTable:
     a = np.array(rows, dtype=np.float64).reshape(-1, 9)
     ided = np.flatnonzero(a[:, 1] >= 0)  # det files use id -1 on every row
     if len(ided):
-        _, first, counts = np.unique(
-            a[ided][:, :2], axis=0, return_index=True, return_counts=True
-        )
+        _, first, counts = np.unique(a[ided][:, :2], axis=0, return_index=True, return_counts=True)
         if np.any(counts > 1):  # one box per id and frame; a second one is a broken file
             dup = a[ided[first[np.argmax(counts > 1)]]]
             again = ided[(a[ided, 0] == dup[0]) & (a[ided, 1] == dup[1])][1]

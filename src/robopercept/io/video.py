@@ -205,7 +205,10 @@ def _file_source(name: str, kind: str, files: list[str], rate: float, **known: A
                 # the sequence's boxes are in seqinfo.ini's image size (reliability probe)
                 w, h = src.size
                 src.bad.append(
-                    (label, f"image size {img.shape[1]}x{img.shape[0]} differs from the sequence's {w}x{h}")
+                    (
+                        label,
+                        f"image size {img.shape[1]}x{img.shape[0]} differs from the sequence's {w}x{h}",
+                    )
                 )
                 continue
             cam = src.camera

@@ -95,9 +95,14 @@ def _check_xy(X: object, y: object | None = None) -> tuple[np.ndarray, np.ndarra
         Xa = Xa[:, None]
     if Xa.ndim != 2 or len(Xa) == 0:
         raise InvalidInputError(f"X: expected a non-empty (N, D) array, got shape {Xa.shape}")
+    xbig = float(np.max(np.abs(Xa)))
+    if xbig > _MAX_ABS:  # reliability D30: X x 1e300 overflowed the distances
+        raise InvalidInputError(
+            f"X: values up to {xbig:.3g} overflow the GP's squared distances (limit {_MAX_ABS:g}); rescale the inputs"
+        )
     if y is None:
         return Xa, None
-    ya = as_array(np.ravel(y), "y")
+    ya = as_array(np.ravel(as_array(y, "y")), "y")
     if len(ya) != len(Xa):
         raise InvalidInputError(f"y: expected {len(Xa)} targets like X, got {len(ya)}")
     big = float(np.max(np.abs(ya)))
@@ -257,7 +262,8 @@ class GaussianProcessRegressor:
         """Fit to ``X (N, D)``, ``y (N,)``; optional per-point noise variances ``noise (N,)``
         (relative to ``noise_var``, which is then learnt as a global factor)."""
         Xa, ya = _check_xy(X, y)
-        assert ya is not None
+        if ya is None:
+            raise InvalidInputError("y: expected an array of targets, got None")
         if len(Xa) > self.max_points:  # reliability: input caps
             gb = 3 * 8 * len(Xa) ** 2 / 1e9
             raise InvalidInputError(
@@ -381,7 +387,8 @@ class SparseGPRegressor:
         if self.method not in ("vfe", "fitc"):
             raise InvalidInputError(f"method: expected 'vfe' or 'fitc', got {self.method!r}")
         Xa, ya = _check_xy(X, y)
-        assert ya is not None
+        if ya is None:
+            raise InvalidInputError("y: expected an array of targets, got None")
         rng = make_rng(self.seed)
         sub = rng.choice(len(Xa), size=min(self.hyper_subset, len(Xa)), replace=False)
         exact = GaussianProcessRegressor(

@@ -47,7 +47,8 @@ class SimulatedRun:
 
 def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
     try:
-        with np.load(path, allow_pickle=False) as z:
+        # our own handle: np.load leaks the one it opens when the zip is damaged
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             missing = [k for k in keys if k not in z]
             if missing:
                 raise DatasetFormatError(f"missing arrays {missing}", path)
