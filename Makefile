@@ -12,6 +12,14 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/pipelines/labels.py \
+	src/robopercept/io/labels/__init__.py \
+	src/robopercept/io/labels/model.py \
+	src/robopercept/io/labels/kitti.py \
+	src/robopercept/io/labels/yolo.py \
+	src/robopercept/io/labels/coco.py \
+	src/robopercept/io/labels/voc.py \
+	src/robopercept/io/labels/convert.py \
 	src/robopercept/pipelines/visual_localization.py \
 	src/robopercept/slam/visual_slam.py \
 	src/robopercept/slam/track_association.py \
@@ -57,7 +65,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/eval/maps.py \
 	src/robopercept/pipelines/sweep.py \
 	src/robopercept/slam/noise.py \
-	src/robopercept/io/labels.py \
+	src/robopercept/io/labels/lookup.py \
 	src/robopercept/sensors/fma.py \
 	src/robopercept/sensors/force.py \
 	src/robopercept/sensors/stream.py \
@@ -83,7 +91,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5]'
+	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5,eval]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 

@@ -336,6 +336,64 @@ def _read_mit_push(d: Path) -> object:
     return r.motion_onset(), r.force
 
 
+_KITTI = (
+    "Truck 0.00 0 -1.57 599.41 156.40 629.75 189.25 2.85 2.63 12.34 0.47 1.49 69.44 -1.56\n"
+    "DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10\n"
+)
+_KITTI_CALIB = "".join(
+    f"{k}: "
+    + " ".join(
+        ["7.2e+02", "0", "6.0e+02", "0", "0", "7.2e+02", "1.7e+02", "0", "0", "0", "1", "0"][:n]
+    )
+    + "\n"
+    for k, n in (("P0", 12), ("P1", 12), ("P2", 12), ("P3", 12), ("R0_rect", 9))
+)
+_VOC = """<annotation><filename>a.jpg</filename><size><width>64</width><height>48</height></size>
+<object><name>person</name><truncated>0</truncated><difficult>0</difficult>
+<bndbox><xmin>2</xmin><ymin>3</ymin><xmax>20</xmax><ymax>40</ymax></bndbox></object>
+<object><name>car</name><difficult>1</difficult>
+<bndbox><xmin>30</xmin><ymin>3</ymin><xmax>60</xmax><ymax>20</ymax></bndbox></object>
+</annotation>
+"""
+
+
+def _read_kitti(d: Path) -> object:
+    from robopercept.io.labels import read_kitti, read_kitti_calib
+
+    read_kitti_calib(d / "calib" / "000000.txt")
+    return read_kitti(d)
+
+
+def _read_voc(d: Path) -> object:
+    from robopercept.io.labels import read_voc
+
+    return read_voc(d)
+
+
+def _read_coco_instances(d: Path) -> object:
+    from robopercept.io.labels import read_coco
+
+    return read_coco(d / "instances.json")
+
+
+def _read_yolo_seg(d: Path) -> object:
+    from robopercept.io.labels import read_yolo
+
+    return read_yolo(d / "labels", images=d / "images")
+
+
+_YOLO_SEG = {
+    "labels/a.txt": "0 0.1 0.1 0.5 0.1 0.5 0.6\n1 0.5 0.5 0.2 0.4\n",
+    "classes.txt": "person\nwindow\n",
+}
+
+
+def _yolo_seg_base(d: Path) -> None:
+    _write(d, _YOLO_SEG)
+    (d / "images").mkdir(exist_ok=True)
+    (d / "images" / "a.png").write_bytes(_png_seed())
+
+
 def _indexed(files: dict[str, str | bytes]) -> list[bytes]:
     """One seed per file: its index byte, then its valid content."""
     out = []
@@ -393,6 +451,16 @@ def _make_targets() -> dict[str, Target]:
             _indexed(_YOLO_YAML),
         ),
         Target("cmp_xml", ("a.xml",), _read_labels_dir, seeds=[_CMP.encode()]),
+        Target(
+            "kitti",
+            ("label_2/000000.txt", "calib/000000.txt"),
+            _read_kitti,
+            lambda d: _write(d, {"label_2/000000.txt": _KITTI, "calib/000000.txt": _KITTI_CALIB}),
+            _indexed({"label_2/000000.txt": _KITTI, "calib/000000.txt": _KITTI_CALIB}),
+        ),
+        Target("voc", ("a.xml",), _read_voc, seeds=[_VOC.encode()]),
+        Target("coco_instances", ("instances.json",), _read_coco_instances, seeds=[_COCO.encode()]),
+        Target("yolo_seg", tuple(_YOLO_SEG), _read_yolo_seg, _yolo_seg_base, _indexed(_YOLO_SEG)),
         Target("image", ("image.png",), _read_image, seeds=[_png_seed(), _jpg_seed()]),
         Target("carmen", ("log.log",), _read_carmen, seeds=[_carmen_seed().encode()]),
         Target("relations", ("a.relations",), _read_relations, seeds=[_RELATIONS.encode()]),

@@ -1293,6 +1293,128 @@ def demo(out: Path, seed: int, quiet: bool) -> None:
     _echo_done(out, run.report_path, quiet)
 
 
+_LABEL_FORMATS = ("kitti", "yolo", "coco", "voc")
+
+
+@cli.command()
+@click.argument("source", type=click.Path(path_type=Path))
+@click.option(
+    "--from",
+    "src_format",
+    required=True,
+    type=click.Choice(_LABEL_FORMATS),
+    help="Format of SOURCE.",
+)
+@click.option(
+    "--to", "dst_format", required=True, type=click.Choice(_LABEL_FORMATS), help="Format to write."
+)
+@click.option(
+    "--images",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Image folder (sizes for YOLO, examples); default: beside the labels.",
+)
+@click.option(
+    "--classes",
+    default=None,
+    help="Class map SRC=DST,... ('-' drops a class) or a YAML mapping file.",
+)
+@click.option(
+    "--dontcare",
+    type=click.Choice(["ignore", "drop"]),
+    default="ignore",
+    show_default=True,
+    help="KITTI DontCare / COCO crowd regions: keep as ignore regions or drop.",
+)
+@click.option(
+    "--max-truncation",
+    type=Number(float, 0, 1),
+    default=None,
+    help="KITTI: objects more truncated become ignore regions.",
+)
+@click.option(
+    "--max-occlusion",
+    type=Number(int, 0, 3),
+    default=None,
+    help="KITTI: objects more occluded (0-3) become ignore regions.",
+)
+@run_options("out/convert")
+def convert(
+    source: Path,
+    src_format: str,
+    dst_format: str,
+    images: Path | None,
+    classes: str | None,
+    dontcare: str,
+    max_truncation: float | None,
+    max_occlusion: int | None,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Convert the labels in SOURCE between KITTI, YOLO, COCO and Pascal VOC.
+
+    Writes the converted labels under --out/labels/, examples drawn on their images,
+    metrics.json (objects per class, filtered, ignore regions) and report.html.
+    """
+    from robopercept.pipelines.labels import run_convert
+
+    run = run_convert(
+        source,
+        out=out,
+        src_format=src_format,
+        dst_format=dst_format,
+        images=images,
+        classes=classes,
+        dontcare=dontcare,
+        max_truncation=max_truncation,
+        max_occlusion=max_occlusion,
+        seed=seed,
+    )
+    if not quiet:
+        m = run.metrics
+        click.echo(f"{m['frames']} frame(s), {m['objects']} object(s) written as {dst_format}")
+    _echo_done(out, run.report_path, quiet)
+
+
+@cli.group()
+def labels() -> None:
+    """Look at label files (KITTI, YOLO, COCO, VOC)."""
+
+
+@labels.command("show")
+@click.argument("source", type=click.Path(path_type=Path))
+@click.option(
+    "--format", "fmt", required=True, type=click.Choice(_LABEL_FORMATS), help="Format of SOURCE."
+)
+@click.option(
+    "--images",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Image folder; default: beside the labels.",
+)
+@click.option(
+    "--limit",
+    type=Number(int, 0, 10**6),
+    default=0,
+    show_default=True,
+    help="Draw at most this many images (0: all).",
+)
+@run_options("out/labels")
+def labels_show(
+    source: Path, fmt: str, images: Path | None, limit: int, out: Path, seed: int, quiet: bool
+) -> None:
+    """Draw the labels in SOURCE on their images (--out/frames/*.png, report.html)."""
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.labels import run_labels_show
+
+    with progress_bar(quiet) as update:
+        run = run_labels_show(
+            source, out=out, fmt=fmt, images=images, limit=limit, seed=seed, progress=update
+        )
+    _echo_done(out, run.report_path, quiet)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, mapping robopercept errors to one line and exit status 2."""
     args = sys.argv[1:] if argv is None else argv

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
-from robopercept.io.csvtable import read_text
 
 __all__ = ["LabelSet", "load_labels"]
 
@@ -102,27 +101,10 @@ def _read_yolo(p: Path, size: tuple[int, int], names: dict[int, str]) -> dict[st
 
 
 def _yolo_names(folder: Path) -> dict[int, str]:
-    for d in [folder, *list(folder.parents)[:3]]:
-        f = d / "classes.txt"
-        if f.is_file():
-            names = [n.strip() for n in read_text(f).splitlines()]
-            return {i: n for i, n in enumerate(names) if n}
-        y = d / "data.yaml"
-        if y.is_file():
-            import yaml
+    from robopercept.io.labels.yolo import read_yolo_names
 
-            try:
-                data = yaml.safe_load(read_text(y)) or {}
-                names = data.get("names") if isinstance(data, dict) else None
-                if isinstance(names, dict):
-                    return {int(k): str(v) for k, v in names.items()}
-                if isinstance(names, list):
-                    return dict(enumerate(map(str, names)))
-            except (yaml.YAMLError, TypeError, ValueError, OverflowError) as exc:
-                if isinstance(exc, DatasetFormatError):
-                    raise
-                raise DatasetFormatError(f"cannot parse ({exc})", y) from None
-    return {}
+    names = read_yolo_names(folder)
+    return dict(enumerate(names)) if names else {}
 
 
 def _load_coco(p: Path) -> LabelSet:

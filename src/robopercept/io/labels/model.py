@@ -1,0 +1,185 @@
+"""The format-neutral label model.
+
+One :class:`LabelFrame` per image (boxes in pixels as
+:class:`~robopercept.types.Detections`, ignore regions, the image size) and a
+:class:`LabelDataset` of frames with its class names.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.types import Detections
+
+__all__ = [
+    "FORMATS",
+    "LabelDataset",
+    "LabelFrame",
+    "image_size",
+    "read_image_sizes",
+    "write_image_sizes",
+]
+
+#: label formats that can be read and written
+FORMATS = ("kitti", "yolo", "coco", "voc")
+
+
+def empty_detections() -> Detections:
+    return Detections(np.zeros((0, 4)))
+
+
+@dataclass
+class LabelFrame:
+    """The labels of one image.
+
+    Attributes
+    ----------
+    image : str
+        The image's file name (``000001.png``); frames are matched to images by its stem.
+    size : (width, height) or None
+        Image size in px (needed by normalised formats such as YOLO).
+    boxes : Detections
+        Objects: ``xyxy (N, 4)`` px (continuous coordinates, the image spans
+        ``[0, width] x [0, height]``), ``class_id (N,)`` into the dataset's ``classes``,
+        optional ``polygon`` (``(K, 2)`` px each) and ``mask``; format-specific attributes in
+        ``data`` (KITTI: ``truncated``, ``occluded``, ``alpha``, ``dimensions`` (N, 3) m,
+        ``location`` (N, 3) m, ``rotation_y``; COCO: ``iscrowd``; VOC: ``difficult``).
+    ignore : ndarray
+        ``(K, 4)`` xyxy px regions where detections count neither way (KITTI ``DontCare``,
+        COCO ``iscrowd``).
+    """
+
+    image: str
+    size: tuple[int, int] | None = None
+    boxes: Detections = field(default_factory=empty_detections)
+    ignore: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+
+    @property
+    def stem(self) -> str:
+        """The image file name without its extension."""
+        return Path(self.image).stem
+
+
+@dataclass
+class LabelDataset:
+    """Labelled frames with their class names (``class_id`` i is ``classes[i]``)."""
+
+    frames: list[LabelFrame]
+    classes: list[str]
+    format: str = ""
+    source: Path | None = None
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __iter__(self) -> Iterator[LabelFrame]:
+        return iter(self.frames)
+
+    def counts(self) -> dict[str, int]:
+        """Objects per class name (ignore regions not counted)."""
+        ids = np.concatenate([f.boxes.class_id for f in self.frames] or [np.zeros(0, int)])
+        return {c: int(np.sum(ids == i)) for i, c in enumerate(self.classes)}
+
+    def remap(self, mapping: Mapping[str, str | None]) -> LabelDataset:
+        """Rename classes (``{"Van": "car", "Misc": None}``; None drops the class).
+
+        Classes not in ``mapping`` keep their name; several may map to one name.
+        """
+        for k in mapping:
+            if k not in self.classes:
+                raise InvalidInputError(
+                    f"class map: {k!r} is not a class of these labels ({', '.join(self.classes)})"
+                )
+        names = [mapping.get(c, c) for c in self.classes]
+        new = list(dict.fromkeys(n for n in names if n is not None))
+        lut = np.array([new.index(n) if n is not None else -1 for n in names] + [-1])
+        frames = []
+        for f in self.frames:
+            cid = lut[f.boxes.class_id] if len(f.boxes) else np.zeros(0, int)
+            keep = cid >= 0
+            b = f.boxes[keep]
+            b.class_id = cid[keep].astype(np.int64)
+            frames.append(LabelFrame(f.image, f.size, b, f.ignore))
+        return LabelDataset(frames, new, self.format, self.source)
+
+    def filter(
+        self, max_truncation: float | None = None, max_occlusion: int | None = None
+    ) -> tuple[LabelDataset, int]:
+        """Drop objects more truncated / occluded than the limits.
+
+        KITTI attributes; objects without them are kept. Returns the dataset and the number dropped; dropped objects
+        become ignore regions, so a detector is not punished for finding them.
+        """
+        frames, dropped = [], 0
+        for f in self.frames:
+            keep = np.ones(len(f.boxes), bool)
+            if max_truncation is not None and "truncated" in f.boxes.data:
+                keep &= ~(f.boxes.data["truncated"] > max_truncation)
+            if max_occlusion is not None and "occluded" in f.boxes.data:
+                keep &= ~(f.boxes.data["occluded"] > max_occlusion)
+            dropped += int((~keep).sum())
+            ignore = np.vstack([f.ignore, f.boxes.xyxy[~keep]])
+            frames.append(LabelFrame(f.image, f.size, f.boxes[keep], ignore))
+        return LabelDataset(frames, list(self.classes), self.format, self.source), dropped
+
+
+def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """``(width, height)`` of an image file (decoded; errors name the file)."""
+    from robopercept.io.video import read_image
+
+    img, why = read_image(path)
+    if img is None:
+        raise DatasetFormatError(f"cannot read the image ({why})", Path(path))
+    return int(img.shape[1]), int(img.shape[0])
+
+
+def read_image_sizes(path: Path) -> dict[str, tuple[int, int]]:
+    """Read image sizes from an ``image_sizes.csv``.
+
+    ``{stem: (width, height)}`` from an ``image_sizes.csv`` (``frame,width,height,...``) in
+    ``path`` or up to two folders above it; ``{}`` when there is none.
+    """
+    from robopercept.io.csvtable import read_text
+
+    for d in (path, path.parent, path.parent.parent):
+        f = d / "image_sizes.csv"
+        if f.is_file():
+            lines = read_text(f).splitlines()
+            out = {}
+            for n, r in enumerate(lines[1:], 2):
+                c = r.split(",")
+                if not r.strip():
+                    continue
+                try:
+                    w, h = int(c[1]), int(c[2])
+                except (IndexError, ValueError):
+                    raise DatasetFormatError("expected 'frame,width,height,...'", f, n) from None
+                if w <= 0 or h <= 0:
+                    raise DatasetFormatError(f"expected a positive size, got {w}x{h}", f, n)
+                out[c[0].strip()] = (w, h)
+            return out
+    return {}
+
+
+def write_image_sizes(ds: LabelDataset, path: Path) -> Path:
+    """Write the frames' image sizes.
+
+    ``image_sizes.csv`` of the frames whose size is known (so normalised labels can be read
+    back without their images).
+    """
+    from robopercept.core.atomic import atomic_write_text
+
+    rows = [f"{f.stem},{f.size[0]},{f.size[1]}" for f in ds.frames if f.size is not None]
+    return atomic_write_text(path, "frame,width,height\n" + "".join(r + "\n" for r in rows))
+
+
+def check_box(xyxy: list[float], where: Path, line: int | None = None) -> None:
+    v = np.asarray(xyxy, dtype=np.float64)
+    if not np.isfinite(v).all() or v[2] < v[0] or v[3] < v[1]:
+        raise DatasetFormatError(f"not a box: {v.tolist()}", where, line)

@@ -1,0 +1,269 @@
+"""KITTI / YOLO / COCO / VOC labels on the real KITTI sample and the real COCO photos with
+YOLO labels: readers, writers, round trips exact to each format's precision, conversions that
+keep every box to 0.01 px, class maps and KITTI's filters."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tests.conftest import need_dataset
+
+from robopercept.errors import DatasetFormatError, InvalidInputError
+from robopercept.io.labels import read_labels, write_labels
+
+
+@pytest.fixture(scope="module")
+def kitti() -> Path:
+    return need_dataset("kitti_labels")
+
+
+@pytest.fixture(scope="module")
+def coco128() -> Path:
+    return need_dataset("coco128")
+
+
+def _boxes(ds) -> dict[str, np.ndarray]:
+    return {f.stem: f.boxes.xyxy for f in ds.frames}
+
+
+def test_kitti_reads_every_object_dontcare_and_size(kitti: Path) -> None:
+    ds = read_labels(kitti, "kitti")
+    assert len(ds) == 30
+    want = {"Car": 64, "Pedestrian": 12, "Cyclist": 5, "Truck": 5, "Van": 5, "Tram": 2, "Misc": 2}
+    assert {k: v for k, v in ds.counts().items() if v} == want
+    assert sum(len(f.ignore) for f in ds.frames) == 95
+    sizes = {f.stem: f.size for f in ds.frames}
+    assert all(s is not None for s in sizes.values())  # 14 from the PNGs, 16 from image_sizes.csv
+    assert sizes["000000"] == (1224, 370) and sizes["000024"] == (1241, 376)
+    f1 = next(f for f in ds.frames if f.stem == "000001")
+    assert ds.classes[f1.boxes.class_id[0]] == "Truck"
+    np.testing.assert_allclose(f1.boxes.xyxy[0], [599.41, 156.40, 629.75, 189.25])
+    np.testing.assert_allclose(f1.boxes.data["location"][0], [0.47, 1.49, 69.44])
+
+
+def test_kitti_written_back_is_byte_identical(kitti: Path, tmp_path: Path) -> None:
+    ds = read_labels(kitti, "kitti")
+    write_labels(ds, tmp_path, "kitti")
+    for f in sorted((kitti / "training" / "label_2").glob("*.txt")):
+        assert (tmp_path / "label_2" / f.name).read_text() == f.read_text(), f.name
+
+
+def test_kitti_to_yolo_matches_the_worked_example_and_comes_back(
+    kitti: Path, tmp_path: Path
+) -> None:
+    ds = read_labels(kitti, "kitti")
+    write_labels(ds, tmp_path / "y", "yolo")
+    first = (tmp_path / "y" / "labels" / "000001.txt").read_text().splitlines()[0].split()
+    assert ds.classes[int(first[0])] == "Truck"
+    np.testing.assert_allclose(
+        [float(v) for v in first[1:]], [0.494831, 0.460867, 0.024428, 0.0876], atol=1e-6
+    )
+    back = read_labels(tmp_path / "y" / "labels", "yolo", images=kitti / "training" / "image_2")
+    got = _boxes(back)
+    orig = _boxes(ds)
+    assert len(got) == 30  # 14 sized by their image, 16 by the image_sizes.csv write_yolo wrote
+    err = max(np.abs(got[s] - orig[s]).max() for s in got if len(got[s]))
+    assert err < 0.01, err
+
+
+@pytest.mark.parametrize("via", ["coco", "voc"])
+def test_kitti_through_coco_and_voc_keeps_boxes_and_dontcare(
+    kitti: Path, tmp_path: Path, via: str
+) -> None:
+    ds = read_labels(kitti, "kitti")
+    write_labels(ds, tmp_path / via, via)
+    back = read_labels(tmp_path / via, via)
+    nonzero = lambda d: {c: n for c, n in d.counts().items() if n}  # noqa: E731
+    assert len(back) == 30 and nonzero(back) == nonzero(ds)
+    orig = {f.stem: f for f in ds.frames}
+    for f in back.frames:
+        o = orig[f.stem]
+        assert f.size == o.size
+        names = [back.classes[c] for c in f.boxes.class_id]
+        assert names == [ds.classes[c] for c in o.boxes.class_id]
+        tol = 1e-9 if via == "coco" else 0.005  # VOC is written to 0.01 px
+        np.testing.assert_allclose(f.boxes.xyxy, o.boxes.xyxy, atol=tol)
+        np.testing.assert_allclose(f.ignore, o.ignore, atol=tol)
+
+
+def test_written_coco_loads_in_pycocotools(kitti: Path, tmp_path: Path) -> None:
+    coco_api = pytest.importorskip("pycocotools.coco")
+    ds = read_labels(kitti, "kitti")
+    (p,) = write_labels(ds, tmp_path, "coco")
+    c = coco_api.COCO(str(p))
+    assert len(c.getImgIds()) == 30 and len(c.getAnnIds(iscrowd=False)) == 95
+    assert len(c.getAnnIds(iscrowd=True)) == 95
+    ann = c.loadAnns(c.getAnnIds(iscrowd=False))[0]
+    m = c.annToMask(ann)
+    assert abs(int(m.sum()) - ann["area"]) <= 2 * (
+        ann["bbox"][2] + ann["bbox"][3]
+    )  # rasterised edge
+
+
+def test_coco128_yolo_round_trips_exactly(coco128: Path, tmp_path: Path) -> None:
+    ds = read_labels(coco128 / "labels" / "val2017", "yolo")
+    assert len(ds) == 83 and ds.classes[0] == "person" and len(ds.classes) == 80
+    assert sum(ds.counts().values()) == 707 and ds.counts()["person"] == 350
+    write_labels(ds, tmp_path / "y", "yolo")
+    write_labels(ds, tmp_path / "c", "coco")
+    via = read_labels(tmp_path / "c", "coco")
+    write_labels(via, tmp_path / "y2", "yolo")
+    for f in sorted((coco128 / "labels" / "val2017").glob("*.txt")):
+        want = [list(map(float, r.split())) for r in f.read_text().splitlines() if r.strip()]
+        for d in ("y", "y2"):
+            got = [
+                list(map(float, r.split()))
+                for r in (tmp_path / d / "labels" / f.name).read_text().splitlines()
+            ]
+            np.testing.assert_allclose(got, want, atol=1e-6, err_msg=f"{d}/{f.name}")
+    same = sum(
+        (tmp_path / "y" / "labels" / f.name).read_text() == f.read_text()
+        for f in (coco128 / "labels" / "val2017").glob("*.txt")
+    )
+    assert same == 83  # %g: Ultralytics' own precision, so the text is the same
+
+
+def test_class_map_and_kitti_filters(kitti: Path) -> None:
+    from robopercept.io.labels import parse_class_map
+
+    ds = read_labels(kitti, "kitti")
+    m = parse_class_map(
+        "Car=vehicle,Van=vehicle,Truck=vehicle,Tram=vehicle,Pedestrian=person,"
+        "Person_sitting=person,Misc=-",
+        ds.classes,
+    )
+    r = ds.remap(m)
+    assert {k: v for k, v in r.counts().items() if v} == {"vehicle": 76, "person": 12, "Cyclist": 5}
+    with pytest.raises(InvalidInputError, match="Bus not among"):
+        parse_class_map("Bus=vehicle", ds.classes)
+    truncated = sum(int(np.sum(f.boxes.data["truncated"] > 0.5)) for f in ds.frames)
+    occluded = sum(int(np.sum(f.boxes.data["occluded"] > 1)) for f in ds.frames)
+    f1, n1 = ds.filter(max_truncation=0.5)
+    _, n2 = ds.filter(max_occlusion=1)
+    assert n1 == truncated > 0 and n2 == occluded > 0
+    assert sum(len(f.ignore) for f in f1.frames) == 95 + n1
+
+
+def test_malformed_label_files_name_file_and_line(tmp_path: Path, coco128: Path) -> None:
+    k = tmp_path / "k" / "label_2"
+    k.mkdir(parents=True)
+    (k / "000000.txt").write_text("Car 0.00 0 1.0 10 10 50\n")
+    with pytest.raises(DatasetFormatError, match=r"000000.txt:1: expected 15 fields"):
+        read_labels(tmp_path / "k", "kitti")
+    (k / "000000.txt").write_text("Car 0.00 0 1.0 60 10 50 40 1 1 1 1 1 1 0\n")
+    with pytest.raises(DatasetFormatError, match=r"000000.txt:1: not a box"):
+        read_labels(tmp_path / "k", "kitti")
+    y = tmp_path / "y"
+    shutil.copytree(coco128 / "labels", y / "labels")
+    shutil.copytree(coco128 / "images", y / "images")
+    shutil.copy(coco128 / "classes.txt", y / "classes.txt")
+    f = sorted((y / "labels" / "val2017").glob("*.txt"))[0]
+    f.write_text(f.read_text() + "3 0.5 0.5 1.7 0.2\n")
+    n = len(f.read_text().splitlines())
+    with pytest.raises(DatasetFormatError, match=rf"{f.name}:{n}: expected values normalised"):
+        read_labels(y / "labels" / "val2017", "yolo")
+    (y / "images" / "val2017" / (f.stem + ".jpg")).unlink()
+    f.write_text("0 0.5 0.5 0.1 0.1\n")
+    with pytest.raises(DatasetFormatError, match="no image for this label file"):
+        read_labels(y / "labels" / "val2017", "yolo")
+    c = tmp_path / "c.json"
+    c.write_text(
+        json.dumps(
+            {
+                "images": [{"id": 1, "file_name": "a.jpg"}],
+                "annotations": [{"image_id": 1, "category_id": 1, "bbox": [0, 0, -5, 5]}],
+                "categories": [{"id": 1, "name": "x"}],
+            }
+        )
+    )
+    with pytest.raises(DatasetFormatError, match="not a box"):
+        read_labels(c, "coco")
+    v = tmp_path / "v"
+    v.mkdir()
+    (v / "a.xml").write_text("<annotation><object><name>x</name></object>")
+    with pytest.raises(DatasetFormatError, match=r"a.xml: not valid XML"):
+        read_labels(v, "voc")
+    with pytest.raises(InvalidInputError, match="format: expected one of"):
+        read_labels(v, "pascal")
+
+
+def test_convert_and_show_cli_as_a_user_would(kitti: Path, tmp_path: Path, capsys) -> None:
+    from robopercept.cli.main import main
+
+    out = tmp_path / "yolo"
+    assert (
+        main(
+            [
+                "convert",
+                str(kitti),
+                "--from",
+                "kitti",
+                "--to",
+                "yolo",
+                "--classes",
+                "Van=Car,Misc=-",
+                "--max-truncation",
+                "0.5",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    m = json.loads((out / "metrics.json").read_text())
+    assert (
+        m["source_objects"] == 95
+        and m["frames"] == 30
+        and m["objects"] + m["objects_filtered"] == 93
+    )
+    assert len(list((out / "labels" / "labels").glob("*.txt"))) == 30
+    assert (out / "examples").is_dir() and (out / "report.html").is_file()
+    show = tmp_path / "show"
+    assert (
+        main(
+            [
+                "labels",
+                "show",
+                str(out / "labels" / "labels"),
+                "--format",
+                "yolo",
+                "--images",
+                str(kitti / "training" / "image_2"),
+                "--out",
+                str(show),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert len(list((show / "frames").glob("*.png"))) == 14
+    assert (
+        main(
+            ["convert", str(kitti), "--from", "kitti", "--to", "csv", "--out", str(tmp_path / "x")]
+        )
+        == 2
+    )
+    assert "--to" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "convert",
+                str(kitti),
+                "--from",
+                "kitti",
+                "--to",
+                "coco",
+                "--classes",
+                "Bus=x",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
+    assert "Bus" in capsys.readouterr().err and not (tmp_path / "x").exists()
