@@ -72,31 +72,19 @@ def _arrays(d: dict[str, list[list[float]]]) -> dict[str, np.ndarray]:
 
 
 def _read_yolo(p: Path, size: tuple[int, int], names: dict[int, str]) -> dict[str, np.ndarray]:
+    from robopercept.io.labels.yolo import yolo_rows
+
     w, h = size
     out: dict[str, list[list[float]]] = {}
-    try:
-        lines = p.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetFormatError(f"cannot read ({exc})", p) from None
-    for i, line in enumerate(lines, 1):
-        parts = line.split()
-        if not parts:
-            continue
-        try:
-            cls, cx, cy, bw, bh = int(parts[0]), *map(float, parts[1:5])
-        except (ValueError, IndexError):
-            raise DatasetFormatError(
-                f"expected 'class cx cy w h', got {line.strip()[:60]!r}", p, i
-            ) from None
-        vals = np.array([cx, cy, bw, bh])
-        if len(parts) < 5 or not np.all(np.isfinite(vals)) or np.any(vals < 0) or np.any(vals > 1):
-            raise DatasetFormatError(
-                f"expected 4 values in [0, 1] after the class, got {line!r}", p, i
-            )
+    for cls, v in yolo_rows(p):
+        pts = v.reshape(-1, 2) if len(v) > 4 else None
+        if pts is None:
+            cx, cy, bw, bh = v
+            box = [(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h]
+        else:  # a segmentation polygon: its bounding box
+            box = [*(pts.min(0) * (w, h)), *(pts.max(0) * (w, h))]
         name = names.get(cls, "person" if cls == 0 and not names else str(cls))
-        out.setdefault(name, []).append(
-            [(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h]
-        )
+        out.setdefault(name, []).append(box)
     return _arrays(out)
 
 

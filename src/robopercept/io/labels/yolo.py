@@ -104,14 +104,14 @@ def read_yolo(
                 None,
             )
         if img is None and f.stem in sizes:
-            raw.append((f.stem + ".png", sizes[f.stem], _rows(f)))
+            raw.append((f.stem + ".png", sizes[f.stem], yolo_rows(f)))
             continue
         if img is None:
             raise DatasetFormatError(
                 f"no image for this label file in {img_dir or 'an images/ folder beside labels/'} (YOLO boxes are normalised: the image size is needed)",
                 f,
             )
-        raw.append((img.name, image_size(img), _rows(f)))
+        raw.append((img.name, image_size(img), yolo_rows(f)))
     if not raw:
         raise InvalidInputError(f"{labels}: no YOLO label .txt files")
     top = max((c for _, _, rows in raw for c, _ in rows), default=-1)
@@ -122,7 +122,9 @@ def read_yolo(
     return _frames(raw, names, Path(path))
 
 
-def _rows(f: Path) -> list[tuple[int, np.ndarray]]:
+def yolo_rows(f: Path) -> list[tuple[int, np.ndarray]]:
+    """The ``(class, values)`` rows of one YOLO label file (values normalised, 4 for a box,
+    an even number above 4 for a polygon); malformed lines raise naming file and line."""
     rows = []
     for n, line in enumerate(read_text(f).splitlines(), 1):
         p = line.split()
