@@ -123,8 +123,11 @@ def read_yolo(
 
 
 def yolo_rows(f: Path) -> list[tuple[int, np.ndarray]]:
-    """The ``(class, values)`` rows of one YOLO label file (values normalised, 4 for a box,
-    an even number above 4 for a polygon); malformed lines raise naming file and line."""
+    """The ``(class, values)`` rows of one YOLO label file.
+
+    Values are normalised: 4 for a box, an even number above 4 for a polygon; malformed lines
+    raise naming file and line.
+    """
     rows = []
     for n, line in enumerate(read_text(f).splitlines(), 1):
         p = line.split()
