@@ -101,8 +101,8 @@ demo: $(STAMP)
 	$(VENV)/bin/robopercept demo --out $(OUT)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks fuzz
-	$(VENV)/bin/ruff format --check src tests benchmarks fuzz
+	$(VENV)/bin/ruff check src tests benchmarks fuzz examples
+	$(VENV)/bin/ruff format --check src tests benchmarks fuzz examples
 	$(VENV)/bin/ruff check --select D --ignore D401,D105,D107 --config 'lint.pydocstyle.convention="numpy"' $(NUMPYDOC)
 	$(VENV)/bin/lint-imports --no-cache
 

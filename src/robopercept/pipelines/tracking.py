@@ -23,12 +23,16 @@ from robopercept.types import Detections, Frame, Tracks
 from robopercept.viz import Report, new_figure, save_figure
 from robopercept.viz.annotate import draw_boxes, id_colour
 
-__all__ = ["DETECTORS", "run_tracking"]
+__all__ = ["DETECTORS", "crossing_source", "run_tracking"]
 
 DETECTORS = ("det", "gt-noise", "blobs")
 
 
-def _default_source(seed: int) -> ImageSource:
+def crossing_source(seed: int = 0) -> ImageSource:
+    """The embedded default of ``track``: the simulated crossing sequence.
+
+    An ImageSource with its frames, a 500 px camera and MOTChallenge ground truth.
+    """
     from robopercept.sim.crossing import make_crossing_sequence
 
     seq = make_crossing_sequence(seed=seed)
@@ -166,7 +170,7 @@ def run_tracking(
     import cv2
 
     out = Path(out)
-    src = _default_source(seed) if source is None else open_source(source)
+    src = crossing_source(seed) if source is None else open_source(source)
     det_file = _detection_file(src, detector)  # read once: its scores are the reference too
     det_fn = _detections(src, detector, seed, miss, jitter, false_positives, det_file)
     # a detection file's own scores define its confidence scale (TrackerConfig.score_scale)

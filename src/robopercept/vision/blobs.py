@@ -71,47 +71,59 @@ def find_blobs(
         raise InvalidInputError(f"mask: expected a (H, W) bool mask, got {m.dtype} {m.shape}")
     pr = BlobFilter() if prior is None else prior
     if split:
+        from scipy import ndimage
+
         labels = split_touching(m)
         n = int(labels.max()) + 1
         stats = np.zeros((n, 5), np.int64)
         cents = np.zeros((n, 2))
-        for i in range(1, n):
-            ys, xs = np.nonzero(labels == i)
-            if len(xs):
+        area = np.bincount(labels.ravel(), minlength=n)
+        ys, xs = np.indices(labels.shape, sparse=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cents[:, 0] = (
+                np.bincount(labels.ravel(), np.broadcast_to(xs, labels.shape).ravel(), n) / area
+            )
+            cents[:, 1] = (
+                np.bincount(labels.ravel(), np.broadcast_to(ys, labels.shape).ravel(), n) / area
+            )
+        for i, sl in enumerate(ndimage.find_objects(labels), 1):
+            if sl is not None:
                 stats[i] = [
-                    xs.min(),
-                    ys.min(),
-                    xs.max() - xs.min() + 1,
-                    ys.max() - ys.min() + 1,
-                    len(xs),
+                    sl[1].start,
+                    sl[0].start,
+                    sl[1].stop - sl[1].start,
+                    sl[0].stop - sl[0].start,
+                    area[i],
                 ]
-                cents[i] = [xs.mean(), ys.mean()]
     else:
         n, labels, stats, cents = cv2.connectedComponentsWithStats(
-            m.astype(np.uint8), connectivity=8
+            np.ascontiguousarray(m).view(np.uint8), connectivity=8
         )
-    boxes, keep_rows = [], []
-    for i in range(1, n):
-        x, y, w, h, a = stats[i]
-        if a == 0:
-            continue
-        comp = (labels == i).astype(np.uint8)
-        cs, _ = cv2.findContours(
-            comp[y : y + h, x : x + w], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
-        )
-        perim = max(sum(cv2.arcLength(c, True) for c in cs), 1.0)
-        circ = 4 * np.pi * a / perim**2
-        fill = a / (w * h)
+    # the box priors on all blobs at once; a contour (for the circularity) only for survivors,
+    # traced inside the blob's own box (a full-image comparison per blob dominated before)
+    x, y, w, h, a = (stats[1:, k].astype(np.int64) for k in range(5))
+    with np.errstate(invalid="ignore", divide="ignore"):
         aspect = w / h
-        if not (
-            pr.min_area <= a <= pr.max_area
-            and pr.min_aspect <= aspect <= pr.max_aspect
-            and fill >= pr.min_fill
-            and circ >= pr.min_circularity
-        ):
+        fill = a / (w * h)
+    cand = np.flatnonzero(
+        (a > 0)
+        & (a >= pr.min_area)
+        & (a <= pr.max_area)
+        & (aspect >= pr.min_aspect)
+        & (aspect <= pr.max_aspect)
+        & (fill >= pr.min_fill)
+    )
+    boxes, keep_rows = [], []
+    for j in cand:
+        x0, y0, w0, h0 = int(x[j]), int(y[j]), int(w[j]), int(h[j])
+        comp = (labels[y0 : y0 + h0, x0 : x0 + w0] == j + 1).view(np.uint8)
+        cs, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        perim = max(sum(cv2.arcLength(c, True) for c in cs), 1.0)
+        circ = 4 * np.pi * a[j] / perim**2
+        if circ < pr.min_circularity:
             continue
-        boxes.append([x, y, x + w, y + h])
-        keep_rows.append((a, cents[i][0], cents[i][1], fill, min(circ, 1.0)))
+        boxes.append([x0, y0, x0 + w0, y0 + h0])
+        keep_rows.append((a[j], cents[j + 1][0], cents[j + 1][1], fill[j], min(circ, 1.0)))
     if not boxes:
         return Detections(
             np.zeros((0, 4)),
