@@ -12,6 +12,7 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/io/rosbag.py \
 	src/robopercept/pipelines/labels.py \
 	src/robopercept/io/labels/__init__.py \
 	src/robopercept/io/labels/model.py \
@@ -91,7 +92,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5,eval]'
+	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5,eval,ros]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 

@@ -293,6 +293,9 @@ def sim(
     help="Score thresholds apply to the score's rank among the detector's scores (quantile: "
     "any score scale) or to the score itself (probability: calibrated scores in [0, 1]).",
 )
+@click.option(
+    "--topic", default=None, help="Image topic when SOURCE is a ROS bag (.bag, .mcap, .db3)."
+)
 @run_options("out/track")
 def track(
     source: Path | None,
@@ -302,12 +305,13 @@ def track(
     false_positives: float,
     frame_every: int,
     score_scale: str,
+    topic: str | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
-    """Track objects in SOURCE: a video, an image folder or a MOTChallenge sequence folder
-    (img1/, gt/gt.txt, det/det.txt, seqinfo.ini). Without SOURCE: a simulated sequence of
+    """Track objects in SOURCE: a video, an image folder, a ROS bag (--topic) or a MOTChallenge
+    sequence folder (img1/, gt/gt.txt, det/det.txt, seqinfo.ini). Without SOURCE: a simulated sequence of
     coloured objects that cross and occlude each other, with ground truth. Writes tracks.txt
     (MOTChallenge), landmarks.csv, frames/, metrics.json (mota, idf1, hota, ...) and report.html."""
     from robopercept.cli._progress import progress_bar
@@ -326,6 +330,7 @@ def track(
             false_positives=false_positives,
             frame_every=frame_every,
             config=TrackerConfig(score_scale=score_scale),
+            topic=topic,
         )
     _echo_metrics(run.metrics, ("mota", "idf1", "hota", "id_switches", "tracks"), quiet)
     _echo_done(out, run.report_path, quiet)

@@ -295,8 +295,30 @@ def _mot_source(p: Path) -> ImageSource:
     return src
 
 
-def open_source(source: str | os.PathLike[str] | int | ImageSource) -> ImageSource:
+def _bag_source(p: Path, topic: str | None) -> ImageSource:
+    from robopercept.io.rosbag import bag_image_source, bag_topics
+
+    if topic is None:
+        images = [
+            t
+            for t, (m, _) in sorted(bag_topics(p).items())
+            if m.endswith(("/Image", "/CompressedImage"))
+        ]
+        if len(images) != 1:
+            raise InvalidInputError(
+                f"{p}: a ROS bag needs --topic (image topics in it: {', '.join(images) or 'none'})"
+            )
+        topic = images[0]
+    return bag_image_source(p, topic)
+
+
+def open_source(
+    source: str | os.PathLike[str] | int | ImageSource, topic: str | None = None
+) -> ImageSource:
     """Open ``source`` as an :class:`ImageSource` (see the module docstring for the kinds).
+
+    A ROS bag (``.bag``, ``.mcap``, ``.db3`` or a ROS 2 bag folder; ``[ros]`` extra) gives the
+    images of ``topic`` (needed when the bag has more than one image topic).
 
     Raises :class:`~robopercept.errors.InvalidInputError` naming the source when it does not
     exist, is of an unknown kind or holds no images.
@@ -313,6 +335,10 @@ def open_source(source: str | os.PathLike[str] | int | ImageSource) -> ImageSour
     if s.isdigit() and not os.path.exists(s):
         return _video_source(int(s), f"camera {s}")
     p = Path(s)
+    from robopercept.io.rosbag import is_bag
+
+    if is_bag(p):
+        return _bag_source(p, topic)
     if p.is_dir():
         return _mot_source(p)
     if p.exists():

@@ -140,6 +140,7 @@ def run_tracking(
     false_positives: float = 2.0,
     config: TrackerConfig | None = None,
     frame_every: int = 25,
+    topic: str | None = None,
 ) -> PipelineRun[MotTable]:
     """Track objects and write ``tracks.txt``, ``landmarks.csv``, ``frames/``, metrics, report.
 
@@ -163,6 +164,8 @@ def run_tracking(
         Tracker thresholds.
     frame_every : int
         Write an annotated frame every N frames (0: none).
+    topic : str, optional
+        The image topic when ``source`` is a ROS bag (``[ros]`` extra).
 
     ``run.result`` holds the tracks (MOTChallenge table); frames in ``tracks.txt`` are the
     source's frame indices, and ``frame_ids.txt`` maps them to file names.
@@ -170,7 +173,7 @@ def run_tracking(
     import cv2
 
     out = Path(out)
-    src = crossing_source(seed) if source is None else open_source(source)
+    src = crossing_source(seed) if source is None else open_source(source, topic=topic)
     det_file = _detection_file(src, detector)  # read once: its scores are the reference too
     det_fn = _detections(src, detector, seed, miss, jitter, false_positives, det_file)
     # a detection file's own scores define its confidence scale (TrackerConfig.score_scale)

@@ -1,0 +1,474 @@
+"""ROS bags in and out.
+
+ROS 1 ``.bag`` and ROS 2 bags (sqlite3 ``.db3`` or ``.mcap`` storage, or their folder with
+``metadata.yaml``), through the ``[ros]`` extra (``rosbags``, Apache-2.0).
+
+Reading: :func:`bag_topics` lists what is there; :func:`bag_image_source` turns an image topic
+(``sensor_msgs/Image`` or ``CompressedImage``) into an :class:`~robopercept.io.video.ImageSource`
+(with its ``CameraInfo`` as the camera); :func:`bag_odometry` (``nav_msgs/Odometry``),
+:func:`bag_scans` (``sensor_msgs/LaserScan``), :func:`bag_tf` (``tf2_msgs/TFMessage``) and
+:func:`bag_wrench` (``geometry_msgs/WrenchStamped``) return arrays and trajectories. Stamps are
+the messages' ``header.stamp`` in seconds (the record time where a message has no header), so
+streams are synchronised by stamp, not by order. A missing topic or an unsupported image
+encoding raises naming it and listing what the bag holds.
+
+Writing: :func:`write_bag` writes images, camera info, odometry, scans and TF from our types,
+so a simulated run becomes a bag any ROS tool (or Foxglove) opens.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.core.extras import require
+from robopercept.types import Frame, Trajectory
+
+__all__ = [
+    "BAG_SUFFIXES",
+    "BagStreams",
+    "bag_image_source",
+    "bag_odometry",
+    "bag_scans",
+    "bag_tf",
+    "bag_topics",
+    "bag_wrench",
+    "is_bag",
+    "write_bag",
+]
+
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+_ENCODINGS = {  # ROS image encoding -> (numpy dtype, channels, cv2 conversion to BGR or None)
+    "bgr8": (np.uint8, 3, None),
+    "rgb8": (np.uint8, 3, "RGB2BGR"),
+    "bgra8": (np.uint8, 4, "BGRA2BGR"),
+    "rgba8": (np.uint8, 4, "RGBA2BGR"),
+    "mono8": (np.uint8, 1, None),
+    "8UC1": (np.uint8, 1, None),
+    "8UC3": (np.uint8, 3, None),
+    "mono16": (np.uint16, 1, None),
+    "16UC1": (np.uint16, 1, None),
+}
+
+
+def is_bag(path: str | os.PathLike[str]) -> bool:
+    """True for a ROS bag file or a ROS 2 bag folder (``metadata.yaml``)."""
+    p = Path(path)
+    return (p.is_file() and p.suffix.lower() in BAG_SUFFIXES) or (
+        p.is_dir() and (p / "metadata.yaml").is_file()
+    )
+
+
+def _reader(path: Path) -> Any:
+    require("rosbags", "ros", "ROS bags")
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    p = Path(path)
+    if not p.exists():
+        raise InvalidInputError(f"{p}: no such bag")
+    target = p
+    if p.is_file() and p.suffix.lower() in (".mcap", ".db3"):
+        target = p.parent if (p.parent / "metadata.yaml").is_file() else p
+    try:
+        r = AnyReader([target], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        r.open()
+    except Exception as exc:  # rosbags' errors (ReaderError, ...) have no public common base
+        raise DatasetFormatError(
+            f"cannot open as a ROS bag ({' '.join(str(exc).split())})", p
+        ) from None
+    return r
+
+
+def bag_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
+    """``{topic: (message type, message count)}`` of a bag."""
+    r = _reader(Path(path))
+    try:
+        return {t: (i.msgtype, i.msgcount) for t, i in r.topics.items()}
+    finally:
+        r.close()
+
+
+def _connections(r: Any, path: Path, topic: str, types: Sequence[str]) -> list[Any]:
+    conns = [c for c in r.connections if c.topic == topic]
+    if not conns:
+        have = ", ".join(f"{t} ({i.msgtype})" for t, i in sorted(r.topics.items())) or "none"
+        raise InvalidInputError(f"{path}: no topic {topic!r}; the bag has: {have}")
+    bad = [c.msgtype for c in conns if c.msgtype not in types]
+    if bad:
+        raise InvalidInputError(
+            f"{path}: topic {topic!r} is {bad[0]}, expected {' or '.join(types)}"
+        )
+    return conns
+
+
+def _stamp(msg: Any, t_ns: int) -> float:
+    h = getattr(msg, "header", None)
+    if h is not None:
+        return float(h.stamp.sec) + 1e-9 * float(h.stamp.nanosec)
+    return 1e-9 * t_ns
+
+
+def _messages(path: Path, topic: str, types: Sequence[str]) -> Iterator[tuple[float, Any]]:
+    r = _reader(path)
+    try:
+        conns = _connections(r, path, topic, types)
+        for conn, t_ns, raw in r.messages(connections=conns):
+            try:
+                msg = r.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # a damaged message: name the topic and time
+                raise DatasetFormatError(
+                    f"topic {topic!r}: cannot decode the message at {t_ns * 1e-9:.3f} s ({exc})",
+                    path,
+                ) from None
+            yield _stamp(msg, t_ns), msg
+    finally:
+        r.close()
+
+
+def _image(msg: Any, msgtype: str) -> np.ndarray:
+    import cv2
+
+    if msgtype.endswith("CompressedImage"):
+        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise ValueError(f"undecodable {msg.format!r} image")
+        return img
+    enc = msg.encoding
+    if enc not in _ENCODINGS:
+        raise ValueError(f"unsupported encoding {enc!r} (supported: {', '.join(_ENCODINGS)})")
+    dtype, ch, conv = _ENCODINGS[enc]
+    itemsize = np.dtype(dtype).itemsize
+    row = msg.width * ch * itemsize
+    buf = np.frombuffer(bytes(msg.data), np.uint8)
+    if msg.step < row or len(buf) < msg.step * msg.height:
+        raise ValueError(
+            f"data of {len(buf)} bytes for {msg.width}x{msg.height} {enc} (step {msg.step})"
+        )
+    rows = buf[: msg.step * msg.height].reshape(msg.height, msg.step)[:, :row]
+    img = rows.copy().view(dtype)
+    if msg.is_bigendian and itemsize > 1:
+        img = img.byteswap()
+    img = img.reshape(msg.height, msg.width, ch) if ch > 1 else img.reshape(msg.height, msg.width)
+    return cv2.cvtColor(img, getattr(cv2, f"COLOR_{conv}")) if conv else img
+
+
+def _camera_info(path: Path, topic: str) -> Any:
+    from robopercept.camera import PinholeCamera
+
+    for _, msg in _messages(path, topic, ("sensor_msgs/msg/CameraInfo", "sensor_msgs/CameraInfo")):
+        K = np.asarray(msg.k if hasattr(msg, "k") else msg.K, dtype=np.float64).reshape(3, 3)
+        D = np.asarray(msg.d if hasattr(msg, "d") else msg.D, dtype=np.float64)
+        return PinholeCamera(
+            K, D[:5] if len(D) >= 4 else np.zeros(5), (int(msg.width), int(msg.height)), name=topic
+        )
+    raise InvalidInputError(f"{path}: topic {topic!r} holds no CameraInfo message")
+
+
+def bag_image_source(
+    path: str | os.PathLike[str], topic: str, camera_info: str | None = None
+) -> Any:
+    """An :class:`~robopercept.io.video.ImageSource` over the images of ``topic``.
+
+    ``camera_info`` names the ``CameraInfo`` topic (default: ``camera_info`` beside the image
+    topic, when the bag has it). Frames carry the header stamp (s) and ``frame_id``
+    ``<topic>@<stamp>``; a message that cannot be decoded is skipped and named in ``bad``.
+    """
+    from robopercept.io.video import ImageSource
+
+    p = Path(path)
+    topics = bag_topics(p)
+    types = (
+        "sensor_msgs/msg/Image",
+        "sensor_msgs/msg/CompressedImage",
+        "sensor_msgs/Image",
+        "sensor_msgs/CompressedImage",
+    )
+    if topic not in topics:
+        have = ", ".join(f"{t} ({m})" for t, (m, _) in sorted(topics.items())) or "none"
+        raise InvalidInputError(f"{p}: no topic {topic!r}; the bag has: {have}")
+    msgtype, count = topics[topic]
+    if msgtype not in types:
+        raise InvalidInputError(f"{p}: topic {topic!r} is {msgtype}, not an image topic")
+    if camera_info is None:
+        sibling = topic.rsplit("/", 1)[0] + "/camera_info"
+        camera_info = sibling if sibling in topics else None
+    cam = _camera_info(p, camera_info) if camera_info else None
+    stamps = [t for t, _ in _messages(p, topic, types)] if count > 1 else [0.0]
+    rate = (
+        float(1.0 / np.median(np.diff(stamps)))
+        if len(stamps) > 1 and np.median(np.diff(stamps)) > 0
+        else 30.0
+    )
+
+    def frames(src: ImageSource) -> Iterator[Frame]:
+        for k, (t, msg) in enumerate(_messages(p, topic, types), 1):
+            label = f"{topic}@{t:.6f}"
+            try:
+                img = _image(msg, msgtype)
+            except ValueError as exc:
+                src.bad.append((label, str(exc)))
+                continue
+            c = cam if cam is not None and tuple(cam.size) == (img.shape[1], img.shape[0]) else None
+            yield Frame(img, t, label, c, k)
+
+    return ImageSource(f"{p.name}:{topic}", "bag", count, rate, frames, camera=cam)
+
+
+def bag_odometry(path: str | os.PathLike[str], topic: str) -> Trajectory:
+    """``nav_msgs/Odometry`` as a planar trajectory ``(x, y, yaw)`` with stamps in s."""
+    rows = []
+    for t, m in _messages(Path(path), topic, ("nav_msgs/msg/Odometry", "nav_msgs/Odometry")):
+        q, pos = m.pose.pose.orientation, m.pose.pose.position
+        yaw = np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y**2 + q.z**2))
+        rows.append((t, pos.x, pos.y, yaw))
+    return _trajectory(rows, path, topic)
+
+
+def _trajectory(
+    rows: list[tuple[float, ...]], path: str | os.PathLike[str], topic: str
+) -> Trajectory:
+    if not rows:
+        raise InvalidInputError(f"{path}: topic {topic!r} holds no message")
+    a = np.array(rows, dtype=np.float64)
+    a = a[np.argsort(a[:, 0], kind="stable")]
+    keep = np.concatenate([[True], np.diff(a[:, 0]) > 0])  # one pose per stamp
+    if not np.isfinite(a).all():
+        raise DatasetFormatError(f"topic {topic!r}: non-finite pose", Path(path))
+    return Trajectory(a[keep, 0], a[keep, 1:])
+
+
+def bag_tf(path: str | os.PathLike[str], parent: str, child: str, topic: str = "/tf") -> Trajectory:
+    """The ``parent -> child`` transform of ``tf2_msgs/TFMessage`` over time.
+
+    A TUM-style trajectory ``(tx, ty, tz, qx, qy, qz, qw)``.
+    """
+    rows = []
+    for _, m in _messages(Path(path), topic, ("tf2_msgs/msg/TFMessage", "tf2_msgs/TFMessage")):
+        for tr in m.transforms:
+            if tr.header.frame_id.lstrip("/") == parent.lstrip("/") and tr.child_frame_id.lstrip(
+                "/"
+            ) == child.lstrip("/"):
+                t, r = tr.transform.translation, tr.transform.rotation
+                s = float(tr.header.stamp.sec) + 1e-9 * float(tr.header.stamp.nanosec)
+                rows.append((s, t.x, t.y, t.z, r.x, r.y, r.z, r.w))
+    if not rows:
+        raise InvalidInputError(f"{path}: no {parent} -> {child} transform on {topic!r}")
+    return _trajectory(rows, path, topic)
+
+
+@dataclass
+class BagScans:
+    """Laser scans of one topic.
+
+    ``stamp (T,)`` s, ``ranges (T, B)`` m (NaN: no return), ``angles (B,)`` rad,
+    ``range_max`` m.
+    """
+
+    stamp: np.ndarray
+    ranges: np.ndarray
+    angles: np.ndarray
+    range_max: float
+
+
+def bag_scans(path: str | os.PathLike[str], topic: str) -> BagScans:
+    """``sensor_msgs/LaserScan`` messages (all with the same beam count) as arrays."""
+    st, rg, angles, rmax = [], [], None, 0.0
+    for t, m in _messages(
+        Path(path), topic, ("sensor_msgs/msg/LaserScan", "sensor_msgs/LaserScan")
+    ):
+        r = np.asarray(m.ranges, dtype=np.float64)
+        a = m.angle_min + m.angle_increment * np.arange(len(r))
+        if angles is None:
+            angles, rmax = a, float(m.range_max)
+        elif len(a) != len(angles):
+            raise DatasetFormatError(
+                f"topic {topic!r}: a scan at {t:.3f} s has {len(a)} beams, the first had {len(angles)}",
+                Path(path),
+            )
+        r[~np.isfinite(r) | (r < m.range_min) | (r > m.range_max)] = np.nan
+        st.append(t)
+        rg.append(r)
+    if angles is None:
+        raise InvalidInputError(f"{path}: topic {topic!r} holds no message")
+    return BagScans(np.array(st), np.array(rg), angles, rmax)
+
+
+def bag_wrench(path: str | os.PathLike[str], topic: str) -> np.ndarray:
+    """``geometry_msgs/WrenchStamped`` as ``(T, 7)``: stamp s, force N (3), torque N m (3)."""
+    rows = []
+    for t, m in _messages(
+        Path(path), topic, ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/WrenchStamped")
+    ):
+        f, q = m.wrench.force, m.wrench.torque
+        rows.append((t, f.x, f.y, f.z, q.x, q.y, q.z))
+    if not rows:
+        raise InvalidInputError(f"{path}: topic {topic!r} holds no message")
+    return np.array(rows, dtype=np.float64)
+
+
+@dataclass
+class BagStreams:
+    """What :func:`write_bag` writes, each optional.
+
+    ``images`` (list of (stamp s, BGR or grey uint8 image)), ``camera`` (a PinholeCamera for
+    ``CameraInfo``), ``odometry`` (a planar Trajectory), ``scans`` (BagScans), topic and frame
+    names.
+    """
+
+    images: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    camera: Any = None
+    odometry: Trajectory | None = None
+    scans: BagScans | None = None
+    image_topic: str = "/camera/image_raw"
+    odom_topic: str = "/odom"
+    scan_topic: str = "/scan"
+    base_frame: str = "base_link"
+    odom_frame: str = "odom"
+    camera_frame: str = "camera"
+
+
+def _ns(t: float) -> int:
+    """Seconds as integer nanoseconds."""
+    return int(np.rint(float(t) * 1e9))
+
+
+def write_bag(path: str | os.PathLike[str], streams: BagStreams, storage: str = "mcap") -> Path:
+    """Write a ROS 2 bag folder ``path`` (``mcap`` or ``sqlite3`` storage).
+
+    Images, the camera info beside them, odometry plus its ``odom -> base_link`` TF, and laser
+    scans; written to a hidden sibling and renamed when complete.
+    """
+    require("rosbags", "ros", "ROS bags")
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    if storage not in ("mcap", "sqlite3"):
+        raise InvalidInputError(f"storage: expected mcap or sqlite3, got {storage!r}")
+    p = Path(path)
+    if p.exists():
+        raise InvalidInputError(f"{p}: exists; a bag is never overwritten")
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+
+    def header(t: float, frame: str) -> Any:
+        sec = int(np.floor(t))
+        return Header(stamp=Time(sec=sec, nanosec=_ns(t - sec) % 1_000_000_000), frame_id=frame)
+
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    s = streams
+    tmp = p.with_name(f".{p.name}.partial")  # renamed when complete: never half a bag
+    if tmp.exists():
+        import shutil
+
+        shutil.rmtree(tmp)
+    with Writer(tmp, version=8, storage_plugin=plugin) as w:
+        out: list[tuple[int, Any, Any, str]] = []
+        if s.images:
+            c_img = w.add_connection(s.image_topic, "sensor_msgs/msg/Image", typestore=ts)
+            for t, img in s.images:
+                bgr = img if img.ndim == 3 else img[..., None]
+                enc = "bgr8" if img.ndim == 3 else "mono8"
+                msg = T["sensor_msgs/msg/Image"](
+                    header=header(t, s.camera_frame),
+                    height=img.shape[0],
+                    width=img.shape[1],
+                    encoding=enc,
+                    is_bigendian=0,
+                    step=img.shape[1] * bgr.shape[2],
+                    data=np.ascontiguousarray(bgr).reshape(-1),
+                )
+                out.append((_ns(t), c_img, msg, "sensor_msgs/msg/Image"))
+            if s.camera is not None:
+                topic = s.image_topic.rsplit("/", 1)[0] + "/camera_info"
+                c_info = w.add_connection(topic, "sensor_msgs/msg/CameraInfo", typestore=ts)
+                cam = s.camera
+                K = np.asarray(cam.K, dtype=np.float64)
+                P = np.hstack([K, np.zeros((3, 1))])
+                RoI = T["sensor_msgs/msg/RegionOfInterest"]
+                for t, _ in s.images:
+                    msg = T["sensor_msgs/msg/CameraInfo"](
+                        header=header(t, s.camera_frame),
+                        height=int(cam.size[1]),
+                        width=int(cam.size[0]),
+                        distortion_model="plumb_bob",
+                        d=np.asarray(cam.dist, dtype=np.float64),
+                        k=K.reshape(-1),
+                        r=np.eye(3).reshape(-1),
+                        p=P.reshape(-1),
+                        binning_x=0,
+                        binning_y=0,
+                        roi=RoI(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+                    )
+                    out.append((_ns(t), c_info, msg, "sensor_msgs/msg/CameraInfo"))
+        if s.odometry is not None:
+            c_odo = w.add_connection(s.odom_topic, "nav_msgs/msg/Odometry", typestore=ts)
+            c_tf = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+            G = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
+            for t, (x, y, th) in zip(s.odometry.stamp, s.odometry.poses, strict=True):
+                q = G[1](x=0.0, y=0.0, z=float(np.sin(th / 2)), w=float(np.cos(th / 2)))
+                pose = T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=G[0](x=float(x), y=float(y), z=0.0), orientation=q
+                    ),
+                    covariance=np.zeros(36),
+                )
+                tw = T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                    ),
+                    covariance=np.zeros(36),
+                )
+                msg = T["nav_msgs/msg/Odometry"](
+                    header=header(float(t), s.odom_frame),
+                    child_frame_id=s.base_frame,
+                    pose=pose,
+                    twist=tw,
+                )
+                out.append((_ns(t), c_odo, msg, "nav_msgs/msg/Odometry"))
+                tf = T["geometry_msgs/msg/TransformStamped"](
+                    header=header(float(t), s.odom_frame),
+                    child_frame_id=s.base_frame,
+                    transform=T["geometry_msgs/msg/Transform"](
+                        translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
+                        rotation=q,
+                    ),
+                )
+                out.append(
+                    (
+                        _ns(t),
+                        c_tf,
+                        T["tf2_msgs/msg/TFMessage"](transforms=[tf]),
+                        "tf2_msgs/msg/TFMessage",
+                    )
+                )
+        if s.scans is not None:
+            c_scan = w.add_connection(s.scan_topic, "sensor_msgs/msg/LaserScan", typestore=ts)
+            a = s.scans.angles
+            inc = float(np.median(np.diff(a))) if len(a) > 1 else 0.0
+            for t, r in zip(s.scans.stamp, s.scans.ranges, strict=True):
+                msg = T["sensor_msgs/msg/LaserScan"](
+                    header=header(float(t), "laser"),
+                    angle_min=float(a[0]),
+                    angle_max=float(a[-1]),
+                    angle_increment=inc,
+                    time_increment=0.0,
+                    scan_time=0.0,
+                    range_min=0.0,
+                    range_max=float(s.scans.range_max),
+                    ranges=np.where(np.isfinite(r), r, np.inf).astype(np.float32),
+                    intensities=np.zeros(0, np.float32),
+                )
+                out.append((_ns(t), c_scan, msg, "sensor_msgs/msg/LaserScan"))
+        for t_ns, conn, msg, typ in sorted(out, key=lambda m: m[0]):
+            w.write(conn, t_ns, ts.serialize_cdr(msg, typ))
+    os.rename(tmp, p)
+    return p
