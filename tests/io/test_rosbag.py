@@ -191,3 +191,83 @@ def test_an_unsupported_encoding_is_a_named_bad_frame(tmp_path: Path) -> None:
     frames = list(src)
     assert len(frames) == 1 and frames[0].image.shape == (4, 6)
     assert src.bad_frames == 1 and "unsupported encoding 'yuv422'" in src.bad[0][1]
+
+
+@pytest.fixture(scope="module")
+def laser_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """One simulated laser run as a CARMEN log and as a ROS 2 bag (the same numbers: ranges at
+    CARMEN's 1 cm, poses at 1e-6)."""
+    from robopercept.io.carmen import beam_angles, write_carmen
+    from robopercept.io.datasets.simulated import laserlog_from_simulated
+    from robopercept.io.rosbag import streams_from_laser_log
+    from robopercept.sim.run import SimConfig, simulate
+
+    d = tmp_path_factory.mktemp("laser")
+    simulate("office", d / "sim", steps=300, seed=3, config=SimConfig(image_every=0, pinhole=False))
+    log = laserlog_from_simulated(d / "sim")
+    # FLASER lines imply the SICK fan (180 beams: -90 deg in 1-degree steps); the simulated
+    # scan's front half sits half a degree off it: the bag gets the same angles as the log
+    front = (log.angles >= -np.pi / 2) & (log.angles < np.pi / 2)
+    log.ranges = log.ranges[:, front]
+    log.angles = beam_angles(int(front.sum()))
+    log.stamps = np.round(log.stamps, 6)
+    log.ranges = np.round(log.ranges.astype(np.float64), 2).astype(np.float32)
+    log.odom_poses = np.round(log.odom_poses, 6)
+    log.laser_poses = log.odom_poses.copy()  # a bag has odometry only
+    carmen = write_carmen(d / "run.log", log)
+    bag = write_bag(d / "run_bag", streams_from_laser_log(log))
+    return carmen, bag
+
+
+def test_map_and_localize_on_a_bag_match_the_native_log(
+    tmp_path: Path, laser_run: tuple[Path, Path]
+) -> None:
+    from robopercept.cli.main import main
+
+    carmen, bag = laser_run
+    res = {}
+    for name, src in (("carmen", carmen), ("bag", bag)):
+        out = tmp_path / f"map_{name}"
+        assert main(["map", str(src), "--method", "graph", "--quiet", "--out", str(out)]) == 0
+        loc = tmp_path / f"loc_{name}"
+        assert (
+            main(
+                [
+                    "localize",
+                    str(src),
+                    "--map",
+                    str(tmp_path / "map_carmen" / "map.yaml"),
+                    "--particles",
+                    "300",
+                    "--quiet",
+                    "--out",
+                    str(loc),
+                ]
+            )
+            == 0
+        )
+        res[name] = (
+            json.loads((out / "metrics.json").read_text()),
+            json.loads((loc / "metrics.json").read_text()),
+        )
+    for k in ("scans", "scans_skipped", "map_cells", "nodes", "loop_closures"):
+        assert res["bag"][0][k] == res["carmen"][0][k], k
+    assert res["bag"][1]["scans"] == res["carmen"][1]["scans"] == 300
+    sd = res["bag"][1]["position_sd_median_m"], res["carmen"][1]["position_sd_median_m"]
+    assert abs(sd[0] - sd[1]) < 0.3 * sd[1], sd
+    # the bag carries the log's numbers (LaserScan angles are float32: 7e-8 rad); graph SLAM
+    # amplifies that to centimetres over 300 scans (measured 6 cm), so compare loosely
+    a, b = (np.loadtxt(tmp_path / f"map_{n}" / "trajectory.tum") for n in ("carmen", "bag"))
+    assert a.shape == b.shape and np.abs(a[:, 1:3] - b[:, 1:3]).max() < 0.15
+
+
+def test_a_bag_laser_log_carries_the_native_numbers(laser_run: tuple[Path, Path]) -> None:
+    from robopercept.io.carmen import read_carmen
+    from robopercept.io.rosbag import laserlog_from_bag
+
+    carmen, bag = laser_run
+    a, b = read_carmen(carmen), laserlog_from_bag(bag)
+    assert len(a) == len(b) == 300 and a.max_range == b.max_range
+    assert np.abs(a.stamps - b.stamps).max() < 1e-9 and np.array_equal(a.ranges, b.ranges)
+    assert np.abs(a.odom_poses - b.odom_poses).max() < 1e-9
+    assert np.abs(a.angles - b.angles).max() < 1e-7  # float32 angle_min / angle_increment

@@ -66,6 +66,16 @@ def run_options(default_out: str) -> Callable[[F], F]:
     return deco
 
 
+def laser_topic_options(f: F) -> F:
+    """--scan-topic / --odom-topic: where a ROS bag LOG keeps its LaserScan and Odometry."""
+    f = click.option(
+        "--odom-topic", default="/odom", show_default=True, help="Odometry topic of a ROS bag LOG."
+    )(f)
+    return click.option(
+        "--scan-topic", default="/scan", show_default=True, help="LaserScan topic of a ROS bag LOG."
+    )(f)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="robopercept")
 @click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")
@@ -724,6 +734,7 @@ def force(
     type=Number(int, 10, 100_000),
     help="Steps of the simulated default run.",
 )
+@laser_topic_options
 @run_options("out/map")
 def map_cmd(
     log: Path | None,
@@ -732,13 +743,15 @@ def map_cmd(
     resolution: float,
     beam_range: float,
     steps: int,
+    scan_topic: str,
+    odom_topic: str,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """Laser mapping and SLAM: an occupancy map (map.pgm/map.yaml), the trajectory and the pose
-    graph from a CARMEN log (FLASER/ROBOTLASER1 + ODOM, plain or gzip). LOG: default a simulated
-    office laser run."""
+    graph from a CARMEN log (FLASER/ROBOTLASER1 + ODOM, plain or gzip) or a ROS bag (LaserScan +
+    Odometry topics). LOG: default a simulated office laser run."""
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.mapping import run_mapping
 
@@ -753,6 +766,8 @@ def map_cmd(
             resolution=resolution,
             beam_range=beam_range,
             steps=steps,
+            scan_topic=scan_topic,
+            odom_topic=odom_topic,
         )
     if not quiet:
         for k, v in res.metrics.items():
@@ -904,6 +919,7 @@ def _parse_aspect(text: str) -> tuple[float, float] | None:
     type=Number(int, 10, 100_000),
     help="Steps of the simulated default run.",
 )
+@laser_topic_options
 @run_options("out/localize")
 def localize_cmd(
     log: Path | None,
@@ -924,11 +940,13 @@ def localize_cmd(
     switch_rate: float,
     aspect: str,
     laser: bool,
+    scan_topic: str,
+    odom_topic: str,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
-    """Localize a robot: a CARMEN laser log on an occupancy map (--map: Monte Carlo
+    """Localize a robot: a CARMEN laser log or a ROS bag on an occupancy map (--map: Monte Carlo
     localization, likelihood-field or beam model, KLD-sampling, augmented MCL), or camera frames
     with odometry (--camera, --odometry: objects detected and tracked, their box centres as
     landmark observations, EKF-SLAM or FastSLAM 2.0). LOG: default the simulated visual
@@ -979,6 +997,8 @@ def localize_cmd(
             proposal=proposal,
             max_beam_range=max_beam_range,
             steps=steps,
+            scan_topic=scan_topic,
+            odom_topic=odom_topic,
         )
     if not quiet:
         for k, v in res.metrics.items():

@@ -40,6 +40,8 @@ __all__ = [
     "bag_topics",
     "bag_wrench",
     "is_bag",
+    "laserlog_from_bag",
+    "streams_from_laser_log",
     "write_bag",
 ]
 
@@ -472,3 +474,45 @@ def write_bag(path: str | os.PathLike[str], streams: BagStreams, storage: str = 
             w.write(conn, t_ns, ts.serialize_cdr(msg, typ))
     os.rename(tmp, p)
     return p
+
+
+def laserlog_from_bag(
+    path: str | os.PathLike[str], scan_topic: str = "/scan", odom_topic: str = "/odom"
+) -> Any:
+    """A laser log (:class:`~robopercept.io.carmen.LaserLog`) from a bag's scans and odometry.
+
+    Each scan gets the odometry pose interpolated at its stamp (both as ``laser_poses`` and
+    ``odom_poses``: a bag has no corrected poses); scans outside the odometry's time span are
+    dropped and counted in ``skipped``; no-return beams read ``max_range`` (CARMEN's rule).
+    """
+    from robopercept.io.carmen import LaserLog
+
+    p = Path(path)
+    scans = bag_scans(p, scan_topic)
+    odo = bag_odometry(p, odom_topic)
+    inside = (scans.stamp >= odo.stamp[0]) & (scans.stamp <= odo.stamp[-1])
+    if not inside.any():
+        raise InvalidInputError(
+            f"{p}: no scan of {scan_topic!r} lies within the odometry of {odom_topic!r} "
+            f"({odo.stamp[0]:.3f}-{odo.stamp[-1]:.3f} s)"
+        )
+    t = scans.stamp[inside]
+    poses = odo.interpolate(t).poses
+    r = scans.ranges[inside]
+    ranges = np.where(np.isfinite(r), r, scans.range_max).astype(np.float32)
+    odom = np.column_stack([odo.stamp, odo.poses])
+    log = LaserLog(p, t, scans.angles, ranges, poses.copy(), poses.copy(), odom, scans.range_max)
+    log.skipped = int((~inside).sum())
+    return log
+
+
+def streams_from_laser_log(log: Any) -> BagStreams:
+    """The scans and odometry of a :class:`~robopercept.io.carmen.LaserLog` as bag streams."""
+    r = np.asarray(log.ranges, dtype=np.float64)
+    r = np.where(r >= log.max_range, np.nan, r)
+    order = np.argsort(log.stamps, kind="stable")
+    keep = order[np.concatenate([[True], np.diff(log.stamps[order]) > 0])]
+    return BagStreams(
+        odometry=Trajectory(log.stamps[keep], log.odom_poses[keep]),
+        scans=BagScans(log.stamps[keep], r[keep], np.asarray(log.angles), float(log.max_range)),
+    )

@@ -162,3 +162,19 @@ def write_metrics(path: Path, metrics: dict[str, float], meta: dict[str, Any]) -
         )
     flat["meta"] = json_safe(meta)
     return atomic_write_json(path, flat)
+
+
+def read_laser_log(
+    source: str | os.PathLike[str], what: str, scan_topic: str = "/scan", odom_topic: str = "/odom"
+) -> Any:
+    """A CARMEN log file, or a ROS bag's ``scan_topic`` + ``odom_topic``, as a LaserLog."""
+    from robopercept.core.errors import InvalidInputError
+    from robopercept.io.carmen import read_carmen
+    from robopercept.io.rosbag import is_bag, laserlog_from_bag
+
+    src = Path(source)
+    if is_bag(src):
+        return laserlog_from_bag(src, scan_topic, odom_topic)
+    if not src.is_file():
+        raise InvalidInputError(f"{what}: no such log file, bag or simulated run: {src}")
+    return read_carmen(src)

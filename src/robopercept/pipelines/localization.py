@@ -26,6 +26,7 @@ from robopercept.mapping.occupancy import load_map_server, occupancy_grid
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
+    read_laser_log,
     run_meta,
     stage_progress,
     staged,
@@ -117,13 +118,16 @@ def run_localization(
     proposal: str = "odometry",
     max_beam_range: float = 30.0,
     steps: int = 900,
+    scan_topic: str = "/scan",
+    odom_topic: str = "/odom",
 ) -> PipelineRun[GridMclResult]:
     """Localize every scan of a laser log on an occupancy map.
 
     Parameters
     ----------
     source : path, optional
-        A CARMEN log, or a simulated robot run (``robopercept sim`` folder: scored against
+        A CARMEN log, a ROS bag (``scan_topic`` LaserScan + ``odom_topic`` Odometry), or a
+        simulated robot run (``robopercept sim`` folder: scored against
         its truth); None simulates the ``office`` for ``steps`` steps. A simulated run is
         localized on the map built from its true poses unless ``map_path`` is given.
     map_path : path
@@ -158,7 +162,9 @@ def run_localization(
     x0 = _parse_initial(initial)
     truth, valid, ref_name = None, None, None
     src = None if source is None else Path(source)
-    if src is None or src.is_dir():
+    from robopercept.io.rosbag import is_bag
+
+    if src is None or (src.is_dir() and not is_bag(src)):
         from robopercept.io.datasets.simulated import laserlog_from_simulated
 
         if src is None:
@@ -180,11 +186,9 @@ def run_localization(
             grid = occupancy_grid(truth, log.ranges, log.angles, max_range=log.max_range)
         first = truth[0]
     else:
-        if not src.is_file():
-            raise InvalidInputError(f"localize: no such log file or simulated run: {src}")
         if map_path is None:
             raise InvalidInputError("localize: a log needs its map (--map map.yaml)")
-        log = read_carmen(src)
+        log = read_laser_log(src, "localize", scan_topic, odom_topic)
         first = log.laser_poses[0]
         if reference is not None:
             ref = read_carmen(Path(reference))

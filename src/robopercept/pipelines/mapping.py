@@ -19,7 +19,7 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.eval.maps import compare_maps
 from robopercept.eval.relations import relation_errors
 from robopercept.eval.trajectory import umeyama
-from robopercept.io.carmen import LaserLog, read_carmen
+from robopercept.io.carmen import LaserLog
 from robopercept.io.posegraph import write_g2o
 from robopercept.io.relations import read_relations
 from robopercept.io.tum import write_tum
@@ -27,6 +27,7 @@ from robopercept.mapping.occupancy import integrate_scans, occupancy_grid, save_
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
+    read_laser_log,
     run_meta,
     stage_progress,
     staged,
@@ -96,14 +97,17 @@ def run_mapping(
     resolution: float = 0.05,
     beam_range: float = 20.0,
     steps: int = 900,
+    scan_topic: str = "/scan",
+    odom_topic: str = "/odom",
 ) -> PipelineRun[LaserSlamResult | None]:
     """Build a map and the trajectory from a laser log.
 
     Parameters
     ----------
     source : path, optional
-        A CARMEN log (``FLASER``/``ROBOTLASER1`` + ``ODOM``, plain or gzip); None simulates
-        the ``office`` for ``steps`` steps (truth known).
+        A CARMEN log (``FLASER``/``ROBOTLASER1`` + ``ODOM``, plain or gzip) or a ROS bag
+        (``scan_topic`` LaserScan + ``odom_topic`` Odometry); None simulates the ``office`` for
+        ``steps`` steps (truth known).
     method : {"graph", "rbpf", "scan-matching", "given-poses"}
         Pose-graph SLAM with loop closure, a grid Rao-Blackwellized particle filter
         (GMapping-style, 30 particles; ``seed`` draws its noise), scan matching alone, or the
@@ -140,9 +144,7 @@ def run_mapping(
         log.laser_poses = log.odom_poses.copy()  # the estimator sees odometry only
     else:
         src = Path(source)
-        if not src.is_file():
-            raise InvalidInputError(f"map: no such log file: {src}")
-        log = read_carmen(src)
+        log = read_laser_log(src, "map", scan_topic, odom_topic)
         if relations is None:
             relations = find_relations(src)
     if method == "given-poses":
