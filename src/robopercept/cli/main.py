@@ -66,6 +66,33 @@ def run_options(default_out: str) -> Callable[[F], F]:
     return deco
 
 
+def mcap_option(f: F) -> F:
+    """--mcap FILE: the run's results (poses, path, landmarks, map, tracks) as an MCAP file."""
+    return click.option(
+        "--mcap",
+        type=click.Path(path_type=Path),
+        default=None,
+        help="Also write the results as an MCAP file (Foxglove, ROS 2 tools; 'robopercept[ros]').",
+    )(f)
+
+
+def _check_mcap(mcap: Path | None) -> None:
+    from robopercept.errors import InvalidInputError
+
+    if mcap is not None and mcap.exists():  # before the run, not after its work
+        raise InvalidInputError(f"--mcap {mcap}: exists; choose another file")
+
+
+def _export_mcap(out: Path, mcap: Path | None, quiet: bool) -> None:
+    if mcap is None:
+        return
+    from robopercept.pipelines.export import export_mcap
+
+    counts = export_mcap(out, mcap)
+    if not quiet:
+        click.echo(f"wrote {mcap} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
+
+
 def laser_topic_options(f: F) -> F:
     """--scan-topic / --odom-topic: where a ROS bag LOG keeps its LaserScan and Odometry."""
     f = click.option(
@@ -306,6 +333,7 @@ def sim(
 @click.option(
     "--topic", default=None, help="Image topic when SOURCE is a ROS bag (.bag, .mcap, .db3)."
 )
+@mcap_option
 @run_options("out/track")
 def track(
     source: Path | None,
@@ -316,6 +344,7 @@ def track(
     frame_every: int,
     score_scale: str,
     topic: str | None,
+    mcap: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -324,6 +353,7 @@ def track(
     sequence folder (img1/, gt/gt.txt, det/det.txt, seqinfo.ini). Without SOURCE: a simulated sequence of
     coloured objects that cross and occlude each other, with ground truth. Writes tracks.txt
     (MOTChallenge), landmarks.csv, frames/, metrics.json (mota, idf1, hota, ...) and report.html."""
+    _check_mcap(mcap)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.tracking import run_tracking
     from robopercept.track.mot import TrackerConfig
@@ -343,6 +373,7 @@ def track(
             topic=topic,
         )
     _echo_metrics(run.metrics, ("mota", "idf1", "hota", "id_switches", "tracks"), quiet)
+    _export_mcap(out, mcap, quiet)
     _echo_done(out, run.report_path, quiet)
 
 
@@ -548,6 +579,7 @@ def range_cmd(
     is_flag=True,
     help="Calibrate the noise models on this log first (vs its truth, else least squares); writes noise.json.",
 )
+@mcap_option
 @run_options("out/slam")
 def slam(
     dataset: Path | None,
@@ -557,6 +589,7 @@ def slam(
     steps: int,
     unknown_association: bool,
     calibrate_noise: bool,
+    mcap: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -564,6 +597,7 @@ def slam(
     """Localize or run SLAM on DATASET: an MRCLAM folder, the Victoria Park folder or a
     robopercept sim run (default: a freshly simulated office run). Writes trajectory.tum,
     landmarks.csv, metrics.json, plots and report.html."""
+    _check_mcap(mcap)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.slam import run_slam_pipeline
 
@@ -592,6 +626,7 @@ def slam(
         ),
         quiet,
     )
+    _export_mcap(out, mcap, quiet)
     _echo_done(out, res.report_path, quiet)
 
 
@@ -735,6 +770,7 @@ def force(
     help="Steps of the simulated default run.",
 )
 @laser_topic_options
+@mcap_option
 @run_options("out/map")
 def map_cmd(
     log: Path | None,
@@ -745,6 +781,7 @@ def map_cmd(
     steps: int,
     scan_topic: str,
     odom_topic: str,
+    mcap: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -752,6 +789,7 @@ def map_cmd(
     """Laser mapping and SLAM: an occupancy map (map.pgm/map.yaml), the trajectory and the pose
     graph from a CARMEN log (FLASER/ROBOTLASER1 + ODOM, plain or gzip) or a ROS bag (LaserScan +
     Odometry topics). LOG: default a simulated office laser run."""
+    _check_mcap(mcap)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.mapping import run_mapping
 
@@ -781,6 +819,7 @@ def map_cmd(
                 )
             ):
                 click.echo(f"  {k}: {v:.4g}")
+    _export_mcap(out, mcap, quiet)
     _echo_done(out, res.report_path, quiet)
 
 
@@ -920,6 +959,7 @@ def _parse_aspect(text: str) -> tuple[float, float] | None:
     help="Steps of the simulated default run.",
 )
 @laser_topic_options
+@mcap_option
 @run_options("out/localize")
 def localize_cmd(
     log: Path | None,
@@ -942,6 +982,7 @@ def localize_cmd(
     laser: bool,
     scan_topic: str,
     odom_topic: str,
+    mcap: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -951,6 +992,7 @@ def localize_cmd(
     with odometry (--camera, --odometry: objects detected and tracked, their box centres as
     landmark observations, EKF-SLAM or FastSLAM 2.0). LOG: default the simulated visual
     fly-through of the office (--laser: a simulated laser run on the map of its true poses)."""
+    _check_mcap(mcap)
     from robopercept.cli._progress import progress_bar
 
     visual = camera is not None or odometry is not None or (log is None and not laser)
@@ -978,6 +1020,7 @@ def localize_cmd(
             ("ate_m", "ate_dead_reckoning_m", "nees_mean", "landmarks", "merged", "split"),
             quiet,
         )
+        _export_mcap(out, mcap, quiet)
         _echo_done(out, vres.report_path, quiet)
         return
     from robopercept.pipelines.localization import run_localization
@@ -1006,6 +1049,7 @@ def localize_cmd(
                 ("position_rmse", "heading_rmse", "converged", "nees_median", "particles_mean")
             ):
                 click.echo(f"  {k}: {v:.4g}")
+    _export_mcap(out, mcap, quiet)
     _echo_done(out, res.report_path, quiet)
 
 

@@ -33,6 +33,7 @@ from robopercept.types import Frame, Trajectory
 __all__ = [
     "BAG_SUFFIXES",
     "BagStreams",
+    "BagWriter",
     "bag_image_source",
     "bag_odometry",
     "bag_scans",
@@ -341,139 +342,185 @@ def _ns(t: float) -> int:
     return int(np.rint(float(t) * 1e9))
 
 
+class BagWriter:
+    """Messages collected by topic and written in stamp order to a ROS 2 bag folder.
+
+    ``add(topic, msgtype, t, msg)`` with messages built from ``writer.T`` (the ROS 2 Humble
+    types) and ``writer.header(t, frame)``; on leaving the ``with`` block (or ``close()``) the
+    bag is written into a hidden sibling and moved into place, so no half bag is ever seen.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], storage: str = "mcap") -> None:
+        require("rosbags", "ros", "ROS bags")
+        from rosbags.typesys import Stores, get_typestore
+
+        if storage not in ("mcap", "sqlite3"):
+            raise InvalidInputError(f"storage: expected mcap or sqlite3, got {storage!r}")
+        self.path, self.storage = Path(path), storage
+        if self.path.exists():
+            raise InvalidInputError(f"{self.path}: exists; a bag is never overwritten")
+        self.ts = get_typestore(Stores.ROS2_HUMBLE)
+        self.T = self.ts.types
+        self._msgs: list[tuple[int, int, str, str, Any]] = []
+
+    def header(self, t: float, frame: str) -> Any:
+        """A ``std_msgs/Header`` at ``t`` s in ``frame``."""
+        sec = int(np.floor(t))
+        stamp = self.T["builtin_interfaces/msg/Time"](sec=sec, nanosec=_ns(t - sec) % 1_000_000_000)
+        return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
+
+    def add(self, topic: str, msgtype: str, t: float, msg: Any) -> None:
+        """Queue ``msg`` (of ROS 2 type ``msgtype``) on ``topic`` at record time ``t`` s."""
+        self._msgs.append((_ns(t), len(self._msgs), topic, msgtype, msg))
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, exc_type: object, *_: object) -> None:
+        if exc_type is None:
+            self.close()
+
+    def close(self) -> Path:
+        """Write the bag; returns its folder."""
+        import shutil
+
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
+        p = self.path
+        stage = p.with_name(f".{p.name}.partial")
+        if stage.exists():
+            shutil.rmtree(stage)
+        stage.mkdir(parents=True)
+        tmp = stage / p.name  # the storage file is named after this folder
+        conns: dict[str, Any] = {}
+        with Writer(tmp, version=8, storage_plugin=plugin) as w:
+            for t_ns, _, topic, msgtype, msg in sorted(self._msgs, key=lambda m: m[:2]):
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, msgtype, typestore=self.ts)
+                w.write(conns[topic], t_ns, self.ts.serialize_cdr(msg, msgtype))
+        os.rename(tmp, p)
+        shutil.rmtree(stage, ignore_errors=True)
+        return p
+
+    def pose(self, x: float, y: float, z: float, q: Sequence[float]) -> Any:
+        """A ``geometry_msgs/Pose`` from a position and a quaternion ``(qx, qy, qz, qw)``."""
+        T = self.T
+        return T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=float(z)),
+            orientation=T["geometry_msgs/msg/Quaternion"](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+            ),
+        )
+
+
+def _yaw_quaternion(th: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, float(np.sin(th / 2)), float(np.cos(th / 2)))
+
+
 def write_bag(path: str | os.PathLike[str], streams: BagStreams, storage: str = "mcap") -> Path:
     """Write a ROS 2 bag folder ``path`` (``mcap`` or ``sqlite3`` storage).
 
     Images, the camera info beside them, odometry plus its ``odom -> base_link`` TF, and laser
-    scans; written to a hidden sibling and renamed when complete.
+    scans; written to a hidden sibling and moved into place when complete.
     """
-    require("rosbags", "ros", "ROS bags")
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    if storage not in ("mcap", "sqlite3"):
-        raise InvalidInputError(f"storage: expected mcap or sqlite3, got {storage!r}")
-    p = Path(path)
-    if p.exists():
-        raise InvalidInputError(f"{p}: exists; a bag is never overwritten")
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    T = ts.types
-    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
-
-    def header(t: float, frame: str) -> Any:
-        sec = int(np.floor(t))
-        return Header(stamp=Time(sec=sec, nanosec=_ns(t - sec) % 1_000_000_000), frame_id=frame)
-
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     s = streams
-    tmp = p.with_name(f".{p.name}.partial")  # renamed when complete: never half a bag
-    if tmp.exists():
-        import shutil
+    w = BagWriter(path, storage)
+    T = w.T
+    for t, img in s.images:
+        bgr = img if img.ndim == 3 else img[..., None]
+        msg = T["sensor_msgs/msg/Image"](
+            header=w.header(t, s.camera_frame),
+            height=img.shape[0],
+            width=img.shape[1],
+            encoding="bgr8" if img.ndim == 3 else "mono8",
+            is_bigendian=0,
+            step=img.shape[1] * bgr.shape[2],
+            data=np.ascontiguousarray(bgr).reshape(-1),
+        )
+        w.add(s.image_topic, "sensor_msgs/msg/Image", t, msg)
+    if s.images and s.camera is not None:
+        cam = s.camera
+        K = np.asarray(cam.K, dtype=np.float64)
+        roi = T["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        for t, _ in s.images:
+            msg = T["sensor_msgs/msg/CameraInfo"](
+                header=w.header(t, s.camera_frame),
+                height=int(cam.size[1]),
+                width=int(cam.size[0]),
+                distortion_model="plumb_bob",
+                d=np.asarray(cam.dist, dtype=np.float64),
+                k=K.reshape(-1),
+                r=np.eye(3).reshape(-1),
+                p=np.hstack([K, np.zeros((3, 1))]).reshape(-1),
+                binning_x=0,
+                binning_y=0,
+                roi=roi,
+            )
+            w.add(
+                s.image_topic.rsplit("/", 1)[0] + "/camera_info",
+                "sensor_msgs/msg/CameraInfo",
+                t,
+                msg,
+            )
+    if s.odometry is not None:
+        V = T["geometry_msgs/msg/Vector3"]
+        zero = T["geometry_msgs/msg/Twist"](
+            linear=V(x=0.0, y=0.0, z=0.0), angular=V(x=0.0, y=0.0, z=0.0)
+        )
+        for t, (x, y, th) in zip(s.odometry.stamp, s.odometry.poses, strict=True):
+            q = _yaw_quaternion(th)
+            msg = T["nav_msgs/msg/Odometry"](
+                header=w.header(float(t), s.odom_frame),
+                child_frame_id=s.base_frame,
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=w.pose(x, y, 0.0, q), covariance=np.zeros(36)
+                ),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=zero, covariance=np.zeros(36)
+                ),
+            )
+            w.add(s.odom_topic, "nav_msgs/msg/Odometry", float(t), msg)
+            _add_tf(w, float(t), s.odom_frame, s.base_frame, (x, y, 0.0), q)
+    if s.scans is not None:
+        a = s.scans.angles
+        inc = float(np.median(np.diff(a))) if len(a) > 1 else 0.0
+        for t, r in zip(s.scans.stamp, s.scans.ranges, strict=True):
+            msg = T["sensor_msgs/msg/LaserScan"](
+                header=w.header(float(t), "laser"),
+                angle_min=float(a[0]),
+                angle_max=float(a[-1]),
+                angle_increment=inc,
+                time_increment=0.0,
+                scan_time=0.0,
+                range_min=0.0,
+                range_max=float(s.scans.range_max),
+                ranges=np.where(np.isfinite(r), r, np.inf).astype(np.float32),
+                intensities=np.zeros(0, np.float32),
+            )
+            w.add(s.scan_topic, "sensor_msgs/msg/LaserScan", float(t), msg)
+    return w.close()
 
-        shutil.rmtree(tmp)
-    with Writer(tmp, version=8, storage_plugin=plugin) as w:
-        out: list[tuple[int, Any, Any, str]] = []
-        if s.images:
-            c_img = w.add_connection(s.image_topic, "sensor_msgs/msg/Image", typestore=ts)
-            for t, img in s.images:
-                bgr = img if img.ndim == 3 else img[..., None]
-                enc = "bgr8" if img.ndim == 3 else "mono8"
-                msg = T["sensor_msgs/msg/Image"](
-                    header=header(t, s.camera_frame),
-                    height=img.shape[0],
-                    width=img.shape[1],
-                    encoding=enc,
-                    is_bigendian=0,
-                    step=img.shape[1] * bgr.shape[2],
-                    data=np.ascontiguousarray(bgr).reshape(-1),
-                )
-                out.append((_ns(t), c_img, msg, "sensor_msgs/msg/Image"))
-            if s.camera is not None:
-                topic = s.image_topic.rsplit("/", 1)[0] + "/camera_info"
-                c_info = w.add_connection(topic, "sensor_msgs/msg/CameraInfo", typestore=ts)
-                cam = s.camera
-                K = np.asarray(cam.K, dtype=np.float64)
-                P = np.hstack([K, np.zeros((3, 1))])
-                RoI = T["sensor_msgs/msg/RegionOfInterest"]
-                for t, _ in s.images:
-                    msg = T["sensor_msgs/msg/CameraInfo"](
-                        header=header(t, s.camera_frame),
-                        height=int(cam.size[1]),
-                        width=int(cam.size[0]),
-                        distortion_model="plumb_bob",
-                        d=np.asarray(cam.dist, dtype=np.float64),
-                        k=K.reshape(-1),
-                        r=np.eye(3).reshape(-1),
-                        p=P.reshape(-1),
-                        binning_x=0,
-                        binning_y=0,
-                        roi=RoI(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
-                    )
-                    out.append((_ns(t), c_info, msg, "sensor_msgs/msg/CameraInfo"))
-        if s.odometry is not None:
-            c_odo = w.add_connection(s.odom_topic, "nav_msgs/msg/Odometry", typestore=ts)
-            c_tf = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
-            G = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
-            for t, (x, y, th) in zip(s.odometry.stamp, s.odometry.poses, strict=True):
-                q = G[1](x=0.0, y=0.0, z=float(np.sin(th / 2)), w=float(np.cos(th / 2)))
-                pose = T["geometry_msgs/msg/PoseWithCovariance"](
-                    pose=T["geometry_msgs/msg/Pose"](
-                        position=G[0](x=float(x), y=float(y), z=0.0), orientation=q
-                    ),
-                    covariance=np.zeros(36),
-                )
-                tw = T["geometry_msgs/msg/TwistWithCovariance"](
-                    twist=T["geometry_msgs/msg/Twist"](
-                        linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                    ),
-                    covariance=np.zeros(36),
-                )
-                msg = T["nav_msgs/msg/Odometry"](
-                    header=header(float(t), s.odom_frame),
-                    child_frame_id=s.base_frame,
-                    pose=pose,
-                    twist=tw,
-                )
-                out.append((_ns(t), c_odo, msg, "nav_msgs/msg/Odometry"))
-                tf = T["geometry_msgs/msg/TransformStamped"](
-                    header=header(float(t), s.odom_frame),
-                    child_frame_id=s.base_frame,
-                    transform=T["geometry_msgs/msg/Transform"](
-                        translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
-                        rotation=q,
-                    ),
-                )
-                out.append(
-                    (
-                        _ns(t),
-                        c_tf,
-                        T["tf2_msgs/msg/TFMessage"](transforms=[tf]),
-                        "tf2_msgs/msg/TFMessage",
-                    )
-                )
-        if s.scans is not None:
-            c_scan = w.add_connection(s.scan_topic, "sensor_msgs/msg/LaserScan", typestore=ts)
-            a = s.scans.angles
-            inc = float(np.median(np.diff(a))) if len(a) > 1 else 0.0
-            for t, r in zip(s.scans.stamp, s.scans.ranges, strict=True):
-                msg = T["sensor_msgs/msg/LaserScan"](
-                    header=header(float(t), "laser"),
-                    angle_min=float(a[0]),
-                    angle_max=float(a[-1]),
-                    angle_increment=inc,
-                    time_increment=0.0,
-                    scan_time=0.0,
-                    range_min=0.0,
-                    range_max=float(s.scans.range_max),
-                    ranges=np.where(np.isfinite(r), r, np.inf).astype(np.float32),
-                    intensities=np.zeros(0, np.float32),
-                )
-                out.append((_ns(t), c_scan, msg, "sensor_msgs/msg/LaserScan"))
-        for t_ns, conn, msg, typ in sorted(out, key=lambda m: m[0]):
-            w.write(conn, t_ns, ts.serialize_cdr(msg, typ))
-    os.rename(tmp, p)
-    return p
+
+def _add_tf(
+    w: BagWriter, t: float, parent: str, child: str, xyz: Sequence[float], q: Sequence[float]
+) -> None:
+    T = w.T
+    tf = T["geometry_msgs/msg/TransformStamped"](
+        header=w.header(t, parent),
+        child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](
+                x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])
+            ),
+            rotation=T["geometry_msgs/msg/Quaternion"](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+            ),
+        ),
+    )
+    w.add("/tf", "tf2_msgs/msg/TFMessage", t, T["tf2_msgs/msg/TFMessage"](transforms=[tf]))
 
 
 def laserlog_from_bag(
