@@ -364,6 +364,26 @@ def _read_kitti(d: Path) -> object:
     return read_kitti(d)
 
 
+_TRACKLETS = (
+    '<?xml version="1.0" encoding="UTF-8" standalone="yes" ?>\n'
+    '<boost_serialization signature="serialization::archive" version="9">'
+    "<tracklets><count>1</count><item_version>1</item_version><item>"
+    "<objectType>Car</objectType><h>1.5</h><w>1.6</w><l>3.9</l><first_frame>2</first_frame>"
+    "<poses><count>2</count><item_version>2</item_version>"
+    "<item><tx>5</tx><ty>1</ty><tz>-0.8</tz><rx>0</rx><ry>0</ry><rz>0.1</rz><state>1</state>"
+    "<occlusion>0</occlusion><truncation>0</truncation></item>"
+    "<item><tx>6</tx><ty>1</ty><tz>-0.8</tz><rx>0</rx><ry>0</ry><rz>0.2</rz><state>1</state>"
+    "<occlusion>1</occlusion><truncation>0</truncation></item>"
+    "</poses><finished>1</finished></item></tracklets></boost_serialization>\n"
+)
+
+
+def _read_tracklets(d: Path) -> object:
+    from robopercept.io.labels import read_kitti_tracklets
+
+    return read_kitti_tracklets(d / "tracklet_labels.xml")
+
+
 def _read_voc(d: Path) -> object:
     from robopercept.io.labels import read_voc
 
@@ -459,6 +479,12 @@ def _make_targets() -> dict[str, Target]:
             _indexed({"label_2/000000.txt": _KITTI, "calib/000000.txt": _KITTI_CALIB}),
         ),
         Target("voc", ("a.xml",), _read_voc, seeds=[_VOC.encode()]),
+        Target(
+            "kitti_tracklets",
+            ("tracklet_labels.xml",),
+            _read_tracklets,
+            seeds=[_TRACKLETS.encode()],
+        ),
         Target("coco_instances", ("instances.json",), _read_coco_instances, seeds=[_COCO.encode()]),
         Target("yolo_seg", tuple(_YOLO_SEG), _read_yolo_seg, _yolo_seg_base, _indexed(_YOLO_SEG)),
         Target("image", ("image.png",), _read_image, seeds=[_png_seed(), _jpg_seed()]),

@@ -267,3 +267,72 @@ def test_convert_and_show_cli_as_a_user_would(kitti: Path, tmp_path: Path, capsy
         == 2
     )
     assert "Bus" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def _tracklet_xml(objects: list[tuple[str, int, np.ndarray]], count: int | None = None) -> str:
+    """KITTI raw's tracklet_labels.xml layout (Boost serialisation) for (type, first frame,
+    poses (T, 6) tx ty tz rx ry rz)."""
+    items = []
+    for kind, first, poses in objects:
+        ps = "".join(
+            '<item class_id="3" tracking_level="0" version="2">'
+            + "".join(
+                f"<{k}>{v}</{k}>"
+                for k, v in zip(("tx", "ty", "tz", "rx", "ry", "rz"), row, strict=True)
+            )
+            + "<state>1</state><occlusion>0</occlusion><occlusion_kf>0</occlusion_kf>"
+            "<truncation>0</truncation><amt_occlusion>0.0</amt_occlusion><amt_occlusion_kf>-1</amt_occlusion_kf>"
+            "<amt_border_l>0.0</amt_border_l><amt_border_r>0.0</amt_border_r><amt_border_kf>-1</amt_border_kf></item>\n"
+            for row in poses
+        )
+        items.append(
+            f'<item class_id="1" tracking_level="0" version="1"><objectType>{kind}</objectType>'
+            f"<h>1.52</h><w>1.63</w><l>3.88</l><first_frame>{first}</first_frame>"
+            f'<poses class_id="2" tracking_level="0" version="0"><count>{len(poses)}</count>'
+            f"<item_version>2</item_version>\n{ps}</poses><finished>1</finished></item>\n"
+        )
+    n = len(objects) if count is None else count
+    return (
+        '<?xml version="1.0" encoding="UTF-8" standalone="yes" ?>\n<!DOCTYPE boost_serialization>\n'
+        '<boost_serialization signature="serialization::archive" version="9">\n'
+        f'<tracklets class_id="0" tracking_level="0" version="0"><count>{n}</count>'
+        f"<item_version>1</item_version>\n{''.join(items)}</tracklets>\n</boost_serialization>\n"
+    )
+
+
+def test_kitti_raw_tracklets_become_trajectories(tmp_path: Path) -> None:
+    from robopercept.io.labels import read_kitti_tracklets
+
+    rng = np.random.default_rng(0)
+    car = np.column_stack(
+        [
+            np.linspace(5, 9, 4),
+            rng.normal(0, 1, 4),
+            np.full(4, -0.8),
+            np.zeros((4, 2)),
+            np.linspace(-0.2, 0.4, 4),
+        ]
+    )
+    ped = np.column_stack([rng.normal(0, 3, (3, 3)), np.zeros((3, 2)), np.full(3, 1.2)])
+    p = tmp_path / "tracklet_labels.xml"
+    p.write_text(_tracklet_xml([("Car", 0, car), ("Pedestrian", 7, ped)]))
+    tr = read_kitti_tracklets(p)
+    assert [t.object_type for t in tr] == ["Car", "Pedestrian"]
+    assert np.allclose(tr[0].size, [1.52, 1.63, 3.88]) and tr[1].first_frame == 7
+    np.testing.assert_allclose(tr[1].trajectory.stamp, [0.7, 0.8, 0.9])
+    np.testing.assert_allclose(tr[0].trajectory.poses[:, :3], car[:, :3])
+    q = tr[0].trajectory.poses[:, 3:]
+    np.testing.assert_allclose(2 * np.arctan2(q[:, 2], q[:, 3]), car[:, 5], atol=1e-12)  # yaw rz
+    stamps = np.arange(20) * 0.1037
+    np.testing.assert_allclose(read_kitti_tracklets(p, stamps)[1].trajectory.stamp, stamps[7:10])
+    p.write_text(_tracklet_xml([("Car", 0, car)], count=2))
+    with pytest.raises(
+        DatasetFormatError, match=r"tracklet_labels.xml: <count> '2' but 1 tracklet"
+    ):
+        read_kitti_tracklets(p)
+    p.write_text(_tracklet_xml([("Car", 0, car)]).replace("<tx>5.0</tx>", "<tx>five</tx>"))
+    with pytest.raises(DatasetFormatError, match="tracklet 0: a missing or non-numeric field"):
+        read_kitti_tracklets(p)
+    p.write_text("<tracklets><count>1</count>")
+    with pytest.raises(DatasetFormatError, match="not valid XML"):
+        read_kitti_tracklets(p)

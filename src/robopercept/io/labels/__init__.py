@@ -8,7 +8,14 @@ by-image-name lookup the drone pipeline scores against (CMP XML, COCO, YOLO).
 
 from robopercept.io.labels.coco import read_coco, write_coco
 from robopercept.io.labels.convert import draw_frame, parse_class_map, read_labels, write_labels
-from robopercept.io.labels.kitti import KITTI_CLASSES, read_kitti, read_kitti_calib, write_kitti
+from robopercept.io.labels.kitti import (
+    KITTI_CLASSES,
+    KittiTracklet,
+    read_kitti,
+    read_kitti_calib,
+    read_kitti_tracklets,
+    write_kitti,
+)
 from robopercept.io.labels.lookup import LabelSet, load_labels
 from robopercept.io.labels.model import FORMATS, LabelDataset, LabelFrame, image_size
 from robopercept.io.labels.voc import read_voc, write_voc
@@ -17,6 +24,7 @@ from robopercept.io.labels.yolo import read_yolo, read_yolo_names, write_yolo
 __all__ = [
     "FORMATS",
     "KITTI_CLASSES",
+    "KittiTracklet",
     "LabelDataset",
     "LabelFrame",
     "LabelSet",
@@ -27,6 +35,7 @@ __all__ = [
     "read_coco",
     "read_kitti",
     "read_kitti_calib",
+    "read_kitti_tracklets",
     "read_labels",
     "read_voc",
     "read_yolo",

@@ -9,6 +9,7 @@ read and written back is byte-identical.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +24,16 @@ from robopercept.io.labels.model import (
     image_size,
     read_image_sizes,
 )
-from robopercept.types import Detections
+from robopercept.types import Detections, Trajectory
 
-__all__ = ["KITTI_CLASSES", "read_kitti", "read_kitti_calib", "write_kitti"]
+__all__ = [
+    "KITTI_CLASSES",
+    "KittiTracklet",
+    "read_kitti",
+    "read_kitti_calib",
+    "read_kitti_tracklets",
+    "write_kitti",
+]
 
 #: KITTI's object types (``DontCare`` is the ignore region, not a class)
 KITTI_CLASSES = ("Car", "Van", "Truck", "Pedestrian", "Person_sitting", "Cyclist", "Tram", "Misc")
@@ -182,4 +190,102 @@ def read_kitti_calib(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         out[key.strip()] = v.reshape(3, -1)
     if "P2" not in out:
         raise DatasetFormatError("no P2 (the left colour camera's projection)", p)
+    return out
+
+
+@dataclass
+class KittiTracklet:
+    """One object of a KITTI raw ``tracklet_labels.xml``.
+
+    Attributes
+    ----------
+    object_type : str
+        ``Car``, ``Pedestrian``, ...
+    size : (3,) float
+        Height, width, length in m.
+    first_frame : int
+        The frame of its first pose (0-based).
+    trajectory : Trajectory
+        Its box centre's pose per frame in the Velodyne frame: ``(tx, ty, tz, qx, qy, qz, qw)``
+        (the file's ``rx, ry, rz`` Euler angles, ``rz`` the yaw); stamps are the frames' times
+        (``frame / 10`` s, KITTI's 10 Hz, unless ``stamps`` are given).
+    truncation, occlusion : (T,) int
+        Per pose: KITTI's truncation state (0 in image, 1 truncated, 2 outside, 99 ignore)
+        and occlusion (0 visible, 1 partly, 2 fully).
+    """
+
+    object_type: str
+    size: np.ndarray
+    first_frame: int
+    trajectory: Trajectory
+    truncation: np.ndarray
+    occlusion: np.ndarray
+
+
+_POSE_FIELDS = ("tx", "ty", "tz", "rx", "ry", "rz", "truncation", "occlusion")
+
+
+def read_kitti_tracklets(
+    path: str | os.PathLike[str], stamps: np.ndarray | None = None
+) -> list[KittiTracklet]:
+    """Read a KITTI raw ``tracklet_labels.xml`` (Boost serialisation XML) into tracklets.
+
+    ``stamps (F,)`` s, when given (e.g. from the drive's ``timestamps.txt``), time the frames;
+    else frame ``k`` is at ``k / 10`` s. Counts that disagree with the items, missing fields
+    and non-numbers raise :class:`DatasetFormatError` naming the file and the tracklet.
+    """
+    import defusedxml.ElementTree as ET  # untrusted XML: no entity expansion
+    from scipy.spatial.transform import Rotation
+
+    p = Path(path)
+    try:
+        root = ET.fromstring(p.read_bytes())
+    except OSError as exc:
+        raise DatasetFormatError(f"cannot read ({exc.strerror})", p) from None
+    except Exception as exc:  # defusedxml/expat errors share no narrower base
+        raise DatasetFormatError(f"not valid XML ({' '.join(str(exc).split())})", p) from None
+    node = root.find("tracklets") if root.tag != "tracklets" else root
+    if node is None:
+        raise DatasetFormatError("no <tracklets> element", p)
+    items = node.findall("item")
+    declared = node.findtext("count")
+    if declared is None or not declared.strip().isdigit() or int(declared) != len(items):
+        raise DatasetFormatError(f"<count> {declared!r} but {len(items)} tracklet items", p)
+    out = []
+    for k, it in enumerate(items):
+        where = f"tracklet {k}"
+        try:
+            kind = (it.findtext("objectType") or "").strip()
+            size = np.array([float(it.findtext(t)) for t in ("h", "w", "l")])  # type: ignore[arg-type]
+            first = int(it.findtext("first_frame"))  # type: ignore[arg-type]
+            poses_node = it.find("poses")
+            pitems = poses_node.findall("item") if poses_node is not None else []
+            n = int(poses_node.findtext("count")) if poses_node is not None else -1  # type: ignore[arg-type]
+            rows = np.array([[float(q.findtext(f)) for f in _POSE_FIELDS] for q in pitems])  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise DatasetFormatError(f"{where}: a missing or non-numeric field", p) from None
+        if not kind or n != len(pitems) or n == 0:
+            raise DatasetFormatError(
+                f"{where}: objectType {kind!r}, <count> {n} for {len(pitems)} poses", p
+            )
+        if not np.isfinite(rows).all() or not np.isfinite(size).all() or first < 0:
+            raise DatasetFormatError(
+                f"{where}: non-finite pose or size, or a negative first_frame", p
+            )
+        frames = first + np.arange(n)
+        if stamps is not None:
+            if frames[-1] >= len(stamps):
+                raise DatasetFormatError(
+                    f"{where}: frame {frames[-1]} beyond the {len(stamps)} stamps", p
+                )
+            t = np.asarray(stamps, dtype=np.float64)[frames]
+        else:
+            t = frames / 10.0
+        q = Rotation.from_euler("xyz", rows[:, 3:6]).as_quat()  # (x, y, z, w)
+        traj = Trajectory(t, np.column_stack([rows[:, :3], q]))
+        out.append(
+            KittiTracklet(
+                kind, size, first, traj, rows[:, 6].astype(np.int64), rows[:, 7].astype(np.int64)
+            )
+        )
     return out
