@@ -124,3 +124,41 @@ def test_hsv_range_needs_integers():
 
     with pytest.raises(InvalidInputError, match=r"HsvRange.hue_lo: expected an integer"):
         HsvRange((0, 10), 20)  # type: ignore[arg-type]
+
+
+def _blobs_one_by_one(mask, prior):
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+        mask.astype(np.uint8), connectivity=8
+    )
+    rows = []
+    for i in range(1, n):
+        x, y, w, h, a = stats[i]
+        cs, _ = cv2.findContours(
+            (labels == i).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+        )
+        circ = 4 * np.pi * a / max(sum(cv2.arcLength(c, True) for c in cs), 1.0) ** 2
+        if a >= prior.min_area and a / (w * h) >= prior.min_fill and circ >= prior.min_circularity:
+            rows.append([x, y, x + w, y + h, a, *cents[i], min(circ, 1.0)])
+    return np.array(rows).reshape(-1, 8)
+
+
+def test_blob_statistics_equal_tracing_each_blob_alone():
+    """find_blobs traces the whole mask once (and blobs inside another's hole alone); its boxes,
+    areas, centroids and circularities equal the one-blob-at-a-time reference exactly."""
+    from robopercept.vision.blobs import BlobFilter, find_blobs
+
+    rng = np.random.default_rng(3)
+    noise = cv2.dilate((rng.random((240, 320)) < 0.004).astype(np.uint8), np.ones((5, 5), np.uint8))
+    ring = np.zeros((120, 160), np.uint8)
+    cv2.circle(ring, (80, 60), 50, 1, 6)
+    cv2.circle(ring, (80, 60), 12, 1, -1)  # a blob inside the ring's hole
+    cv2.rectangle(ring, (2, 2), (30, 20), 1, -1)
+    for mask in (noise.astype(bool), ring.astype(bool), rng.random((100, 100)) < 0.4):
+        for prior in (BlobFilter(), BlobFilter(min_area=5, min_circularity=0.3, min_fill=0.2)):
+            got = find_blobs(mask, prior)
+            ref = _blobs_one_by_one(mask, prior)
+            assert len(got) == len(ref)
+            np.testing.assert_array_equal(got.xyxy, ref[:, :4])
+            np.testing.assert_array_equal(got.data["area"], ref[:, 4])
+            np.testing.assert_allclose(got.data["centroid"], ref[:, 5:7], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.data["circularity"], ref[:, 7], rtol=1e-12)

@@ -99,8 +99,7 @@ def find_blobs(
         n, labels, stats, cents = cv2.connectedComponentsWithStats(
             np.ascontiguousarray(m).view(np.uint8), connectivity=8
         )
-    # the box priors on all blobs at once; a contour (for the circularity) only for survivors,
-    # traced inside the blob's own box (a full-image comparison per blob dominated before)
+    # the box priors on all blobs at once (a full-image comparison per blob dominated before)
     x, y, w, h, a = (stats[1:, k].astype(np.int64) for k in range(5))
     with np.errstate(invalid="ignore", divide="ignore"):
         aspect = w / h
@@ -113,17 +112,29 @@ def find_blobs(
         & (aspect <= pr.max_aspect)
         & (fill >= pr.min_fill)
     )
-    boxes, keep_rows = [], []
-    for j in cand:
+    # the perimeters: outer boundaries of the whole mask in one contour pass (each belongs to
+    # the label under its first point); blobs that pass misses (inside another's hole, or all
+    # of them for split blobs, which touch) are traced alone inside their box
+    perim = np.zeros(n)
+    if len(cand) and not split:
+        fg = np.ascontiguousarray(m).view(np.uint8)
+        cs, _ = cv2.findContours(fg, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        for c in cs:
+            x0, y0 = c[0, 0]
+            perim[labels[y0, x0]] += cv2.arcLength(c, True)
+    for j in cand[perim[cand + 1] == 0]:
         x0, y0, w0, h0 = int(x[j]), int(y[j]), int(w[j]), int(h[j])
         comp = (labels[y0 : y0 + h0, x0 : x0 + w0] == j + 1).view(np.uint8)
         cs, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        perim = max(sum(cv2.arcLength(c, True) for c in cs), 1.0)
-        circ = 4 * np.pi * a[j] / perim**2
-        if circ < pr.min_circularity:
-            continue
-        boxes.append([x0, y0, x0 + w0, y0 + h0])
-        keep_rows.append((a[j], cents[j + 1][0], cents[j + 1][1], fill[j], min(circ, 1.0)))
+        perim[j + 1] = sum(cv2.arcLength(c, True) for c in cs)
+    circ = 4 * np.pi * a[cand] / np.maximum(perim[cand + 1], 1.0) ** 2
+    keep = cand[circ >= pr.min_circularity]
+    circ = circ[circ >= pr.min_circularity]
+    boxes = [[int(x[j]), int(y[j]), int(x[j] + w[j]), int(y[j] + h[j])] for j in keep]
+    keep_rows = [
+        (a[j], cents[j + 1][0], cents[j + 1][1], fill[j], min(c, 1.0))
+        for j, c in zip(keep, circ, strict=True)
+    ]
     if not boxes:
         return Detections(
             np.zeros((0, 4)),
