@@ -194,6 +194,17 @@ def test_malformed_label_files_name_file_and_line(tmp_path: Path, coco128: Path)
 def test_convert_and_show_cli_as_a_user_would(kitti: Path, tmp_path: Path, capsys) -> None:
     from robopercept.cli.main import main
 
+    emb = tmp_path / "embedded"  # no SOURCE: the crossing sequence's truth boxes
+    assert main(["convert", "--to", "voc", "--out", str(emb), "--quiet"]) == 0
+    m = json.loads((emb / "metrics.json").read_text())
+    assert (
+        m["frames"] == 12
+        and m["objects"] > 40
+        and len(list((emb / "labels" / "Annotations").glob("*.xml"))) == 12
+    )
+    assert main(["convert", str(kitti), "--to", "coco", "--out", str(tmp_path / "x")]) == 2
+    assert "--from FORMAT is needed" in capsys.readouterr().err
+
     out = tmp_path / "yolo"
     assert (
         main(

@@ -179,6 +179,12 @@ def test_victoria_park_ekf_slam_nearest_neighbour() -> None:
     assert len(res.landmarks) <= 220
     sc = association_scores(res.meta["association"], log.meas_id)
     assert sc.purity > 0.94 and sc.completeness > 0.8, sc
+
+
+def test_victoria_park_ekf_slam_known_association() -> None:
+    """The same filter with the trees' ids: 2.74 m RMS, 1.80 m median from GPS (a separate test
+    so the two long runs can go to different workers)."""
+    log = load_victoria_park(need_dataset("victoria_park"))
     known = run_slam(log, method="ekf-slam")
     rms_k, med_k = _gps(log, known.trajectory)
-    assert rms_k < 3.2 and med_k < 2.2, (rms_k, med_k)  # known association: 2.74 / 1.80 m
+    assert rms_k < 3.2 and med_k < 2.2, (rms_k, med_k)

@@ -1366,16 +1366,21 @@ _LABEL_FORMATS = ("kitti", "yolo", "coco", "voc")
 
 
 @cli.command()
-@click.argument("source", type=click.Path(path_type=Path))
+@click.argument("source", required=False, type=click.Path(path_type=Path))
 @click.option(
     "--from",
     "src_format",
-    required=True,
+    default=None,
     type=click.Choice(_LABEL_FORMATS),
     help="Format of SOURCE.",
 )
 @click.option(
-    "--to", "dst_format", required=True, type=click.Choice(_LABEL_FORMATS), help="Format to write."
+    "--to",
+    "dst_format",
+    default="yolo",
+    show_default=True,
+    type=click.Choice(_LABEL_FORMATS),
+    help="Format to write.",
 )
 @click.option(
     "--images",
@@ -1409,8 +1414,8 @@ _LABEL_FORMATS = ("kitti", "yolo", "coco", "voc")
 )
 @run_options("out/convert")
 def convert(
-    source: Path,
-    src_format: str,
+    source: Path | None,
+    src_format: str | None,
     dst_format: str,
     images: Path | None,
     classes: str | None,
@@ -1421,17 +1426,20 @@ def convert(
     seed: int,
     quiet: bool,
 ) -> None:
-    """Convert the labels in SOURCE between KITTI, YOLO, COCO and Pascal VOC.
+    """Convert the labels in SOURCE (--from FORMAT) between KITTI, YOLO, COCO and Pascal VOC.
 
     Writes the converted labels under --out/labels/, examples drawn on their images,
-    metrics.json (objects per class, filtered, ignore regions) and report.html.
+    metrics.json (objects per class, filtered, ignore regions) and report.html. Without SOURCE:
+    the simulated crossing sequence's truth boxes.
     """
     from robopercept.pipelines.labels import run_convert
 
+    if source is not None and src_format is None:
+        raise click.UsageError("--from FORMAT is needed with SOURCE (kitti, yolo, coco or voc)")
     run = run_convert(
         source,
         out=out,
-        src_format=src_format,
+        src_format=src_format or "kitti",
         dst_format=dst_format,
         images=images,
         classes=classes,
@@ -1452,9 +1460,14 @@ def labels() -> None:
 
 
 @labels.command("show")
-@click.argument("source", type=click.Path(path_type=Path))
+@click.argument("source", required=False, type=click.Path(path_type=Path))
 @click.option(
-    "--format", "fmt", required=True, type=click.Choice(_LABEL_FORMATS), help="Format of SOURCE."
+    "--format",
+    "fmt",
+    default="yolo",
+    show_default=True,
+    type=click.Choice(_LABEL_FORMATS),
+    help="Format of SOURCE.",
 )
 @click.option(
     "--images",
@@ -1471,9 +1484,16 @@ def labels() -> None:
 )
 @run_options("out/labels")
 def labels_show(
-    source: Path, fmt: str, images: Path | None, limit: int, out: Path, seed: int, quiet: bool
+    source: Path | None,
+    fmt: str,
+    images: Path | None,
+    limit: int,
+    out: Path,
+    seed: int,
+    quiet: bool,
 ) -> None:
-    """Draw the labels in SOURCE on their images (--out/frames/*.png, report.html)."""
+    """Draw the labels in SOURCE on their images (--out/frames/*.png, report.html); without
+    SOURCE, the simulated crossing sequence's truth boxes."""
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.labels import run_labels_show
 

@@ -29,7 +29,7 @@ from robopercept.io.labels import (
 from robopercept.pipelines._common import PipelineRun, run_meta, staged, write_metrics
 from robopercept.viz import Report
 
-__all__ = ["run_convert", "run_labels_show"]
+__all__ = ["embedded_labels", "run_convert", "run_labels_show"]
 
 _IMAGE_EXT = (".png", ".jpg", ".jpeg", ".bmp", ".webp")
 
@@ -85,28 +85,86 @@ def _summary(ds: LabelDataset) -> dict[str, float]:
     }
 
 
+def embedded_labels(out: Path, seed: int = 0, n_frames: int = 12) -> tuple[LabelDataset, Path]:
+    """The embedded default labels: the simulated crossing sequence's first frames.
+
+    Its truth boxes (class ``object``; occluded parts included, as KITTI labels full boxes),
+    the images written to ``out/images``. Returns the labels and that folder.
+    """
+    import cv2
+
+    from robopercept.sim.crossing import make_crossing_sequence
+    from robopercept.types import Detections
+
+    seq = make_crossing_sequence(seed=seed, n_frames=max(n_frames, 2))
+    gt = seq.ground_truth()
+    img_dir = out / "images"
+    frames = []
+    for f, img in seq.frames():
+        if f > n_frames:
+            break
+        name = f"frame_{f:04d}.png"
+        atomic_write_bytes(img_dir / name, cv2.imencode(".png", img)[1].tobytes())
+        rows = gt.frame == f
+        det = Detections(gt.xyxy[rows], class_id=np.zeros(int(rows.sum()), np.int64))
+        frames.append(LabelFrame(name, seq.size, det))
+    return LabelDataset(frames, ["object"], "embedded", img_dir), img_dir
+
+
+def _read(
+    source: str | os.PathLike[str] | None,
+    fmt: str,
+    images: str | os.PathLike[str] | None,
+    out: Path,
+    seed: int,
+) -> tuple[LabelDataset, str | os.PathLike[str] | None]:
+    if source is None:
+        return embedded_labels(out, seed)
+    return read_labels(source, fmt, images), images
+
+
 @staged("images")
 def run_convert(
-    source: str | os.PathLike[str],
+    source: str | os.PathLike[str] | None = None,
     *,
     out: str | os.PathLike[str],
-    src_format: str,
-    dst_format: str,
+    seed: int = 0,
+    progress: Callable[[str, int, int], None] | None = None,
+    src_format: str = "kitti",
+    dst_format: str = "yolo",
     images: str | os.PathLike[str] | None = None,
     classes: str | None = None,
     dontcare: str = "ignore",
     max_truncation: float | None = None,
     max_occlusion: int | None = None,
     examples: int = 6,
-    seed: int = 0,
-    progress: Callable[[str, int, int], None] | None = None,
 ) -> PipelineRun[LabelDataset]:
-    """Convert labels ``source`` of ``src_format`` to ``dst_format`` under ``out``.
+    """Convert labels between KITTI, YOLO, COCO and Pascal VOC.
 
-    ``classes`` renames or drops classes (``"Car=vehicle,Misc=-"`` or a YAML mapping);
-    ``dontcare`` keeps KITTI DontCare / COCO crowd regions as ignore regions (``ignore``, where
-    the target has a form for them) or drops them (``drop``); objects more truncated or occluded
-    than the limits become ignore regions.
+    Parameters
+    ----------
+    source : path, optional
+        Labels of ``src_format``; None uses :func:`embedded_labels` (the simulated crossing
+        sequence's truth boxes).
+    out : path
+        Run directory: the converted labels under ``labels/``, drawn examples, metrics, report.
+    seed : int
+        Seed of the embedded default.
+    progress : callable, optional
+        Unused (conversion is quick); kept for the pipeline convention.
+    src_format, dst_format : {"kitti", "yolo", "coco", "voc"}
+        Formats to read and to write.
+    images : path, optional
+        Image folder (sizes for YOLO, the drawn examples); default: beside the labels.
+    classes : str, optional
+        Class map ``"Car=vehicle,Misc=-"`` (``-`` drops a class) or a YAML mapping file.
+    dontcare : {"ignore", "drop"}
+        KITTI DontCare / COCO crowd regions kept as ignore regions (where the target format has a
+        form for them) or dropped.
+    max_truncation, max_occlusion : optional
+        KITTI: objects more truncated / occluded become ignore regions.
+    examples : int
+        Number of frames drawn for checking.
     """
     for name, fmt in (("--from", src_format), ("--to", dst_format)):
         if fmt not in FORMATS:
@@ -114,7 +172,7 @@ def run_convert(
     if dontcare not in ("ignore", "drop"):
         raise InvalidInputError(f"--dontcare: expected ignore or drop, got {dontcare!r}")
     o = Path(out)
-    ds = read_labels(source, src_format, images)
+    ds, images = _read(source, src_format, images, o, seed)
     before = _summary(ds)
     mapping = parse_class_map(classes, ds.classes)
     ds = ds.remap(mapping) if mapping else ds
@@ -137,7 +195,9 @@ def run_convert(
     }
     meta = run_meta(
         "convert",
-        source=str(source),
+        source=str(source)
+        if source is not None
+        else f"embedded: simulated crossing sequence (seed {seed})",
         src_format=src_format,
         dst_format=dst_format,
         class_map={k: v for k, v in mapping.items()},
@@ -169,18 +229,36 @@ def run_convert(
 
 @staged("images")
 def run_labels_show(
-    source: str | os.PathLike[str],
+    source: str | os.PathLike[str] | None = None,
     *,
     out: str | os.PathLike[str],
-    fmt: str,
-    images: str | os.PathLike[str] | None = None,
-    limit: int = 0,
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
+    fmt: str = "yolo",
+    images: str | os.PathLike[str] | None = None,
+    limit: int = 0,
 ) -> PipelineRun[LabelDataset]:
-    """Draw the labels of ``source`` (format ``fmt``) on their images into ``out/frames/``."""
+    """Draw labels on their images into ``out/frames/`` (the check a conversion needs).
+
+    Parameters
+    ----------
+    source : path, optional
+        Labels of format ``fmt``; None draws :func:`embedded_labels`.
+    out : path
+        Run directory.
+    seed : int
+        Seed of the embedded default.
+    progress : callable, optional
+        ``progress(stage, done, total)`` per drawn image.
+    fmt : {"kitti", "yolo", "coco", "voc"}
+        Format of ``source``.
+    images : path, optional
+        Image folder; default: beside the labels.
+    limit : int
+        Draw at most this many images (0: all).
+    """
     o = Path(out)
-    ds = read_labels(source, fmt, images)
+    ds, images = _read(source, fmt, images, o, seed)
     on = (lambda d, t: progress("drawing", d, t)) if progress else None
     ex, missing = _examples(ds, _image_folders(ds, images), limit, on)
     if not ex:
@@ -193,7 +271,9 @@ def run_labels_show(
     metrics = {**_summary(ds), "frames_drawn": len(ex), "frames_without_image": missing}
     meta = run_meta(
         "labels show",
-        source=str(source),
+        source=str(source)
+        if source is not None
+        else f"embedded: simulated crossing sequence (seed {seed})",
         format=fmt,
         classes=ds.classes,
         objects_per_class=ds.counts(),
