@@ -347,3 +347,31 @@ def test_kitti_raw_tracklets_become_trajectories(tmp_path: Path) -> None:
     p.write_text("<tracklets><count>1</count>")
     with pytest.raises(DatasetFormatError, match="not valid XML"):
         read_kitti_tracklets(p)
+
+
+def test_image_sizes_from_headers_equal_the_decoded_sizes(
+    coco128: Path, kitti: Path, tmp_path: Path
+) -> None:
+    """image_size reads PNG/JPEG headers (no decoding); on the real photos, and on a JPEG with an
+    EXIF rotation (which our decoder, like the header, does not apply), it equals the decoded size."""
+    from PIL import Image
+
+    from robopercept.io.labels import image_size
+    from robopercept.io.video import read_image
+
+    files = sorted((coco128 / "images" / "val2017").glob("*.jpg")) + sorted(
+        (kitti / "training" / "image_2").glob("*.png")
+    )
+    ex = Image.Exif()
+    ex[0x0112] = 6
+    Image.fromarray(np.zeros((30, 50, 3), np.uint8)).save(
+        tmp_path / "turned.jpg", exif=ex.tobytes()
+    )
+    (tmp_path / "cut.png").write_bytes(
+        (files[-1]).read_bytes()[:20]
+    )  # no full header: decoded, fails
+    for f in [*files, tmp_path / "turned.jpg"]:
+        img = read_image(f)[0]
+        assert image_size(f) == (img.shape[1], img.shape[0]), f
+    with pytest.raises(DatasetFormatError, match=r"cut\.png: cannot read the image"):
+        image_size(tmp_path / "cut.png")

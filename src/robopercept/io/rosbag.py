@@ -135,6 +135,16 @@ def _messages(path: Path, topic: str, types: Sequence[str]) -> Iterator[tuple[fl
         r.close()
 
 
+def _record_times(path: Path, topic: str, types: Sequence[str]) -> np.ndarray:
+    """Record times (s) of a topic's messages, without decoding them (for the frame rate)."""
+    r = _reader(path)
+    try:
+        conns = _connections(r, path, topic, types)
+        return np.array([t_ns * 1e-9 for _, t_ns, _ in r.messages(connections=conns)])
+    finally:
+        r.close()
+
+
 def _image(msg: Any, msgtype: str) -> np.ndarray:
     import cv2
 
@@ -203,7 +213,7 @@ def bag_image_source(
         sibling = topic.rsplit("/", 1)[0] + "/camera_info"
         camera_info = sibling if sibling in topics else None
     cam = _camera_info(p, camera_info) if camera_info else None
-    stamps = [t for t, _ in _messages(p, topic, types)] if count > 1 else [0.0]
+    stamps = _record_times(p, topic, types) if count > 1 else np.zeros(1)
     rate = (
         float(1.0 / np.median(np.diff(stamps)))
         if len(stamps) > 1 and np.median(np.diff(stamps)) > 0

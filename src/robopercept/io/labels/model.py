@@ -129,10 +129,47 @@ class LabelDataset:
         return LabelDataset(frames, list(self.classes), self.format, self.source), dropped
 
 
+def _header_size(head: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` from a PNG or baseline/progressive JPEG header, else None."""
+    import struct
+
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and len(head) >= 24:
+        w, h = struct.unpack(">II", head[16:24])
+        return (int(w), int(h)) if w > 0 and h > 0 else None
+    if head[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 < len(head):  # walk the JPEG segments to the first start-of-frame
+        if head[i] != 0xFF:
+            return None
+        marker = head[i + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            i += 2
+            continue
+        seg = struct.unpack(">H", head[i + 2 : i + 4])[0]
+        if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF):
+            h, w = struct.unpack(">HH", head[i + 5 : i + 9])
+            return (int(w), int(h)) if w > 0 and h > 0 else None
+        i += 2 + seg
+    return None
+
+
 def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
-    """``(width, height)`` of an image file (decoded; errors name the file)."""
+    """``(width, height)`` of an image file (errors name the file).
+
+    Read from the PNG / JPEG header when it has one (a YOLO dataset of 10^5 photos would
+    otherwise be decoded just for its sizes), else by decoding the image. Like
+    :func:`~robopercept.io.video.read_image`, an EXIF orientation is not applied (checked).
+    """
     from robopercept.io.video import read_image
 
+    try:
+        with open(path, "rb") as fh:
+            size = _header_size(fh.read(1 << 16))
+    except OSError:
+        size = None
+    if size is not None:
+        return size
     img, why = read_image(path)
     if img is None:
         raise DatasetFormatError(f"cannot read the image ({why})", Path(path))
