@@ -65,12 +65,14 @@ def kf_update(
         singular = ~finite | (ev[:, 0] <= 0)
         S = np.where(singular[:, None, None], np.eye(S.shape[-1]), S)
         bad = bad | singular
-    K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H^T S^-1
+    # one solve for the gain and the NIS (the PD check above costs about what a second one did)
+    sol = np.linalg.solve(S, np.concatenate([np.swapaxes(PHt, -1, -2), y[..., None]], axis=-1))
+    K = np.swapaxes(sol[..., :-1], -1, -2)  # P H^T S^-1
     xn = x + np.einsum("ndm,nm->nd", K, y)
     I_KH = np.eye(x.shape[1])[None] - K @ H
     Pn = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
     Pn = 0.5 * (Pn + np.swapaxes(Pn, -1, -2))
-    nis = np.einsum("nm,nm->n", y, np.linalg.solve(S, y[..., None])[..., 0])
+    nis = np.einsum("nm,nm->n", y, sol[..., -1])
     status = np.full(len(x), Status.OK, dtype=object)
     if bad.any():
         xn[bad], Pn[bad], nis[bad] = x[bad], P[bad], np.nan
