@@ -159,8 +159,6 @@ def test_hostile_image_files_are_rejected_with_a_reason(tmp_path, views):
     """Reliability D1 (non-UTF-8 name), D8 (a 69-byte PNG claiming 100000x100000 px), D9 (a
     FIFO), D12 (a truncated JPEG) and D18 (16-bit and RGBA PNGs) in a calibration folder."""
     import os
-    import struct
-    import zlib
 
     d = tmp_path / "hostile"
     d.mkdir()
@@ -173,15 +171,9 @@ def test_hostile_image_files_are_rejected_with_a_reason(tmp_path, views):
     with open(os.path.join(os.fsencode(d), b"v5_caf\xe9.png"), "wb") as fh:
         fh.write(buf.tobytes())
 
-    def chunk(t: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + t + data + struct.pack(">I", zlib.crc32(t + data))
+    from robopercept.testing.files import png_bomb
 
-    bomb = b"\x89PNG\r\n\x1a\n" + chunk(
-        b"IHDR", struct.pack(">IIBBBBB", 100000, 100000, 8, 0, 0, 0, 0)
-    )
-    (d / "bomb.png").write_bytes(
-        bomb + chunk(b"IDAT", zlib.compress(bytes(100))) + chunk(b"IEND", b"")
-    )
+    (d / "bomb.png").write_bytes(png_bomb())
     os.mkfifo(d / "fifo.png")
     _, jpg = cv2.imencode(".jpg", views.images[6])
     (d / "cut.jpg").write_bytes(jpg.tobytes()[: len(jpg) // 3])

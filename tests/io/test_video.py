@@ -103,8 +103,6 @@ def test_in_memory_frames_and_natural_order() -> None:
 def test_truncated_and_oversized_images_are_named_not_decoded(tmp_path) -> None:
     """Reliability D8, D12: a truncated JPEG/PNG and a PNG whose header claims 10^10 pixels are
     skipped with their reason; the good frame still comes through."""
-    import struct
-    import zlib
 
     cv2.imwrite(str(tmp_path / "a_good.png"), _img(40, 30, 9))
     _, jpg = cv2.imencode(".jpg", _img(64, 48, 100))
@@ -112,16 +110,9 @@ def test_truncated_and_oversized_images_are_named_not_decoded(tmp_path) -> None:
     _, png = cv2.imencode(".png", np.random.default_rng(0).integers(0, 255, (48, 64, 3), np.uint8))
     (tmp_path / "c_cut.png").write_bytes(png.tobytes()[: len(png) // 2])
 
-    def chunk(t: bytes, d: bytes) -> bytes:
-        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d))
+    from robopercept.testing.files import png_bomb
 
-    hdr = struct.pack(">IIBBBBB", 100000, 100000, 8, 0, 0, 0, 0)
-    (tmp_path / "d_bomb.png").write_bytes(
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", hdr)
-        + chunk(b"IDAT", zlib.compress(bytes(100)))
-        + chunk(b"IEND", b"")
-    )
+    (tmp_path / "d_bomb.png").write_bytes(png_bomb())
     src = open_source(tmp_path)
     assert [f.frame_id for f in src] == ["a_good.png"]
     why = dict(src.bad)

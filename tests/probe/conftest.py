@@ -3,8 +3,6 @@ built once per worker (the replay changes copies, never ``$ROBOPERCEPT_DATA``)."
 
 from __future__ import annotations
 
-import struct
-import zlib
 from pathlib import Path
 
 import pytest
@@ -12,6 +10,7 @@ from tests.conftest import need_dataset
 from tests.probe._harness import Probe, copy_tree
 
 from robopercept.cli.main import main
+from robopercept.testing.files import png_bomb  # noqa: F401 - used by the probe modules
 
 
 @pytest.fixture
@@ -74,18 +73,3 @@ def sim_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def mrclam1() -> Path:
     return need_dataset("mrclam") / "MRCLAM_Dataset1"
-
-
-def png_bomb(width: int = 100000, height: int = 100000) -> bytes:
-    """A 69-byte PNG whose header claims ``width x height`` pixels (the probe's D8 file)."""
-
-    def chunk(t: bytes, d: bytes) -> bytes:
-        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d))
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    return (
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", ihdr)
-        + chunk(b"IDAT", zlib.compress(bytes(100)))
-        + chunk(b"IEND", b"")
-    )

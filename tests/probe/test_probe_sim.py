@@ -12,18 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tests.probe._harness import Probe, copy_tree
+from tests.sim.test_world import ROOM as WORLD_ROOM
 
-ROOM = """\
-name: square
-ceiling_height: 2.5
-walls:
-  - {points: [[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]], height: 2.5}
-robot:
-  start: [1.0, 1.0, 0.0]
-  waypoints: [[3, 1], [3, 3]]
-landmarks:
-  - {id: 1, xy: [2.0, 2.0]}
-"""
+ROOM = WORLD_ROOM + "landmarks:\n  - {id: 1, xy: [2.0, 2.0]}\n"
 SIM = ("--steps", "10", "--image-every", "0", "--no-pinhole", "--quiet")
 
 MALFORMED_WORLDS = {
