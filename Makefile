@@ -127,8 +127,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check --select D --ignore D401,D105,D107 --config 'lint.pydocstyle.convention="numpy"' $(NUMPYDOC)
 	$(VENV)/bin/lint-imports --no-cache
 
+# two test workers on two cores: one BLAS/OpenMP thread each, or the workers' thread pools spin
+# against each other (speed is measured in benchmarks/, with the library's own thread policy)
 test: lint
-	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=25
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	  $(PY) -m pytest -q -n 2 --dist loadgroup --durations=25
 
 # coverage-guided fuzzing of every reader (atheris): FUZZ_SECONDS each, two at a time; a
 # crash reproducer lands in fuzz/out/crashes/TARGET (copy it to fuzz/crashes/TARGET to keep it)

@@ -1,7 +1,9 @@
 """Range acceptance over seeds 0-9, not one seed (issue: results that hold beyond our own test
-data). One sweep of the full pipeline on a Dask LocalCluster with 2 workers; each seed draws
-its own training poses, training-world variants, test world (moved furniture, other lighting)
-and test poses."""
+data). One sweep of the full pipeline over the seeds; each seed draws its own training poses,
+training-world variants, test world (moved furniture, other lighting) and test poses. The sweep
+runs in this test worker (scheduler "serial"): the Dask path gives the same numbers
+(tests/eval/test_sweep.py) but here its two workers would compete with the other test worker,
+and measured on 2 seeds they cost 1.9x the CPU (98 s user + 43 s sys vs 69 + 5 s serial)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import pytest
 from robopercept.pipelines.sweep import run_sweep
 
 # one worker runs the whole module (make test uses --dist loadgroup): its module-scoped sweep of
-# 10 seeds (~7 CPU-minutes) would otherwise be run once by each worker that gets one of its tests
+# 10 seeds (~5 CPU-minutes) would otherwise be run once by each worker that gets one of its tests
 pytestmark = pytest.mark.xdist_group("range_sweep")
 
 CONFIGS = ("feature_gp", "pca_gp", "lda_gp", "feature_gp_gbp", "pca_gp_gbp", "lda_gp_gbp")
@@ -19,10 +21,9 @@ CONFIGS = ("feature_gp", "pca_gp", "lda_gp", "feature_gp_gbp", "pca_gp_gbp", "ld
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
-    pytest.importorskip("distributed")
     out = tmp_path_factory.mktemp("range_sweep") / "sweep"
     return run_sweep(
-        out=out, pipeline="range", seeds="0-9", scheduler="local", n_workers=2, keep_runs=False
+        out=out, pipeline="range", seeds="0-9", scheduler="serial", keep_runs=False
     ).result
 
 

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from robopercept.core.threads import serial_blas
 from robopercept.io.datasets.slamlog import SlamLog
 from robopercept.slam._common import count_gaps, screen
 
@@ -66,13 +67,14 @@ def drive(
     b = log.burst_bounds()
     T = log.steps
     poses, covs = np.empty((T, 3)), np.empty((T, 3, 3))
-    for k in range(T):
-        if k:
-            step.predict(log.odometry[k - 1], log.stamp[k] - log.stamp[k - 1])
-        step.update(k, np.flatnonzero(use[b[k] : b[k + 1]]) + b[k])
-        poses[k], covs[k] = step.estimate()
-        if progress and k % every == 0:
-            progress(k, T)
+    with serial_blas():  # small matrices: BLAS threads only spin (core/threads.py)
+        for k in range(T):
+            if k:
+                step.predict(log.odometry[k - 1], log.stamp[k] - log.stamp[k - 1])
+            step.update(k, np.flatnonzero(use[b[k] : b[k + 1]]) + b[k])
+            poses[k], covs[k] = step.estimate()
+            if progress and k % every == 0:
+                progress(k, T)
     if progress:
         progress(T, T)
     return poses, covs
