@@ -16,6 +16,7 @@ pytest.importorskip("onnxruntime")
 from robopercept.cli.main import main  # noqa: E402
 from robopercept.core.errors import InvalidInputError, ModelFileError  # noqa: E402
 from robopercept.detect.segmenter import InstanceSegmenter  # noqa: E402
+from robopercept.io.labels.rle import rle_encode  # noqa: E402
 from robopercept.learn.nn.data import instance_targets, load_coco_instances  # noqa: E402
 from robopercept.learn.nn.maps import instances_from_maps  # noqa: E402
 from robopercept.learn.nn.train import predict_instances, train_segmenter  # noqa: E402
@@ -140,3 +141,54 @@ def test_train_cli_as_a_user(sets, tmp_path: Path) -> None:
         main(["train", str(tmp_path / "nothing"), "--steps", "1", "--out", str(tmp_path / "u")])
         == 2
     )
+
+
+def test_train_cli_resumes_an_interrupted_run(sets, tmp_path: Path, monkeypatch, capsys) -> None:
+    """Ctrl-C after a checkpoint: --out is left as it was (absent), the checkpoint is kept beside
+    it as OUT.interrupted.pt and named on stderr, and --resume finishes the run from it."""
+    import robopercept.learn.nn.train as nn_train
+
+    tr, va = sets
+    real = nn_train.train_segmenter
+
+    def interrupted(*args, **kw):
+        def stop(stage: str, done: int, total: int) -> None:
+            if stage.startswith("train") and done == 3:
+                raise KeyboardInterrupt
+
+        return real(*args, **{**kw, "progress": stop})
+
+    out = tmp_path / "t"
+    argv = ["train", str(tr.parent), "--val", str(va.parent), "--steps", "6", "--crop", "64x64"]
+    argv += ["--batch", "2", "--val-every", "2", "--out", str(out), "--quiet"]
+    monkeypatch.setattr(nn_train, "train_segmenter", interrupted)
+    assert main(argv) == 1
+    kept = tmp_path / "t.interrupted.pt"
+    assert not out.exists() and kept.is_file()
+    assert str(kept) in capsys.readouterr().err
+    assert torch.load(kept, weights_only=False)["step"] == 2
+    monkeypatch.setattr(nn_train, "train_segmenter", real)
+    assert main([*argv, "--resume"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["steps"] == 6 and not kept.exists()
+
+
+def test_train_report_has_the_exported_models_pr_curves(sets, tmp_path: Path) -> None:
+    """The run's report shows the exported model's precision-recall curves, and its metrics'
+    small/medium/large APs are COCOeval's on the validation set for that model."""
+    from robopercept.eval.coco import evaluate_coco
+    from robopercept.pipelines.train import run_train
+
+    tr, va = sets
+    run = run_train(tr.parent, out=tmp_path / "r", val=va.parent, steps=4, batch=2,
+                    crop=(64, 64), val_every=2, warmup=2)  # fmt: skip
+    html = (tmp_path / "r" / "report.html").read_text()
+    assert "precision-recall of the exported model" in html
+    res = run.result
+    results = [
+        {"image_id": im["id"], "category_id": 1, "score": float(s), "segmentation": rle_encode(m)}
+        for im, (ms, sc) in zip(res.val_gt["images"], res.val_predictions, strict=True)
+        for m, s in zip(ms, sc, strict=True)
+    ]
+    e = evaluate_coco(res.val_gt, results, "segm")
+    assert run.metrics["mask_ap_large"] == e.stats["APl"]
+    assert run.metrics["mask_ap"] == pytest.approx(e.stats["AP"], abs=1e-12)

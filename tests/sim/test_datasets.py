@@ -106,3 +106,116 @@ def test_dataset_cli_as_a_user(tmp_path: Path, data_dir: Path) -> None:
     argv = ["dataset", "--n", "1", "--backgrounds", str(empty), "--out", str(tmp_path / "y")]
     assert main(argv) == 2
     assert not (tmp_path / "y").exists()
+
+
+def _points_of(sample, m: np.ndarray) -> np.ndarray:
+    """World points ``(N, 3)`` of the mask's pixels from the rendered depth."""
+    ys, xs = np.nonzero(m)
+    pc = sample.camera.unproject(np.c_[xs, ys].astype(float), sample.depth[ys, xs])
+    return sample.world_T_camera.act(pc)
+
+
+@pytest.mark.parametrize("scene", ["store", "facade"])
+def test_store_and_facade_annotations_are_the_objects_they_name(scene: str, tmp_path: Path):
+    """Each annotation's mask is its object's visible pixels: the rendered depth puts them on
+    the named product box (store) or inside the named window of the facade plane; categories
+    follow the object; pycocotools reads the file; the same seed gives the same bytes."""
+    coco = pytest.importorskip("pycocotools.coco")
+    import contextlib
+    import io
+
+    from robopercept.sim.datasets.scenes import _scenario, render_facade, render_store
+    from robopercept.sim.products import product_boxes, product_class
+
+    out = tmp_path / scene
+    write_dataset(out, 6, scene=scene, seed=5, size=(320, 240))
+    with contextlib.redirect_stdout(io.StringIO()):
+        api = coco.COCO(str(out / "annotations.json"))
+    data = json.loads((out / "annotations.json").read_text())
+    cats = {c["id"]: c["name"] for c in data["categories"]}
+    assert len(api.getImgIds()) == 6 and len(data["annotations"]) >= 6
+    render = render_store if scene == "store" else render_facade
+    n_checked = 0
+    for im in data["images"]:
+        s = render(5, im["id"] - 1, (320, 240))
+        anns = [a for a in data["annotations"] if a["image_id"] == im["id"]]
+        union = np.zeros((240, 320), int)
+        for a in anns:
+            m = rle_decode(a["segmentation"])
+            assert np.array_equal(api.annToMask(api.anns[a["id"]]).astype(bool), m)
+            assert a["area"] == int(m.sum()) >= 20
+            union += m
+            t = a["truth"]
+            if scene == "store":
+                box = product_boxes(_scenario("store"))[t["product"]]
+                assert cats[a["category_id"]] == product_class(box)
+                p = _points_of(s, m)
+                c, sn = np.cos(box.yaw), np.sin(box.yaw)
+                local = (p[:, :2] - box.center) @ np.array([[c, -sn], [sn, c]])
+                inside = (np.abs(local) <= box.size / 2 + 0.01).all(1)
+                inside &= (p[:, 2] >= box.z0 - 0.01) & (p[:, 2] <= box.z0 + box.height + 0.01)
+                assert inside.mean() > 0.99, (t, inside.mean())
+                n_checked += 1
+            elif cats[a["category_id"]] == "window":
+                target = _scenario("facade").targets[0]
+                p = target.world_T_target.inverse().act(_points_of(s, m))
+                half = np.array(t["size_m"]) / 2
+                rel = np.abs(p[:, :2] - np.array(t["center_m"]))
+                assert (rel <= half + 0.02).all(1).mean() > 0.99, t
+                assert np.abs(p[:, 2]).max() < 0.05  # on the facade plane
+                n_checked += 1
+            else:
+                assert cats[a["category_id"]] == "person" and 1.5 < t["height_m"] < 2.0
+        assert union.max() <= 1  # visible masks do not overlap
+    assert n_checked >= 6
+    again = tmp_path / "again"
+    write_dataset(again, 6, scene=scene, seed=5, size=(320, 240), workers=2)
+    assert (out / "annotations.json").read_bytes() == (again / "annotations.json").read_bytes()
+    assert (out / "images" / "000003.png").read_bytes() == (
+        again / "images" / "000003.png"
+    ).read_bytes()
+
+
+def test_facade_people_occlude_windows_and_are_annotated() -> None:
+    """Over 12 facade samples people appear as annotated objects beside the windows, and the
+    instance image holds only those two categories."""
+    from robopercept.sim.datasets.scenes import render_facade
+
+    people = windows = 0
+    for i in range(12):
+        s = render_facade(2, i, (320, 240))
+        cat = np.array([0] + [o.category_id for o in s.objects])
+        people += int(np.sum(cat == 2))
+        windows += int(np.sum(cat == 1))
+        assert set(np.unique(cat[s.instance])) <= {0, 1, 2}
+    assert people >= 5 and windows >= 30
+
+
+def test_dataset_cli_other_scenes_and_unreadable_backgrounds(tmp_path: Path) -> None:
+    """``robopercept dataset facade`` with a photo folder holding one corrupt file: the file is
+    left out and counted, the run goes on; ``store`` counts instances per product class."""
+    import cv2
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    sky = np.zeros((60, 80, 3), np.uint8)
+    sky[:] = (230, 180, 120)
+    cv2.imwrite(str(photos / "sky.png"), sky)
+    (photos / "broken.jpg").write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    out = tmp_path / "f"
+    argv = ["dataset", "facade", "--n", "3", "--size", "320x240", "--backgrounds", str(photos)]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["backgrounds_used"] == 1 and m["backgrounds_unreadable"] == 1
+    assert m["instances_window"] > 0 and "broken.jpg" in (out / "report.html").read_text()
+    (photos / "sky.png").unlink()
+    assert main([*argv, "--out", str(tmp_path / "g"), "--quiet"]) == 2  # nothing readable
+    assert not (tmp_path / "g").exists()
+    out = tmp_path / "s"
+    assert (
+        main(["dataset", "store", "--n", "3", "--size", "320x240", "--out", str(out), "--quiet"])
+        == 0
+    )
+    m = json.loads((out / "metrics.json").read_text())
+    cats = [k for k in m if k.startswith("instances_") and k != "instances_per_image_mean"]
+    assert len(cats) >= 5 and sum(m[k] for k in cats if k != "instances_per_image_min") > 3

@@ -6,9 +6,10 @@ the traceback instead.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -1384,7 +1385,7 @@ def _parse_size(value: str) -> tuple[int, int]:
 
 
 @cli.command()
-@click.argument("scene", required=False, type=click.Choice(["jenga"]))
+@click.argument("scene", required=False, type=click.Choice(["jenga", "store", "facade"]))
 @click.option(
     "--n",
     "n",
@@ -1424,9 +1425,10 @@ def dataset(
 ) -> None:
     """Render a synthetic instance-segmentation dataset of SCENE (default: jenga) in COCO format.
 
-    Writes --out/images/, depth/ (uint16 mm), annotations.json (COCO instances with RLE masks
-    and per-instance truth), examples, metrics.json and report.html. The same --seed gives the
-    same files whatever --workers.
+    Scenes: jenga (tower blocks), store (products by class, from the aisles), facade (windows
+    and people). Writes --out/images/, depth/ (uint16 mm), annotations.json (COCO instances
+    with RLE masks and per-instance truth), examples, metrics.json and report.html. The same
+    --seed gives the same files whatever --workers.
     """  # fmt: skip
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.dataset import run_dataset
@@ -1505,7 +1507,10 @@ def dataset(
 )
 @click.option("--threads", type=Number(int, 1, 256), default=None, help="torch threads.")
 @click.option(
-    "--resume", is_flag=True, help="Continue from --out's checkpoint.pt (same data and options)."
+    "--resume",
+    is_flag=True,
+    help="Continue an interrupted run (its OUT.interrupted.pt) or --out's checkpoint.pt "
+    "(same data and options).",
 )
 @run_options("out/train")
 def train(
@@ -1527,8 +1532,9 @@ def train(
     """Train an instance segmenter on DATASET (a COCO folder from robopercept dataset).
 
     Writes --out/model.onnx (the best validation mask AP), checkpoint.pt, model_card.json,
-    metrics.json and report.html. Without DATASET: 24 rendered Jenga images. Needs
-    'robopercept[train]' (torch).
+    metrics.json and report.html. Without DATASET: 24 rendered Jenga images. An interrupted
+    run leaves --out as it was and keeps its last checkpoint in OUT.interrupted.pt, which
+    --resume continues. Needs 'robopercept[train]' (torch).
     """  # fmt: skip
     import shutil
     import tempfile
@@ -1537,15 +1543,18 @@ def train(
     from robopercept.pipelines.train import run_train
 
     cw, ch = _parse_size(crop)
+    kept = out.with_name(out.name + ".interrupted.pt")
     with tempfile.TemporaryDirectory() as tmp:
         resume_from = None
         if resume:
-            ck = out / "checkpoint.pt"
+            ck = kept if kept.is_file() else out / "checkpoint.pt"
             if not ck.is_file():
-                raise click.UsageError(f"--resume: no checkpoint.pt in {out}")
+                raise click.UsageError(
+                    f"--resume: no {kept.name} beside {out} and no checkpoint.pt in it"
+                )
             resume_from = Path(tmp) / "checkpoint.pt"  # --out is replaced by the new run
             shutil.copyfile(ck, resume_from)
-        with progress_bar(quiet) as update:
+        with progress_bar(quiet) as update, _hint_on_interrupt(kept):
             run = run_train(
                 dataset_dir,
                 out=out,
@@ -1561,13 +1570,29 @@ def train(
                 warmup=warmup,
                 threads=threads,
                 resume_from=resume_from,
+                keep_interrupted=kept,
             )
+    kept.unlink(missing_ok=True)  # the finished run's checkpoint.pt supersedes it
     if not quiet:
         m = run.metrics
         click.echo(
             f"mask AP {m['mask_ap']:.3f} (AP50 {m['mask_ap50']:.3f}) after {m['steps']} steps"
         )
     _echo_done(out, run.report_path, quiet)
+
+
+@contextlib.contextmanager
+def _hint_on_interrupt(kept: Path) -> Iterator[None]:
+    """Tell the user where an interrupted training run's checkpoint is."""
+    before = kept.stat().st_mtime_ns if kept.is_file() else None
+    try:
+        yield
+    except BaseException:
+        if kept.is_file() and kept.stat().st_mtime_ns != before:
+            click.echo(
+                f"training stopped: checkpoint kept in {kept}; continue with --resume", err=True
+            )
+        raise
 
 
 @cli.command()

@@ -217,7 +217,7 @@ def evaluate_coco(
         A COCO instances file (``images``, ``annotations``, ``categories``).
     results : path or list of dict
         Detections: ``image_id``, ``category_id``, ``score`` and ``bbox`` (x, y, w, h px) or
-        ``segmentation`` (RLE or polygons).
+        ``segmentation`` (RLE or polygons; in memory also an ``(H, W)`` bool mask).
     iou_type : {"bbox", "segm"}
         Box or mask IoU.
     image_ids, category_ids : sequence of int, optional

@@ -1,8 +1,8 @@
 """``robopercept dataset``: rendered instance-segmentation datasets in COCO format.
 
 Writes ``images/``, ``depth/``, ``annotations.json`` (:mod:`robopercept.sim.datasets.coco`),
-drawn examples, ``metrics.json`` (images, instances, instances per image, area percentiles,
-images per minute) and ``report.html``.
+drawn examples, ``metrics.json`` (images, instances, instances per image and per category, area
+percentiles, background photos used / unreadable, images per minute) and ``report.html``.
 """
 
 from __future__ import annotations
@@ -46,6 +46,16 @@ def _overlay(image: np.ndarray, masks: list[np.ndarray]) -> bytes:
     return png.tobytes()
 
 
+def _readable(photos: list[Path]) -> tuple[list[Path], list[Path]]:
+    """Split ``photos`` into those OpenCV decodes and those it cannot (read at 1/8 size)."""
+    import cv2
+
+    ok, bad = [], []
+    for p in photos:
+        (ok if cv2.imread(str(p), cv2.IMREAD_REDUCED_GRAYSCALE_8) is not None else bad).append(p)
+    return ok, bad
+
+
 @staged("backgrounds")
 def run_dataset(
     source: str | None = None,
@@ -65,7 +75,8 @@ def run_dataset(
     Parameters
     ----------
     source : str, optional
-        The scene (:data:`robopercept.sim.datasets.coco.SCENES`; default ``jenga``).
+        The scene (:data:`robopercept.sim.datasets.coco.SCENES`: ``jenga``, ``store``,
+        ``facade``; default ``jenga``).
     out : path
         Dataset and run directory.
     seed : int
@@ -79,7 +90,9 @@ def run_dataset(
     size : (int, int)
         Width and height in px.
     backgrounds : path, optional
-        A folder of photos used as backdrops behind half of the images.
+        A folder of photos used as backdrops behind half of the images (Jenga) or as the sky
+        (facade). Photos OpenCV cannot decode are left out and counted
+        (``backgrounds_unreadable``, named in the report); none readable is an error.
     min_area : int
         Instances with fewer visible px are not annotated.
     examples : int
@@ -90,6 +103,7 @@ def run_dataset(
 
     scene = source or "jenga"
     photos: list[Path] = []
+    unreadable: list[Path] = []
     if backgrounds is not None:
         b = Path(backgrounds)
         if not b.is_dir():
@@ -97,6 +111,12 @@ def run_dataset(
         photos = sorted(p for p in b.iterdir() if p.suffix.lower() in _PHOTO_EXT)
         if not photos:
             raise InvalidInputError(f"--backgrounds {b}: no .jpg or .png photos in it")
+        photos, unreadable = _readable(photos)
+        if not photos:
+            raise InvalidInputError(
+                f"--backgrounds {b}: none of its {len(unreadable)} photos can be read "
+                f"(first: {unreadable[0].name})"
+            )
     o = Path(out)
     t0 = time.perf_counter()
     ann_path = write_dataset(
@@ -114,6 +134,8 @@ def run_dataset(
     data = json.loads(ann_path.read_text())
     per_image = np.bincount([a["image_id"] for a in data["annotations"]], minlength=n + 1)[1:]
     areas = np.array([a["area"] for a in data["annotations"]], float)
+    cats = {c["id"]: c["name"] for c in data["categories"]}
+    per_cat = np.bincount([a["category_id"] for a in data["annotations"]], minlength=len(cats) + 1)
     metrics: dict[str, float] = {
         "images": n,
         "instances": len(areas),
@@ -121,12 +143,15 @@ def run_dataset(
         "instances_per_image_min": int(per_image.min()),
         "area_px_p10": float(np.percentile(areas, 10)) if areas.size else 0.0,
         "area_px_median": float(np.median(areas)) if areas.size else 0.0,
-        "painted_fraction": float(np.mean([a["truth"]["painted"] for a in data["annotations"]]))
-        if areas.size
-        else 0.0,
-        "pushed_instances": int(sum(a["truth"]["push_m"] != 0 for a in data["annotations"])),
+        **{f"instances_{name}": int(per_cat[i]) for i, name in cats.items()},
+        "backgrounds_used": len(photos),
+        "backgrounds_unreadable": len(unreadable),
         "images_per_minute": 60.0 * n / max(elapsed, 1e-9),
     }
+    if scene == "jenga" and areas.size:
+        truth = [a["truth"] for a in data["annotations"]]
+        metrics["painted_fraction"] = float(np.mean([t["painted"] for t in truth]))
+        metrics["pushed_instances"] = int(sum(t["push_m"] != 0 for t in truth))
     meta = run_meta(
         "dataset",
         scene=scene,
@@ -146,6 +171,13 @@ def run_dataset(
         f"{workers} worker(s). COCO instances JSON: annotations.json (RLE masks, area = mask "
         "area); depth in depth/ (uint16 mm)."
     )
+    if unreadable:
+        s.text(
+            f"{len(unreadable)} of the {len(photos) + len(unreadable)} background photos could "
+            f"not be read and were not used: {', '.join(p.name for p in unreadable[:10])}"
+            + (" ..." if len(unreadable) > 10 else "")
+        )
+    s.table([[name, int(per_cat[i])] for i, name in cats.items()], ["category", "instances"])
     import cv2
 
     for im in data["images"][: max(0, examples)]:

@@ -10,7 +10,9 @@ from __future__ import annotations
 import os
 import platform
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from robopercept.core.atomic import atomic_write_json
 from robopercept.core.errors import InvalidInputError
@@ -25,30 +27,32 @@ from robopercept.pipelines._common import (
 )
 from robopercept.viz import Report
 
-__all__ = ["coco_mask_ap", "run_train"]
+if TYPE_CHECKING:
+    from robopercept.eval.coco import CocoEvaluation
+
+__all__ = ["coco_mask_ap", "coco_mask_evaluation", "run_train"]
+
+
+def coco_mask_evaluation(predictions: list[tuple[Any, Any]], gt: dict) -> CocoEvaluation:
+    """COCO mask evaluation of per-image predictions.
+
+    ``predictions`` are ``(masks (K, H, W) bool, scores (K,))`` per image of the COCO dict
+    ``gt``, in its order, all of its first category.
+    """
+    from robopercept.eval.coco import evaluate_coco
+
+    cat = gt["categories"][0]["id"]
+    results = [
+        {"image_id": im["id"], "category_id": cat, "score": float(s), "segmentation": m}
+        for im, (masks, score) in zip(gt["images"], predictions, strict=True)
+        for m, s in zip(masks, score, strict=True)
+    ]
+    return evaluate_coco(gt, results, "segm")
 
 
 def coco_mask_ap(predictions: list[tuple[Any, Any]], gt: dict) -> dict[str, float]:
-    """COCO mask AP, AP50 and AP75 of per-image predictions.
-
-    ``predictions`` are ``(masks (K, H, W), scores (K,))`` per image of the COCO dict ``gt``,
-    in its order, all of its first category.
-    """
-    from robopercept.eval.coco import evaluate_coco
-    from robopercept.io.labels.rle import rle_encode
-
-    results = []
-    for im, (masks, score) in zip(gt["images"], predictions, strict=True):
-        for m, s in zip(masks, score, strict=True):
-            results.append(
-                {
-                    "image_id": im["id"],
-                    "category_id": gt["categories"][0]["id"],
-                    "score": float(s),
-                    "segmentation": rle_encode(m),
-                }
-            )
-    e = evaluate_coco(gt, results, "segm")
+    """COCO mask AP, AP50 and AP75 of per-image predictions (see :func:`coco_mask_evaluation`)."""
+    e = coco_mask_evaluation(predictions, gt)
     return {"ap": e.stats["AP"], "ap50": e.stats["AP50"], "ap75": e.stats["AP75"]}
 
 
@@ -81,6 +85,7 @@ def run_train(
     val_every: int = 200,
     threads: int | None = None,
     resume_from: str | os.PathLike[str] | None = None,
+    keep_interrupted: str | os.PathLike[str] | None = None,
     n_embedded: int = 24,
 ) -> PipelineRun[object]:
     """Train a LiteUNet instance segmenter.
@@ -105,6 +110,9 @@ def run_train(
         between validations, torch threads.
     resume_from : path, optional
         ``checkpoint.pt`` of an earlier run to continue.
+    keep_interrupted : path, optional
+        Where the last checkpoint goes when training is interrupted or fails (the run
+        directory of an unfinished run is discarded); resume from it with ``resume_from``.
     n_embedded : int
         Images of the embedded dataset.
     """
@@ -124,27 +132,38 @@ def run_train(
     if steps is None and minutes is None:
         steps = 600
     lines: list[str] = []
-    res = train_segmenter(
-        train_json,
-        o,
-        metric=coco_mask_ap,
-        val=val_json,
-        steps=steps,
-        minutes=minutes,
-        seed=seed,
-        width=width,
-        batch=batch,
-        crop=crop,
-        lr=lr,
-        warmup=warmup,
-        val_every=val_every,
-        threads=threads,
-        resume_from=resume_from,
-        progress=progress,
-        log=lines.append,
-    )
+    try:
+        res = train_segmenter(
+            train_json,
+            o,
+            metric=coco_mask_ap,
+            val=val_json,
+            steps=steps,
+            minutes=minutes,
+            seed=seed,
+            width=width,
+            batch=batch,
+            crop=crop,
+            lr=lr,
+            warmup=warmup,
+            val_every=val_every,
+            threads=threads,
+            resume_from=resume_from,
+            progress=progress,
+            log=lines.append,
+        )
+    except BaseException:
+        if keep_interrupted is not None and (o / "checkpoint.pt").is_file():
+            from robopercept.core.atomic import atomic_write_bytes
+
+            atomic_write_bytes(Path(keep_interrupted), (o / "checkpoint.pt").read_bytes())
+        raise
     b = res.best
+    ev = coco_mask_evaluation(res.val_predictions, res.val_gt) if res.val_predictions else None
+    areas = {"small": "APs", "medium": "APm", "large": "APl"}
     metrics: dict[str, float] = {
+        **({f"mask_ap_{k}": ev.stats[v] for k, v in areas.items()} if ev is not None else {}),
+        **({"mask_ar100": ev.stats["AR100"]} if ev is not None else {}),
         "mask_ap": b["ap"],
         "mask_ap50": b["ap50"],
         "mask_ap75": b["ap75"],
@@ -206,12 +225,50 @@ def run_train(
         ["step", "s", "loss", "mask AP", "AP50"],
     )  # fmt: skip
     s.figure(_curve(res.history), "loss and validation mask AP")
+    if ev is not None:
+        s.figure(
+            pr_figure(ev),
+            f"precision-recall of the exported model on the {len(res.val_gt['images'])} "
+            f"validation images (mask AP {ev.stats['AP']:.3f}, AP50 {ev.stats['AP50']:.3f}, "
+            f"AP75 {ev.stats['AP75']:.3f}; small/medium/large {ev.stats['APs']:.3f} / "
+            f"{ev.stats['APm']:.3f} / {ev.stats['APl']:.3f})",
+        )
     files["report"] = report.write(o / "report.html")
     ok = b["ap"] > 0
     return PipelineRun(
         o, metrics, files["report"], files, res, report, Status.OK if ok else Status.FAILED,
         None, meta,
     )  # fmt: skip
+
+
+def pr_figure(evaluation: CocoEvaluation) -> bytes:
+    """PNG of the precision-recall curves at IoU 0.5, 0.75 and averaged over 0.5:0.95."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robopercept.eval.coco import IOU_THRESHOLDS
+
+    r = np.linspace(0, 1, 101)
+    fig, ax = plt.subplots(figsize=(4.8, 3.6))
+    for iou, style in ((0.5, "-"), (0.75, "--")):
+        ax.plot(r, evaluation.pr_curve(iou), style, label=f"IoU {iou:.2f}")
+    with np.errstate(all="ignore"):
+        mean = np.nanmean([evaluation.pr_curve(t) for t in IOU_THRESHOLDS], axis=0)
+    ax.plot(r, mean, ":", color="k", label="mean IoU 0.50:0.95")
+    ax.set_xlabel("recall")
+    ax.set_ylabel("precision")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
 
 
 def _curve(history: list[dict[str, float]]) -> bytes:

@@ -31,6 +31,7 @@ __all__ = [
     "ProductTruth",
     "ProductView",
     "aisle_camera_pose",
+    "aisle_view_pose",
     "dimmed",
     "front_face_centre_truth",
     "front_normal",
@@ -138,6 +139,29 @@ def aisle_camera_pose(
     )
 
 
+def aisle_view_pose(
+    world: World,
+    box: Box,
+    rng: np.random.Generator,
+    aisles: list[tuple[float, float, float]] | None = None,
+) -> SE3:
+    """A random ``world_T_camera`` in the aisle in front of ``box``, aimed at it.
+
+    The camera stands in that product's aisle within 0.3 m of its centre line and 3 m along
+    it, 0.8-1.1 m high, heading at the product +-0.35 rad and tilted towards it +-0.15 rad.
+    """
+    aisles = aisles if aisles is not None else _aisles(world)
+    ahead = front_face_centre_truth(world, box) + 0.5 * front_normal(world, box)
+    y, x0, x1 = min(aisles, key=lambda a: abs(a[0] - ahead[1]))
+    x = float(np.clip(box.center[0] + rng.uniform(-3.0, 3.0), x0, x1))
+    yy = y + rng.uniform(-0.3, 0.3)
+    h = rng.uniform(0.8, 1.1)
+    d = box.center - [x, yy]
+    yaw = np.arctan2(d[1], d[0]) + rng.uniform(-0.35, 0.35)
+    pitch = np.clip(np.arctan2(h - 0.25, np.linalg.norm(d)) + rng.uniform(-0.15, 0.15), 0.1, 0.9)
+    return aisle_camera_pose(x, yy, yaw, h, pitch)
+
+
 @dataclass(frozen=True)
 class ProductView:
     """One rendered view with its per-pixel truth.
@@ -243,9 +267,8 @@ def product_views(
 ) -> list[ProductView]:
     """``n`` views per lighting level from random poses in the aisles between shelves.
 
-    Each view aims at one product in turn (so every product is seen about equally): the camera
-    stands in that product's aisle within 0.3 m of its centre line and 3 m along it, 0.8-1.1 m
-    high, heading at the product +-0.35 rad and tilted towards it +-0.15 rad.
+    Each view aims at one product in turn (so every product is seen about equally) from
+    :func:`aisle_view_pose`.
     Views showing fewer than ``min_product_px`` product pixels are re-drawn. The same poses are
     used at every lighting level (so levels differ only in light).
     """
@@ -278,17 +301,7 @@ def product_views(
     boxes = product_boxes(world)
     while len(poses) < n:
         box = boxes[len(poses) % len(boxes)]  # every product in turn is the one aimed at
-        ahead = front_face_centre_truth(world, box) + 0.5 * front_normal(world, box)
-        y, x0, x1 = min(aisles, key=lambda a: abs(a[0] - ahead[1]))
-        x = float(np.clip(box.center[0] + rng.uniform(-3.0, 3.0), x0, x1))
-        yy = y + rng.uniform(-0.3, 0.3)
-        h = rng.uniform(0.8, 1.1)
-        d = box.center - [x, yy]
-        yaw = np.arctan2(d[1], d[0]) + rng.uniform(-0.35, 0.35)
-        pitch = np.clip(
-            np.arctan2(h - 0.25, np.linalg.norm(d)) + rng.uniform(-0.15, 0.15), 0.1, 0.9
-        )
-        T = aisle_camera_pose(x, yy, yaw, h, pitch)
+        T = aisle_view_pose(world, box, rng, aisles)
         first = render(base, cam, T)
         if np.count_nonzero(prod_lut[first.instance]) >= min_product_px:
             poses.append(T)

@@ -174,7 +174,12 @@ def scene_from_world(world: World, floor_extent: float | None = None) -> Scene:
         loc = t.corners_local()
         sc.add_quad(t.world_T_target.act(loc), loc[:, :2], m, sc.instance(f"{t.kind}:{i}"))
         if t.windows:
-            wm = sc.material(Material((40.0, 55.0, 75.0), "plain"))
+            ws = t.window_surface
+            wm = sc.material(
+                Material((40.0, 55.0, 75.0), "plain")
+                if ws is None
+                else Material(tuple(ws.color), ws.texture, ws.scale)
+            )
             for j, win in enumerate(t.windows):
                 hw = win.size / 2
                 c = (

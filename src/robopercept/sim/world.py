@@ -97,6 +97,7 @@ class Target:
     board: tuple[int, int] | None = None
     square: float = 0.0
     solid: bool = False  # also blocks range sensors (its bottom edge is a wall)
+    window_surface: Surface | None = None  # the windows' glass (None: dark blue-grey)
 
     def corners_local(self) -> np.ndarray:
         w, h = self.size / 2

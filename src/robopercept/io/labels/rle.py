@@ -191,7 +191,12 @@ def flat_mask(segmentation: Any, h: int, w: int) -> np.ndarray:
     """A COCO ``segmentation``'s mask flattened column-major ``(H * W,)`` bool.
 
     COCO's own order; cheaper than :func:`segmentation_mask` where only overlaps are needed.
+    An in-memory ``(H, W)`` bool array is taken as it is (no RLE round trip).
     """
+    if isinstance(segmentation, np.ndarray):
+        if segmentation.shape != (h, w):
+            raise InvalidInputError(f"mask: shape {segmentation.shape} on a {h}x{w} image")
+        return np.ascontiguousarray(segmentation.astype(bool, copy=False).T).ravel()
     if isinstance(segmentation, list):
         return _polygons_flat(segmentation, h, w)
     if isinstance(segmentation, dict):

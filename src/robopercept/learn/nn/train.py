@@ -49,6 +49,10 @@ class TrainResult:
         Optimiser steps taken.
     onnx_max_diff : float
         Max |ONNX Runtime - torch| of the exported model's logits on a validation image.
+    val_gt : dict
+        The validation set's COCO dict.
+    val_predictions : list
+        The exported model's ``(masks (K, H, W), scores (K,))`` per validation image.
     """
 
     model_path: Path
@@ -56,6 +60,8 @@ class TrainResult:
     best: dict[str, float] = field(default_factory=dict)
     steps: int = 0
     onnx_max_diff: float = float("nan")
+    val_gt: dict[str, Any] = field(default_factory=dict)
+    val_predictions: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -264,8 +270,9 @@ def train_segmenter(
                 "torch_rng": torch.get_rng_state(),
                 "width": width,
             },
-            ck,
+            ck.with_name(ck.name + ".tmp"),
         )
+        os.replace(ck.with_name(ck.name + ".tmp"), ck)  # a Ctrl-C mid-save keeps the last one
         if log:
             log(
                 f"step {step}: loss {entry['loss']:.4f}, mask AP {entry['ap']:.3f}, "
@@ -305,7 +312,8 @@ def train_segmenter(
     sample, _ = preprocess(val_images[0])
     path = o / "model.onnx"
     diff = export_onnx(model, path, sample)
-    return TrainResult(path, history, best, step, diff)
+    preds = predict_instances(model, val_images)
+    return TrainResult(path, history, best, step, diff, val_gt, preds)
 
 
 def model_summary(model: LiteUNet) -> dict[str, Any]:

@@ -1,10 +1,13 @@
 """Write rendered samples as a COCO instances dataset with depth and per-instance truth.
 
-Layout of ``out``: ``images/000000.png`` (BGR PNG), ``depth/000000.png`` (uint16 mm, 0 where
-nothing), ``annotations.json`` (COCO instances: compressed-RLE visible masks, ``area`` = mask
-pixels, ``bbox`` from the mask, ``iscrowd`` 0; each image also has ``camera`` (K, dist) and
-``world_T_camera``; each annotation ``truth`` (level, slot, push_m, painted,
-``world_T_block``)). Samples render in ``workers`` processes, each from its own random stream:
+Scenes: ``jenga`` (:mod:`robopercept.sim.datasets.jenga`), ``store`` and ``facade``
+(:mod:`robopercept.sim.datasets.scenes`). Layout of ``out``: ``images/000000.png`` (BGR PNG),
+``depth/000000.png`` (uint16 mm, 0 where nothing), ``annotations.json`` (COCO instances:
+compressed-RLE visible masks, ``area`` = mask pixels, ``bbox`` from the mask, ``iscrowd`` 0;
+each image also has ``camera`` (K, dist) and ``world_T_camera``; each annotation ``truth``,
+per scene: a block's level, slot, push_m, painted, ``world_T_block``; a product's index, name,
+position and the light level; a window's size and area (m², the drone's metric-area truth) or
+a person's height). Samples render in ``workers`` processes, each from its own random stream:
 the bytes depend on the seed only, not on the worker count.
 """
 
@@ -23,19 +26,31 @@ from robopercept.core.atomic import atomic_write_bytes, atomic_write_json
 from robopercept.core.errors import InvalidInputError
 from robopercept.io.labels.rle import rle_encode
 
-__all__ = ["SCENES", "annotations_of", "write_dataset"]
+__all__ = ["SCENES", "annotations_of", "categories", "write_dataset"]
 
 #: scenes ``write_dataset`` renders
-SCENES = ("jenga",)
-CATEGORIES = {"jenga": [{"id": 1, "name": "block", "supercategory": "jenga"}]}
+SCENES = ("jenga", "store", "facade")
+
+
+def categories(scene: str) -> list[dict[str, Any]]:
+    """COCO categories of ``scene``."""
+    from robopercept.sim.datasets.scenes import facade_categories, store_categories
+
+    if scene == "jenga":
+        return [{"id": 1, "name": "block", "supercategory": "jenga"}]
+    return store_categories() if scene == "store" else facade_categories()
 
 
 def annotations_of(sample: Any, min_area: int = 20) -> list[dict[str, Any]]:
-    """COCO annotations (without ids) of every block with >= ``min_area`` visible px."""
+    """COCO annotations (without ids) of every object with >= ``min_area`` visible px.
+
+    ``sample`` has an ``instance`` image whose id ``k + 1`` is ``sample.objects[k]``.
+    """
     inst = sample.instance
-    counts = np.bincount(inst.ravel(), minlength=len(sample.blocks) + 1)
+    objects = sample.objects
+    counts = np.bincount(inst.ravel(), minlength=len(objects) + 1)
     out = []
-    for k, b in enumerate(sample.blocks):
+    for k, obj in enumerate(objects):
         if counts[k + 1] < min_area:
             continue
         m = inst == k + 1
@@ -43,33 +58,26 @@ def annotations_of(sample: Any, min_area: int = 20) -> list[dict[str, Any]]:
         x0, y0 = int(cols[0]), int(rows[0])
         out.append(
             {
-                "category_id": 1,
+                "category_id": obj.category_id,
                 "segmentation": rle_encode(m),
                 "area": int(counts[k + 1]),
                 "bbox": [x0, y0, int(cols[-1]) - x0 + 1, int(rows[-1]) - y0 + 1],
                 "iscrowd": 0,
-                "truth": {
-                    "block": k,
-                    "level": b.level,
-                    "slot": b.slot,
-                    "push_m": round(b.push, 6),
-                    "painted": b.painted,
-                    "world_T_block": [
-                        round(float(v), 9) for v in b.world_T_block.as_matrix().ravel()
-                    ],
-                },
+                "truth": obj.truth,
             }
         )
     return out
 
 
 def _render_one(args: tuple[str, int, int, tuple[int, int], list[str], str, int]) -> dict:
-    _scene, seed, index, size, backgrounds, out, min_area = args
+    scene, seed, index, size, backgrounds, out, min_area = args
     import cv2
 
     from robopercept.sim.datasets.jenga import render_jenga
+    from robopercept.sim.datasets.scenes import render_facade, render_store
 
-    s = render_jenga(seed, index, size, [Path(p) for p in backgrounds])
+    fn = {"jenga": render_jenga, "store": render_store, "facade": render_facade}[scene]
+    s = fn(seed, index, size, [Path(p) for p in backgrounds])
     name = f"{index:06d}.png"
     ok, png = cv2.imencode(".png", s.image)
     depth = np.where(np.isfinite(s.depth), np.rint(s.depth * 1000.0), 0)
@@ -175,6 +183,6 @@ def write_dataset(
             "licenses": [],
             "images": images,
             "annotations": anns,
-            "categories": CATEGORIES[scene],
+            "categories": categories(scene),
         },
     )

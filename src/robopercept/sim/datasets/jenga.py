@@ -23,6 +23,7 @@ import numpy as np
 
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.geometry import SE3
+from robopercept.sim.datasets.scenes import SampleObject, sensor_effects
 from robopercept.sim.render import Material, Scene, render
 
 __all__ = [
@@ -71,6 +72,26 @@ class JengaSample:
     blocks: list[JengaBlock]
     camera: PinholeCamera
     world_T_camera: SE3
+
+    @property
+    def objects(self) -> list[SampleObject]:
+        """The blocks as annotated objects (category 1), truth level, slot, push, paint, pose."""
+        return [
+            SampleObject(
+                1,
+                {
+                    "block": k,
+                    "level": b.level,
+                    "slot": b.slot,
+                    "push_m": round(b.push, 6),
+                    "painted": b.painted,
+                    "world_T_block": [
+                        round(float(v), 9) for v in b.world_T_block.as_matrix().ravel()
+                    ],
+                },
+            )
+            for k, b in enumerate(self.blocks)
+        ]
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, roll: float = 0.0) -> SE3:
@@ -163,8 +184,6 @@ def render_jenga(
     Render sample ``index`` of the dataset ``seed`` (each sample has its own random stream,
     so any subset renders the same in any order or process).
     """
-    import cv2
-
     rng = np.random.default_rng([int(seed), int(index), 0x4A454E47])
     blocks = random_tower(rng)
     top = max(b.level for b in blocks) + 1
@@ -243,12 +262,5 @@ def render_jenga(
             seam[:, 1:] |= d
             seam[:, :-1] |= d
     img[seam] *= float(rng.uniform(0.45, 0.8))
-    # lighting and sensor: gain, colour cast, gamma, blur, noise
-    img *= float(rng.uniform(0.55, 1.35)) * rng.uniform(0.85, 1.15, 3).astype(np.float32)
-    img = 255.0 * np.power(np.clip(img / 255.0, 0, 1), float(rng.uniform(0.7, 1.4)))
-    if rng.random() < 0.4:
-        sigma = float(rng.uniform(0.4, 1.6))
-        img = cv2.GaussianBlur(img, (0, 0), sigma)
-    img += rng.normal(0, float(rng.uniform(0, 6)), img.shape).astype(np.float32)
-    image = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    image = sensor_effects(img, rng)
     return JengaSample(image, res.depth, res.instance, blocks, cam, pose)
