@@ -13,6 +13,8 @@ export MPLBACKEND := Agg
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/core/threads.py \
+	src/robopercept/io/cao.py \
+	src/robopercept/sim/datasets/scenes.py \
 	src/robopercept/eval/coco.py \
 	src/robopercept/io/labels/rle.py \
 	src/robopercept/detect/blazepose.py \
