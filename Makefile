@@ -14,6 +14,8 @@ export MPLBACKEND := Agg
 NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/core/threads.py \
 	src/robopercept/io/cao.py \
+	src/robopercept/pose/planar.py \
+	src/robopercept/vision/polygon.py \
 	src/robopercept/sim/datasets/scenes.py \
 	src/robopercept/eval/coco.py \
 	src/robopercept/io/labels/rle.py \
