@@ -1674,6 +1674,21 @@ _LABEL_FORMATS = ("kitti", "yolo", "coco", "voc")
     default=None,
     help="KITTI: objects more occluded (0-3) become ignore regions.",
 )
+@click.option(
+    "--val",
+    type=Number(float, 0, 1),
+    default=0.0,
+    show_default=True,
+    help="YOLO: fraction of the images put in the val split (by a hash of each name and --seed).",
+)
+@click.option(
+    "--test",
+    "test_fraction",
+    type=Number(float, 0, 1),
+    default=0.0,
+    show_default=True,
+    help="YOLO: fraction of the images put in the test split.",
+)
 @run_options("out/convert")
 def convert(
     source: Path | None,
@@ -1684,6 +1699,8 @@ def convert(
     dontcare: str,
     max_truncation: float | None,
     max_occlusion: int | None,
+    val: float,
+    test_fraction: float,
     out: Path,
     seed: int,
     quiet: bool,
@@ -1708,6 +1725,8 @@ def convert(
         dontcare=dontcare,
         max_truncation=max_truncation,
         max_occlusion=max_occlusion,
+        val=val,
+        test=test_fraction,
         seed=seed,
     )
     if not quiet:

@@ -9,6 +9,7 @@ right), each with metrics.json and report.html.
 from __future__ import annotations
 
 import os
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from robopercept.io.labels import (
     FORMATS,
     LabelDataset,
     LabelFrame,
+    assign_splits,
     draw_frame,
     parse_class_map,
     read_labels,
@@ -137,6 +139,8 @@ def run_convert(
     dontcare: str = "ignore",
     max_truncation: float | None = None,
     max_occlusion: int | None = None,
+    val: float = 0.0,
+    test: float = 0.0,
     examples: int = 6,
 ) -> PipelineRun[LabelDataset]:
     """Convert labels between KITTI, YOLO, COCO and Pascal VOC.
@@ -163,6 +167,10 @@ def run_convert(
         form for them) or dropped.
     max_truncation, max_occlusion : optional
         KITTI: objects more truncated / occluded become ignore regions.
+    val, test : float
+        Fractions of the frames put in the ``val`` and ``test`` splits (the rest ``train``),
+        by a hash of each image's name and ``seed`` (YOLO only: ``labels/<split>/`` and a
+        ``data.yaml`` naming each split). 0 and 0 keep the source's splits, if any.
     examples : int
         Number of frames drawn for checking.
     """
@@ -180,6 +188,16 @@ def run_convert(
     if dontcare == "drop":
         for f in ds.frames:
             f.ignore = np.zeros((0, 4))
+    if val or test:
+        if dst_format != "yolo":
+            raise InvalidInputError(
+                f"--val/--test: splits are written for --to yolo, not {dst_format}"
+            )
+        assign_splits(ds, val, test, seed)
+    elif dst_format != "yolo":
+        for f in ds.frames:
+            f.split = None  # other formats have no split layout here
+    splits = Counter(f.split for f in ds.frames if f.split is not None)
     files = {f"labels_{i}": p for i, p in enumerate(write_labels(ds, o / "labels", dst_format))}
     ex, missing = _examples(ds, _image_folders(ds, images), examples, None)
     for stem, png in ex:
@@ -192,6 +210,7 @@ def run_convert(
         "files_written": len([k for k in files if k.startswith("labels_")]),
         "examples_drawn": len(ex),
         "examples_without_image": missing,
+        **{f"frames_{k}": int(v) for k, v in sorted(splits.items())},
     }
     meta = run_meta(
         "convert",

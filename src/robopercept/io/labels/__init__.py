@@ -17,7 +17,13 @@ from robopercept.io.labels.kitti import (
     write_kitti,
 )
 from robopercept.io.labels.lookup import LabelSet, load_labels
-from robopercept.io.labels.model import FORMATS, LabelDataset, LabelFrame, image_size
+from robopercept.io.labels.model import (
+    FORMATS,
+    LabelDataset,
+    LabelFrame,
+    assign_splits,
+    image_size,
+)
 from robopercept.io.labels.voc import read_voc, write_voc
 from robopercept.io.labels.yolo import read_yolo, read_yolo_names, write_yolo
 
@@ -28,6 +34,7 @@ __all__ = [
     "LabelDataset",
     "LabelFrame",
     "LabelSet",
+    "assign_splits",
     "draw_frame",
     "image_size",
     "load_labels",

@@ -21,6 +21,7 @@ __all__ = [
     "FORMATS",
     "LabelDataset",
     "LabelFrame",
+    "assign_splits",
     "image_size",
     "read_image_sizes",
     "write_image_sizes",
@@ -53,12 +54,15 @@ class LabelFrame:
     ignore : ndarray
         ``(K, 4)`` xyxy px regions where detections count neither way (KITTI ``DontCare``,
         COCO ``iscrowd``).
+    split : str or None
+        The dataset split the frame belongs to (``train``, ``val``, ``test``), when known.
     """
 
     image: str
     size: tuple[int, int] | None = None
     boxes: Detections = field(default_factory=empty_detections)
     ignore: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    split: str | None = None
 
     @property
     def stem(self) -> str:
@@ -204,15 +208,16 @@ def read_image_sizes(path: Path) -> dict[str, tuple[int, int]]:
     return {}
 
 
-def write_image_sizes(ds: LabelDataset, path: Path) -> Path:
+def write_image_sizes(ds: LabelDataset, path: Path, frames: list[LabelFrame] | None = None) -> Path:
     """Write the frames' image sizes.
 
-    ``image_sizes.csv`` of the frames whose size is known (so normalised labels can be read
-    back without their images).
+    ``image_sizes.csv`` of the frames (default: all of ``ds``) whose size is known (so
+    normalised labels can be read back without their images).
     """
     from robopercept.core.atomic import atomic_write_text
 
-    rows = [f"{f.stem},{f.size[0]},{f.size[1]}" for f in ds.frames if f.size is not None]
+    chosen = ds.frames if frames is None else frames
+    rows = [f"{f.stem},{f.size[0]},{f.size[1]}" for f in chosen if f.size is not None]
     return atomic_write_text(path, "frame,width,height\n" + "".join(r + "\n" for r in rows))
 
 
@@ -220,3 +225,22 @@ def check_box(xyxy: list[float], where: Path, line: int | None = None) -> None:
     v = np.asarray(xyxy, dtype=np.float64)
     if not np.isfinite(v).all() or v[2] < v[0] or v[3] < v[1]:
         raise DatasetFormatError(f"not a box: {v.tolist()}", where, line)
+
+
+def assign_splits(ds: LabelDataset, val: float = 0.0, test: float = 0.0, seed: int = 0) -> None:
+    """Put each frame of ``ds`` in ``train``, ``val`` or ``test`` (in place).
+
+    A frame's split depends on its stem and ``seed`` only (a hash), not on the order or the
+    number of frames: adding images to a dataset does not move the others between splits.
+    ``val`` and ``test`` are the expected fractions.
+    """
+    import hashlib
+
+    if not (val >= 0 and test >= 0 and val + test <= 1):
+        raise InvalidInputError(
+            f"split fractions: expected val, test >= 0 with val + test <= 1, got {val}, {test}"
+        )
+    for f in ds.frames:
+        h = hashlib.sha256(f"{int(seed)}:{f.stem}".encode()).digest()
+        u = int.from_bytes(h[:8], "big") / 2**64
+        f.split = "test" if u < test else "val" if u < test + val else "train"

@@ -27,7 +27,7 @@ from robopercept.io.labels.model import (
 )
 from robopercept.types import Detections
 
-__all__ = ["read_yolo", "read_yolo_names", "write_yolo"]
+__all__ = ["SPLITS", "read_yolo", "read_yolo_names", "write_yolo"]
 
 _IMAGE_EXT = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 
@@ -80,19 +80,97 @@ def _layout(path: Path) -> tuple[Path, Path | None]:
     return path, None
 
 
+SPLITS = ("train", "val", "test")
+
+
+def _yaml(y: Path) -> dict:
+    import yaml
+
+    try:
+        data = yaml.safe_load(read_text(y)) or {}
+    except yaml.YAMLError as exc:
+        raise DatasetFormatError(f"cannot parse ({' '.join(str(exc).split())})", y) from None
+    if not isinstance(data, dict):
+        raise DatasetFormatError("expected a mapping (path, train, val, names)", y)
+    return data
+
+
+def _split_dirs(y: Path, data: dict, split: str) -> list[Path]:
+    """Image folders of one split of a ``data.yaml`` (a folder, a list, or a .txt of images)."""
+    root = Path(str(data.get("path") or "."))
+    root = root if root.is_absolute() else y.parent / root
+    entry = data.get(split)
+    if entry is None:
+        return []
+    out = []
+    for item in entry if isinstance(entry, list) else [entry]:
+        p = root / str(item)
+        if p.suffix == ".txt" and p.is_file():  # a list of image files, one per line
+            for line in read_text(p).splitlines():
+                if line.strip():
+                    f = Path(line.strip())
+                    out.append((f if f.is_absolute() else root / f).parent)
+        elif p.is_dir() or _labels_of(p).is_dir():  # images not (yet) placed: labels alone
+            out.append(p)
+        else:
+            raise DatasetFormatError(f"{split}: {p} is neither a folder nor a list of images", y)
+    return list(dict.fromkeys(out))
+
+
+def _labels_of(images: Path) -> Path:
+    """Ultralytics' rule: the label folder of ``.../images/...`` is ``.../labels/...``."""
+    parts = list(images.parts)
+    if "images" not in parts:
+        return images
+    i = len(parts) - 1 - parts[::-1].index("images")
+    return Path(*parts[:i], "labels", *parts[i + 1 :])
+
+
 def read_yolo(
     path: str | os.PathLike[str],
     images: str | os.PathLike[str] | None = None,
     classes: list[str] | None = None,
+    split: str | None = None,
 ) -> LabelDataset:
     """Read YOLO labels.
 
-    Image sizes (needed to get pixels) come from the images (``images``
-    or the Ultralytics twin folder), else from an ``image_sizes.csv`` beside the labels (which
-    :func:`write_yolo` writes); a label file with neither raises, naming it.
+    ``path`` is a label folder (or a dataset folder with ``labels/``), or a ``data.yaml``
+    (Ultralytics: ``path``, ``train``/``val``/``test`` as folders, lists of folders or ``.txt``
+    lists of images, ``names``): every split it names is read (or only ``split``) and each
+    frame carries its split. Image sizes (needed to get pixels) come from the images
+    (``images`` or the Ultralytics twin folder), else from an ``image_sizes.csv`` beside the
+    labels (which :func:`write_yolo` writes); a label file with neither raises, naming it.
     """
+    p = Path(path)
+    if p.is_dir() and (p / "data.yaml").is_file() and split is not None:
+        p = p / "data.yaml"
+    if p.suffix in (".yaml", ".yml") and p.is_file():
+        data = _yaml(p)
+        names = classes if classes is not None else read_yolo_names(p.parent)
+        if split is not None and split not in SPLITS:
+            raise InvalidInputError(f"split: expected one of {', '.join(SPLITS)}, got {split!r}")
+        frames, seen = [], set()
+        for sp in [split] if split is not None else list(SPLITS):
+            for d in _split_dirs(p, data, sp):
+                key = (sp, d.resolve())
+                if key in seen:
+                    continue
+                seen.add(key)
+                part = _read_folder(_labels_of(d), d if d.is_dir() else None, names)
+                for f in part.frames:
+                    f.split = sp
+                frames.extend(part.frames)
+                names = part.classes
+        if not frames:
+            raise InvalidInputError(f"{p}: no split ({', '.join(SPLITS)}) with YOLO labels")
+        return LabelDataset(frames, list(names or []), "yolo", p)
+    return _read_folder(p, Path(images) if images is not None else None, classes)
+
+
+def _read_folder(path: Path, images: Path | None, classes: list[str] | None) -> LabelDataset:
+    """One folder of YOLO label files."""
     labels, img_dir = _layout(Path(path))
-    img_dir = Path(images) if images is not None else img_dir
+    img_dir = images if images is not None else img_dir
     names = classes if classes is not None else read_yolo_names(labels)
     sizes = read_image_sizes(labels)
     raw = []
@@ -193,6 +271,10 @@ def _box_polygon(b: list[float] | np.ndarray) -> np.ndarray:
     return np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]], dtype=np.float64)
 
 
+def _split_order(name: str) -> tuple[int, str]:
+    return (SPLITS.index(name) if name in SPLITS else len(SPLITS), name)
+
+
 def _g(x: float) -> str:
     return f"{x:.6g}"
 
@@ -200,13 +282,19 @@ def _g(x: float) -> str:
 def write_yolo(ds: LabelDataset, out: str | os.PathLike[str], segments: bool = False) -> list[Path]:
     """Write ``out/labels/<stem>.txt`` per frame and ``out/classes.txt`` + ``out/data.yaml``.
 
-    With ``segments`` objects with a polygon are written as YOLO-seg polygons. Ignore regions
-    have no YOLO form and are left out (count them before converting).
+    Frames with a ``split`` go to ``out/labels/<split>/`` (each split with its
+    ``image_sizes.csv``) and ``data.yaml`` names ``images/<split>`` for each (put or link the
+    images there); without splits ``train`` and ``val`` are both ``images``. With
+    ``segments`` objects with a polygon are written as YOLO-seg polygons. Ignore regions have
+    no YOLO form and are left out (count them before converting).
     """
     import yaml
 
     o = Path(out)
     written = []
+    splits = sorted({f.split for f in ds.frames if f.split is not None}, key=_split_order)
+    if splits and any(f.split is None for f in ds.frames):
+        raise InvalidInputError("write_yolo: some frames have a split and some do not")
     for f in ds.frames:
         if f.size is None:
             raise InvalidInputError(
@@ -228,11 +316,18 @@ def write_yolo(ds: LabelDataset, out: str | os.PathLike[str], segments: bool = F
                 x1, y1, x2, y2 = np.clip(b.xyxy[i], 0, [w, h, w, h])
             vals = ((x1 + x2) / 2 / w, (y1 + y2) / 2 / h, (x2 - x1) / w, (y2 - y1) / h)
             lines.append(f"{c} " + " ".join(_g(x) for x in vals))
-        written.append(
-            atomic_write_text(o / "labels" / f"{f.stem}.txt", "".join(x + "\n" for x in lines))
-        )
+        sub = o / "labels" / f.split if f.split is not None else o / "labels"
+        written.append(atomic_write_text(sub / f"{f.stem}.txt", "".join(x + "\n" for x in lines)))
     written.append(atomic_write_text(o / "classes.txt", "".join(c + "\n" for c in ds.classes)))
-    written.append(write_image_sizes(ds, o / "image_sizes.csv"))
-    data = {"path": ".", "train": "images", "val": "images", "names": dict(enumerate(ds.classes))}
+    data: dict = {"path": "."}
+    if splits:
+        for sp in splits:
+            part = [f for f in ds.frames if f.split == sp]
+            written.append(write_image_sizes(ds, o / "labels" / sp / "image_sizes.csv", part))
+            data[sp] = f"images/{sp}"
+    else:
+        written.append(write_image_sizes(ds, o / "image_sizes.csv"))
+        data.update({"train": "images", "val": "images"})
+    data["names"] = dict(enumerate(ds.classes))
     written.append(atomic_write_text(o / "data.yaml", yaml.safe_dump(data, sort_keys=False)))
     return written
