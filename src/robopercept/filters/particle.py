@@ -7,11 +7,11 @@ from collections import Counter
 from collections.abc import Callable
 
 import numpy as np
-from scipy.special import logsumexp
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.status import Status
 from robopercept.core.validate import as_array
+from robopercept.types.gaussian import logsumexp
 
 __all__ = [
     "ParticleFilter",

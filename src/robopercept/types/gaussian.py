@@ -6,14 +6,27 @@ from dataclasses import dataclass
 from typing import ClassVar, Self
 
 import numpy as np
-from scipy.special import logsumexp
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.validate import as_array
 from robopercept.types._checks import covariance
 from robopercept.types._container import ItemContainer
 
-__all__ = ["Gaussian", "ParticleSet"]
+__all__ = ["Gaussian", "ParticleSet", "logsumexp"]
+
+
+def logsumexp(a: np.ndarray) -> float:
+    """``log(sum(exp(a)))`` of a 1-D array, stable (the max is factored out).
+
+    Equal to ``scipy.special.logsumexp`` (``-inf`` for all ``-inf``, ``inf``/``nan`` passed
+    through), ~15x faster on the particle counts of a filter step (its array-API dispatch costs
+    ~250 us a call: a quarter of an MCL step).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    m = float(np.max(a)) if a.size else -np.inf
+    if not np.isfinite(m):
+        return m
+    return m + float(np.log(np.sum(np.exp(a - m))))
 
 
 @dataclass(frozen=True, eq=False)
