@@ -64,11 +64,18 @@ def segmenter(workdir: Path) -> None:
     from robopercept.learn.nn.maps import preprocess
 
     export_onnx(model, path, preprocess(img)[0])
-    print("instance segmenter (LiteUNet-16, 640x480)")
+    from robopercept.models import bundled_path
+
+    print("instance segmenter (LiteUNet-16, 640x480; target <= 30 ms on 2 threads)")
     for th in (1, 2):
         seg = InstanceSegmenter(str(path), threads=th)
         t_maps = ms(lambda seg=seg: seg.maps(img), repeat=10)
-        print(f"  network, {th} thread(s): {t_maps:6.1f} ms")
+        print(f"  network, {th} thread(s), float (fresh export): {t_maps:6.1f} ms")
+    for name in ("jenga-blocks-fp32", "jenga-blocks"):
+        s = InstanceSegmenter(str(bundled_path(name)), threads=2)
+        print(
+            f"  network, 2 threads, bundled {name}: {ms(lambda s=s: s.maps(img), repeat=20):6.1f} ms"
+        )
     fg, bd = seg.maps(img)
     rng = np.random.default_rng(0)
     fg = (

@@ -24,10 +24,10 @@ def val(tmp_path_factory) -> Path:
     return write_dataset(tmp_path_factory.mktemp("jtest") / "t", 20, seed=300, workers=2)
 
 
-def test_bundled_segmenter_on_the_fixed_validation_set(val: Path) -> None:
+def _evaluate(name: str, val: Path) -> tuple[dict, list, dict]:
     import cv2
 
-    seg = make_detector("jenga-blocks")
+    seg = make_detector(name)
     gt = json.loads(val.read_text())
     results = []
     for im in gt["images"]:
@@ -42,10 +42,18 @@ def test_bundled_segmenter_on_the_fixed_validation_set(val: Path) -> None:
                     "segmentation": rle_encode(m),
                 }
             )
-    e = evaluate_coco(gt, results, "segm")
-    # measured: mask AP 0.449, AP50 0.710, AP75 0.517 (the model card, models/README.md)
-    assert e.stats["AP"] >= 0.42 and e.stats["AP50"] >= 0.68 and e.stats["AP75"] >= 0.48
+    return evaluate_coco(gt, results, "segm").stats, results, gt
+
+
+def test_bundled_segmenter_on_the_fixed_validation_set(val: Path) -> None:
+    e, results, gt = _evaluate("jenga-blocks", val)
+    # the int8 model, measured: mask AP 0.452, AP50 0.710, AP75 0.523 (models/README.md)
+    assert e["AP"] >= 0.43 and e["AP50"] >= 0.69 and e["AP75"] >= 0.50
+    # its float original: 0.449 / 0.710 / 0.517; quantisation costs nothing measurable
+    f, _, _ = _evaluate("jenga-blocks-fp32", val)
+    assert f["AP"] >= 0.42 and f["AP50"] >= 0.68 and f["AP75"] >= 0.48
+    assert abs(e["AP"] - f["AP"]) <= 0.01
     n_pred = len(results) / len(gt["images"])
     n_gt = len(gt["annotations"]) / len(gt["images"])
     assert 0.7 * n_gt < n_pred < 1.3 * n_gt
-    assert "jenga-blocks" in BUNDLED
+    assert "jenga-blocks" in BUNDLED and "jenga-blocks-fp32" in BUNDLED

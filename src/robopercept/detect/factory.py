@@ -14,6 +14,7 @@ DETECTOR_NAMES = (
     "blazepose",
     "blazepose-squares",
     "jenga-blocks",
+    "jenga-blocks-fp32",
     "hog",
     "haar",
     "haar-fullbody",
@@ -30,7 +31,8 @@ def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
     name : str
         ``blobs`` (colour blobs), ``windows``, ``blazepose`` / ``blazepose-squares`` (the
         bundled BlazePose person detector, ``[dnn]`` extra), ``jenga-blocks`` (the bundled
-        Jenga block instance segmenter, ``[dnn]``), ``hog`` (HOG people), ``haar`` /
+        Jenga block instance segmenter, int8, ``[dnn]``; ``jenga-blocks-fp32`` its float
+        original), ``hog`` (HOG people), ``haar`` /
         ``haar-fullbody`` / ``haar-upperbody`` / ``face`` (Haar cascades) or
         ``onnx:MODEL.onnx`` (an ONNX SSD/YOLO model, every class).
     what : str
@@ -48,11 +50,11 @@ def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
         from robopercept.detect.blazepose import BlazePersonDetector
 
         return BlazePersonDetector(crops="squares" if name.endswith("squares") else "none")
-    if name == "jenga-blocks":
+    if name in ("jenga-blocks", "jenga-blocks-fp32"):
         from robopercept.detect.segmenter import InstanceSegmenter
         from robopercept.models import bundled_path
 
-        return InstanceSegmenter(str(bundled_path("jenga-blocks")), class_name="block")
+        return InstanceSegmenter(str(bundled_path(name)), class_name="block")
     if name == "hog":
         from robopercept.detect.person import HogPersonDetector
 

@@ -26,9 +26,19 @@ BUNDLED: dict[str, dict[str, str]] = {
         "COCO photos (HOG 0.002 / 0.005)",
     },
     "jenga-blocks": {
+        "file": "jenga_blocks_int8.onnx",
+        "task": "instance segmentation of Jenga blocks (LiteUNet-16 int8, foreground + boundary)",
+        "use": "detector 'jenga-blocks' (InstanceSegmenter); 28 ms at 640x480 on 2 threads",
+        "licence": "MIT (trained here on our renders; recipe in jenga_blocks.json)",
+        "recipe": "jenga-blocks-fp32 quantised: robopercept/models/recipes/"
+        "quantize_jenga_blocks.py (24 calibration renders, seed 400)",
+        "accuracy": "mask AP 0.452 / AP50 0.710 on 20 unseen rendered towers (seed 300); "
+        "0.559 / 0.817 on 50 (seed 301)",
+    },
+    "jenga-blocks-fp32": {
         "file": "jenga_blocks.onnx",
         "task": "instance segmentation of Jenga blocks (LiteUNet-16, foreground + boundary)",
-        "use": "detector 'jenga-blocks' (InstanceSegmenter)",
+        "use": "detector 'jenga-blocks-fp32' (InstanceSegmenter); 45 ms at 640x480, 2 threads",
         "licence": "MIT (trained here on our renders; recipe in jenga_blocks.json)",
         "recipe": "robopercept dataset jenga (400 + 50 images) + robopercept train (35 min CPU)",
         "accuracy": "mask AP 0.449 / AP50 0.710 on 20 unseen rendered towers (seed 300); "
