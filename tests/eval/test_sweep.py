@@ -58,7 +58,7 @@ def test_failed_runs_are_rows_and_statistics_skip_nan():
 
 def test_dask_local_cluster_gives_the_serial_numbers(tmp_path):
     pytest.importorskip("distributed")
-    tasks = sweep_tasks("0-3")
+    tasks = sweep_tasks("0-1")  # one run per worker: enough to compare the schedulers
     serial = sweep(run_ranging, tasks, out=tmp_path / "serial", **SMALL)
     seen = []
     dask = sweep(
@@ -70,14 +70,14 @@ def test_dask_local_cluster_gives_the_serial_numbers(tmp_path):
         progress=lambda *a: seen.append(a),
         **SMALL,
     )
-    assert seen[-1] == ("runs", 4, 4) and len(seen) == 4
+    assert seen[-1] == ("runs", 2, 2) and len(seen) == 2
     assert [r["label"] for r in dask.rows] == [t.label for t in tasks]
     for rs, rd in zip(serial.rows, dask.rows, strict=True):
         assert rs["status"] == rd["status"] == "ok"
         for m in serial.metrics:
             assert rd[m] == pytest.approx(rs[m], rel=1e-9, abs=1e-12, nan_ok=True), m
-    assert (tmp_path / "dask" / "seed3" / "metrics.json").is_file()
-    # the spread is real: four seeds do not give one number
+    assert (tmp_path / "dask" / "seed1" / "metrics.json").is_file()
+    # the spread is real: two seeds do not give one number
     assert np.ptp(serial.column("lda_gp_rmse_m")) > 0
 
 

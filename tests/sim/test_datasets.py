@@ -219,3 +219,32 @@ def test_dataset_cli_other_scenes_and_unreadable_backgrounds(tmp_path: Path) -> 
     m = json.loads((out / "metrics.json").read_text())
     cats = [k for k in m if k.startswith("instances_") and k != "instances_per_image_mean"]
     assert len(cats) >= 5 and sum(m[k] for k in cats if k != "instances_per_image_min") > 3
+
+
+def test_polygon_segmentation_for_polygon_only_tools(ds: Path, tmp_path: Path) -> None:
+    """--segmentation polygon: every annotation is outline polygons (or, for a part too thin,
+    its RLE), pycocotools rasterises them close to the exact masks (median IoU >= 0.85, the
+    half-pixel outline lost on blocks of a few hundred px), areas and boxes stay the mask's."""
+    coco = pytest.importorskip("pycocotools.coco")
+    import contextlib
+    import io
+
+    out = tmp_path / "poly"
+    write_dataset(out, 5, seed=7, segmentation="polygon")
+    with contextlib.redirect_stdout(io.StringIO()):
+        api = coco.COCO(str(out / "annotations.json"))
+    exact = json.loads((ds / "annotations.json").read_text())["annotations"]
+    poly = json.loads((out / "annotations.json").read_text())["annotations"]
+    assert len(poly) == len(exact)
+    ious, n_poly = [], 0
+    for a, b in zip(poly, exact, strict=True):
+        assert a["area"] == b["area"] and a["bbox"] == b["bbox"]
+        n_poly += isinstance(a["segmentation"], list)
+        m = api.annToMask(api.anns[a["id"]]).astype(bool)
+        e = rle_decode(b["segmentation"])
+        ious.append((m & e).sum() / max((m | e).sum(), 1))
+    assert n_poly >= 0.95 * len(poly)
+    print(f"polygons: median IoU {np.median(ious):.3f}, {n_poly}/{len(poly)} as polygons")
+    assert np.median(ious) >= 0.85, np.median(ious)
+    with pytest.raises(Exception, match="rle or polygon"):
+        write_dataset(tmp_path / "x", 1, segmentation="mesh")

@@ -1411,6 +1411,13 @@ def _parse_size(value: str) -> tuple[int, int]:
     type=Number(int, 1),
     help="Instances with fewer visible px are not annotated.",
 )
+@click.option(
+    "--segmentation",
+    type=click.Choice(["rle", "polygon"]),
+    default="rle",
+    show_default=True,
+    help="Mask encoding: exact RLE, or outline polygons for tools that read only polygons.",
+)
 @run_options("out/dataset")
 def dataset(
     scene: str | None,
@@ -1419,6 +1426,7 @@ def dataset(
     size: str,
     backgrounds: Path | None,
     min_area: int,
+    segmentation: str,
     out: Path,
     seed: int,
     quiet: bool,
@@ -1445,6 +1453,7 @@ def dataset(
             size=wh,
             backgrounds=backgrounds,
             min_area=min_area,
+            segmentation=segmentation,
         )
     if not quiet:
         m = run.metrics

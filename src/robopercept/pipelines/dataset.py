@@ -68,6 +68,7 @@ def run_dataset(
     size: tuple[int, int] = (640, 480),
     backgrounds: str | os.PathLike[str] | None = None,
     min_area: int = 20,
+    segmentation: str = "rle",
     examples: int = 4,
 ) -> PipelineRun[Path]:
     """Render a synthetic COCO instance-segmentation dataset.
@@ -95,10 +96,12 @@ def run_dataset(
         (``backgrounds_unreadable``, named in the report); none readable is an error.
     min_area : int
         Instances with fewer visible px are not annotated.
+    segmentation : {"rle", "polygon"}
+        Mask encoding in ``annotations.json``: exact RLE or outline polygons.
     examples : int
         Images drawn with their masks in the report.
     """
-    from robopercept.io.labels.rle import rle_decode
+    from robopercept.io.labels.rle import segmentation_mask
     from robopercept.sim.datasets.coco import write_dataset
 
     scene = source or "jenga"
@@ -128,6 +131,7 @@ def run_dataset(
         size=size,
         backgrounds=photos,
         min_area=min_area,
+        segmentation=segmentation,
         progress=stage_progress(progress, "render"),
     )
     elapsed = time.perf_counter() - t0
@@ -160,6 +164,7 @@ def run_dataset(
         size=list(size),
         backgrounds=str(backgrounds) if backgrounds is not None else None,
         min_area=min_area,
+        segmentation=segmentation,
     )
     files = {"annotations": ann_path}
     files["metrics"] = write_metrics(o / "metrics.json", metrics, meta)
@@ -183,7 +188,9 @@ def run_dataset(
     for im in data["images"][: max(0, examples)]:
         img = cv2.imread(str(o / "images" / im["file_name"]))
         masks = [
-            rle_decode(a["segmentation"]) for a in data["annotations"] if a["image_id"] == im["id"]
+            segmentation_mask(a["segmentation"], im["height"], im["width"])
+            for a in data["annotations"]
+            if a["image_id"] == im["id"]
         ]
         png = _overlay(img, masks)
         files[f"example_{im['id']}"] = atomic_write_bytes(o / "examples" / im["file_name"], png)

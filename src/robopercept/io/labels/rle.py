@@ -20,6 +20,7 @@ __all__ = [
     "decode_counts",
     "encode_counts",
     "flat_mask",
+    "polygons_from_mask",
     "rle_area",
     "rle_decode",
     "rle_encode",
@@ -210,3 +211,25 @@ def flat_mask(segmentation: Any, h: int, w: int) -> np.ndarray:
 def segmentation_mask(segmentation: Any, h: int, w: int) -> np.ndarray:
     """The ``(H, W)`` bool mask of a COCO ``segmentation`` (polygons, list or string RLE)."""
     return flat_mask(segmentation, h, w).reshape(w, h).T
+
+
+def polygons_from_mask(mask: np.ndarray, min_points: int = 3) -> list[list[float]]:
+    """COCO polygons (``[[x1, y1, x2, y2, ...], ...]``, px) of a mask's outer outlines.
+
+    One polygon per connected part (holes are not representable and are filled), through the
+    centres of the boundary pixels (COCO's continuous coordinates: pixel ``(r, c)`` spans
+    ``[c, c + 1] x [r, r + 1]``), corners only (collinear points dropped). Lossy: rasterised
+    again the region loses about half a pixel along its outline; RLE is exact.
+    """
+    import cv2
+
+    m = np.ascontiguousarray(np.asarray(mask, dtype=np.uint8))
+    if m.ndim != 2:
+        raise InvalidInputError(f"mask: expected (H, W), got shape {m.shape}")
+    cnts, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = []
+    for c in cnts:
+        p = c.reshape(-1, 2).astype(np.float64) + 0.5
+        if len(p) >= min_points:
+            out.append([round(float(v), 2) for v in p.ravel()])
+    return out

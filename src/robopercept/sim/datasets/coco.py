@@ -24,7 +24,7 @@ import numpy as np
 
 from robopercept.core.atomic import atomic_write_bytes, atomic_write_json
 from robopercept.core.errors import InvalidInputError
-from robopercept.io.labels.rle import rle_encode
+from robopercept.io.labels.rle import polygons_from_mask, rle_encode
 
 __all__ = ["SCENES", "annotations_of", "categories", "write_dataset"]
 
@@ -41,10 +41,15 @@ def categories(scene: str) -> list[dict[str, Any]]:
     return store_categories() if scene == "store" else facade_categories()
 
 
-def annotations_of(sample: Any, min_area: int = 20) -> list[dict[str, Any]]:
+def annotations_of(
+    sample: Any, min_area: int = 20, segmentation: str = "rle"
+) -> list[dict[str, Any]]:
     """COCO annotations (without ids) of every object with >= ``min_area`` visible px.
 
     ``sample`` has an ``instance`` image whose id ``k + 1`` is ``sample.objects[k]``.
+    ``segmentation``: ``rle`` (exact) or ``polygon`` (outlines, for tools that read only
+    polygons; a part too thin for a polygon keeps the object's RLE). ``area`` and ``bbox`` are
+    the mask's either way.
     """
     inst = sample.instance
     objects = sample.objects
@@ -59,7 +64,9 @@ def annotations_of(sample: Any, min_area: int = 20) -> list[dict[str, Any]]:
         out.append(
             {
                 "category_id": obj.category_id,
-                "segmentation": rle_encode(m),
+                "segmentation": (polygons_from_mask(m) or rle_encode(m))
+                if segmentation == "polygon"
+                else rle_encode(m),
                 "area": int(counts[k + 1]),
                 "bbox": [x0, y0, int(cols[-1]) - x0 + 1, int(rows[-1]) - y0 + 1],
                 "iscrowd": 0,
@@ -69,8 +76,8 @@ def annotations_of(sample: Any, min_area: int = 20) -> list[dict[str, Any]]:
     return out
 
 
-def _render_one(args: tuple[str, int, int, tuple[int, int], list[str], str, int]) -> dict:
-    scene, seed, index, size, backgrounds, out, min_area = args
+def _render_one(args: tuple[str, int, int, tuple[int, int], list[str], str, int, str]) -> dict:
+    scene, seed, index, size, backgrounds, out, min_area, segmentation = args
     import cv2
 
     from robopercept.sim.datasets.jenga import render_jenga
@@ -99,7 +106,7 @@ def _render_one(args: tuple[str, int, int, tuple[int, int], list[str], str, int]
             },
             "world_T_camera": [round(float(v), 9) for v in s.world_T_camera.as_matrix().ravel()],
         },
-        "annotations": annotations_of(s, min_area),
+        "annotations": annotations_of(s, min_area, segmentation),
     }
 
 
@@ -113,6 +120,7 @@ def write_dataset(
     size: tuple[int, int] = (640, 480),
     backgrounds: list[Path] | None = None,
     min_area: int = 20,
+    segmentation: str = "rle",
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Render ``n`` samples of ``scene`` into ``out`` and write ``annotations.json``.
@@ -134,7 +142,9 @@ def write_dataset(
     backgrounds : list of Path, optional
         Photos to use as backdrops (a random crop behind half of the images).
     min_area : int
-        Blocks with fewer visible px are not annotated.
+        Objects with fewer visible px are not annotated.
+    segmentation : {"rle", "polygon"}
+        Mask encoding: exact RLE, or outline polygons (lossy) for polygon-only tools.
     progress : callable, optional
         ``progress(done, total)``.
 
@@ -145,13 +155,18 @@ def write_dataset(
     """
     if scene not in SCENES:
         raise InvalidInputError(f"scene: expected one of {', '.join(SCENES)}, got {scene!r}")
+    if segmentation not in ("rle", "polygon"):
+        raise InvalidInputError(f"segmentation: expected rle or polygon, got {segmentation!r}")
     if n < 1 or workers < 1:
         raise InvalidInputError(f"n and workers: expected >= 1, got {n} and {workers}")
     out = Path(out)
     (out / "images").mkdir(parents=True, exist_ok=True)
     (out / "depth").mkdir(parents=True, exist_ok=True)
     bg = [str(p) for p in (backgrounds or [])]
-    jobs = [(scene, int(seed), i, tuple(size), bg, str(out), int(min_area)) for i in range(n)]
+    jobs = [
+        (scene, int(seed), i, tuple(size), bg, str(out), int(min_area), segmentation)
+        for i in range(n)
+    ]
     results: list[dict] = []
     if workers == 1:
         for i, j in enumerate(jobs):
