@@ -1,9 +1,13 @@
 """GP fit (hyperparameter optimisation) + predict, ours vs scikit-learn with the same kernel
 (SE-ARD + noise) and optimiser budget (L-BFGS, 1 start, <= 100 iterations); sparse GP at 10^5.
-Usage: python benchmarks/bench_gp.py [n ...]  (default 1000 2000)."""
+Usage: python benchmarks/bench_gp.py [--load] [n ...]  (default 1000 2000). ``--load`` runs a
+CPU-burning process beside both (a shared machine: our BLAS thread policy then uses one thread,
+scikit-learn's BLAS keeps all of them)."""
 
 from __future__ import annotations
 
+import contextlib
+import subprocess
 import sys
 import time
 import tracemalloc
@@ -46,8 +50,32 @@ def lml_eval(n: int, d: int = 4) -> None:
     )
 
 
+@contextlib.contextmanager
+def _burner(on: bool):
+    """A process spinning on one core while the block runs (``--load``)."""
+    p = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if on else None
+    try:
+        if p is not None:
+            time.sleep(0.5)
+        yield
+    finally:
+        if p is not None:
+            p.kill()
+            p.wait()
+
+
 def main() -> None:
-    sizes = [int(a) for a in sys.argv[1:]] or [1000, 2000]
+    load = "--load" in sys.argv
+    sizes = [int(a) for a in sys.argv[1:] if a != "--load"] or [1000, 2000]
+    print("under load: a CPU-burning process beside both" if load else "idle machine")
+    with _burner(load):
+        _table(sizes)
+    if load:
+        return
+    _rest()
+
+
+def _table(sizes: list[int]) -> None:
     print(
         f"{'n':>6}{'D':>3}{'ours fit+pred [s]':>19}{'sklearn [s]':>13}{'ratio':>7}{'RMSE ours':>11}{'RMSE sk':>9}"
     )
@@ -70,6 +98,9 @@ def main() -> None:
             print(
                 f"{n:>6}{d:>3}{t_ours:>19.2f}{t_sk:>13.2f}{t_sk / t_ours:>7.2f}{rmse(po):>11.4f}{rmse(ps):>9.4f}"
             )
+
+
+def _rest() -> None:
     lml_eval(8000)
     X, y = data(100_000, 4)
     tracemalloc.start()

@@ -7,7 +7,6 @@ beyond 10^4. scikit-learn contract: ``fit(X, y)`` returns self, ``predict(X, ret
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +17,7 @@ from threadpoolctl import threadpool_limits
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.rng import make_rng
 from robopercept.core.status import Status
+from robopercept.core.threads import blas_threads_for_idle
 from robopercept.core.validate import as_array
 
 __all__ = ["GaussianProcessRegressor", "SparseGPRegressor", "kernel_matrix"]
@@ -287,8 +287,10 @@ class GaussianProcessRegressor:
                 for _ in range(self.n_restarts)
             ]
             best = None
+            # one thread for small problems; for large ones as many as there are idle cores
+            # (threads sharing a core with other work halve the speed: core/threads.py)
             small = len(Xa) < _SINGLE_THREAD_BELOW
-            with threadpool_limits(1, "blas") if small else contextlib.nullcontext():
+            with threadpool_limits(1 if small else blas_threads_for_idle(), "blas"):
                 for t0 in starts:
                     res = minimize(
                         self._nll,
