@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
-from robopercept.io.cao import CaoFace, CaoModel, cuboid_model
+from robopercept.io.cao import CaoModel, cuboid_model
 
 __all__ = ["Neighbourhood", "face_names", "neighbourhood", "target_model"]
 
@@ -76,4 +76,4 @@ def target_model(
 
 def face_names(model: CaoModel) -> list[str]:
     """Names of the model's faces from points (for checks and reports)."""
-    return [f.name or "" for f in model.point_faces if isinstance(f, CaoFace)]
+    return [f.name or "" for f in model.point_faces]

@@ -228,9 +228,10 @@ def rectangle_pose(
         )
         T = pick[1]
         if _angle(prior, T.rotation) > _angle(prior @ twin, T.rotation):
-            pick = next(
+            twins = [
                 c for c in cands if c[0] == (pick[0] + 2) % 4 and same(c[1].rotation, T.rotation)
-            )
+            ]
+            pick = twins[0] if twins else pick
         ambiguous = False
     else:
         top = [c for c in cands if c[2] <= best_e + max(1e-6, 0.05 * best_e)]

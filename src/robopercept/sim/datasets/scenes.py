@@ -133,6 +133,7 @@ def render_store(
         aisle_view_pose,
         dimmed,
         product_boxes,
+        product_class,
         product_classes,
         product_names,
     )
@@ -151,16 +152,17 @@ def render_store(
         pose = aisle_view_pose(world, boxes[k], rng)
         res = render(scene, cam, pose, supersample=2, backend=backend)
         lut = np.zeros(max(res.labels) + 1, np.int32)
+        seen = np.bincount(res.instance.ravel(), minlength=len(lut)) > 0
         objects: list[SampleObject] = []
         for lid, name in sorted(res.labels.items()):
             kind, _, i = name.partition(":")
-            if kind != "product" or not np.any(res.instance == lid):
+            if kind != "product" or not seen[lid]:
                 continue
             p = product_of.index(int(i))
             b = boxes[p]
             objects.append(
                 SampleObject(
-                    classes.index(_class(b)) + 1,
+                    classes.index(product_class(b)) + 1,
                     {
                         "product": p,
                         "name": names[p],
@@ -176,12 +178,6 @@ def render_store(
             break
     image = sensor_effects(res.image.astype(np.float32), rng)
     return SceneSample(image, res.depth, lut[res.instance], objects, cam, pose)
-
-
-def _class(b: Box) -> str:
-    from robopercept.sim.products import product_class
-
-    return product_class(b)
 
 
 def _window_grid(rng: np.random.Generator, width: float, height: float) -> tuple[Window, ...]:
