@@ -56,6 +56,7 @@ def test_data_yaml_splits_read_as_one_dataset(tmp_path: Path) -> None:
     # written back split by split, read back equal (sizes from the written image_sizes.csv)
     write_yolo(ds, tmp_path / "out")
     back = read_yolo(tmp_path / "out" / "data.yaml")
+    assert len(read_yolo(tmp_path / "out").frames) == len(back.frames)  # the folder: the same
     assert sorted((f.split, f.stem) for f in back.frames) == sorted(
         (f.split, f.stem) for f in ds.frames
     )

@@ -142,8 +142,11 @@ def read_yolo(
     labels (which :func:`write_yolo` writes); a label file with neither raises, naming it.
     """
     p = Path(path)
-    if p.is_dir() and (p / "data.yaml").is_file() and split is not None:
-        p = p / "data.yaml"
+    flat = p.is_dir() and any(
+        f.name not in ("classes.txt", "README.txt") for f in (p / "labels").glob("*.txt")
+    )
+    if p.is_dir() and (p / "data.yaml").is_file() and (split is not None or not flat):
+        p = p / "data.yaml"  # a dataset folder whose labels are split
     if p.suffix in (".yaml", ".yml") and p.is_file():
         data = _yaml(p)
         names = classes if classes is not None else read_yolo_names(p.parent)
