@@ -13,6 +13,7 @@ model's 0.449 / 0.557 (``tests/detect/test_jenga_segmenter.py`` asserts both and
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import tempfile
 from pathlib import Path
@@ -41,14 +42,17 @@ def main(out: str) -> None:
             x = next(self.it, None)
             return None if x is None else {"image": x}
 
-    with tempfile.TemporaryDirectory() as tmp:
+    dest = str(Path(out).resolve())
+    # onnxruntime's pre-processing leaves scratch files (sym_shape_infer_temp.onnx, external
+    # data) in the working directory: run it inside the temporary one
+    with tempfile.TemporaryDirectory() as tmp, contextlib.chdir(tmp):
         pre = Path(tmp) / "pre.onnx"
         quant_pre_process(
             str(bundled_path("jenga-blocks-fp32")), str(pre), skip_symbolic_shape=True
         )
         quantize_static(
             str(pre),
-            out,
+            dest,
             Calibration(),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
