@@ -15,6 +15,8 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/core/threads.py \
 	src/robopercept/io/cao.py \
 	src/robopercept/pose/planar.py \
+	src/robopercept/pose/boxes.py \
+	src/robopercept/pose/tower.py \
 	src/robopercept/pose/jenga.py \
 	src/robopercept/vision/polygon.py \
 	src/robopercept/sim/datasets/scenes.py \

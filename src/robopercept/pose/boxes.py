@@ -1,0 +1,122 @@
+"""Instance images of boxes: an exact z-buffer by ray-box intersection, for model matching.
+
+Model-based analysis compares what a box model predicts with what a segmenter saw, pixel by
+pixel; the predicted instance image must follow occlusion exactly (a block hides the one behind
+it) but needs no shading. Each box is intersected with the rays of the pixels of its projected
+bounding rectangle only (slab test in the box's frame), so the cost scales with the boxes'
+image area, not with the image. The camera is an ideal pinhole ``K``: undistort observations
+first (:func:`undistort_labels`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robopercept.camera.pinhole import PinholeCamera
+from robopercept.core.errors import InvalidInputError
+
+__all__ = ["box_corners", "box_labels", "undistort_labels"]
+
+_SIGNS = np.array(
+    [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
+)
+
+
+def box_corners(camera_T_box: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Camera-frame corners ``(M, 8, 3)`` of boxes ``camera_T_box (M, 4, 4)``, ``half (M, 3)`` m."""
+    local = _SIGNS[None] * half[:, None, :]
+    return np.einsum("mij,mkj->mki", camera_T_box[:, :3, :3], local) + camera_T_box[:, None, :3, 3]
+
+
+def box_labels(
+    camera_T_box: np.ndarray,
+    half: np.ndarray,
+    K: np.ndarray,
+    size: tuple[int, int],
+    near: float = 0.01,
+    roi: tuple[int, int, int, int] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Instance image and depth of boxes seen by an ideal pinhole camera.
+
+    Parameters
+    ----------
+    camera_T_box : (M, 4, 4) array
+        Box poses in the camera frame (x right, y down, z forward), m.
+    half : (M, 3) array
+        Half extents along each box's axes, m.
+    K : (3, 3) array
+        Intrinsics (no distortion).
+    size : (int, int)
+        Image (width, height), px.
+    near : float
+        Boxes with a corner nearer than this (m) are skipped.
+    roi : (x0, y0, x1, y1), optional
+        Only this pixel rectangle is computed (the rest stays empty).
+
+    Returns
+    -------
+    labels : (H, W) int32 array
+        ``j + 1`` where box ``j`` is the nearest surface, 0 elsewhere.
+    depth : (H, W) array
+        Camera-frame z of that surface, m (inf where no box).
+    """
+    T = np.asarray(camera_T_box, np.float64)
+    half = np.asarray(half, np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or half.shape != (len(T), 3):
+        raise InvalidInputError(
+            f"box_labels: expected camera_T_box (M, 4, 4) and half (M, 3); got {T.shape}, {half.shape}"
+        )
+    W, H = int(size[0]), int(size[1])
+    labels = np.zeros((H, W), np.int32)
+    depth = np.full((H, W), np.inf)
+    if len(T) == 0:
+        return labels, depth
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    rx0, ry0, rx1, ry1 = (0, 0, W, H) if roi is None else (int(r) for r in roi)
+    corners = box_corners(T, half)
+    z = corners[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = fx * corners[..., 0] / z + cx
+        v = fy * corners[..., 1] / z + cy
+    for j in np.flatnonzero(z.min(1) > near):
+        x0 = max(int(np.floor(u[j].min())), rx0, 0)
+        x1 = min(int(np.ceil(u[j].max())) + 1, rx1, W)
+        y0 = max(int(np.floor(v[j].min())), ry0, 0)
+        y1 = min(int(np.ceil(v[j].max())) + 1, ry1, H)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        xs = (np.arange(x0, x1, dtype=np.float64) - cx) / fx
+        ys = (np.arange(y0, y1, dtype=np.float64) - cy) / fy
+        R, t = T[j, :3, :3], T[j, :3, 3]
+        o = -(R.T @ t)  # the camera centre in the box frame
+        # ray directions (x, y, 1) in the box frame, separably: d = R^T [x, y, 1]
+        d = (
+            R[0][None, None, :] * xs[None, :, None]
+            + R[1][None, None, :] * ys[:, None, None]
+            + R[2][None, None, :]
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / d
+            t1 = (-half[j] - o) * inv
+            t2 = (half[j] - o) * inv
+        tmin = np.nanmax(np.minimum(t1, t2), axis=2)
+        tmax = np.nanmin(np.maximum(t1, t2), axis=2)
+        hit = (tmax >= tmin) & (tmin > near)
+        sub = depth[y0:y1, x0:x1]
+        closer = hit & (tmin < sub)
+        sub[closer] = tmin[closer]
+        labels[y0:y1, x0:x1][closer] = j + 1
+    return labels, depth
+
+
+def undistort_labels(labels: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """An instance image of ``camera`` resampled (nearest) to its ideal pinhole image (same K)."""
+    if not camera.has_distortion:
+        return labels
+    import cv2
+
+    m1, m2 = cv2.initUndistortRectifyMap(
+        camera.K, camera.dist, None, camera.K, camera.size, cv2.CV_32FC1
+    )
+    out = cv2.remap(labels.astype(np.float32), m1, m2, cv2.INTER_NEAREST, borderValue=0)
+    return out.astype(labels.dtype)
