@@ -18,6 +18,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/pose/boxes.py \
 	src/robopercept/pose/tower.py \
 	src/robopercept/pose/jenga.py \
+	src/robopercept/pipelines/jenga.py \
 	src/robopercept/vision/polygon.py \
 	src/robopercept/sim/datasets/scenes.py \
 	src/robopercept/eval/coco.py \

@@ -127,9 +127,9 @@ def test_tower_pose_and_assignment(evals: list[_Eval]) -> None:
     tr = np.median([e.trans_mm for e in ok])
     acc = sum(e.assigned for e in ok) / sum(e.visible for e in ok)
     print(f"pose ok {len(ok)}/{len(evals)}; {rot:.2f} deg, {tr:.1f} mm median; assigned {acc:.3f}")
-    assert len(ok) >= 7  # of 10 (measured: 8)
-    assert rot <= 1.5 and tr <= 5.0
-    assert acc >= 0.95
+    assert len(ok) >= 8  # of 10 (measured: 9)
+    assert rot <= 0.6 and tr <= 1.5  # measured 0.21 deg, 0.5 mm
+    assert acc >= 0.98  # measured 1.000
 
 
 def test_missing_and_pushed_blocks(evals: list[_Eval]) -> None:
@@ -143,10 +143,10 @@ def test_missing_and_pushed_blocks(evals: list[_Eval]) -> None:
         f"missing recall {recall:.2f}, {false} false; pushes reported {len(got)}/{len(pushes)}, "
         f"error median {np.median(err):.1f} mm, p90 {np.percentile(err, 90):.1f} mm"
     )
-    assert recall >= 0.85
-    assert false <= 2 * sum(e.missing_true for e in ok)
-    assert len(got) >= 0.3 * len(pushes)
-    assert np.median(err) <= 2.0 and np.percentile(err, 90) <= 6.0
+    assert recall >= 0.9  # measured 1.00
+    assert false <= sum(e.missing_true for e in ok)  # measured 4
+    assert len(got) >= 0.7 * len(pushes)  # measured 29 / 34
+    assert np.median(err) <= 1.5 and np.percentile(err, 90) <= 3.0  # measured 0.7 / 1.8 mm
 
 
 @pytest.mark.xfail(strict=True, reason="issue 16: level/slot >= 99 %, missing recall >= 0.95")

@@ -1215,6 +1215,99 @@ def recognize_cmd(
     _echo_done(out, res.report_path, quiet)
 
 
+def _target(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    try:
+        lv, sl = (int(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected LEVEL,SLOT (e.g. 7,1), got {value!r}") from None
+    return lv, sl
+
+
+@cli.command(name="jenga")
+@click.argument("source", required=False)
+@click.option(
+    "--camera",
+    "camera_file",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="camera.yaml of a real source (required for one: the tower's pose is metric).",
+)
+@click.option(
+    "--target",
+    default=None,
+    metavar="LEVEL,SLOT",
+    help="Target block: level from 1 at the bottom, slot 0-2; written as tower.cao.",
+)
+@click.option(
+    "--detector",
+    default="jenga-blocks",
+    show_default=True,
+    help="Instance segmenter: a bundled model name or an ONNX path.",
+)
+@click.option(
+    "--frames",
+    default=3,
+    show_default=True,
+    type=Number(int, 1, 10_000),
+    help="Rendered towers of the default source.",
+)
+@click.option(
+    "--levels",
+    default=None,
+    type=Number(int, 1, 100),
+    help="The tower's number of levels, when known.",
+)
+@run_options("out/jenga")
+def jenga_cmd(
+    source: str | None,
+    camera_file: Path | None,
+    target: str | None,
+    detector: str,
+    frames: int,
+    levels: int | None,
+    out: Path,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """A Jenga tower's pose, levels and slots, with missing and pushed blocks, in SOURCE (a
+    photo, a folder of photos or a video; default: rendered towers with ground truth). Writes
+    tower.json, towers/, tower.cao, trajectory.tum, frames/, metrics.json and report.html.
+    """
+    from robopercept.cli._progress import progress_bar
+    from robopercept.pipelines.jenga import run_jenga
+
+    with progress_bar(quiet) as update:
+        run = run_jenga(
+            source,
+            out=out,
+            seed=seed,
+            progress=update,
+            camera=None if camera_file is None else _load_camera(camera_file),
+            target=_target(target),
+            detector=detector,
+            n_frames=frames,
+            levels=levels,
+        )
+    _echo_metrics(
+        run.metrics,
+        (
+            "frames_fitted",
+            "levels_found_first",
+            "slots_present",
+            "slots_missing",
+            "truth_levels_correct",
+            "truth_visible_blocks_found",
+            "truth_missing_recall",
+            "truth_rot_deg_median",
+            "truth_trans_mm_median",
+        ),
+        quiet,
+    )
+    _echo_done(out, run.report_path, quiet)
+
+
 #: commands ``robopercept sweep`` can run (pipelines/sweep.PIPELINES; listed here so that
 #: ``--help`` does not import the pipelines)
 _SWEEPABLE = (

@@ -10,6 +10,7 @@ __all__ = ["DETECTOR_NAMES", "make_detector"]
 #: names accepted by :func:`make_detector` (plus ``onnx:MODEL.onnx``)
 DETECTOR_NAMES = (
     "blobs",
+    "colour-blocks",
     "windows",
     "blazepose",
     "blazepose-squares",
@@ -29,7 +30,8 @@ def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
     Parameters
     ----------
     name : str
-        ``blobs`` (colour blobs), ``windows``, ``blazepose`` / ``blazepose-squares`` (the
+        ``blobs`` (colour blobs), ``colour-blocks`` (colour blobs with masks: painted blocks
+        as instances, 6 hue bins), ``windows``, ``blazepose`` / ``blazepose-squares`` (the
         bundled BlazePose person detector, ``[dnn]`` extra), ``jenga-blocks`` (the bundled
         Jenga block instance segmenter, int8, ``[dnn]``; ``jenga-blocks-fp32`` its float
         original), ``hog`` (HOG people), ``haar`` /
@@ -42,6 +44,12 @@ def make_detector(name: str, *, what: str = "detector") -> DetectorBase:
         from robopercept.detect.colorblobs import ColorBlobDetector
 
         return ColorBlobDetector()
+    if name == "colour-blocks":
+        from robopercept.detect.colorblobs import ColorBlobDetector
+
+        return ColorBlobDetector(
+            hue_bins=12, min_saturation=70, min_area=200, open_px=2, masks=True
+        )
     if name == "windows":
         from robopercept.detect.window import WindowDetector
 

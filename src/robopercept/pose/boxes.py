@@ -15,7 +15,7 @@ import numpy as np
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 
-__all__ = ["box_corners", "box_labels", "undistort_labels"]
+__all__ = ["box_corners", "box_labels", "box_window", "undistort_labels"]
 
 _SIGNS = np.array(
     [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64
@@ -43,7 +43,7 @@ def box_labels(
     camera_T_box : (M, 4, 4) array
         Box poses in the camera frame (x right, y down, z forward), m.
     half : (M, 3) array
-        Half extents along each box's axes, m.
+        Half extents along each box's axes, m (a box with a zero extent is skipped).
     K : (3, 3) array
         Intrinsics (no distortion).
     size : (int, int)
@@ -67,24 +67,47 @@ def box_labels(
             f"box_labels: expected camera_T_box (M, 4, 4) and half (M, 3); got {T.shape}, {half.shape}"
         )
     W, H = int(size[0]), int(size[1])
+    x0, y0, x1, y1 = (0, 0, W, H) if roi is None else (int(r) for r in roi)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W), min(y1, H)
     labels = np.zeros((H, W), np.int32)
     depth = np.full((H, W), np.inf)
+    if x1 > x0 and y1 > y0:
+        lw, dw = box_window(T, half, K, (x0, y0, x1, y1), near)
+        labels[y0:y1, x0:x1] = lw
+        depth[y0:y1, x0:x1] = dw
+    return labels, depth
+
+
+def box_window(
+    camera_T_box: np.ndarray,
+    half: np.ndarray,
+    K: np.ndarray,
+    window: tuple[int, int, int, int],
+    near: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`box_labels` of the pixel rectangle ``window = (x0, y0, x1, y1)`` only.
+
+    Returns ``labels (y1 - y0, x1 - x0)`` and ``depth`` of that window.
+    """
+    T = np.asarray(camera_T_box, np.float64)
+    rx0, ry0, rx1, ry1 = (int(v) for v in window)
+    labels = np.zeros((ry1 - ry0, rx1 - rx0), np.int32)
+    depth = np.full((ry1 - ry0, rx1 - rx0), np.inf)
     if len(T) == 0:
         return labels, depth
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    rx0, ry0, rx1, ry1 = (0, 0, W, H) if roi is None else (int(r) for r in roi)
     corners = box_corners(T, half)
     z = corners[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = fx * corners[..., 0] / z + cx
         v = fy * corners[..., 1] / z + cy
-    for j in np.flatnonzero(z.min(1) > near):
-        x0 = max(int(np.floor(u[j].min())), rx0, 0)
-        x1 = min(int(np.ceil(u[j].max())) + 1, rx1, W)
-        y0 = max(int(np.floor(v[j].min())), ry0, 0)
-        y1 = min(int(np.ceil(v[j].max())) + 1, ry1, H)
-        if x1 <= x0 or y1 <= y0:
-            continue
+    x0s = np.maximum(np.floor(u.min(1)), rx0)
+    x1s = np.minimum(np.ceil(u.max(1)) + 1, rx1)
+    y0s = np.maximum(np.floor(v.min(1)), ry0)
+    y1s = np.minimum(np.ceil(v.max(1)) + 1, ry1)
+    todo = (z.min(1) > near) & np.all(half > 0, axis=1) & (x1s > x0s) & (y1s > y0s)
+    for j in np.flatnonzero(todo):
+        x0, x1, y0, y1 = int(x0s[j]), int(x1s[j]), int(y0s[j]), int(y1s[j])
         xs = (np.arange(x0, x1, dtype=np.float64) - cx) / fx
         ys = (np.arange(y0, y1, dtype=np.float64) - cy) / fy
         R, t = T[j, :3, :3], T[j, :3, 3]
@@ -99,13 +122,14 @@ def box_labels(
             inv = 1.0 / d
             t1 = (-half[j] - o) * inv
             t2 = (half[j] - o) * inv
-        tmin = np.nanmax(np.minimum(t1, t2), axis=2)
-        tmax = np.nanmin(np.maximum(t1, t2), axis=2)
+        # fmax/fmin skip the NaN of a ray exactly parallel to a face through it
+        tmin = np.fmax.reduce(np.fmin(t1, t2), axis=2)
+        tmax = np.fmin.reduce(np.fmax(t1, t2), axis=2)
         hit = (tmax >= tmin) & (tmin > near)
-        sub = depth[y0:y1, x0:x1]
+        sub = depth[y0 - ry0 : y1 - ry0, x0 - rx0 : x1 - rx0]
         closer = hit & (tmin < sub)
         sub[closer] = tmin[closer]
-        labels[y0:y1, x0:x1][closer] = j + 1
+        labels[y0 - ry0 : y1 - ry0, x0 - rx0 : x1 - rx0][closer] = j + 1
     return labels, depth
 
 

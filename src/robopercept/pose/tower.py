@@ -3,7 +3,7 @@
 Model-based, on the ideal (undistorted) image:
 
 1. **Silhouette.** The union of the masks is fitted by the projection of a 76 x 76 mm box of
-   unknown height (pose and height; robust least squares of the outline both ways, from 20
+   unknown height (pose and height; robust least squares of the outline both ways, from 12
    starts over yaw and elevation). The silhouette alone trades elevation against height, so
    its distinct solutions are all kept as hypotheses.
 2. **Blocks.** The nominal tower (three blocks per level, alternating direction) is rendered as
@@ -31,7 +31,7 @@ y). Levels are numbered from 0 here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,8 +39,9 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.geometry import SE3, SO3
-from robopercept.pose.boxes import box_labels, undistort_labels
+from robopercept.pose.boxes import box_corners, box_labels, box_window, undistort_labels
 
+_DEBUG = False
 __all__ = ["BLOCK", "SlotState", "TowerFit", "fit_tower", "slot_pose"]
 
 #: block size (length, width, height), m
@@ -74,7 +75,9 @@ class TowerFit:
     """A fitted tower: ``camera_T_tower``, its ``levels``, one :class:`SlotState` per slot.
 
     ``silhouette_rms_px``: robust RMS of the silhouette fit; ``agreement``: fraction of the
-    foreground pixels (observed or predicted) whose labels agree with the final model.
+    foreground pixels (observed or predicted) whose labels agree with the final model;
+    ``outline_px``: median distance of the masks' true outlines to the fitted blocks'
+    outlines (the reprojection error of the fit, px of the input image).
     """
 
     camera_T_tower: SE3
@@ -83,6 +86,7 @@ class TowerFit:
     status: Status
     silhouette_rms_px: float
     agreement: float
+    outline_px: float = float("nan")
 
     def slot(self, level: int, slot: int) -> SlotState:
         """The state of ``(level, slot)`` (0-based)."""
@@ -110,6 +114,28 @@ def slot_pose(
     if level % 2 == 0:
         return SE3(SO3.identity(), np.array([push, off, z]))
     return SE3(SO3.exp([0.0, 0.0, np.pi / 2]), np.array([off, push, z]))
+
+
+_RZ90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _block_mats(keys: list, push: dict, blk: tuple) -> np.ndarray:
+    """``tower_T_block (M, 4, 4)`` of the keys, as :func:`slot_pose` (vectorised)."""
+    lv = np.array([k[0] for k in keys], np.int64).reshape(-1)
+    sl = np.array([k[1] for k in keys], np.float64).reshape(-1)
+    d = np.array([push.get(k, 0.0) for k in keys], np.float64).reshape(-1)
+    off = (sl - 1) * (blk[1] + GAP)
+    odd = lv % 2 == 1
+    T = np.tile(np.eye(4), (len(lv), 1, 1))
+    T[odd, :3, :3] = _RZ90
+    T[:, 0, 3] = np.where(odd, off, d)
+    T[:, 1, 3] = np.where(odd, d, off)
+    T[:, 2, 3] = lv * blk[2] + blk[2] / 2
+    return T
+
+
+def _camera_T_blocks(cTt: SE3, keys: list, push: dict, blk: tuple) -> np.ndarray:
+    return cTt.as_matrix() @ _block_mats(keys, push, blk)
 
 
 # --- silhouette -------------------------------------------------------------------------------
@@ -151,7 +177,7 @@ def _perimeter_samples(poly: np.ndarray, n: int) -> np.ndarray:
     return poly[k] + f[:, None] * (b[k] - poly[k])
 
 
-def _silhouette_points(fg: np.ndarray, valid: np.ndarray, limit: int = 600) -> np.ndarray:
+def _silhouette_points(fg: np.ndarray, valid: np.ndarray, limit: int = 250) -> np.ndarray:
     import cv2
 
     cs, _ = cv2.findContours(fg.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -191,7 +217,7 @@ def _look(yaw: float, elev: float, dist: float, h: float, ray: np.ndarray) -> SE
 def _fit_silhouette(
     fg: np.ndarray, valid: np.ndarray, K: np.ndarray, a: float, height: float | None
 ) -> list[tuple[float, SE3, float]]:
-    """Box fits of the silhouette from 20 starts, best first, distinct solutions only.
+    """Box fits of the silhouette from 12 starts, best first, distinct solutions only.
 
     Each is (robust RMS px, ``camera_T_tower``, height m): the silhouette alone is ambiguous in
     elevation against height, so the block matching decides among them.
@@ -232,8 +258,8 @@ def _fit_silhouette(
         return np.r_[fwd, np.where(ins > 0, back, 0.0) * np.sqrt(len(pts) / n_back)]
 
     sols = []
-    for yaw in np.deg2rad([10.0, 30.0, 50.0, 70.0]):
-        for elev in np.deg2rad([2.0, 12.0, 22.0, 32.0, 45.0]):
+    for yaw in np.deg2rad([15.0, 45.0, 75.0]):
+        for elev in np.deg2rad([2.0, 15.0, 30.0, 45.0]):
             w = 2 * a * (abs(np.cos(yaw - np.pi / 4)) * np.sqrt(2))
             Z = f * w / wpx
             h0 = height or max(0.03, (hpx * Z / f - w * np.sin(elev)) / np.cos(elev))
@@ -272,6 +298,13 @@ def _elev(cTt: SE3) -> float:
 class _Model:
     keys: list[tuple[int, int]]
     push: dict[tuple[int, int], float]
+    #: blocks taken out (kept in ``keys`` so that every hypothesis numbers blocks alike)
+    absent: frozenset[tuple[int, int]] = frozenset()
+
+    def compact(self) -> _Model:
+        """The same model without its absent blocks."""
+        keys = [k for k in self.keys if k not in self.absent]
+        return _Model(keys, {k: v for k, v in self.push.items() if k in keys})
 
 
 def _render(
@@ -282,28 +315,36 @@ def _render(
     blk: tuple[float, float, float],
     roi: tuple[int, int, int, int] | None = None,
 ) -> np.ndarray:
-    T = np.array(
-        [
-            (cTt @ slot_pose(lv, s, model.push.get((lv, s), 0.0), blk)).as_matrix()
-            for lv, s in model.keys
-        ]
-    ).reshape(-1, 4, 4)
+    T = _camera_T_blocks(cTt, model.keys, model.push, blk)
     half = np.tile(np.array(blk) / 2, (len(T), 1))
-    return box_labels(T, half, K, size, roi=roi)[0]
+    if model.absent:
+        half[[k in model.absent for k in model.keys]] = 0.0
+    if roi is not None:  # the window only, window-sized
+        return box_window(T, half, K, roi)[0]
+    return box_labels(T, half, K, size)[0]
 
 
-def _match(obs: np.ndarray, n_obs: int, lab: np.ndarray, n_model: int):
-    """Hungarian matching of observed labels to model labels by IoU.
+def _confusion(obs: np.ndarray, lab: np.ndarray, n_obs: int, n_model: int) -> np.ndarray:
+    """Pixel counts ``(n_obs + 1, n_model + 1)`` of observed label x model label."""
+    M = n_model + 1
+    return np.bincount((obs.ravel() * M + lab.ravel()), minlength=(n_obs + 1) * M).reshape(
+        n_obs + 1, M
+    )
 
-    Returns (pairs obs->model 1-based, IoU per pair, agreeing pixels, union foreground pixels,
-    model areas (n_model + 1,)).
+
+def _match(obs: np.ndarray, n_obs: int, lab: np.ndarray, n_model: int) -> tuple:
+    """Hungarian matching of observed labels to model labels by IoU (see :func:`_assign`)."""
+    return _assign(_confusion(obs, lab, n_obs, n_model))
+
+
+def _assign(C: np.ndarray) -> tuple:
+    """Matching from a confusion matrix.
+
+    Returns (pairs obs -> model, 1-based; IoU per pair; agreeing pixels; union foreground
+    pixels; model areas (n_model + 1,)).
     """
     from scipy.optimize import linear_sum_assignment
 
-    M = n_model + 1
-    C = np.bincount((obs.ravel() * M + lab.ravel()), minlength=(n_obs + 1) * M).reshape(
-        n_obs + 1, M
-    )
     ao, am = C.sum(1), C.sum(0)
     inter = C[1:, 1:].astype(np.float64)
     iou = inter / np.maximum(ao[1:, None] + am[None, 1:] - inter, 1)
@@ -320,7 +361,21 @@ def _match(obs: np.ndarray, n_obs: int, lab: np.ndarray, n_model: int):
     return pairs, ious, agree, union, am
 
 
-def _edges(obs: np.ndarray, valid: np.ndarray, per_label: int = 80) -> tuple[np.ndarray, ...]:
+def _main_group(fg: np.ndarray) -> np.ndarray:
+    """The masks' largest connected group (masks within 3 px joined): the tower.
+
+    Other objects of the segmented class elsewhere in the image are ignored.
+    """
+    import cv2
+
+    near = cv2.dilate(fg.astype(np.uint8), np.ones((7, 7), np.uint8))
+    n, cc, stats, _ = cv2.connectedComponentsWithStats(near, connectivity=8)
+    if n <= 2:
+        return fg
+    return fg & (cc == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA])))
+
+
+def _edges(obs: np.ndarray, valid: np.ndarray, per_label: int = 50) -> tuple[np.ndarray, ...]:
     """Boundary points between labels, each owner's thinned to ``per_label``.
 
     Returns the ``(P, 2)`` midpoints of the pixel pairs, the owner label and the label on the
@@ -358,16 +413,25 @@ def _edges(obs: np.ndarray, valid: np.ndarray, per_label: int = 80) -> tuple[np.
 
 
 def _hulls(
-    cTt: SE3, keys: list, push: dict, K: np.ndarray, blk: tuple
+    cTt: SE3,
+    keys: list,
+    push: dict,
+    K: np.ndarray,
+    blk: tuple,
+    pushes: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Projected convex hulls ``(M, 8, 2)`` (padded) of the model's blocks and their depths."""
+    """Projected convex hulls ``(M, 8, 2)`` (padded) of the model's blocks and their depths.
+
+    ``pushes (M,)``, when given, replaces ``push`` per row (one block at many pushes).
+    """
     import cv2
 
-    from robopercept.pose.boxes import box_corners
-
-    T = np.array(
-        [(cTt @ slot_pose(lv, s, push.get((lv, s), 0.0), blk)).as_matrix() for lv, s in keys]
-    )
+    if pushes is not None:
+        T = cTt.as_matrix() @ np.stack(
+            [_block_mats([k], {k: float(d)}, blk)[0] for k, d in zip(keys, pushes, strict=True)]
+        )
+    else:
+        T = _camera_T_blocks(cTt, keys, push, blk)
     c = box_corners(T, np.tile(np.array(blk) / 2, (len(T), 1)))
     z = np.maximum(c[..., 2], 1e-3)
     uv = np.stack([K[0, 0] * c[..., 0] / z + K[0, 2], K[1, 1] * c[..., 1] / z + K[1, 2]], -1)
@@ -390,11 +454,30 @@ def _poly_dist(p: np.ndarray, polys: np.ndarray) -> np.ndarray:
     return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
 
 
-def _edge_terms(edges: tuple, pairs: dict, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _extents(model: _Model, blk: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Tower-frame axis-aligned extents ``lo, hi (M, 3)`` of the model's blocks."""
+    c = _block_mats(model.keys, model.push, blk)[:, :3, 3]
+    half = (
+        np.array(
+            [
+                (blk[0], blk[1], blk[2]) if lv % 2 == 0 else (blk[1], blk[0], blk[2])
+                for lv, _ in model.keys
+            ]
+        )
+        / 2
+    )
+    return c - half, c + half
+
+
+def _edge_terms(
+    edges: tuple, pairs: dict, model: _Model, blk: tuple, camera_in_tower: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The boundary points that are true outlines of their owner's block.
 
-    A true outline lies next to background or next to a farther block. Returns the points and
-    their model block (0-based).
+    A true outline lies next to background or next to a block it hides. Of two disjoint
+    boxes the one on the camera's side of the plane that separates them hides the other
+    (the tower's boxes are axis-aligned, so the plane is across the axis of largest gap).
+    Returns the points and their model block (0-based).
     """
     P, own, T = edges
     n = max(int(own.max(initial=0)), int(T.max(initial=0))) + 1
@@ -404,10 +487,21 @@ def _edge_terms(edges: tuple, pairs: dict, depth: np.ndarray) -> tuple[np.ndarra
         lut[i] = j - 1
     jo, jt = lut[own], lut[T]
     use = jo >= 0
-    far = np.zeros(len(P), bool)
-    both = use & (jt >= 0)
-    far[both] = depth[jt[both]] > depth[jo[both]] + 1e-3
-    use &= (jt == -2) | far
+    both = np.flatnonzero(use & (jt >= 0))
+    front = np.zeros(len(P), bool)
+    if len(both):
+        lo, hi = _extents(model, blk)
+        a, b = jo[both], jt[both]
+        gap_ab = lo[b] - hi[a]  # a below b along each axis
+        gap_ba = lo[a] - hi[b]
+        sep = np.maximum(gap_ab, gap_ba)
+        ax = np.argmax(sep, axis=1)
+        r = np.arange(len(both))
+        below = gap_ab[r, ax] >= gap_ba[r, ax]
+        plane = np.where(below, (hi[a, ax] + lo[b, ax]) / 2, (hi[b, ax] + lo[a, ax]) / 2)
+        cam = camera_in_tower[ax]
+        front[both] = np.where(below, cam < plane, cam > plane)
+    use &= (jt == -2) | front
     return P[use], jo[use]
 
 
@@ -417,8 +511,7 @@ def _refine(
     """Robust least squares of the blocks' outlines on the matched masks' true outlines."""
     from scipy.optimize import least_squares
 
-    _, depth = _hulls(cTt, model.keys, model.push, K, blk)
-    P, J = _edge_terms(edges, pairs, depth)
+    P, J = _edge_terms(edges, pairs, model, blk, cTt.inverse().translation)
     if len(P) < 12:
         return cTt, float("nan")
 
@@ -428,7 +521,7 @@ def _refine(
         return _poly_dist(P, polys[J])
 
     x0 = np.r_[cTt.rotation.log(), cTt.translation]
-    sol = least_squares(res, x0, loss="soft_l1", f_scale=1.5, x_scale="jac", max_nfev=100)
+    sol = least_squares(res, x0, loss="soft_l1", f_scale=1.5, x_scale="jac", max_nfev=60)
     return SE3(SO3.exp(sol.x[:3]), sol.x[3:]), float(np.median(np.abs(sol.fun)))
 
 
@@ -440,6 +533,7 @@ def fit_tower(
     size: tuple[float, float, float] = BLOCK,
     min_visible_px: int = 40,
     push_tolerance_m: float = 0.004,
+    max_width: int | None = 800,
 ) -> TowerFit:
     """Fit a Jenga tower to an instance image of its blocks.
 
@@ -458,6 +552,9 @@ def fit_tower(
         A slot the model predicts smaller than this (px) is ``unknown``.
     push_tolerance_m : float
         A push is reported only when every push fitting about as well lies within this of it.
+    max_width : int, optional
+        Wider images are fitted at this width (labels resized nearest, the camera scaled);
+        ``visible_px`` are then at that resolution. None: full resolution.
     """
     lab = np.asarray(labels)
     if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
@@ -471,6 +568,13 @@ def fit_tower(
         )
     if lab.min() < 0:
         raise InvalidInputError("labels: negative instance labels")
+    scale = 1.0
+    if max_width and camera.size[0] > max_width:  # fit at a working resolution
+        import cv2
+
+        scale = camera.size[0] / max_width
+        camera = camera.scaled(max_width / camera.size[0])
+        lab = cv2.resize(lab.astype(np.int32), camera.size, interpolation=cv2.INTER_NEAREST)
     ideal = undistort_labels(lab, camera)
     valid = undistort_labels(np.ones_like(lab, dtype=np.int32), camera) > 0
     ids, obs = np.unique(ideal, return_inverse=True)
@@ -480,6 +584,9 @@ def fit_tower(
         ids = np.r_[0, ids]
     n_obs = len(ids) - 1
     fg = obs > 0
+    if fg.sum() >= 200:
+        fg = _main_group(fg)
+        obs = np.where(fg, obs, 0)
     if fg.sum() < 200 or n_obs == 0:
         raise InvalidInputError(f"labels: {int(fg.sum())} foreground pixels; no tower to fit")
     K = camera.K
@@ -536,35 +643,135 @@ def fit_tower(
             n = n2
         if best is None or sc > best[0]:
             best = (sc, T, n, full(n), r, rms)
-    score, cTt, n, model, r, sil_rms = best
+    _, cTt, n, model, r, sil_rms = best
 
-    # missing blocks: remove one at a time while the agreement improves
-    for j in sorted(range(len(model.keys)), key=lambda j: r[1].get(_inv(r[0]).get(j + 1, -1), 0.0)):
-        k = model.keys[j] if j < len(model.keys) else None
-        if k is None:
-            continue
-        jj = model.keys.index(k) + 1
-        matched = _inv(r[0]).get(jj)
-        if r[4][jj] < min_visible_px or (matched is not None and r[1][matched] > 0.85):
-            continue
-        trial = _Model([q for q in model.keys if q != k], model.push)
-        s2, r2 = score_of(cTt, trial)
-        if s2 > score + max(0.25 * min_visible_px, 0.3 * r[4][jj]):
-            model, score, r = trial, s2, r2
+    # missing or pushed: each block the model mispredicts is kept, pushed or removed, whichever
+    # makes the model agree with clearly more pixels (a missing front block shows the block
+    # behind it; a pushed one no longer overlaps its slot)
+    model, _, r = _missing_or_pushed(obs, n_obs, cTt, model, r, K, (W, H), size, min_visible_px)
     cTt, _ = _refine(cTt, model, r[0], edges, K, size)
-    score, r = score_of(cTt, model)
+    _, r = score_of(cTt, model)
 
     # pushes, then the pose again with them
     pushes = _pushes(cTt, model, r, edges, K, size, min_visible_px, push_tolerance_m)
+    for k, v in model.push.items():  # the outline could not pin it down: keep the pixel fit's
+        if pushes.get(k) is None:
+            pushes[k] = v
     model = _Model(model.keys, {k: v for k, v in pushes.items() if v is not None})
-    cTt, _ = _refine(cTt, model, r[0], edges, K, size)
-    score, r = score_of(cTt, model)
+    cTt, outline = _refine(cTt, model, r[0], edges, K, size)
     if cTt.inverse().translation[0] < 0:  # report the frame with the camera on its +x side
         cTt = cTt @ _rz(np.pi)
-        flip = {(lv, s): (lv, 2 - s) for lv, s in model.keys}
-        model = _Model([flip[k] for k in model.keys], {flip[k]: -v for k, v in model.push.items()})
-        pushes = {flip[k]: (None if v is None else -v) for k, v in pushes.items()}
-    return _report(obs, ids, n_obs, cTt, n, model, pushes, K, (W, H), size, min_visible_px, sil_rms)
+        model = _Model(
+            [_flip(k) for k in model.keys], {_flip(k): -v for k, v in model.push.items()}
+        )
+        pushes = {_flip(k): (None if v is None else -v) for k, v in pushes.items()}
+    fit = _report(obs, ids, n_obs, cTt, n, model, pushes, K, (W, H), size, min_visible_px, sil_rms)
+    return replace(fit, outline_px=outline * scale)
+
+
+def _missing_or_pushed(
+    obs: np.ndarray,
+    n_obs: int,
+    cTt: SE3,
+    model: _Model,
+    r: tuple,
+    K: np.ndarray,
+    wh: tuple[int, int],
+    blk: tuple,
+    min_visible_px: int,
+) -> tuple[_Model, float, tuple]:
+    """Keep, push or remove each block the model mispredicts, whichever agrees best.
+
+    A missing front block shows the block behind it; a pushed one no longer overlaps its slot.
+    Removal must win by ``max(min_visible_px / 4, 15 %)`` of the block's predicted pixels, a
+    push by 20 % and may not take another block's mask. Options differ only around the block,
+    so each is rendered in that window and added to the confusion outside it.
+    """
+    W, H = wh
+    grid = [float(d) for d in np.arange(-0.04, 0.0401, 0.0025) if abs(d) > 1e-9]
+    lab = _render(cTt, model, K, wh, blk)
+    C = _confusion(obs, lab, n_obs, len(model.keys))
+    for k in _candidates(r, model, min_visible_px) + _candidates(r, model, min_visible_px):
+        if k in model.absent:
+            continue
+        jk = model.keys.index(k) + 1
+        vis = float(r[4][jk])
+        ends = [cTt @ slot_pose(k[0], k[1], d, blk) for d in (-0.045, 0.045)]
+        c = box_corners(np.array([e.as_matrix() for e in ends]), np.tile(np.array(blk) / 2, (2, 1)))
+        c = c.reshape(-1, 3)
+        if np.any(c[:, 2] <= 0.01):
+            continue
+        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+        x0, y0 = max(int(u.min()) - 2, 0), max(int(v.min()) - 2, 0)
+        x1, y1 = min(int(u.max()) + 3, W), min(int(v.max()) + 3, H)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        win = (slice(y0, y1), slice(x0, x1))
+        o_win = obs[win]
+        C_out = C - _confusion(o_win, lab[win], n_obs, len(model.keys))
+
+        # the window without block k, once; each option then only adds block k by depth
+        removed = _Model(model.keys, model.push, model.absent | {k})
+        Tw = _camera_T_blocks(cTt, model.keys, model.push, blk)
+        half = np.tile(np.array(blk) / 2, (len(Tw), 1))
+        half[[q in removed.absent for q in model.keys]] = 0.0
+        l_static, d_static = box_window(Tw, half, K, (x0, y0, x1, y1))
+
+        win_box = (x0, y0, x1, y1)
+
+        def local(
+            m: _Model,
+            k: tuple[int, int] = k,
+            jk: int = jk,
+            static: tuple = (l_static, d_static, C_out, o_win, win_box),
+        ) -> tuple[float, tuple, np.ndarray]:
+            ls, ds, c_out, ow, wb = static
+            if k in m.absent:
+                lw = ls
+            else:
+                Tk = _camera_T_blocks(cTt, [k], m.push, blk)
+                _, dk = box_window(Tk, (np.array(blk) / 2)[None], K, wb)
+                lw = np.where(dk < ds, jk, ls).astype(np.int32)
+            rr = _assign(c_out + _confusion(ow, lw, n_obs, len(m.keys)))
+            return 2 * rr[2] - rr[3], rr, lw
+
+        s0, _, _ = local(model)
+        s_rm, r_rm, l_rm = local(removed)
+        options = [
+            (s0, r, model, None),
+            (s_rm - max(0.25 * min_visible_px, 0.15 * vis), r_rm, removed, l_rm),
+        ]
+        others = set(r[0].values()) - {jk}
+        for d in grid:
+            pushed = _Model(model.keys, {**model.push, k: d}, model.absent)
+            s_d, r_d, l_d = local(pushed)
+            if others <= set(r_d[0].values()):  # a push may not take another block's mask
+                options.append((s_d - max(0.25 * min_visible_px, 0.2 * vis), r_d, pushed, l_d))
+        _, r, model, lw = max(options, key=lambda o: o[0])
+        if lw is not None:
+            lab[win] = lw
+            C = _confusion(obs, lab, n_obs, len(model.keys))
+    model = model.compact()
+    lab = _render(cTt, model, K, wh, blk)
+    r = _match(obs, n_obs, lab, len(model.keys))
+    return model, 2 * r[2] - r[3], r
+
+
+def _candidates(r: tuple, model: _Model, min_visible_px: int) -> list[tuple[int, int]]:
+    """Blocks the model mispredicts (unmatched or IoU <= 0.85), the most visible first."""
+    inv = _inv(r[0])
+    c = [
+        (-r[4][j + 1], k)
+        for j, k in enumerate(model.keys)
+        if r[4][j + 1] >= min_visible_px and r[1].get(inv.get(j + 1, -1), 0.0) <= 0.85
+    ]
+    return [k for _, k in sorted(c)]
+
+
+def _flip(k: tuple[int, int]) -> tuple[int, int]:
+    """A slot's name in the tower frame turned by 180 degrees."""
+    return (k[0], 2 - k[1])
 
 
 def _inv(pairs: dict[int, int]) -> dict[int, int]:
@@ -630,8 +837,7 @@ def _pushes(
     None when the pushes fitting within a pixel's worth of that span more than ``tol_m``.
     """
     pairs, _, _, _, am = match
-    _, depth = _hulls(cTt, model.keys, model.push, K, blk)
-    P, J = _edge_terms(edges, pairs, depth)
+    P, J = _edge_terms(edges, pairs, model, blk, cTt.inverse().translation)
     grid = np.arange(-0.04, 0.04 + 1e-9, 0.0005)
     out: dict[tuple[int, int], float | None] = {}
     for j, k in enumerate(model.keys):
@@ -639,11 +845,9 @@ def _pushes(
         if am[j + 1] < min_visible_px or sel.sum() < 8:
             continue
         p = P[sel]
-        cost = np.empty(len(grid))
-        for g, d in enumerate(grid):
-            poly, _ = _hulls(cTt, [k], {k: float(d)}, K, blk)
-            e = _poly_dist(p, np.repeat(poly, len(p), axis=0))
-            cost[g] = np.sum(2 * (np.sqrt(1 + (e / 1.5) ** 2) - 1))
+        polys, _ = _hulls(cTt, [k] * len(grid), {}, K, blk, grid)
+        e = _poly_dist(np.tile(p, (len(grid), 1)), np.repeat(polys, len(p), axis=0))
+        cost = np.sum(2 * (np.sqrt(1 + (e.reshape(len(grid), -1) / 1.5) ** 2) - 1), axis=1)
         good = grid[cost <= cost.min() + 1.0 * np.sqrt(len(p))]
         out[k] = float(np.mean(grid[cost == cost.min()])) if np.ptp(good) <= tol_m else None
     return out
