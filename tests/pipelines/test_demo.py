@@ -24,6 +24,7 @@ def test_demo_writes_combined_report(tmp_path):
         "visual",
         "shop",
         "recognize",
+        "jenga",
     ]
     assert m["map_ate_rmse_m"] < 0.05 and m["map_map_occupied_f1"] >= 0.95
     assert m["localize_position_rmse_m"] < 0.06 and "Laser localization" in html
@@ -35,6 +36,9 @@ def test_demo_writes_combined_report(tmp_path):
     # a small demo set (12 training, 10 test views per level): the full test asserts >= 0.95
     assert m["recognize_logreg_light20_f1_mean"] >= 0.9 and "Product recognition" in html
     assert m["recognize_located_depth_median_m"] < 0.06
+    # one rendered tower through the bundled segmenter (measured: 0.94 deg, 1.6 mm)
+    assert m["jenga_truth_levels_correct"] == 1 and m["jenga_truth_rot_deg_median"] <= 2.0
+    assert "Jenga tower" in html
     assert m["force_balanced_accuracy_logistic"] >= 0.95 and m["force_stream_dropped"] == 0
     assert m["force_free_aborted_fraction"] <= 0.05 and "Force sensing" in html
     assert m["range_pca_gp_rmse_m"] < 1.5 and m["range_map_probability_correlation"] > 0.5

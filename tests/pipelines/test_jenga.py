@@ -28,8 +28,8 @@ def test_simulated_towers_with_the_bundled_segmenter(tmp_path: Path) -> None:
     run = run_jenga(out=tmp_path / "j", n_frames=1)
     m = run.metrics
     print({k: v for k, v in m.items() if k.startswith("truth")})
-    # segmenter masks of dataset seed 900 (never trained on): measured levels right, 0.92 deg,
-    # 1.3 mm, 0.92 of the visible blocks found
+    # segmenter masks of dataset seed 900 (never trained on): measured levels right, 0.94 deg,
+    # 1.6 mm, 0.91 of the visible blocks found
     assert m["frames_fitted"] == 1 and m["truth_levels_correct"] == 1.0
     assert m["truth_rot_deg_median"] <= 2.0 and m["truth_trans_mm_median"] <= 5.0
     assert m["truth_visible_blocks_found"] >= 0.85
@@ -73,7 +73,7 @@ def test_cli_on_a_folder_of_real_tower_photos(tmp_path: Path) -> None:
         assert all(p for p in masks)
     m = json.loads((out / "metrics.json").read_text())
     # the tower's pose from the CAD sizes reprojects onto the blocks' outlines (measured
-    # 2.5 / 2.4 px median at 2048 px; the authors' intrinsics are marked "temp")
+    # 3.1 px median at 2048 px; the authors' intrinsics are marked "temp")
     assert m["outline_px_median"] <= 4.0
     assert (out / "tower.cao").is_file() and m["meta"]["target"] == [6, 1]
     assert (photos / "tower_floor_color.png").is_file()  # inputs untouched

@@ -9,6 +9,7 @@ from robopercept.pipelines._common import PipelineRun, Progress, run_meta, stage
 from robopercept.pipelines.calibration import run_calibration
 from robopercept.pipelines.drone import run_drone
 from robopercept.pipelines.force import run_force
+from robopercept.pipelines.jenga import run_jenga
 from robopercept.pipelines.localization import run_localization
 from robopercept.pipelines.mapping import run_mapping
 from robopercept.pipelines.ranging import run_ranging
@@ -37,6 +38,7 @@ PIPELINES = (
     "visual",
     "shop",
     "recognize",
+    "jenga",
 )
 
 
@@ -158,7 +160,15 @@ def run_demo(
         run_recognition(out=out / "recognize", seed=seed, progress=progress, train=12, test=10),
         lambda k: k.endswith("light20_f1_mean") or k.startswith("located_depth"),
     )
-    meta = run_meta("demo", seed=seed, pipelines=list(PIPELINES))
+    from robopercept.core.extras import available
+
+    if available("onnxruntime"):  # the bundled segmenter needs the [dnn] extra
+        keep(  # the Jenga arm's tower analysis on a rendered tower with truth
+            "jenga",
+            run_jenga(out=out / "jenga", seed=seed, progress=progress, n_frames=1),
+            lambda k: k.startswith("truth_") or k in ("levels_found_first", "slots_present"),
+        )
+    meta = run_meta("demo", seed=seed, pipelines=[p for p in PIPELINES if p in runs])
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}
     path = report.write(out / "report.html", plots=False)  # each stage wrote its own plots/
     files["report"] = path

@@ -41,7 +41,6 @@ from robopercept.core.status import Status
 from robopercept.geometry import SE3, SO3
 from robopercept.pose.boxes import box_corners, box_labels, box_window, undistort_labels
 
-_DEBUG = False
 __all__ = ["BLOCK", "SlotState", "TowerFit", "fit_tower", "slot_pose"]
 
 #: block size (length, width, height), m
