@@ -17,6 +17,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/pose/planar.py \
 	src/robopercept/pose/boxes.py \
 	src/robopercept/pose/tower.py \
+	src/robopercept/pose/servo.py \
 	src/robopercept/pose/jenga.py \
 	src/robopercept/pipelines/jenga.py \
 	src/robopercept/vision/polygon.py \

@@ -533,6 +533,7 @@ def fit_tower(
     min_visible_px: int = 40,
     push_tolerance_m: float = 0.004,
     max_width: int | None = 800,
+    prior: SE3 | None = None,
 ) -> TowerFit:
     """Fit a Jenga tower to an instance image of its blocks.
 
@@ -554,6 +555,9 @@ def fit_tower(
     max_width : int, optional
         Wider images are fitted at this width (labels resized nearest, the camera scaled);
         ``visible_px`` are then at that resolution. None: full resolution.
+    prior : SE3, optional
+        ``camera_T_tower`` from the previous frame (tracking; needs ``levels``): the
+        silhouette search is skipped and the frame is kept as given (no 180-degree flip).
     """
     lab = np.asarray(labels)
     if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
@@ -598,12 +602,19 @@ def fit_tower(
         return r[2] - (r[3] - r[2]), r
 
     # hypotheses: silhouette solutions x level parity x level count, scored by matching
-    sil = _fit_silhouette(fg, valid, K, a, None if levels is None else levels * size[2])
+    if prior is not None:  # tracking: start from the previous pose, frame kept
+        if levels is None:
+            raise InvalidInputError("fit_tower: a prior pose needs levels (the tower's count)")
+        sil = [(float("nan"), prior, levels * size[2])]
+        parities = (0,)
+    else:
+        sil = _fit_silhouette(fg, valid, K, a, None if levels is None else levels * size[2])
+        parities = (0, 1)
     hyps = []
     for rms, T0, h in sil[:4]:
         n0 = max(1, round(h / size[2]))
         counts = [levels] if levels is not None else sorted({max(1, n0 + d) for d in (-1, 0, 1)})
-        for parity in (0, 1):
+        for parity in parities:
             T = T0 @ _rz(parity * np.pi / 2)
             for n in counts:
                 m = _Model([(lv, s) for lv in range(n) for s in range(3)], {})
@@ -658,7 +669,7 @@ def fit_tower(
             pushes[k] = v
     model = _Model(model.keys, {k: v for k, v in pushes.items() if v is not None})
     cTt, outline = _refine(cTt, model, r[0], edges, K, size)
-    if cTt.inverse().translation[0] < 0:  # report the frame with the camera on its +x side
+    if prior is None and cTt.inverse().translation[0] < 0:  # the camera on the +x side
         cTt = cTt @ _rz(np.pi)
         model = _Model(
             [_flip(k) for k in model.keys], {_flip(k): -v for k, v in model.push.items()}
