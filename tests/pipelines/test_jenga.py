@@ -29,10 +29,10 @@ def test_simulated_towers_with_the_bundled_segmenter(tmp_path: Path) -> None:
     m = run.metrics
     print({k: v for k, v in m.items() if k.startswith("truth")})
     # segmenter masks of dataset seed 900 (never trained on): measured levels right, 0.94 deg,
-    # 1.6 mm, 0.91 of the visible blocks found
+    # 1.6 mm, 0.82 of the visible blocks have a mask assigned their true level and slot
     assert m["frames_fitted"] == 1 and m["truth_levels_correct"] == 1.0
     assert m["truth_rot_deg_median"] <= 2.0 and m["truth_trans_mm_median"] <= 5.0
-    assert m["truth_visible_blocks_found"] >= 0.85
+    assert m["truth_slots_correct"] >= 0.75
     out = tmp_path / "j"
     tower = json.loads((out / "tower.json").read_text())
     assert tower["levels"][0]["level"] == 1 and len(tower["levels"]) == tower["levels_found"]

@@ -1298,7 +1298,7 @@ def jenga_cmd(
             "slots_present",
             "slots_missing",
             "truth_levels_correct",
-            "truth_visible_blocks_found",
+            "truth_slots_correct",
             "truth_missing_recall",
             "truth_rot_deg_median",
             "truth_trans_mm_median",

@@ -30,7 +30,8 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.atomic import atomic_write_bytes, atomic_write_json
 from robopercept.core.errors import InvalidInputError, RoboperceptError
 from robopercept.core.status import Status
-from robopercept.geometry import SE3, SO3
+from robopercept.eval.tower import TowerScore, match_masks, score_tower
+from robopercept.geometry import SE3
 from robopercept.io.video import ImageSource, open_source
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pose.tower import TowerFit, fit_tower
@@ -158,60 +159,6 @@ def _real_frames(src: ImageSource, camera: PinholeCamera) -> Iterator[_Sample]:
         yield _Sample(fr, camera)
 
 
-def _truth_scores(fit: TowerFit, s: Any) -> dict[str, float]:
-    """Pose error and slot scores of one fit against a rendered tower's truth."""
-    from robopercept.pose.boxes import box_labels
-    from robopercept.pose.tower import BLOCK, slot_pose
-
-    cTw = s.world_T_camera.inverse()
-    errs = []
-    for flip in (0, 1):  # the bare tower's 180-degree symmetry
-        T = fit.camera_T_tower @ SE3(SO3.exp([0.0, 0.0, np.pi * flip]), np.zeros(3))
-        e = T.inverse() @ cTw
-        errs.append((float(np.linalg.norm(e.rotation.log())), flip, e))
-    rot, flip, e = min(errs, key=lambda c: c[0])
-
-    def key(level: int, slot: int) -> tuple[int, int]:
-        return (level, 2 - slot if flip else slot)
-
-    n = max(b.level for b in s.blocks) + 1
-    present = {(b.level, b.slot) for b in s.blocks}
-    got = {(x.level, x.slot): x for x in fit.slots}
-    vis = [k for k in range(len(s.blocks)) if np.count_nonzero(s.instance == k + 1) >= 40]
-    ok = 0
-    for k in vis:
-        x = got.get(key(s.blocks[k].level, s.blocks[k].slot))
-        ok += int(x is not None and x.state == "present")
-    T = [(cTw @ b.world_T_block).as_matrix() for b in s.blocks]
-    missing = found = 0
-    for k in {(lv, sl) for lv in range(n) for sl in range(3)} - present:
-        lab, _ = box_labels(
-            np.array([*T, (cTw @ slot_pose(*k)).as_matrix()]),
-            np.tile(np.array(BLOCK) / 2, (len(T) + 1, 1)),
-            s.camera.K,
-            s.camera.size,
-        )
-        if np.count_nonzero(lab == len(T) + 1) >= 40:  # would be seen: findable
-            missing += 1
-            x = got.get(key(*k))
-            found += int(x is not None and x.state == "missing")
-    push_err = []
-    for b in s.blocks:
-        x = got.get(key(b.level, b.slot))
-        if b.push != 0 and x is not None and x.push_m is not None:
-            push_err.append(abs(b.push - (-x.push_m if flip else x.push_m)))
-    return {
-        "rot_deg": float(np.rad2deg(rot)),
-        "trans_mm": float(1000 * np.linalg.norm(e.translation)),
-        "levels_ok": int(fit.levels == n),
-        "visible_blocks": len(vis),
-        "visible_found": ok,
-        "missing_findable": missing,
-        "missing_found": found,
-        "push_err_mm": [1000 * v for v in push_err],
-    }
-
-
 def _annotated(
     image: np.ndarray, fit: TowerFit | None, labels: np.ndarray, camera: PinholeCamera
 ) -> bytes:
@@ -332,7 +279,7 @@ def run_jenga(
             f"target: expected LEVEL,SLOT with LEVEL >= 1 (from the bottom) and SLOT 0-2, got {target}"
         )
     frames: list[JengaFrame] = []
-    scores: list[dict[str, float]] = []
+    scores: list[TowerScore] = []
     pngs: list[tuple[str, bytes]] = []
     for n, smp in enumerate(samples, 1):
         fr = smp.frame
@@ -351,7 +298,7 @@ def run_jenga(
             jf.record = tower_record(fit, fr.image, labels, fr.frame_id)
             atomic_write_json(out / "towers" / f"{Path(fr.frame_id).stem}.json", jf.record)
             if smp.truth is not None:
-                scores.append(_truth_scores(fit, smp.truth))
+                scores.append(score_tower(fit, smp.truth, match_masks(labels, smp.truth.instance)))
         png = _annotated(fr.image, fit, labels, smp.camera)
         atomic_write_bytes(out / "frames" / f"{Path(fr.frame_id).stem}.png", png)
         if len(pngs) < 4:
@@ -439,7 +386,7 @@ def _write_trajectory(out: Path, fitted: list[JengaFrame]) -> Path:
 
 
 def _metrics(
-    frames: list[JengaFrame], scores: list[dict[str, float]], src: ImageSource | None
+    frames: list[JengaFrame], scores: list[TowerScore], src: ImageSource | None
 ) -> dict[str, float]:
     fitted = [f for f in frames if f.fit is not None]
     m: dict[str, float] = {
@@ -458,18 +405,20 @@ def _metrics(
         for st in ("present", "missing", "unknown"):
             m[f"slots_{st}"] = states.count(st)
     if scores:
-        m["truth_rot_deg_median"] = float(np.median([s["rot_deg"] for s in scores]))
-        m["truth_trans_mm_median"] = float(np.median([s["trans_mm"] for s in scores]))
-        m["truth_levels_correct"] = sum(s["levels_ok"] for s in scores) / len(scores)
-        vis = sum(s["visible_blocks"] for s in scores)
-        m["truth_visible_blocks_found"] = sum(s["visible_found"] for s in scores) / max(vis, 1)
-        miss = sum(s["missing_findable"] for s in scores)
+        m["truth_rot_deg_median"] = float(np.median([s.rot_deg for s in scores]))
+        m["truth_trans_mm_median"] = float(np.median([s.trans_mm for s in scores]))
+        m["truth_levels_correct"] = sum(s.levels_ok for s in scores) / len(scores)
+        vis = sum(s.visible for s in scores)
+        m["truth_slots_correct"] = sum(s.assigned for s in scores) / max(vis, 1)
+        miss = sum(s.missing_findable for s in scores)
         m["truth_missing_recall"] = (
-            sum(s["missing_found"] for s in scores) / miss if miss else float("nan")
+            sum(s.missing_found for s in scores) / miss if miss else float("nan")
         )
-        pe = [v for s in scores for v in s["push_err_mm"]]
+        m["truth_missing_false"] = sum(s.missing_false for s in scores)
+        pe = [1000 * abs(t - v) for s in scores for t, v in s.pushes if v is not None]
         m["truth_push_err_mm_median"] = float(np.median(pe)) if pe else float("nan")
         m["truth_pushes_measured"] = len(pe)
+        m["truth_pushes"] = sum(len(s.pushes) for s in scores)
     return m
 
 
