@@ -36,8 +36,14 @@ def new_figure(
 
 def save_figure(fig: Any, path: str | os.PathLike[str] | None = None) -> bytes:
     """Render ``fig`` to PNG bytes and, if ``path`` is given, write them atomically."""
+    import warnings
+
     buf = io.BytesIO()
-    fig.savefig(buf, format="png")
+    with warnings.catch_warnings():
+        # matplotlib warns when placing a legend at loc="best" took over a second: a timing
+        # remark (it fires on a loaded machine), not a problem with the figure
+        warnings.filterwarnings("ignore", message='Creating legend with loc="best"')
+        fig.savefig(buf, format="png")
     data = buf.getvalue()
     if path is not None:
         atomic_write_bytes(Path(path), data)
