@@ -140,18 +140,6 @@ def _camera_T_blocks(cTt: SE3, keys: list, push: dict, blk: tuple) -> np.ndarray
 # --- silhouette -------------------------------------------------------------------------------
 
 
-def _segment_dist(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance of points ``(N, 2)`` to the boundary of polygon ``(K, 2)``."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    ab = b - a
-    L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    ap = p[:, None, :] - a[None]
-    s = np.clip(np.sum(ap * ab[None], axis=2) / L2[None], 0.0, 1.0)
-    d = ap - s[..., None] * ab[None]
-    return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
-
-
 def _box_hull(x: np.ndarray, K: np.ndarray, a: float) -> np.ndarray | None:
     import cv2
 
@@ -247,7 +235,7 @@ def _fit_silhouette(
         hull = _box_hull(x, K, a)
         if hull is None:
             return np.full(len(pts) + n_back, 1e3)
-        fwd = _segment_dist(pts, hull)
+        fwd = _poly_dist(pts, hull[None])  # one polygon for every point
         q = _perimeter_samples(hull, n_back)
         qx = q[:, 0].astype(np.float32)[None]
         qy = q[:, 1].astype(np.float32)[None]
@@ -443,7 +431,7 @@ def _hulls(
 
 
 def _poly_dist(p: np.ndarray, polys: np.ndarray) -> np.ndarray:
-    """Distance of each point ``(N, 2)`` to the boundary of its own polygon ``(N, K, 2)``."""
+    """Distance of each point ``(N, 2)`` to the boundary of its polygon ``(N or 1, K, 2)``."""
     a = polys
     ab = np.roll(polys, -1, axis=1) - a
     L2 = np.maximum(np.sum(ab * ab, axis=2), 1e-12)
