@@ -18,7 +18,14 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
 from robopercept.io.cao import CaoModel, cuboid_model
 
-__all__ = ["Neighbourhood", "face_names", "neighbourhood", "target_model"]
+__all__ = [
+    "Neighbourhood",
+    "context_model",
+    "face_names",
+    "neighbourhood",
+    "section_model",
+    "target_model",
+]
 
 Key = tuple[int, int]
 
@@ -71,6 +78,63 @@ def target_model(
     for k in nb.blocks():
         m = cuboid_model(size, name=f"L{k[0]}S{k[1]}").transformed(t_T_w @ world_T_block[k])
         out = out.merged(m)
+    return out
+
+
+def section_model(
+    world_T_block: Mapping[Key, SE3],
+    target: Key,
+    levels: int = 3,
+    size: tuple[float, float, float] = (0.075, 0.025, 0.015),
+) -> CaoModel:
+    """Every present block within ``levels`` levels of the target, in the target's frame.
+
+    The model the tracker follows by default: the neighbourhood alone spans 75 x 45 mm of the
+    tower's face, whose pose is poorly defined at 0.3-0.45 m (1-2 mm / 1-2 deg from single
+    frames at the truth pose); seven levels cut that to 0.3 mm / 0.3 deg (docs/accuracy.md).
+    """
+    lv = target[0]
+    return _blocks_model(
+        world_T_block, target, [k for k in world_T_block if abs(k[0] - lv) <= levels], size
+    )
+
+
+def context_model(
+    world_T_block: Mapping[Key, SE3],
+    target: Key,
+    levels: int = 2,
+    inner_levels: int | None = None,
+    size: tuple[float, float, float] = (0.075, 0.025, 0.015),
+) -> CaoModel:
+    """The blocks around a tracked model, in the target's frame.
+
+    Every present block within ``levels`` levels of the target that is not in the tracked
+    model (the target's neighbourhood, or with ``inner_levels`` the blocks within that many
+    levels): they hide parts of the model (the next level covers the top of the block above
+    the target), so a tracker takes them as occluders.
+    """
+    lv = target[0]
+    if inner_levels is None:
+        inner = set(neighbourhood(world_T_block, target).blocks())
+    else:
+        inner = {k for k in world_T_block if abs(k[0] - lv) <= inner_levels}
+    keys = [k for k in world_T_block if k not in inner and abs(k[0] - lv) <= levels]
+    return _blocks_model(world_T_block, target, keys, size)
+
+
+def _blocks_model(
+    world_T_block: Mapping[Key, SE3],
+    target: Key,
+    keys: list[Key],
+    size: tuple[float, float, float],
+) -> CaoModel:
+    """The blocks ``keys`` (target first when listed, then sorted) in the target's frame."""
+    t_T_w = world_T_block[target].inverse()
+    out = CaoModel()
+    for k in sorted(keys, key=lambda k: (k != target, k)):
+        out = out.merged(
+            cuboid_model(size, name=f"L{k[0]}S{k[1]}").transformed(t_T_w @ world_T_block[k])
+        )
     return out
 
 

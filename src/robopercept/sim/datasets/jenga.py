@@ -28,11 +28,14 @@ from robopercept.sim.render import Material, Scene, render
 
 __all__ = [
     "BLOCK",
+    "add_backdrop",
+    "add_seams",
     "JengaBlock",
     "JengaSample",
     "look_at",
     "random_tower",
     "render_jenga",
+    "tower_scene",
 ]
 
 #: block size (length, width, height) in m
@@ -154,6 +157,73 @@ def random_tower(rng: np.random.Generator, levels: tuple[int, int] = (8, 18)) ->
     return blocks
 
 
+def tower_scene(blocks: list[JengaBlock], rng: np.random.Generator) -> Scene:
+    """A scene of the ``blocks`` (instance ``k + 1`` for block ``k``) on a random table."""
+    sc = Scene()
+    for k, b in enumerate(blocks):
+        tex = "plain" if b.painted else "wood"
+        m = sc.material(Material(b.color, tex, float(rng.uniform(0.3, 0.8))))
+        inst = sc.instance(f"block:{k}")
+        assert inst == k + 1
+        sc.add_cuboid(b.world_T_block, BLOCK, m, inst, bottom=False)
+    # table (a large quad just below z = 0)
+    table = sc.material(
+        Material(
+            tuple(float(c) for c in rng.uniform(40, 230, 3)),
+            str(rng.choice(["wood", "plain", "concrete", "carpet", "tiles"])),
+            float(rng.uniform(0.1, 0.6)),
+        )
+    )
+    e = 1.5
+    sc.add_quad(
+        np.array([[-e, -e, -0.0005], [e, -e, -0.0005], [e, e, -0.0005], [-e, e, -0.0005]]),
+        np.array([[0, 0], [2 * e, 0], [2 * e, 2 * e], [0, 2 * e]]),
+        table,
+        0,
+    )
+    return sc
+
+
+def add_backdrop(sc: Scene, rng: np.random.Generator, eye: np.ndarray, target: np.ndarray) -> None:
+    """Add a random wall 0.6-1.5 m behind ``target`` as seen from ``eye``, facing the camera."""
+    back = sc.material(
+        Material(
+            tuple(float(c) for c in rng.uniform(30, 240, 3)),
+            str(rng.choice(_BACK_TEXTURES)),
+            float(rng.uniform(0.1, 0.8)),
+        )
+    )
+    d = (target - eye)[:2]
+    d /= np.linalg.norm(d)
+    c0 = np.r_[target[:2] + d * rng.uniform(0.6, 1.5), 0.0]
+    side = np.r_[-d[1], d[0], 0.0] * 2.0
+    sc.add_quad(
+        np.array([c0 - side, c0 + side, c0 + side + [0, 0, 2.0], c0 - side + [0, 0, 2.0]]),
+        np.array([[0, 0], [4.0, 0], [4.0, 2.0], [0, 2.0]]),
+        back,
+        0,
+    )
+
+
+def add_seams(img: np.ndarray, instance: np.ndarray, factor: float) -> None:
+    """Darken (in place, by ``factor``) the pixels where two blocks touch in ``instance``.
+
+    Real blocks have chamfered edges and gaps that show as dark lines; the flat-shaded render
+    has none.
+    """
+    ins = instance
+    seam = np.zeros(ins.shape, bool)
+    for a, b in ((ins[1:], ins[:-1]), (ins[:, 1:], ins[:, :-1])):
+        d = (a != b) & (a > 0) & (b > 0)
+        if a.shape[0] != ins.shape[0]:
+            seam[1:] |= d
+            seam[:-1] |= d
+        else:
+            seam[:, 1:] |= d
+            seam[:, :-1] |= d
+    img[seam] *= factor
+
+
 def _background(
     rng: np.random.Generator, size: tuple[int, int], photos: list[Path]
 ) -> np.ndarray | None:
@@ -188,52 +258,14 @@ def render_jenga(
     blocks = random_tower(rng)
     top = max(b.level for b in blocks) + 1
     height = top * BLOCK[2]
-    sc = Scene()
-    for k, b in enumerate(blocks):
-        tex = "plain" if b.painted else "wood"
-        m = sc.material(Material(b.color, tex, float(rng.uniform(0.3, 0.8))))
-        inst = sc.instance(f"block:{k}")
-        assert inst == k + 1
-        sc.add_cuboid(b.world_T_block, BLOCK, m, inst, bottom=False)
-    # table (a large quad just below z = 0) and a backdrop behind the tower
-    table = sc.material(
-        Material(
-            tuple(float(c) for c in rng.uniform(40, 230, 3)),
-            str(rng.choice(["wood", "plain", "concrete", "carpet", "tiles"])),
-            float(rng.uniform(0.1, 0.6)),
-        )
-    )
-    e = 1.5
-    sc.add_quad(
-        np.array([[-e, -e, -0.0005], [e, -e, -0.0005], [e, e, -0.0005], [-e, e, -0.0005]]),
-        np.array([[0, 0], [2 * e, 0], [2 * e, 2 * e], [0, 2 * e]]),
-        table,
-        0,
-    )
+    sc = tower_scene(blocks, rng)
     az = float(rng.uniform(0, 2 * np.pi))
     el = np.deg2rad(float(rng.uniform(0, 40)))
     dist = float(rng.uniform(0.35, 0.75))
     target = np.array([rng.normal(0, 0.01), rng.normal(0, 0.01), rng.uniform(0.2, 0.8) * height])
     eye = target + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     eye[2] = max(eye[2], 0.02)
-    # backdrop: a wall 0.6-1.5 m behind the tower, facing the camera
-    back = sc.material(
-        Material(
-            tuple(float(c) for c in rng.uniform(30, 240, 3)),
-            str(rng.choice(_BACK_TEXTURES)),
-            float(rng.uniform(0.1, 0.8)),
-        )
-    )
-    d = (target - eye)[:2]
-    d /= np.linalg.norm(d)
-    c0 = np.r_[target[:2] + d * rng.uniform(0.6, 1.5), 0.0]
-    side = np.r_[-d[1], d[0], 0.0] * 2.0
-    sc.add_quad(
-        np.array([c0 - side, c0 + side, c0 + side + [0, 0, 2.0], c0 - side + [0, 0, 2.0]]),
-        np.array([[0, 0], [4.0, 0], [4.0, 2.0], [0, 2.0]]),
-        back,
-        0,
-    )
+    add_backdrop(sc, rng, eye, target)
     w, h = size
     # one of six lenses: the lens warp tables are cached per camera, and computing them is a
     # third of a render
@@ -249,18 +281,6 @@ def render_jenga(
     if photo is not None and rng.random() < 0.5:
         far = (res.instance == 0) & (res.depth > dist + 0.1)  # the backdrop, not the table
         img[far] = photo[far]
-    # the seams between touching blocks: real blocks have chamfered edges and gaps that show
-    # as dark lines; the flat-shaded render has none, so darken pixels next to another block
-    ins = res.instance
-    seam = np.zeros(ins.shape, bool)
-    for a, b in ((ins[1:], ins[:-1]), (ins[:, 1:], ins[:, :-1])):
-        d = (a != b) & (a > 0) & (b > 0)
-        if a.shape[0] != ins.shape[0]:
-            seam[1:] |= d
-            seam[:-1] |= d
-        else:
-            seam[:, 1:] |= d
-            seam[:, :-1] |= d
-    img[seam] *= float(rng.uniform(0.45, 0.8))
+    add_seams(img, res.instance, float(rng.uniform(0.45, 0.8)))
     image = sensor_effects(img, rng)
     return JengaSample(image, res.depth, res.instance, blocks, cam, pose)
