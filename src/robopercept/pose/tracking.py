@@ -26,7 +26,7 @@ Images with lens distortion are undistorted to the ideal pinhole of the same ``K
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -45,30 +45,32 @@ class TrackerConfig:
 
     edge_step_px: float = 5.0
     edge_range_px: int = 10
-    edge_threshold: float = 6.0  # grey levels per pixel across the edge
+    edge_threshold: float = 4.0  # grey levels per pixel across the edge (after a sigma 0.8 blur)
     edge_margin_px: float = 3.0
+    max_samples: int = 800
     klt_points: int = 150
     klt_min_distance: int = 7
     klt_window: int = 15
     klt_fb_px: float = 1.0
     klt_weight: float = 1.0
-    iterations: int = 10
+    iterations: int = 6
     min_quality: float = 0.35
     min_edges: int = 20
     orb_features: int = 800
-    orb_ratio: float = 0.8
-    reinit_min_inliers: int = 12
+    orb_fast_threshold: int = 7  # FAST's default 20 finds ~20 corners on plain painted blocks
+    orb_ratio: float = 0.85
+    reinit_min_inliers: int = 8
     keyframes: int = 8
-    keyframe_angle_deg: float = 12.0
-    keyframe_scale: float = 1.35
+    keyframe_angle_deg: float = 8.0
+    keyframe_scale: float = 1.2
 
 
 @dataclass(frozen=True)
 class TrackResult:
     """One frame's estimate.
 
-    ``camera_T_object``; ``status`` ``ok`` (tracked) or ``failed`` (lost: the pose is the last
-    good one); ``quality`` in [0, 1]; ``edges``/``points``: moving-edge samples and KLT points
+    ``camera_T_object``; ``status`` ``ok`` (tracked), ``failed`` (lost: the pose is the last
+    good one) or ``questionable`` (an initial pose whose refinement failed); ``quality`` in [0, 1]; ``edges``/``points``: moving-edge samples and KLT points
     kept by the fit; ``rms_px``: their weighted residual RMS; ``cov (6, 6)``: covariance of the
     left perturbation (m, rad); ``reinitialised``: the pose came from ORB re-detection.
     """
@@ -85,7 +87,7 @@ class TrackResult:
     @property
     def lost(self) -> bool:
         """True when the target was not tracked in this frame."""
-        return self.status != Status.OK
+        return not self.status.usable
 
 
 @dataclass
@@ -187,7 +189,9 @@ class ModelTracker:
         self._kpts = np.zeros((0, 2), np.float32)
         self._kX = np.zeros((0, 3))
         self._kf = _Keyframes()
-        self._orb = cv2.ORB_create(nfeatures=self.config.orb_features)
+        self._orb = cv2.ORB_create(
+            nfeatures=self.config.orb_features, fastThreshold=self.config.orb_fast_threshold
+        )
         self._last = np.eye(4)
 
     # -------------------------------------------------------------------------------- public
@@ -197,7 +201,11 @@ class ModelTracker:
         return None if self._pose is None else SE3.from_matrix(self._pose, orthonormalize=True)
 
     def init(self, image: np.ndarray, camera_T_object: SE3, learn: bool = True) -> TrackResult:
-        """Start tracking at a known pose (refined on ``image``); learn ORB keypoints there."""
+        """Start tracking at a known pose, refined on ``image``; learn ORB keypoints there.
+
+        When the refinement fails the quality test, tracking still starts from the given pose
+        (the caller vouches for it) and the result is ``questionable``.
+        """
         gray = self._gray(image)
         self._pose = camera_T_object.as_matrix().copy()
         self._polarity[:] = 0
@@ -205,7 +213,12 @@ class ModelTracker:
         self._kX = np.zeros((0, 3))
         self._prev = None
         res = self._step(gray, use_klt=False, init=True)
-        if learn and not res.lost:
+        if res.lost:
+            self._lost = False
+            self._reseed(gray, self._pose, None, np.zeros(0))
+            self._prev = gray
+            res = replace(res, status=Status.QUESTIONABLE)
+        if learn:
             self._learn(gray, self._pose)
         return res
 
@@ -309,7 +322,7 @@ class ModelTracker:
     def _samples(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Visible edge samples at pose ``T``: 3-D points ``(S, 3)`` and their edge ids."""
         cfg = self.config
-        front, c = self._front(T)
+        front, _ = self._front(T)
         ef = self._eface
         vis = (front[ef[:, 0]] & (ef[:, 0] >= 0)) | (
             (ef[:, 1] >= 0) & front[np.maximum(ef[:, 1], 0)]
@@ -324,9 +337,10 @@ class ModelTracker:
         if len(ids) == 0:
             return np.zeros((0, 3)), np.zeros(0, int)
         A, B = self._ea[ids], self._eb[ids]
-        ua, _ = self._project(T, A)
-        ub, _ = self._project(T, B)
+        ua, Ac = self._project(T, A)
+        ub, Bc = self._project(T, B)
         L = np.linalg.norm(ub - ua, axis=1)
+        L[(Ac[:, 2] < 1e-3) | (Bc[:, 2] < 1e-3)] = 0  # edges reaching behind the camera
         n = np.floor((L - 2 * cfg.edge_margin_px) / cfg.edge_step_px).astype(int) + 1
         n = np.where(2 * cfg.edge_margin_px + 1 < L, np.maximum(n, 1), 0)
         eid = np.repeat(np.arange(len(ids)), n)
@@ -337,13 +351,19 @@ class ModelTracker:
         # image-space fractions along the edge, mapped to 3-D by the perspective division
         span = np.maximum(L - 2 * cfg.edge_margin_px, 0)
         s = (cfg.edge_margin_px + (j + 0.5) * span[eid] / n[eid]) / np.maximum(L[eid], 1e-9)
-        Ac = A @ T[:3, :3].T + T[:3, 3]
-        Bc = B @ T[:3, :3].T + T[:3, 3]
         za, zb = Ac[eid, 2], Bc[eid, 2]
         t = s * za / (s * za + (1 - s) * zb)
         X = A[eid] + t[:, None] * (B[eid] - A[eid])
-        # hidden samples: some other visible face is in front of them
         us, Xc = self._project(T, X)
+        # samples whose search would leave the image are dropped; beyond max_samples, an even
+        # subset is kept (the cost is linear in them, the accuracy saturates)
+        W, H = self.camera.size
+        m = cfg.edge_range_px + 2
+        keep = np.flatnonzero(np.all((us > m) & (us < np.array([W, H]) - m), axis=1))
+        if len(keep) > cfg.max_samples:
+            keep = keep[np.linspace(0, len(keep) - 1, cfg.max_samples).round().astype(int)]
+        X, us, Xc, eid = X[keep], us[keep], Xc[keep], eid[keep]
+        # hidden samples: some other visible face is in front of them
         zf, _ = self._surface(T, us, skip=self._eface[ids[eid]])
         seen = zf > Xc[:, 2] - 5e-4
         return X[seen], ids[eid][seen]
@@ -471,7 +491,7 @@ class ModelTracker:
         wk = np.zeros(0) if klt is None else np.ones(len(klt[0]))
         H = np.eye(6) * 1e-9
         rms = float("nan")
-        for it in range(iterations):
+        for _ in range(iterations):
             rows, res, wts = [], [], []
             if me is not None and len(me[0]):
                 X, nrm, m = me
@@ -506,7 +526,7 @@ class ModelTracker:
             except np.linalg.LinAlgError:
                 break
             T = SE3.exp(delta).as_matrix() @ T
-            if np.linalg.norm(delta[:3]) < 2e-6 and np.linalg.norm(delta[3:]) < 2e-5:
+            if np.linalg.norm(delta[:3]) < 1e-5 and np.linalg.norm(delta[3:]) < 5e-5:
                 break
         return T, wm, wk, H, rms
 
@@ -538,7 +558,7 @@ class ModelTracker:
 
         cfg = self.config
         R = cfg.edge_range_px
-        ranges = (2 * R, R, max(4, R // 2)) if init else (R, max(4, R // 2))
+        ranges = (R, R, max(4, R // 2)) if init else (R, max(4, R // 2))
         assert self._pose is not None
         T0 = self._pose
         klt = None
@@ -558,7 +578,7 @@ class ModelTracker:
             ok = (st.ravel() == 1) & (st2.ravel() == 1) & (fb < cfg.klt_fb_px)
             if ok.sum() >= 6:
                 klt = (self._kX[ok], p1[ok].astype(np.float64))
-                T0, _, _, _, _ = self._solve(T0, None, klt, 5)
+                T0, _, _, _, _ = self._solve(T0, None, klt, 4)
         grads = self._gradients(gray)
         T = T0
         samples = self._samples(T)

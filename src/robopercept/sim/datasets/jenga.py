@@ -28,10 +28,10 @@ from robopercept.sim.render import Material, Scene, render
 
 __all__ = [
     "BLOCK",
-    "add_backdrop",
-    "add_seams",
     "JengaBlock",
     "JengaSample",
+    "add_backdrop",
+    "add_seams",
     "look_at",
     "random_tower",
     "render_jenga",

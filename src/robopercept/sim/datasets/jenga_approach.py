@@ -110,14 +110,37 @@ class ApproachSequence:
 
     def image(self, k: int, backend: str = "numpy") -> np.ndarray:
         """Frame ``k`` as a BGR ``(H, W, 3)`` uint8 image."""
-        import cv2
-
         if not 0 <= k < len(self):
             raise InvalidInputError(f"frame {k}: the sequence has {len(self)} frames")
-        rng = np.random.default_rng([self.seed, k, 0x41505052])
+        return self.render_at(
+            self.world_T_camera[k],
+            key=k,
+            gain=float(self._gain[k]),
+            blur=float(self._blur[k]),
+            occluded=bool(self.occluded[k]),
+            backend=backend,
+        )
+
+    def render_at(
+        self,
+        world_T_camera: SE3,
+        key: int = 0,
+        gain: float = 1.0,
+        blur: float = 0.0,
+        occluded: bool = False,
+        backend: str = "numpy",
+    ) -> np.ndarray:
+        """The scene from any camera pose (a closed loop's camera), BGR uint8.
+
+        ``key`` seeds the sensor noise; ``gain`` scales the light; ``blur`` is a Gaussian
+        sigma in px (none below 0.3); ``occluded`` puts the plate in front of the target.
+        """
+        import cv2
+
+        rng = np.random.default_rng([self.seed, int(key), 0x41505052])
         sc = self._scene
-        pose = self.world_T_camera[k]
-        if self.occluded[k]:
+        pose = world_T_camera
+        if occluded:
             sc = copy.copy(sc)
             for name in ("vertices", "faces", "uv", "face_material", "face_instance"):
                 setattr(sc, name, list(getattr(sc, name)))
@@ -125,15 +148,14 @@ class ApproachSequence:
             d = 0.4 * float(np.linalg.norm(self.world_T_target.translation - pose.translation))
             h = 0.035
             c = np.array([[-h, -h, d], [h, -h, d], [h, h, d], [-h, h, d]])
-            sc.add_quad(
-                pose.act(c), np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.07, self._plate, 0
-            )
+            uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.07
+            sc.add_quad(pose.act(c), uv, self._plate, 0)
         res = render(sc, self.camera, pose, supersample=1, backend=backend)
         img = res.image.astype(np.float32)
         add_seams(img, res.instance, self._seam)
-        img *= float(self._gain[k])
-        if self._blur[k] > 0.3:
-            img = cv2.GaussianBlur(img, (0, 0), float(self._blur[k]))
+        img *= gain
+        if blur > 0.3:
+            img = cv2.GaussianBlur(img, (0, 0), blur)
         img += rng.normal(0, self._noise, img.shape).astype(np.float32)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
