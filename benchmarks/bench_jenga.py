@@ -4,7 +4,10 @@ The model's instance image (``pose.boxes.box_labels``, exact ray-box z-buffer) i
 against the simulator's rasteriser rendering the same blocks (``sim.render.render``, numpy
 backend, no supersampling: the nearest peer that gives an occlusion-correct instance image).
 The tower fit is timed per stage on the truth masks of rendered towers. The model-based
-tracker (and ``cv2.rapid`` as its peer) is not built yet.
+tracker (``pose.tracking.ModelTracker``) runs on rendered approach sequences from the same
+perturbed start as its peer ``cv2.rapid.Rapid`` (OpenCV contrib's RAPID: silhouette search
+lines on the same blocks as a triangle mesh, 3 iterations a frame); both are scored by
+``eval.tracking`` against the truth. The renders are made first and not timed.
 """
 
 from __future__ import annotations
@@ -68,5 +71,71 @@ def main() -> None:
         )
 
 
+def _mesh(model):
+    """The model's faces as triangles (fans), for ``cv2.rapid``."""
+    pts = model.points.astype(np.float32)
+    tris = []
+    for f in model.point_faces:
+        idx = list(f.indices)
+        tris += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
+    return pts, np.array(tris, np.int32)
+
+
+def rapid_track(seq, images, T0):
+    """``cv2.rapid`` over the sequence from ``T0``: per-frame poses and seconds."""
+    import cv2
+
+    from robopercept.geometry import SE3
+
+    pts, tris = _mesh(seq.model())
+    trk = cv2.rapid.Rapid_create(pts, tris)
+    cam = seq.camera
+    maps = None
+    if cam.has_distortion:
+        maps = cv2.initUndistortRectifyMap(cam.K, cam.dist, None, cam.K, cam.size, cv2.CV_16SC2)
+    rvec, tvec = (v.reshape(3, 1).astype(np.float64) for v in T0.as_rt())
+    poses, secs = [], []
+    for img in images:
+        g = img if maps is None else cv2.remap(img, maps[0], maps[1], cv2.INTER_LINEAR)
+        t = time.perf_counter()
+        try:
+            for _ in range(3):
+                _, rvec, tvec = trk.compute(g, 40, 20, cam.K, rvec, tvec)
+        except cv2.error:
+            pass  # keeps the last pose (RAPID's OLS/GOS variants abort outright)
+        secs.append(time.perf_counter() - t)
+        poses.append(SE3.from_rt(rvec.ravel(), tvec.ravel()))
+    return poses, np.array(secs)
+
+
+def tracking(n: int = 5, frames: int = 30) -> None:
+    from robopercept.eval.tracking import score_tracking
+    from robopercept.sim.datasets.jenga_approach import approach_sequence
+    from robopercept.sim.jenga_loop import perturb, track_approach
+
+    print(f"\ntracking {n} rendered approach sequences x {frames} frames (640x480)")
+    print(f"{'tracker':<34}{'ms/frame':>10}{'p90 ms':>9}{'mm':>8}{'deg':>8}{'lost':>6}")
+    rows = {"ModelTracker (ours)": [], "cv2.rapid (peer)": []}
+    for s in range(n):
+        seq = approach_sequence(100 + s, frames=frames)
+        images = [seq.image(k) for k in range(len(seq))]
+        ours = track_approach(seq, seed=s, images=images)
+        rows["ModelTracker (ours)"].append((ours.score, ours.seconds[1:]))
+        T0 = perturb(seq.camera_T_target(0), np.random.default_rng(s), 0.002, 1.0)
+        poses, secs = rapid_track(seq, images, T0)
+        truth = [seq.camera_T_target(k) for k in range(len(seq))]
+        rows["cv2.rapid (peer)"].append((score_tracking(poses, truth), secs[1:]))
+    for name, runs in rows.items():
+        sec = np.concatenate([r[1] for r in runs]) * 1e3
+        em = np.concatenate([r[0].err_m for r in runs]) * 1e3
+        er = np.rad2deg(np.concatenate([r[0].err_rad for r in runs]))
+        lost = sum(r[0].lost_frames for r in runs)
+        print(
+            f"{name:<34}{np.median(sec):>10.1f}{np.percentile(sec, 90):>9.1f}"
+            f"{np.nanmedian(em):>8.2f}{np.nanmedian(er):>8.2f}{lost:>6}"
+        )
+
+
 if __name__ == "__main__":
     main()
+    tracking()

@@ -312,6 +312,8 @@ class ModelTracker:
             z = d_c / np.einsum("mj,mj->m", n_c, ray)
         ok = np.isfinite(z) & (z > 0)
         i, j, z = i[ok], j[ok], z[ok]
+        if len(i) == 0:
+            return zbest, fbest
         order = np.lexsort((z, i))  # per pixel, nearest first
         i, j, z = i[order], j[order], z[order]
         first = np.r_[True, i[1:] != i[:-1]]
@@ -446,8 +448,10 @@ class ModelTracker:
         rows = np.arange(total)
         found = (score[rows, j] > 0) & (mag[rows, j] >= cfg.edge_threshold)
         off = self._subpixel(resp, j, R)
-        # a seam or chamfer between two faces is a thin line: a gradient of the opposite sign
-        # just beside the strongest one; the edge is the line's centre, between the two
+        # a seam or chamfer between two faces is a thin dark line: a gradient of the opposite
+        # sign just beside the strongest one (falling then rising along the normal); the edge
+        # is the line's centre. A thin bright strip (a face seen at a grazing angle) has its
+        # own two model edges and is left alone.
         sgn = np.sign(resp[rows, j])
         best = mag[rows, j]
         mid = off.copy()
@@ -457,7 +461,8 @@ class ModelTracker:
             okd = (jd >= 1) & (jd <= 2 * R - 1)
             jd = np.clip(jd, 1, 2 * R - 1)
             v = resp[rows, jd]
-            ext = lm[rows, jd] & (np.sign(v) == -sgn) & (np.abs(v) >= 0.5 * best) & okd
+            dark = (sgn < 0) if d > 0 else (sgn > 0)  # falling before rising
+            ext = lm[rows, jd] & (np.sign(v) == -sgn) & (np.abs(v) >= 0.5 * best) & okd & dark
             better = ext & (abs(d) < gap)
             if better.any():
                 o = self._subpixel(resp, jd, R)
