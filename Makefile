@@ -15,6 +15,10 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/core/threads.py \
 	src/robopercept/io/cao.py \
 	src/robopercept/pose/planar.py \
+	src/robopercept/pose/tracking.py \
+	src/robopercept/eval/tracking.py \
+	src/robopercept/sim/jenga_loop.py \
+	src/robopercept/sim/datasets/jenga_approach.py \
 	src/robopercept/pose/boxes.py \
 	src/robopercept/pose/tower.py \
 	src/robopercept/pose/servo.py \

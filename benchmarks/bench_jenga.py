@@ -125,6 +125,16 @@ def tracking(n: int = 5, frames: int = 30) -> None:
         poses, secs = rapid_track(seq, images, T0)
         truth = [seq.camera_T_target(k) for k in range(len(seq))]
         rows["cv2.rapid (peer)"].append((score_tracking(poses, truth), secs[1:]))
+    # re-initialisation: ORB matching on the keyframes learnt so far, PnP RANSAC, one edge step
+    seq = approach_sequence(100, frames=frames)
+    from robopercept.sim.jenga_loop import _tracker
+
+    trk = _tracker(seq, 3, None)
+    trk.init(seq.image(0), seq.camera_T_target(0))
+    for k in range(1, 16):
+        trk.track(seq.image(k))
+    img = seq.image(20)
+    reinit = ms(lambda: trk.reinitialise(img), repeat=5)
     for name, runs in rows.items():
         sec = np.concatenate([r[1] for r in runs]) * 1e3
         em = np.concatenate([r[0].err_m for r in runs]) * 1e3
@@ -134,6 +144,7 @@ def tracking(n: int = 5, frames: int = 30) -> None:
             f"{name:<34}{np.median(sec):>10.1f}{np.percentile(sec, 90):>9.1f}"
             f"{np.nanmedian(em):>8.2f}{np.nanmedian(er):>8.2f}{lost:>6}"
         )
+    print(f"{'re-initialisation (ORB + PnP RANSAC + edges)':<44}{reinit:>10.1f} ms")
 
 
 if __name__ == "__main__":

@@ -536,7 +536,7 @@ class ModelTracker:
         return T, wm, wk, H, rms
 
     def _jac(self, Xc: np.ndarray) -> np.ndarray:
-        """d uv / d xi ``(N, 2, 6)`` for the left perturbation of camera-frame points."""
+        """Jacobian ``d uv / d xi (N, 2, 6)`` for the left perturbation of camera-frame points."""
         z = np.maximum(Xc[:, 2], 1e-9)
         x, y = Xc[:, 0] / z, Xc[:, 1] / z
         iz = 1.0 / z
