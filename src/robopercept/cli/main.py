@@ -1248,10 +1248,10 @@ def _target(value: str | None) -> tuple[int, int] | None:
 )
 @click.option(
     "--frames",
-    default=3,
-    show_default=True,
+    default=None,
     type=Number(int, 1, 10_000),
-    help="Rendered towers of the default source.",
+    help="Rendered towers of the default source (default 3), or with --track the frames of "
+    "the rendered approach (default 40).",
 )
 @click.option(
     "--levels",
@@ -1259,14 +1259,21 @@ def _target(value: str | None) -> tuple[int, int] | None:
     type=Number(int, 1, 100),
     help="The tower's number of levels, when known.",
 )
+@click.option(
+    "--track",
+    is_flag=True,
+    help="Fit the tower on the first frame, then track the target block through the rest "
+    "(default source: a rendered approach to the pre-push pose, with truth).",
+)
 @run_options("out/jenga")
 def jenga_cmd(
     source: str | None,
     camera_file: Path | None,
     target: str | None,
     detector: str,
-    frames: int,
+    frames: int | None,
     levels: int | None,
+    track: bool,
     out: Path,
     seed: int,
     quiet: bool,
@@ -1274,10 +1281,42 @@ def jenga_cmd(
     """A Jenga tower's pose, levels and slots, with missing and pushed blocks, in SOURCE (a
     photo, a folder of photos or a video; default: rendered towers with ground truth). Writes
     tower.json, towers/, tower.cao, trajectory.tum, frames/, metrics.json and report.html.
+    With --track: the target block tracked through SOURCE (tracking.csv, trajectory.tum).
     """
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.jenga import run_jenga
 
+    if track:
+        from robopercept.pipelines.jenga_track import run_jenga_track
+
+        with progress_bar(quiet) as update:
+            trun = run_jenga_track(
+                source,
+                out=out,
+                seed=seed,
+                progress=update,
+                camera=None if camera_file is None else _load_camera(camera_file),
+                target=_target(target),
+                detector=detector,
+                n_frames=40 if frames is None else frames,
+                levels=levels,
+            )
+        _echo_metrics(
+            trun.metrics,
+            (
+                "frames",
+                "lost_frames",
+                "reinitialisations",
+                "track_ms_median",
+                "truth_median_mm",
+                "truth_median_deg",
+            ),
+            quiet,
+        )
+        _echo_done(out, trun.report_path, quiet)
+        return
+    if frames is None:
+        frames = 3
     with progress_bar(quiet) as update:
         run = run_jenga(
             source,

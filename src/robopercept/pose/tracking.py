@@ -178,11 +178,6 @@ class ModelTracker:
         K = camera.K
         self._f = np.array([K[0, 0], K[1, 1]])
         self._c = np.array([K[0, 2], K[1, 2]])
-        self._maps = None
-        if camera.has_distortion:
-            self._maps = cv2.initUndistortRectifyMap(
-                K, camera.dist, None, K, camera.size, cv2.CV_16SC2
-            )
         self._pose: np.ndarray | None = None
         self._lost = True
         self._prev: np.ndarray | None = None
@@ -222,6 +217,19 @@ class ModelTracker:
             self._learn(gray, self._pose)
         return res
 
+    def visible_edges(self, camera_T_object: SE3) -> np.ndarray:
+        """Image segments ``(E, 2, 2)`` px of the model edges visible at a pose (for drawing).
+
+        An edge is drawn whole when any of its samples is visible (ideal pinhole pixels; the
+        tracker works on undistorted images).
+        """
+        T = camera_T_object.as_matrix()
+        _, eid = self._samples(T)
+        ids = np.unique(eid)
+        ua, _ = self._project(T, self._ea[ids])
+        ub, _ = self._project(T, self._eb[ids])
+        return np.stack([ua, ub], axis=1)
+
     def learn(self, image: np.ndarray, camera_T_object: SE3) -> int:
         """Add the ORB keypoints seen on the model's visible faces at a known pose; their count."""
         return self._learn(self._gray(image), camera_T_object.as_matrix())
@@ -257,9 +265,7 @@ class ModelTracker:
                 f"the camera {self.camera.size[0]}x{self.camera.size[1]}"
             )
         g = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
-        if self._maps is not None:
-            g = cv2.remap(g, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
-        return g
+        return self.camera.undistort_image(g) if self.camera.has_distortion else g
 
     def _project(self, T: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Xc = X @ T[:3, :3].T + T[:3, 3]

@@ -159,6 +159,15 @@ class ApproachSequence:
         img += rng.normal(0, self._noise, img.shape).astype(np.float32)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
+    def labels(self, k: int, backend: str = "numpy") -> np.ndarray:
+        """Frame ``k``'s instance image ``(H, W)`` int32: block ``i`` of ``blocks`` is ``i + 1``."""
+        if not 0 <= k < len(self):
+            raise InvalidInputError(f"frame {k}: the sequence has {len(self)} frames")
+        res = render(
+            self._scene, self.camera, self.world_T_camera[k], supersample=1, backend=backend
+        )
+        return res.instance
+
     def images(self, backend: str = "numpy") -> Iterator[np.ndarray]:
         """Every frame in order."""
         for k in range(len(self)):
