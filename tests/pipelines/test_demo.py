@@ -25,6 +25,7 @@ def test_demo_writes_combined_report(tmp_path):
         "shop",
         "recognize",
         "jenga",
+        "jenga-track",
     ]
     assert m["map_ate_rmse_m"] < 0.05 and m["map_map_occupied_f1"] >= 0.95
     assert m["localize_position_rmse_m"] < 0.06 and "Laser localization" in html
@@ -39,6 +40,9 @@ def test_demo_writes_combined_report(tmp_path):
     # one rendered tower through the bundled segmenter (measured: 0.94 deg, 1.6 mm)
     assert m["jenga_truth_levels_correct"] == 1 and m["jenga_truth_rot_deg_median"] <= 2.0
     assert "Jenga tower" in html
+    # the approach of seed 0 tracked from the first frame's fit (measured: 0.57 mm / 0.33 deg)
+    assert m["jenga-track_lost_frames"] == 0 and m["jenga-track_truth_median_mm"] <= 2.0
+    assert m["jenga-track_truth_median_deg"] <= 2.0 and "Tracking the target block" in html
     assert m["force_balanced_accuracy_logistic"] >= 0.95 and m["force_stream_dropped"] == 0
     assert m["force_free_aborted_fraction"] <= 0.05 and "Force sensing" in html
     assert m["range_pca_gp_rmse_m"] < 1.5 and m["range_map_probability_correlation"] > 0.5

@@ -39,6 +39,7 @@ PIPELINES = (
     "shop",
     "recognize",
     "jenga",
+    "jenga-track",
 )
 
 
@@ -168,6 +169,13 @@ def run_demo(
             run_jenga(out=out / "jenga", seed=seed, progress=progress, n_frames=1),
             lambda k: k.startswith("truth_") or k in ("levels_found_first", "slots_present"),
         )
+    from robopercept.pipelines.jenga_track import run_jenga_track
+
+    keep(  # the eye-in-hand approach: the target block tracked to the pre-push pose
+        "jenga-track",
+        run_jenga_track(out=out / "jenga-track", seed=seed, progress=progress, n_frames=24),
+        lambda k: k.startswith("truth_") or k in ("lost_frames", "track_ms_median"),
+    )
     meta = run_meta("demo", seed=seed, pipelines=[p for p in PIPELINES if p in runs])
     files = {"metrics": write_metrics(out / "metrics.json", metrics, meta)}
     path = report.write(out / "report.html", plots=False)  # each stage wrote its own plots/
