@@ -32,9 +32,9 @@ STARTS = [
         s,
         marks=pytest.mark.xfail(
             strict=True,
-            reason="a far (0.45 m) view from 30 deg above at a grazing tower side: the initial "
-            "edge fit converges 17 mm / 3 deg off from a 1 mm / 0.5 deg start (from the truth "
-            "it holds 0.3 mm / 0.7 deg), and the servo follows it to 11 mm / 2.5 deg",
+            reason="a far (0.45 m) start 30 deg above a grazing tower side: the first edge fit "
+            "is 2-5 mm / 3-5 deg off even from the exact truth, the tracker then holds a "
+            "solution 17 mm off and the servo follows it to 11 mm / 2.5 deg",
         ),
     )
     if s == 304

@@ -15,7 +15,8 @@ The permissive counterpart of ViSP's ``vpMbEdgeKltTracker`` for ``.cao`` face mo
   frame) over both residuals with Tukey weights (scale from the MAD); a KLT-only solve first
   predicts the pose the edges are searched from;
 - **quality**: the fraction of edge samples that found an edge the fit kept (Tukey weight >=
-  0.5); below ``min_quality`` (or fewer than ``min_edges`` kept) the target is **lost**;
+  0.5); below ``min_quality`` (or fewer than ``min_edges`` kept) the target is **lost** (a
+  single frame between half the threshold and the threshold is only ``questionable``);
 - **re-initialisation**: ORB keypoints learnt on the visible faces at known poses (the first
   frame and keyframes added as the view changes), matched by Hamming distance with the ratio
   test, ``solvePnPRansac``, then one tracking step that must pass the quality test. Tried on
@@ -70,7 +71,8 @@ class TrackResult:
     """One frame's estimate.
 
     ``camera_T_object``; ``status`` ``ok`` (tracked), ``failed`` (lost: the pose is the last
-    good one) or ``questionable`` (an initial pose whose refinement failed); ``quality`` in [0, 1]; ``edges``/``points``: moving-edge samples and KLT points
+    good one) or ``questionable`` (tracked on one frame of borderline quality, or an initial pose
+    whose refinement failed); ``quality`` in [0, 1]; ``edges``/``points``: moving-edge samples and KLT points
     kept by the fit; ``rms_px``: their weighted residual RMS; ``cov (6, 6)``: covariance of the
     left perturbation (m, rad); ``reinitialised``: the pose came from ORB re-detection.
     """
@@ -180,6 +182,7 @@ class ModelTracker:
         self._c = np.array([K[0, 2], K[1, 2]])
         self._pose: np.ndarray | None = None
         self._lost = True
+        self._weak = False
         self._prev: np.ndarray | None = None
         self._kpts = np.zeros((0, 2), np.float32)
         self._kX = np.zeros((0, 3))
@@ -598,12 +601,14 @@ class ModelTracker:
             T, wm, wk, H, rms = self._solve(T, (Xs, nrm, m), klt, cfg.iterations)
         kept = wm >= 0.5
         quality = float(kept.sum() / total) if total else 0.0
-        ok = (
-            np.all(np.isfinite(T))
-            and quality >= cfg.min_quality
-            and int(kept.sum()) >= cfg.min_edges
-            and T[2, 3] > 0
-        )
+        sound = bool(np.all(np.isfinite(T)) and int(kept.sum()) >= cfg.min_edges and T[2, 3] > 0)
+        # one frame of borderline quality (at least half the threshold) after a good one is
+        # reported questionable and kept: the loss needs two such frames in a row, or one
+        # clearly bad one (an occluder drops the quality to ~0 at once)
+        weak = sound and not init and cfg.min_quality / 2 <= quality < cfg.min_quality
+        weak = weak and not self._weak
+        self._weak = weak
+        ok = sound and (quality >= cfg.min_quality or weak)
         try:
             cov = np.linalg.inv(H) * (rms * rms if np.isfinite(rms) else 1.0)
         except np.linalg.LinAlgError:
@@ -623,7 +628,7 @@ class ModelTracker:
         self._prev = gray
         return TrackResult(
             SE3.from_matrix(T, orthonormalize=True),
-            Status.OK,
+            Status.QUESTIONABLE if weak else Status.OK,
             quality,
             int(kept.sum()),
             int((wk >= 0.5).sum()),
