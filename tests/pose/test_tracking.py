@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests.conftest import need_dataset
 
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
@@ -95,3 +96,41 @@ def test_tracking_20_approach_sequences(seeds: range) -> None:
     assert np.median(em) * 1000 <= 2.0
     assert np.rad2deg(np.median(er)) <= 1.0
     assert np.percentile(em, 95) * 1000 < 5.0
+
+
+def test_edge_refinement_on_the_real_tower_photos() -> None:
+    """Real data: the tower fit's pose (colour masks) refined on the photos' own block edges."""
+    import cv2
+
+    from robopercept.detect.factory import make_detector
+    from robopercept.pipelines.jenga import labels_from_masks
+    from robopercept.pose.jenga import context_model, section_model
+    from robopercept.pose.tower import fit_tower
+    from robopercept.types.frame import Frame
+
+    real = need_dataset("jenga_real")
+    K = [[968.813, 0.0, 1023.83], [0.0, 968.635, 775.975], [0.0, 0.0, 1.0]]
+    cam = PinholeCamera(K, np.zeros(5), (2048, 1536))
+    det = make_detector("colour-blocks", what="segmenter")
+    for name in ("tower_floor_color.png", "tower_table_color.png"):
+        img = cv2.imread(str(real / name))
+        fit = fit_tower(
+            labels_from_masks(det(Frame(img, 0.0, name)), img.shape[:2]), cam, levels=12
+        )
+        blocks = {(s.level, s.slot): s.tower_T_block for s in fit.slots if s.state != "missing"}
+        key = (5, 1)
+        trk = ModelTracker(
+            section_model(blocks, key, 3), cam, occluders=context_model(blocks, key, 5, 3)
+        )
+        start = fit.camera_T_tower @ blocks[key]
+        before, _ = trk.edge_residuals(img, start)
+        res = trk.init(img, start)
+        after, n1 = trk.edge_residuals(img, res.camera_T_object)
+        # measured: median 1.18 -> 0.80 px (floor photo), 2.13 -> 1.45 px (table), quality 0.83-0.84
+        assert res.status == "ok" and res.quality >= 0.75, name
+        assert np.median(after) <= 0.8 * np.median(before), (
+            name,
+            np.median(before),
+            np.median(after),
+        )
+        assert np.median(after) <= 1.6 and len(after) >= 0.8 * n1, name

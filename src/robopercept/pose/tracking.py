@@ -233,6 +233,19 @@ class ModelTracker:
         ub, _ = self._project(T, self._eb[ids])
         return np.stack([ua, ub], axis=1)
 
+    def edge_residuals(self, image: np.ndarray, camera_T_object: SE3) -> tuple[np.ndarray, int]:
+        """Distances (px) from the model's visible edges at a pose to the image's edges.
+
+        A pose check without fitting: each visible edge sample searches ``edge_range_px``
+        along its normal; returns the found samples' absolute distances ``(F,)`` and the
+        number of samples searched (the rest found no edge).
+        """
+        T = camera_T_object.as_matrix()
+        grads = self._gradients(self._gray(image))
+        X, nrm, m, _, _, total = self._search(grads, T, self.config.edge_range_px, self._samples(T))
+        u, _ = self._project(T, X)
+        return np.abs(np.einsum("ij,ij->i", nrm, m - u)), total
+
     def learn(self, image: np.ndarray, camera_T_object: SE3) -> int:
         """Add the ORB keypoints seen on the model's visible faces at a known pose; their count."""
         return self._learn(self._gray(image), camera_T_object.as_matrix())
