@@ -43,13 +43,14 @@ def test_rendered_approach_tracked_against_truth(tmp_path: Path) -> None:
 
 
 def test_a_users_folder_of_frames_through_the_cli(tmp_path: Path) -> None:
-    """A folder of frames (and a stray text file) with a camera.yaml, as a user passes them."""
+    """A folder of frames (a stray text file, a corrupt PNG) and a camera.yaml, as a user has."""
     seq = approach_sequence(5, frames=8)
     frames = tmp_path / "frames"
     frames.mkdir()
     for k in range(len(seq)):
         cv2.imwrite(str(frames / f"f{k:03d}.png"), seq.image(k))
     (frames / "notes.txt").write_text("not a frame")
+    (frames / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")  # a truncated copy
     seq.camera.save(tmp_path / "camera.yaml")
     before = sorted(p.name for p in frames.iterdir())
     out = tmp_path / "out"
@@ -66,6 +67,8 @@ def test_a_users_folder_of_frames_through_the_cli(tmp_path: Path) -> None:
     assert sorted(p.name for p in frames.iterdir()) == before  # inputs untouched
     assert len(read_tum(out / "trajectory.tum")) >= 7
     assert (out / "tracking.csv").read_text().count("\n") == 9
+    bad = json.loads((out / "metrics.json").read_text())["meta"]["bad_frames"]
+    assert [b["name"] for b in bad] == ["broken.png"]  # skipped and named, the rest tracked
 
 
 def test_bad_inputs(tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
 from robopercept.io.cao import CaoFace, CaoModel, cuboid_model
-from robopercept.pose.tracking import ModelTracker
+from robopercept.pose.tracking import ModelTracker, TrackerConfig
 from robopercept.sim.datasets.jenga import look_at
 from robopercept.sim.datasets.jenga_approach import approach_sequence
 from robopercept.sim.jenga_loop import track_approach
@@ -55,6 +55,12 @@ def test_visible_edges_of_a_box_and_an_occluder() -> None:
 def test_bad_inputs() -> None:
     with pytest.raises(InvalidInputError, match="no faces"):
         ModelTracker(CaoModel(), CAM)
+    with pytest.raises(InvalidInputError, match="PinholeCamera"):
+        ModelTracker(cuboid_model((0.1, 0.1, 0.1)), "camera.yaml")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="edge_range_px"):
+        TrackerConfig(edge_range_px=0)
+    with pytest.raises(InvalidInputError, match="orb_ratio"):
+        TrackerConfig(orb_ratio=1.5)
     trk = ModelTracker(cuboid_model((0.075, 0.025, 0.015)), CAM)
     img = np.zeros((480, 640, 3), np.uint8)
     with pytest.raises(InvalidInputError, match="init"):

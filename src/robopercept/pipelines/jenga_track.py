@@ -162,12 +162,16 @@ def run_jenga_track(
     tracker = None
     fit = None
     key: Key | None = None
+    skipped: list[tuple[str, str]] = []
     for n, fr in enumerate(frames, 1):
-        if tuple(cam.size) != fr.size:
-            raise InvalidInputError(
-                f"{fr.frame_id}: {fr.size[0]}x{fr.size[1]} px, the camera is "
-                f"{cam.size[0]}x{cam.size[1]}"
+        if tuple(cam.size) != fr.size:  # skipped and listed, as robopercept jenga does
+            skipped.append(
+                (
+                    fr.frame_id,
+                    f"{fr.size[0]}x{fr.size[1]} px, the camera is {cam.size[0]}x{cam.size[1]}",
+                )
             )
+            continue
         if tracker is None:
             if seq is not None:
                 labels = seq.labels(0)
@@ -208,7 +212,11 @@ def run_jenga_track(
         if progress:
             progress("frames", n, total)
     if tracker is None or fit is None or key is None:
-        raise InvalidInputError(f"{source_name}: no readable frame")
+        bad = skipped + (src.bad if src is not None else [])
+        raise InvalidInputError(
+            f"{source_name}: no readable frame"
+            + (f" ({len(bad)} skipped, first: {bad[0][0]}: {bad[0][1]})" if bad else "")
+        )
     t_T_key = _blocks(fit)[key]
     truth = None
     if seq is not None:
@@ -221,6 +229,9 @@ def run_jenga_track(
         detector="rendered instance image" if seq is not None else detector,
         target=[key[0] + 1, key[1]],
         levels=fit.levels,
+        bad_frames=[
+            {"name": n, "reason": r} for n, r in skipped + (src.bad if src is not None else [])
+        ],
     )
     files["metrics"] = write_metrics(out / "metrics.json", metrics, meta)
     report = _report(metrics, results, truth, source_name, out)

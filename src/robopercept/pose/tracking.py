@@ -65,6 +65,20 @@ class TrackerConfig:
     keyframe_angle_deg: float = 8.0
     keyframe_scale: float = 1.2
 
+    def __post_init__(self) -> None:
+        positive = {
+            k: v
+            for k, v in vars(self).items()
+            if k not in ("orb_ratio", "klt_weight", "min_quality") and not v > 0
+        }
+        if positive:
+            raise InvalidInputError(f"TrackerConfig: expected > 0, got {positive}")
+        if not 0 < self.orb_ratio <= 1 or not 0 <= self.min_quality < 1 or self.klt_weight < 0:
+            raise InvalidInputError(
+                "TrackerConfig: expected 0 < orb_ratio <= 1, 0 <= min_quality < 1, "
+                f"klt_weight >= 0; got {self.orb_ratio}, {self.min_quality}, {self.klt_weight}"
+            )
+
 
 @dataclass(frozen=True)
 class TrackResult:
@@ -133,6 +147,10 @@ class ModelTracker:
     ) -> None:
         import cv2
 
+        if not isinstance(camera, PinholeCamera):
+            raise InvalidInputError(
+                f"ModelTracker: expected a PinholeCamera, got {type(camera).__name__}"
+            )
         self.config = config or TrackerConfig()
         self.camera = camera
         polys = [np.asarray(p, float) for p in model.polygons()]
