@@ -76,7 +76,11 @@ def test_bad_inputs(tmp_path: Path) -> None:
         run_jenga_track(out=tmp_path / "a", target=(0, 1), n_frames=4)
     with pytest.raises(InvalidInputError, match="n_frames"):
         run_jenga_track(out=tmp_path / "b", n_frames=1)
+    frames = tmp_path / "frames"
+    frames.mkdir()
     with pytest.raises(InvalidInputError, match="camera"):
-        run_jenga_track(tmp_path, out=tmp_path / "c")
+        run_jenga_track(frames, out=tmp_path / "c")
+    with pytest.raises(InvalidInputError, match="inside the input folder"):  # never into the input
+        run_jenga_track(frames, out=frames / "out", camera=approach_sequence(0, 2).camera)
     with pytest.raises(InvalidInputError, match="no block found there"):
         run_jenga_track(out=tmp_path / "d", target=(40, 1), n_frames=2)

@@ -30,7 +30,7 @@ from robopercept.core.errors import InvalidInputError, RoboperceptError
 from robopercept.core.status import Status
 from robopercept.eval.tracking import score_tracking
 from robopercept.geometry import SE3, SO3
-from robopercept.pipelines._common import PipelineRun, Progress, run_meta, write_metrics
+from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pipelines.jenga import labels_from_masks, tower_record
 from robopercept.pose.jenga import context_model, section_model
 from robopercept.pose.tower import TowerFit, fit_tower
@@ -87,6 +87,7 @@ def _draw(image: np.ndarray, tracker: ModelTracker, res: TrackResult) -> bytes:
     return cv2.imencode(".png", vis)[1].tobytes()
 
 
+@staged("camera")
 def run_jenga_track(
     source: str | Path | None = None,
     *,
