@@ -1285,40 +1285,30 @@ def jenga_cmd(
     """
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.jenga import run_jenga
+    from robopercept.pipelines.jenga_track import run_jenga_track
 
-    if track:
-        from robopercept.pipelines.jenga_track import run_jenga_track
-
-        with progress_bar(quiet) as update:
-            trun = run_jenga_track(
-                source,
-                out=out,
-                seed=seed,
-                progress=update,
-                camera=None if camera_file is None else _load_camera(camera_file),
-                target=_target(target),
-                detector=detector,
-                n_frames=40 if frames is None else frames,
-                levels=levels,
-            )
-        _echo_metrics(
-            trun.metrics,
-            (
-                "frames",
-                "lost_frames",
-                "reinitialisations",
-                "track_ms_median",
-                "truth_median_mm",
-                "truth_median_deg",
-            ),
-            quiet,
-        )
-        _echo_done(out, trun.report_path, quiet)
-        return
-    if frames is None:
-        frames = 3
+    still = (
+        "frames_fitted",
+        "levels_found_first",
+        "slots_present",
+        "slots_missing",
+        "truth_levels_correct",
+        "truth_slots_correct",
+        "truth_missing_recall",
+        "truth_rot_deg_median",
+        "truth_trans_mm_median",
+    )
+    tracked = (
+        "frames",
+        "lost_frames",
+        "reinitialisations",
+        "track_ms_median",
+        "truth_median_mm",
+        "truth_median_deg",
+    )
+    run_fn, n_default, keys = (run_jenga_track, 40, tracked) if track else (run_jenga, 3, still)
     with progress_bar(quiet) as update:
-        run = run_jenga(
+        run = run_fn(
             source,
             out=out,
             seed=seed,
@@ -1326,22 +1316,12 @@ def jenga_cmd(
             camera=None if camera_file is None else _load_camera(camera_file),
             target=_target(target),
             detector=detector,
-            n_frames=frames,
+            n_frames=n_default if frames is None else frames,
             levels=levels,
         )
     _echo_metrics(
         run.metrics,
-        (
-            "frames_fitted",
-            "levels_found_first",
-            "slots_present",
-            "slots_missing",
-            "truth_levels_correct",
-            "truth_slots_correct",
-            "truth_missing_recall",
-            "truth_rot_deg_median",
-            "truth_trans_mm_median",
-        ),
+        keys,
         quiet,
     )
     _echo_done(out, run.report_path, quiet)
