@@ -51,6 +51,8 @@ def test_a_users_folder_of_frames_through_the_cli(tmp_path: Path) -> None:
         cv2.imwrite(str(frames / f"f{k:03d}.png"), seq.image(k))
     (frames / "notes.txt").write_text("not a frame")
     (frames / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")  # a truncated copy
+    # the video starts before the tower is in view: a blank first frame
+    cv2.imwrite(str(frames / "a000.png"), np.full((480, 640, 3), 90, np.uint8))
     seq.camera.save(tmp_path / "camera.yaml")
     before = sorted(p.name for p in frames.iterdir())
     out = tmp_path / "out"
@@ -68,7 +70,9 @@ def test_a_users_folder_of_frames_through_the_cli(tmp_path: Path) -> None:
     assert len(read_tum(out / "trajectory.tum")) >= 7
     assert (out / "tracking.csv").read_text().count("\n") == 9
     bad = json.loads((out / "metrics.json").read_text())["meta"]["bad_frames"]
-    assert [b["name"] for b in bad] == ["broken.png"]  # skipped and named, the rest tracked
+    # skipped and named, the rest tracked
+    assert sorted(b["name"] for b in bad) == ["a000.png", "broken.png"]
+    assert "tower fit failed" in next(b["reason"] for b in bad if b["name"] == "a000.png")
 
 
 def test_bad_inputs(tmp_path: Path) -> None:

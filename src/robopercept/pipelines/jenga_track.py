@@ -1,6 +1,7 @@
 """Tracking a Jenga block through a video: ``robopercept jenga --track [VIDEO|DIR]``.
 
-The tower is fitted on the first frame (:func:`robopercept.pose.tower.fit_tower` on the
+The tower is fitted on the first frame where the fit succeeds (up to 10 are tried; the
+frames before are listed as skipped) (:func:`robopercept.pose.tower.fit_tower` on the
 segmenter's masks), the target block and every block within three levels of it become the
 tracked ``.cao`` model (the next two levels hide parts of it), and
 :class:`robopercept.pose.tracking.ModelTracker` follows it through the remaining frames,
@@ -41,6 +42,7 @@ from robopercept.viz import Report, new_figure, save_figure
 __all__ = ["JengaTrack", "run_jenga_track"]
 
 Key = tuple[int, int]
+_MAX_INIT_TRIES = 10  # frames tried for the first tower fit before giving up
 _FLIP = SE3(SO3.exp([0.0, 0.0, np.pi]), np.zeros(3))  # a block's 180-degree twin
 
 
@@ -164,6 +166,7 @@ def run_jenga_track(
     fit = None
     key: Key | None = None
     skipped: list[tuple[str, str]] = []
+    tries = 0
     for n, fr in enumerate(frames, 1):
         if tuple(cam.size) != fr.size:  # skipped and listed, as robopercept jenga does
             skipped.append(
@@ -184,7 +187,14 @@ def run_jenga_track(
             try:
                 fit = fit_tower(labels, cam, levels=levels)
             except RoboperceptError as e:
-                raise InvalidInputError(f"{fr.frame_id}: the tower fit failed ({e})") from e
+                # a video may start before the tower is in view: try the next frames
+                skipped.append((fr.frame_id, f"tower fit failed ({e})"))
+                tries += 1
+                if tries >= _MAX_INIT_TRIES or seq is not None:
+                    raise InvalidInputError(
+                        f"{fr.frame_id}: the tower fit failed on {tries} frame(s), last: {e}"
+                    ) from e
+                continue
             atomic_write_json(out / "tower.json", tower_record(fit, fr.image, labels, fr.frame_id))
             blocks = _blocks(fit)
             if seq is not None and key0 is None:
