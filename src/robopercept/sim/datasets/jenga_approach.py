@@ -37,6 +37,7 @@ from robopercept.sim.datasets.jenga import (
     random_tower,
     tower_scene,
 )
+from robopercept.sim.datasets.scenes import _lens
 from robopercept.sim.render import Material, Scene, render
 
 __all__ = ["ApproachSequence", "approach_sequence"]
@@ -229,12 +230,7 @@ def approach_sequence(
     start = face + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     add_backdrop(sc, rng, start, face)
     plate = sc.material(Material(tuple(float(c) for c in rng.uniform(30, 200, 3)), "plain", 0.5))
-    w, h = size
-    f = float(rng.choice([500.0, 560.0, 620.0])) * w / 640
-    k1 = float(rng.choice([-0.08, 0.0]))
-    cam = PinholeCamera(
-        [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]], [k1, 0, 0, 0, 0], (w, h)
-    )
+    cam = _lens(rng, size, (500.0, 560.0, 620.0))
     # eased straight line from the start to the goal; the looked-at point moves from a point
     # 2-4 cm off the face to the face; roll and wobble fade out at the goal
     look0 = face + rng.normal(0, 0.015, 3)
