@@ -7,7 +7,7 @@ OUT    ?= out/demo
 export ROBOPERCEPT_DATA ?= $(abspath ../shared/data)
 export MPLBACKEND := Agg
 
-.PHONY: demo test lint bench venv clean fuzz
+.PHONY: demo test lint bench venv clean fuzz docs
 
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
@@ -126,7 +126,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	# torch first, pinned: the CPU build on this disk (a bare range would fetch a multi-GB CUDA build)
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev,render,fast,distributed,ble,h5,eval,ros,train]'
+	$(PY) -m pip install --quiet -e '.[dev,docs,render,fast,distributed,ble,h5,eval,ros,train]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 
@@ -135,9 +135,20 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/robopercept demo --out $(OUT)
 
+# the docs site (build/site): docs/, the docstrings, and the figures of a demo run that is redone
+# whenever the source changed (docs/_hooks/pages.py; tests/test_docs.py builds it in make test)
+DOCS_DEMO := build/docs-demo
+$(DOCS_DEMO)/metrics.json: $(STAMP) $(shell find src -name '*.py')
+	rm -rf $(DOCS_DEMO)
+	$(VENV)/bin/robopercept demo --out $(DOCS_DEMO) --quiet
+
+docs: $(DOCS_DEMO)/metrics.json
+	NO_MKDOCS_2_WARNING=1 ROBOPERCEPT_DOCS_DEMO=$(DOCS_DEMO) $(VENV)/bin/mkdocs build --strict
+	@echo "docs: build/site/index.html"
+
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks fuzz examples
-	$(VENV)/bin/ruff format --check src tests benchmarks fuzz examples
+	$(VENV)/bin/ruff check src tests benchmarks fuzz examples docs
+	$(VENV)/bin/ruff format --check src tests benchmarks fuzz examples docs
 	$(VENV)/bin/ruff check --select D --ignore D401,D105,D107 --config 'lint.pydocstyle.convention="numpy"' $(NUMPYDOC)
 	$(VENV)/bin/lint-imports --no-cache
 
@@ -160,4 +171,4 @@ bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) out build .pytest_cache .ruff_cache .hypothesis

@@ -1,4 +1,5 @@
-"""Shared fixtures: the real-data root from $ROBOPERCEPT_DATA (default ../shared/data)."""
+"""Shared fixtures: the real-data root from $ROBOPERCEPT_DATA (default ../shared/data), and one
+demo run shared by the demo's test and the docs-site build (both in xdist group "demo")."""
 
 from __future__ import annotations
 
@@ -25,3 +26,11 @@ def need_dataset(name: str) -> Path:
     if not p.is_dir():
         pytest.skip(f"dataset {name!r} not found under {data_root()} (set ROBOPERCEPT_DATA)")
     return p
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """``robopercept demo`` at seed 0, run once per test worker that needs it (~150 s)."""
+    from robopercept.pipelines.demo import run_demo
+
+    return run_demo(out=tmp_path_factory.mktemp("demo") / "demo", seed=0)

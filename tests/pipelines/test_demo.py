@@ -1,14 +1,17 @@
 import json
 
+import pytest
+
 from robopercept.pipelines.calibration import run_calibration
-from robopercept.pipelines.demo import run_demo
 
 
-def test_demo_writes_combined_report(tmp_path):
-    run = run_demo(out=tmp_path / "demo", seed=0)
+@pytest.mark.xdist_group("demo")  # shares its demo run with tests/test_docs.py
+def test_demo_writes_combined_report(demo_run):
+    run = demo_run
+    root = run.report_path.parent
     html = run.report_path.read_text()
     assert "Camera calibration" in html and "data:image/png;base64," in html
-    m = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    m = json.loads((root / "metrics.json").read_text())
     assert m["calibration_rms_px"] < 0.35
     assert m["calibration_fx_err_pct"] < 0.3 and m["calibration_cx_err_px"] < 2
     assert m["meta"]["pipelines"] == [
@@ -52,9 +55,9 @@ def test_demo_writes_combined_report(tmp_path):
     assert "Simulated dataset: office" in html
     assert m["slam_ate_rmse_m"] < 0.1 and m["slam_landmark_rmse_m"] < 0.1
     assert "SLAM: fastslam2" in html
-    assert (tmp_path / "demo" / "calibration" / "camera.yaml").exists()
+    assert (root / "calibration" / "camera.yaml").exists()
     assert set(run.result) == set(m["meta"]["pipelines"])
-    _assert_strict_json(tmp_path / "demo")
+    _assert_strict_json(root)
 
 
 def _reject(token: str) -> None:

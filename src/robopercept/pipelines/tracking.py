@@ -144,6 +144,9 @@ def run_tracking(
 ) -> PipelineRun[MotTable]:
     """Track objects and write ``tracks.txt``, ``landmarks.csv``, ``frames/``, metrics, report.
 
+    ``run.result`` holds the tracks (MOTChallenge table); frames in ``tracks.txt`` are the
+    source's frame indices, and ``frame_ids.txt`` maps them to file names.
+
     Parameters
     ----------
     source : path, camera index or ImageSource, optional
@@ -166,9 +169,6 @@ def run_tracking(
         Write an annotated frame every N frames (0: none).
     topic : str, optional
         The image topic when ``source`` is a ROS bag (``[ros]`` extra).
-
-    ``run.result`` holds the tracks (MOTChallenge table); frames in ``tracks.txt`` are the
-    source's frame indices, and ``frame_ids.txt`` maps them to file names.
     """
     import cv2
 

@@ -113,7 +113,13 @@ def laser_slam(
         Odometric motion (m, rad) between graph nodes.
     resolution, sigma : float
         Likelihood-field cell size and spread (m).
-    loop_* : see the module docstring.
+    loop_every, loop_separation : int
+        Loop search at every k-th node, against nodes at least this many nodes older.
+    loop_radius, loop_window, loop_window_theta : float
+        Candidates within this many m of the current estimate; search window (m, rad).
+    loop_min_score, loop_chi2 : float
+        A closure needs this match score; loop edges whose chi-square at the optimum exceeds
+        ``loop_chi2`` are dropped and the graph re-solved.
     beam_step : int, optional
         Use every k-th beam (default: about 180 beams per scan).
     progress : callable, optional
