@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.status import Status
 from robopercept.eval.tower import TowerScore, score_tower
 from robopercept.pose.boxes import box_labels, undistort_labels
-from robopercept.pose.tower import BLOCK, fit_tower, slot_pose
+from robopercept.pose.tower import BLOCK, TowerFit, fit_tower, slot_pose
 from robopercept.sim.datasets.jenga import render_jenga
 
 pytestmark = pytest.mark.xdist_group("tower")
@@ -23,12 +24,18 @@ _SAMPLES = [(5, i) for i in range(5)] + [(6, i) for i in range(5)]
 
 
 @pytest.fixture(scope="module")
-def evals() -> list[TowerScore]:
+def fits() -> list[tuple[object, TowerFit, TowerScore]]:
     out = []
     for seed, i in _SAMPLES:
         s = render_jenga(seed, i)
-        out.append(score_tower(fit_tower(s.instance, s.camera), s))
+        f = fit_tower(s.instance, s.camera)
+        out.append((s, f, score_tower(f, s)))
     return out
+
+
+@pytest.fixture(scope="module")
+def evals(fits) -> list[TowerScore]:
+    return [e for _, _, e in fits]
 
 
 def test_box_labels_are_the_renderers_instance_image() -> None:
@@ -84,11 +91,57 @@ def test_missing_and_pushed_blocks(evals: list[TowerScore]) -> None:
     assert np.median(err) <= 1.5 and np.percentile(err, 90) <= 3.0  # measured 0.7 / 1.8 mm
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16: level/slot >= 99 %, missing recall >= 0.95")
-def test_acceptance_assignment_99_percent(evals: list[TowerScore]) -> None:
-    acc = sum(e.assigned for e in evals) / sum(e.visible for e in evals)
-    recall = sum(e.missing_found for e in evals) / max(1, sum(e.missing_findable for e in evals))
-    assert acc >= 0.99 and recall >= 0.95
+def test_fits_that_report_ok_assign_99_percent(fits) -> None:
+    """Level/slot assignment >= 99 % and missing recall >= 0.95 on the fits that report ok.
+    A fit whose image does not show the tower's base (seed 5 image 1: the bottom two levels
+    are below the frame) cannot count the levels; it must say so (questionable,
+    ``base_visible`` False) rather than number them wrongly as ok, and told the level count
+    (``levels=``, as a user who knows the tower passes) it assigns every block. Measured:
+    9 fits ok, 1.000 assigned, recall 1.00; the cut one 0/43 assigned alone, 43/43 with levels."""
+    for _, f, e in fits:  # no silent wrong numbering
+        if not e.levels_ok:
+            assert f.status is Status.QUESTIONABLE and not f.base_visible
+    ok = [e for _, f, e in fits if f.status is Status.OK]
+    acc = sum(e.assigned for e in ok) / sum(e.visible for e in ok)
+    recall = sum(e.missing_found for e in ok) / max(1, sum(e.missing_findable for e in ok))
+    assert len(ok) >= 8 and acc >= 0.99 and recall >= 0.95, (len(ok), acc, recall)
+    told = [
+        score_tower(fit_tower(s.instance, s.camera, levels=max(b.level for b in s.blocks) + 1), s)
+        for s, f, _ in fits
+        if not f.base_visible
+    ]
+    assert len(told) >= 1
+    both = ok + told
+    acc = sum(e.assigned for e in both) / sum(e.visible for e in both)
+    print(f"ok fits {len(ok)}, told the levels {len(told)}: assigned {acc:.3f}")
+    assert len(both) == len(fits) and acc >= 0.99
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 16: a block pushed out from behind its neighbours is hidden at its nominal "
+    "slot, so it is never a push candidate and its sticking-out end stays unassigned (far "
+    "towers; 15 more fits of seeds 7-9, all ok: 451 of 462 assigned, 0.976)",
+)
+def test_acceptance_assignment_99_percent_on_more_seeds() -> None:
+    """The worst three of seeds 7-9 (measured 26/32, 26/28 and 32/33 assigned)."""
+    scores = []
+    for seed, i in ((9, 0), (8, 3), (8, 4)):
+        s = render_jenga(seed, i)
+        scores.append(score_tower(fit_tower(s.instance, s.camera), s))
+    acc = sum(e.assigned for e in scores) / sum(e.visible for e in scores)
+    assert acc >= 0.99, acc
+
+
+def test_base_and_top_visibility(fits) -> None:
+    """The base/top checks: set where the image shows the tower ending, cleared where the
+    tower runs out of the frame (seed 5 image 1; seed 5 image 3 shows its base just above the
+    image border, and that counts)."""
+    flags = {
+        k: (f.base_visible, f.top_visible) for k, (_, f, _) in zip(_SAMPLES, fits, strict=True)
+    }
+    assert flags.pop((5, 1)) == (False, True)
+    assert all(flags.values()), flags
 
 
 def test_bad_inputs() -> None:

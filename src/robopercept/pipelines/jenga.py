@@ -124,6 +124,10 @@ def tower_record(
         "frame": frame_id,
         "status": str(fit.status),
         "levels_found": fit.levels,
+        # False: the image does not show the tower ending there (runs out of the frame, hidden);
+        # without the base the level numbers are a guess unless --levels was given
+        "base_visible": fit.base_visible,
+        "top_visible": fit.top_visible,
         "agreement": round(fit.agreement, 4),
         "camera_T_tower": _pose_json(fit.camera_T_tower),
         "levels": levels,
@@ -401,6 +405,7 @@ def _metrics(
         m["agreement_median"] = float(np.median([f.fit.agreement for f in fitted if f.fit]))
         m["outline_px_median"] = float(np.median([f.fit.outline_px for f in fitted if f.fit]))
         m["levels_found_first"] = fitted[0].fit.levels if fitted[0].fit else 0
+        m["base_not_visible_frames"] = sum(not f.fit.base_visible for f in fitted if f.fit)
         states = [s.state for f in fitted if f.fit for s in f.fit.slots]
         for st in ("present", "missing", "unknown"):
             m[f"slots_{st}"] = states.count(st)
@@ -429,6 +434,13 @@ def _report(
     s = report.section("Jenga tower: levels, slots, missing and pushed blocks")
     ok = metrics["frames_fitted"] == metrics["frames"]
     s.status(ok, f"{int(metrics['frames_fitted'])} of {int(metrics['frames'])} frames fitted")
+    cut = int(metrics.get("base_not_visible_frames", 0))
+    if cut:
+        s.status(
+            False,
+            f"{cut} frame(s) do not show the tower's base: their level numbers are a guess "
+            "(pass --levels with the tower's level count)",
+        )
     s.table(metrics)
     fitted = [f for f in frames if f.fit is not None]
     if fitted and fitted[0].fit is not None:

@@ -240,12 +240,19 @@ def run_jenga_track(
         detector="rendered instance image" if seq is not None else detector,
         target=[key[0] + 1, key[1]],
         levels=fit.levels,
+        base_visible=fit.base_visible,
         bad_frames=[
             {"name": n, "reason": r} for n, r in skipped + (src.bad if src is not None else [])
         ],
     )
     files["metrics"] = write_metrics(out / "metrics.json", metrics, meta)
-    report = _report(metrics, results, truth, source_name, out)
+    warn = None
+    if not fit.base_visible and levels is None:
+        warn = (
+            f"the fitted frame does not show the tower's base: its level numbers (target level "
+            f"{key[0] + 1}) are a guess; pass --levels with the tower's level count"
+        )
+    report = _report(metrics, results, truth, source_name, out, warn)
     files["report"] = report.write(out / "report.html")
     files["tower"] = out / "tower.json"
     files["cao"] = out / "tower.cao"
@@ -339,6 +346,7 @@ def _report(
     truth: list[SE3] | None,
     source: str,
     out: Path,
+    warning: str | None = None,
 ) -> Report:
     report = Report("robopercept jenga --track", meta={"source": source, "frames": len(results)})
     s = report.section("Tracking the target block")
@@ -346,6 +354,8 @@ def _report(
         metrics["lost_frames"] == 0,
         f"{len(results) - int(metrics['lost_frames'])} of {len(results)} frames tracked",
     )
+    if warning:
+        s.status(False, warning)
     s.table(metrics)
     fig, ax = new_figure(size=(6.0, 2.6))
     k = np.arange(len(results))

@@ -76,7 +76,12 @@ class TowerFit:
     ``silhouette_rms_px``: robust RMS of the silhouette fit; ``agreement``: fraction of the
     foreground pixels (observed or predicted) whose labels agree with the final model;
     ``outline_px``: median distance of the masks' true outlines to the fitted blocks'
-    outlines (the reprojection error of the fit, px of the input image).
+    outlines (the reprojection error of the fit, px of the input image). ``base_visible`` /
+    ``top_visible``: whether the image shows the tower ending there (where a level below the
+    base / above the top would be seen, background is): False when the tower runs out of the
+    image or the end is hidden. Without the base the levels below cannot be counted, so
+    ``levels`` and the level numbers are a guess and ``status`` is questionable unless the
+    caller gave ``levels``; without the top, ``levels`` counts the levels seen.
     """
 
     camera_T_tower: SE3
@@ -86,6 +91,8 @@ class TowerFit:
     silhouette_rms_px: float
     agreement: float
     outline_px: float = float("nan")
+    base_visible: bool = True
+    top_visible: bool = True
 
     def slot(self, level: int, slot: int) -> SlotState:
         """The state of ``(level, slot)`` (0-based)."""
@@ -664,7 +671,29 @@ def fit_tower(
         )
         pushes = {_flip(k): (None if v is None else -v) for k, v in pushes.items()}
     fit = _report(obs, ids, n_obs, cTt, n, model, pushes, K, (W, H), size, min_visible_px, sil_rms)
-    return replace(fit, outline_px=outline * scale)
+    base, top = _ends_visible(obs, valid, cTt, model, n, K, (W, H), size, min_visible_px)
+    status = fit.status
+    if not base and levels is None:  # the level count is a guess (the pipeline says so)
+        status = Status.QUESTIONABLE
+    return replace(
+        fit, outline_px=outline * scale, base_visible=base, top_visible=top, status=status
+    )
+
+
+def _ends_visible(
+    obs: np.ndarray, valid: np.ndarray, cTt: SE3, model: _Model, n: int, K, wh, size, min_px: int
+) -> tuple[bool, bool]:
+    """Whether the image shows that the tower ends where the fit says: a hypothetical extra
+    level below the base (above the top) must show at least ``min_px`` pixels, inside the
+    image and in front of the fitted blocks, that are observed as background. A tower running
+    out of the image there (or hidden) leaves the end unverified."""
+    out = []
+    for lv in (-1, n):
+        ext = _Model([(lv, s) for s in range(3)] + model.keys, model.push, model.absent)
+        pred = _render(cTt, ext, K, wh, size)
+        seen = (pred >= 1) & (pred <= 3) & valid & (obs == 0)
+        out.append(int(np.count_nonzero(seen)) >= min_px)
+    return out[0], out[1]
 
 
 def _missing_or_pushed(
