@@ -683,10 +683,12 @@ def fit_tower(
 def _ends_visible(
     obs: np.ndarray, valid: np.ndarray, cTt: SE3, model: _Model, n: int, K, wh, size, min_px: int
 ) -> tuple[bool, bool]:
-    """Whether the image shows that the tower ends where the fit says: a hypothetical extra
-    level below the base (above the top) must show at least ``min_px`` pixels, inside the
-    image and in front of the fitted blocks, that are observed as background. A tower running
-    out of the image there (or hidden) leaves the end unverified."""
+    """Whether the image shows that the tower ends where the fit says (base, top).
+
+    A hypothetical extra level below the base (above the top) must show at least ``min_px``
+    pixels, inside the image and in front of the fitted blocks, that are observed as
+    background. A tower running out of the image there (or hidden) leaves the end unverified.
+    """
     out = []
     for lv in (-1, n):
         ext = _Model([(lv, s) for s in range(3)] + model.keys, model.push, model.absent)
