@@ -720,7 +720,9 @@ def _missing_or_pushed(
     grid = [float(d) for d in np.arange(-0.04, 0.0401, 0.0025) if abs(d) > 1e-9]
     lab = _render(cTt, model, K, wh, blk)
     C = _confusion(obs, lab, n_obs, len(model.keys))
-    for k in _candidates(r, model, min_visible_px) + _candidates(r, model, min_visible_px):
+    hidden = _hidden_push_candidates(obs, n_obs, r, cTt, model, K, blk, min_visible_px)
+    cands = _candidates(r, model, min_visible_px, hidden)
+    for k in cands + cands:
         if k in model.absent:
             continue
         jk = model.keys.index(k) + 1
@@ -772,11 +774,17 @@ def _missing_or_pushed(
             (s_rm - max(0.25 * min_visible_px, 0.15 * vis), r_rm, removed, l_rm),
         ]
         others = set(r[0].values()) - {jk}
+        free = set(range(1, n_obs + 1)) - set(r[0])
         for d in grid:
             pushed = _Model(model.keys, {**model.push, k: d}, model.absent)
             s_d, r_d, l_d = local(pushed)
-            if others <= set(r_d[0].values()):  # a push may not take another block's mask
-                options.append((s_d - max(0.25 * min_visible_px, 0.2 * vis), r_d, pushed, l_d))
+            if not others <= set(r_d[0].values()):  # a push may not take another block's mask
+                continue
+            if k in hidden:  # out of hiding: it must explain an unexplained mask, and well
+                got = [i for i, j in r_d[0].items() if j == jk]
+                if not got or got[0] not in free or r_d[1][got[0]] < 0.5:
+                    continue
+            options.append((s_d - max(0.25 * min_visible_px, 0.2 * vis), r_d, pushed, l_d))
         _, r, model, lw = max(options, key=lambda o: o[0])
         if lw is not None:
             lab[win] = lw
@@ -787,15 +795,54 @@ def _missing_or_pushed(
     return model, 2 * r[2] - r[3], r
 
 
-def _candidates(r: tuple, model: _Model, min_visible_px: int) -> list[tuple[int, int]]:
-    """Blocks the model mispredicts (unmatched or IoU <= 0.85), the most visible first."""
+def _candidates(
+    r: tuple, model: _Model, min_visible_px: int, hidden: set | frozenset = frozenset()
+) -> list[tuple[int, int]]:
+    """Blocks the model mispredicts (unmatched or IoU <= 0.85), the most visible first, then
+    the unmatched ones in ``hidden`` (predicted hidden, but a push would show them)."""
     inv = _inv(r[0])
     c = [
         (-r[4][j + 1], k)
         for j, k in enumerate(model.keys)
         if r[4][j + 1] >= min_visible_px and r[1].get(inv.get(j + 1, -1), 0.0) <= 0.85
     ]
-    return [k for _, k in sorted(c)]
+    out = [k for _, k in sorted(c)]
+    return out + [k for k in model.keys if k in hidden and k not in out]
+
+
+def _hidden_push_candidates(
+    obs: np.ndarray, n_obs: int, r: tuple, cTt: SE3, model: _Model, K, blk, min_px: int
+) -> set[tuple[int, int]]:
+    """Blocks predicted hidden (< ``min_px``) whose push corridor (+-45 mm along their
+    length) overlaps an observed mask of >= ``min_px`` pixels that no block explains: a block
+    pushed out from behind its neighbours shows only the part that sticks out."""
+    matched = set(r[0])
+    boxes = []
+    for i in range(1, n_obs + 1):
+        if i in matched:
+            continue
+        ys, xs = np.nonzero(obs == i)
+        if len(xs) >= min_px:
+            boxes.append((xs.min(), ys.min(), xs.max(), ys.max()))
+    out: set[tuple[int, int]] = set()
+    if not boxes:
+        return out
+    for j, k in enumerate(model.keys):
+        if r[4][j + 1] >= min_px or k in model.absent:
+            continue
+        ends = [cTt @ slot_pose(k[0], k[1], d, blk) for d in (-0.045, 0.045)]
+        c = box_corners(np.array([e.as_matrix() for e in ends]), np.tile(np.array(blk) / 2, (2, 1)))
+        c = c.reshape(-1, 3)
+        if np.any(c[:, 2] <= 0.01):
+            continue
+        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+        if any(
+            u.min() <= bx1 and bx0 <= u.max() and v.min() <= by1 and by0 <= v.max()
+            for bx0, by0, bx1, by1 in boxes
+        ):
+            out.add(k)
+    return out
 
 
 def _flip(k: tuple[int, int]) -> tuple[int, int]:
