@@ -798,8 +798,11 @@ def _missing_or_pushed(
 def _candidates(
     r: tuple, model: _Model, min_visible_px: int, hidden: set | frozenset = frozenset()
 ) -> list[tuple[int, int]]:
-    """Blocks the model mispredicts (unmatched or IoU <= 0.85), the most visible first, then
-    the unmatched ones in ``hidden`` (predicted hidden, but a push would show them)."""
+    """Blocks the model mispredicts, the most visible first.
+
+    Mispredicted: unmatched or IoU <= 0.85; then the unmatched ones in ``hidden`` (predicted
+    hidden, but a push would show them).
+    """
     inv = _inv(r[0])
     c = [
         (-r[4][j + 1], k)
@@ -813,9 +816,12 @@ def _candidates(
 def _hidden_push_candidates(
     obs: np.ndarray, n_obs: int, r: tuple, cTt: SE3, model: _Model, K, blk, min_px: int
 ) -> set[tuple[int, int]]:
-    """Blocks predicted hidden (< ``min_px``) whose push corridor (+-45 mm along their
-    length) overlaps an observed mask of >= ``min_px`` pixels that no block explains: a block
-    pushed out from behind its neighbours shows only the part that sticks out."""
+    """Hidden blocks that a push could show.
+
+    Blocks predicted hidden (< ``min_px``) whose push corridor (+-45 mm along their length)
+    overlaps an observed mask of >= ``min_px`` pixels that no block explains: a block pushed
+    out from behind its neighbours shows only the part that sticks out.
+    """
     matched = set(r[0])
     boxes = []
     for i in range(1, n_obs + 1):
