@@ -21,6 +21,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/sim/datasets/jenga_approach.py \
 	src/robopercept/pose/boxes.py \
 	src/robopercept/pose/tower.py \
+	src/robopercept/pose/tower_faces.py \
 	src/robopercept/pose/servo.py \
 	src/robopercept/pose/jenga.py \
 	src/robopercept/pipelines/jenga.py \

@@ -13,6 +13,7 @@ from robopercept.core.errors import InvalidInputError
 from robopercept.core.status import Status
 from robopercept.geometry import SE3, SO3
 from robopercept.pose import planar_pose, rectangle_corners, rectangle_pose
+from robopercept.pose.tower_faces import FACES, block_T_face
 from robopercept.sim.datasets.jenga import BLOCK, render_jenga
 from robopercept.vision.polygon import quad_from_mask
 
@@ -88,20 +89,8 @@ def test_bad_input() -> None:
 
 # ---- Jenga faces on rendered towers ---------------------------------------------------------
 
-L, W, H = BLOCK
 # block_T_face of the four vertical faces: z into the block, x horizontal, y down the face
-_FACES = []
-for n, centre, x_axis, size in (
-    ((1, 0, 0), (L / 2, 0, 0), (0, -1, 0), (W, H)),
-    ((-1, 0, 0), (-L / 2, 0, 0), (0, 1, 0), (W, H)),
-    ((0, 1, 0), (0, W / 2, 0), (1, 0, 0), (L, H)),
-    ((0, -1, 0), (0, -W / 2, 0), (-1, 0, 0), (L, H)),
-):
-    z, x = -np.array(n, float), np.array(x_axis, float)
-    M = np.eye(4)
-    M[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    M[:3, 3] = centre
-    _FACES.append((SE3.from_matrix(M), size))
+_FACES = [block_T_face(name) for name in FACES]
 _SYM = [SO3.exp(v) for v in ([0, 0, 0], [np.pi, 0, 0], [0, np.pi, 0], [0, 0, np.pi])]
 
 
@@ -137,9 +126,9 @@ def test_jenga_face_pose_from_detected_corners() -> None:
     front face is cut from its rendered mask by the face's projected outline (a stand-in for
     the face classification still to come), its corners found by :func:`quad_from_mask`, its
     pose by IPPE with a prior 10 deg off the truth (an eye-in-hand camera knows its
-    orientation roughly). Measured (median over 217 faces): 2.4 deg and 6 mm for the block;
+    orientation roughly). Measured (median over 217 faces): 2.5 deg and 5.5 mm for the block;
     the faces are 15-40 px tall, where half a pixel of corner error is ~2 deg. The issue's
-    <= 1 deg / 2 mm needs more than one face (the tower's front plane; next step)."""
+    <= 1 deg / 2 mm needs more than one face: the tower side's, tests/pose/test_tower_faces.py."""
     rot, tr = [], []
     for seed in (0, 1, 2):
         for i in range(6):
@@ -156,15 +145,3 @@ def test_jenga_face_pose_from_detected_corners() -> None:
     assert len(rot) >= 150
     assert np.median(rot) <= 3.0 and np.median(tr) <= 8.0
     assert np.percentile(rot, 90) <= 10.0  # no flips left
-
-
-@pytest.mark.xfail(strict=True, reason="issue 16: <= 1 deg / 2 mm needs the tower-plane pose")
-def test_acceptance_ippe_within_1_deg_2_mm() -> None:
-    rot = []
-    s = render_jenga(0, 0)
-    for fm, cTf, bTf, size, cTb in _front_faces(s):
-        corners, _ = quad_from_mask(fm, camera=s.camera)
-        r = rectangle_pose(corners, size, s.camera, prior=cTf.rotation)
-        est = r.camera_T_object @ bTf.inverse()
-        rot.append(min(_rot_err(cTb.rotation @ S, est.rotation) for S in _SYM))
-    assert np.median(rot) <= 1.0

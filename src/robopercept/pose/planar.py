@@ -120,10 +120,17 @@ def _finish(
     import cv2
 
     if refine:
+        # rvec/tvec as (3, 1): OpenCV 5.1 returns (3,) starting values unrefined (measured:
+        # until this fix no planar pose was refined at all)
         r, t = cv2.solvePnPRefineLM(
-            obj, uv, camera.K, camera.dist, T.rotation.log(), T.translation.copy()
+            obj,
+            uv,
+            camera.K,
+            camera.dist,
+            T.rotation.log().reshape(3, 1),
+            T.translation.reshape(3, 1).copy(),
         )
-        T = SE3.from_rt(r, t)
+        T = SE3.from_rt(r.ravel(), t.ravel())
     rms = _rms(T, obj, uv, camera)
     _, J = _jacobian(T, obj, camera)
     JtJ = J.T @ J
