@@ -48,3 +48,11 @@ def test_target_model_in_the_target_frame(tmp_path: Path) -> None:
     assert np.isclose(above[:, 2].min(), BLOCK[2] / 2, atol=1e-9)
     back = read_cao(write_cao(m, tmp_path / "target.cao"))
     assert np.allclose(back.points, m.points, atol=1e-9) and face_names(back) == names
+
+
+def test_default_target_is_the_first_centre_block_from_the_middle_up() -> None:
+    from robopercept.pose.jenga import default_target
+
+    present = {(lv, s) for lv in range(12) for s in range(3)} - {(6, 1)}
+    assert default_target(present, 12) == (7, 1)  # (6, 1) is missing
+    assert default_target({(0, 0), (7, 2)}, 12) is None

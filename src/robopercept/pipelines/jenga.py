@@ -350,7 +350,7 @@ def _write_target(
     the middle level up.
     """
     from robopercept.io.cao import write_cao
-    from robopercept.pose.jenga import target_model
+    from robopercept.pose.jenga import default_target, target_model
 
     present: dict[tuple[int, int], SE3] = {
         (s.level, s.slot): s.tower_T_block for s in fit.slots if s.state == "present"
@@ -363,10 +363,9 @@ def _write_target(
                 f"{fit.levels} levels (see tower.json)"
             )
     elif simulated:
-        mids = [k for k in sorted(present) if k[1] == 1 and k[0] >= fit.levels // 2]
-        if not mids:
+        key = default_target(present, fit.levels)
+        if key is None:
             return None, None
-        key = mids[0]
     else:
         return None, None
     path = write_cao(

@@ -33,7 +33,7 @@ from robopercept.eval.tracking import score_tracking
 from robopercept.geometry import SE3, SO3
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pipelines.jenga import labels_from_masks, tower_record
-from robopercept.pose.jenga import context_model, section_model
+from robopercept.pose.jenga import context_model, default_target, section_model
 from robopercept.pose.tower import TowerFit, fit_tower
 from robopercept.pose.tracking import ModelTracker, TrackResult
 from robopercept.types.frame import Frame
@@ -69,10 +69,10 @@ def _pick_target(fit: TowerFit, blocks: dict[Key, SE3], target: Key | None) -> K
                 "levels on the first frame (see tower.json)"
             )
         return target
-    mids = [k for k in sorted(blocks) if k[1] == 1 and k[0] >= fit.levels // 2]
-    if not mids:
+    key = default_target(blocks, fit.levels)
+    if key is None:
         raise InvalidInputError("jenga --track: no centre block in the upper half to track")
-    return mids[0]
+    return key
 
 
 def _draw(image: np.ndarray, tracker: ModelTracker, res: TrackResult) -> bytes:

@@ -21,6 +21,7 @@ from robopercept.io.cao import CaoModel, cuboid_model
 __all__ = [
     "Neighbourhood",
     "context_model",
+    "default_target",
     "face_names",
     "neighbourhood",
     "section_model",
@@ -60,6 +61,15 @@ def neighbourhood(present: Mapping[Key, object] | set[Key], target: Key) -> Neig
     above = tuple(sorted(k for k in keys if k[0] == lv + 1))
     below = tuple(sorted(k for k in keys if k[0] == lv - 1))
     return Neighbourhood(target, side[-1], side[1], above, below)
+
+
+def default_target(present: Mapping[Key, object] | set[Key], levels: int) -> Key | None:
+    """The target when the user names none (None when there is no such block).
+
+    The first present centre block (slot 1) from the middle level (``levels // 2``) up.
+    """
+    mids = [k for k in sorted(present) if k[1] == 1 and k[0] >= levels // 2]
+    return mids[0] if mids else None
 
 
 def target_model(
