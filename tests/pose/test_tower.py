@@ -87,7 +87,7 @@ def test_missing_and_pushed_blocks(evals: list[TowerScore]) -> None:
     )
     assert recall >= 0.9  # measured 1.00 (13 findable)
     assert false <= sum(e.missing_findable for e in ok)  # measured 3
-    assert len(got) >= 0.7 * len(pushes)  # measured 25 / 31
+    assert len(got) >= 0.7 * len(pushes)  # measured 25 / 28 (of those showing >= 40 px)
     assert np.median(err) <= 1.5 and np.percentile(err, 90) <= 3.0  # measured 0.6 / 1.5 mm
 
 
@@ -122,8 +122,8 @@ def test_acceptance_assignment_99_percent(fits) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 16: pushed blocks found (displacement measured) >= 0.95: 25 of 31 (a push is "
-    "left unmeasured when pushes over several mm explain the outline about equally)",
+    reason="issue 16: pushed blocks found (displacement measured) >= 0.95: 25 of the 28 that "
+    "show (two 5-6 mm pushes on far towers are not seen, one is put on its neighbour's slot)",
 )
 def test_acceptance_pushed_blocks_found_within_3_mm(evals: list[TowerScore]) -> None:
     ok = [e for e in evals if e.pose_ok]

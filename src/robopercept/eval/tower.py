@@ -31,7 +31,7 @@ class TowerScore:
     ones whose mask got their true (level, slot); ``missing_findable``: truth-missing slots a
     block would show >= ``min_px`` in; ``missing_found`` of them reported missing;
     ``missing_false``: reported missing where a block is; ``pushes``: (truth, estimate or None)
-    m of every pushed block the fit has a slot for.
+    m of every pushed block the fit has a slot for and that shows >= ``min_px``.
     """
 
     rot_deg: float
@@ -100,9 +100,11 @@ def score_tower(
     reported = {(x.level, x.slot) for x in fit.slots if x.state == "missing"}
     pushes = []
     got = {(x.level, x.slot): x for x in fit.slots}
-    for b in blocks:
+    for k, b in enumerate(blocks):
         x = got.get(key(b.level, b.slot))
-        if b.push != 0 and x is not None:
+        # a block pushed out of sight (to the far side) cannot be measured: like a missing
+        # block, a push counts only where the block shows >= min_px
+        if b.push != 0 and x is not None and k in vis:
             est = None if x.push_m is None else (-x.push_m if flip else x.push_m)
             pushes.append((float(b.push), est))
     return TowerScore(
