@@ -727,15 +727,11 @@ def _missing_or_pushed(
             continue
         jk = model.keys.index(k) + 1
         vis = float(r[4][jk])
-        ends = [cTt @ slot_pose(k[0], k[1], d, blk) for d in (-0.045, 0.045)]
-        c = box_corners(np.array([e.as_matrix() for e in ends]), np.tile(np.array(blk) / 2, (2, 1)))
-        c = c.reshape(-1, 3)
-        if np.any(c[:, 2] <= 0.01):
+        box = _push_corridor(cTt, k, K, blk)
+        if box is None:
             continue
-        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
-        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
-        x0, y0 = max(int(u.min()) - 2, 0), max(int(v.min()) - 2, 0)
-        x1, y1 = min(int(u.max()) + 3, W), min(int(v.max()) + 3, H)
+        x0, y0 = max(int(box[0]) - 2, 0), max(int(box[1]) - 2, 0)
+        x1, y1 = min(int(box[2]) + 3, W), min(int(box[3]) + 3, H)
         if x1 <= x0 or y1 <= y0:
             continue
         win = (slice(y0, y1), slice(x0, x1))
@@ -795,6 +791,20 @@ def _missing_or_pushed(
     return model, 2 * r[2] - r[3], r
 
 
+def _push_corridor(
+    cTt: SE3, k: tuple[int, int], K: np.ndarray, blk: tuple
+) -> tuple[float, float, float, float] | None:
+    """Image box ``(u0, v0, u1, v1)`` of block ``k`` over pushes of +-45 mm (None: behind)."""
+    ends = [cTt @ slot_pose(k[0], k[1], d, blk) for d in (-0.045, 0.045)]
+    c = box_corners(np.array([e.as_matrix() for e in ends]), np.tile(np.array(blk) / 2, (2, 1)))
+    c = c.reshape(-1, 3)
+    if np.any(c[:, 2] <= 0.01):
+        return None
+    u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+    v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+    return float(u.min()), float(v.min()), float(u.max()), float(v.max())
+
+
 def _candidates(
     r: tuple, model: _Model, min_visible_px: int, hidden: set | frozenset = frozenset()
 ) -> list[tuple[int, int]]:
@@ -836,15 +846,9 @@ def _hidden_push_candidates(
     for j, k in enumerate(model.keys):
         if r[4][j + 1] >= min_px or k in model.absent:
             continue
-        ends = [cTt @ slot_pose(k[0], k[1], d, blk) for d in (-0.045, 0.045)]
-        c = box_corners(np.array([e.as_matrix() for e in ends]), np.tile(np.array(blk) / 2, (2, 1)))
-        c = c.reshape(-1, 3)
-        if np.any(c[:, 2] <= 0.01):
-            continue
-        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
-        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
-        if any(
-            u.min() <= bx1 and bx0 <= u.max() and v.min() <= by1 and by0 <= v.max()
+        box = _push_corridor(cTt, k, K, blk)
+        if box is not None and any(
+            box[0] <= bx1 and bx0 <= box[2] and box[1] <= by1 and by0 <= box[3]
             for bx0, by0, bx1, by1 in boxes
         ):
             out.add(k)
