@@ -15,6 +15,7 @@ theme:
     - content.code.copy
 markdown_extensions:
   - admonition
+  - pymdownx.details
   - tables
   - toc:
       permalink: true

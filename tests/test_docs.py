@@ -54,6 +54,10 @@ def test_site_builds_without_warnings_from_the_demo(demo_run, tmp_path: Path) ->
     api = (site / "reference" / "pipelines" / "index.html").read_text()
     assert 'id="robopercept.pipelines.jenga_track.run_jenga_track"' in api
     assert ":func:<code>" not in api and 'href="../io/#robopercept.io.video.open_source"' in api
+    examples = (site / "examples" / "index.html").read_text()
+    for f in _site_hooks._examples():  # every script: a section and its collapsed source
+        assert examples.count(f.name) >= 2, f.name
+    assert examples.count("<details") == len(_site_hooks._examples())
     home = (site / "index.html").read_text()
     assert "make demo" in home and 'href="accuracy/"' in home
     assert (site / "accuracy" / "index.html").is_file() and (site / "search").is_dir()

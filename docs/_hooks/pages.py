@@ -13,6 +13,7 @@ figures would be a page that says less than the report it documents.
 
 from __future__ import annotations
 
+import ast
 import html
 import json
 import os
@@ -74,6 +75,42 @@ def _packages() -> list[tuple[str, list[str]]]:
     return out
 
 
+def _examples() -> list[Path]:
+    return sorted((ROOT / "examples").glob("*.py"))
+
+
+def _examples_page() -> str:
+    """Each script of ``examples/``: its docstring (usage lines as code) and its source."""
+    body = [
+        "# Examples",
+        "",
+        "Short scripts for common tasks, each on your own data or, with no argument, on embedded"
+        " data (`tests/test_examples.py` runs every one, so they do not rot).",
+        "",
+    ]
+    for f in _examples():
+        src = f.read_text()
+        doc = ast.get_docstring(ast.parse(src)) or ""
+        if not doc:
+            raise PluginError(f"docs: {f} has no module docstring")
+        head, _, rest = doc.partition("\n")
+        body += [f"## `{f.name}`", "", head, ""]
+        for para in rest.strip().split("\n\n"):
+            lines = para.splitlines()
+            if lines and all(ln.startswith("    ") for ln in lines):
+                body += ["```bash", *(ln[4:] for ln in lines), "```", ""]
+            elif para.strip():
+                body += [" ".join(ln.strip() for ln in lines), ""]
+        body += [
+            f'??? note "{f.name}"',
+            "    ```python",
+            *(f"    {ln}" for ln in src.splitlines()),
+            "    ```",
+            "",
+        ]
+    return "\n".join(body)
+
+
 def on_config(config):  # mkdocs hook
     pipelines = [{title: f"pipelines/{page}.md"} for page, title, _, _ in PIPELINES]
     pipelines += [{title: f"pipelines/{page}.md"} for page, title, _ in TOOLS]
@@ -81,6 +118,7 @@ def on_config(config):  # mkdocs hook
     config.nav = [
         {"Home": "index.md"},
         {"Pipelines": pipelines},
+        {"Examples": "examples.md"},
         {"Conventions": "conventions.md"},
         {"Measured accuracy": "accuracy.md"},
         {"Bad input": "reliability.md"},
@@ -222,6 +260,7 @@ def on_page_content(html_text: str, page, config, files) -> str:  # mkdocs hook
 def on_files(files: Files, config) -> Files:  # mkdocs hook
     demo = _demo_dir()
     files.append(File.generated(config, "index.md", content=_readme()))
+    files.append(File.generated(config, "examples.md", content=_examples_page()))
     for page, title, cmd, runs in PIPELINES:
         text = _pipeline_page(config, files, demo, page, title, cmd, runs)
         files.append(File.generated(config, f"pipelines/{page}.md", content=text))

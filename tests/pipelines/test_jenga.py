@@ -94,3 +94,20 @@ def test_errors(tmp_path: Path) -> None:
     assert run.metrics["frames_fitted"] == 0 and run.meta["failed"][0]["frame"] == "p.png"
     assert not (tmp_path / "c" / "tower.json").exists()
     assert main(["jenga", "--target", "x", "--out", str(tmp_path / "d")]) == 2
+
+
+def test_a_tower_whose_base_is_out_of_the_frame_is_reported() -> None:
+    """Seed 5 image 1 (the bottom two of 18 levels below the frame): tower.json says the base
+    is not visible and the report says the level numbers are a guess."""
+    from robopercept.pipelines.jenga import _report, tower_record
+    from robopercept.pose.tower import fit_tower
+    from robopercept.sim.datasets.jenga import render_jenga
+
+    s = render_jenga(5, 1)
+    fit = fit_tower(s.instance, s.camera)
+    rec = tower_record(fit, s.image, s.instance, "tower_000")
+    assert rec["base_visible"] is False and rec["top_visible"] is True
+    assert rec["status"] == "questionable"
+    metrics = {"frames": 1, "frames_fitted": 1, "base_not_visible_frames": 1}
+    html = _report(metrics, [], [], "a folder").html()
+    assert "do not show the tower&#x27;s base" in html and "--levels" in html

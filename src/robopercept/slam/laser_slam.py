@@ -5,8 +5,10 @@ node's scan is matched (correlative search + Gauss-Newton on a likelihood field)
 local map of the last ``local_nodes`` nodes, from the odometry prediction. Consecutive nodes
 are joined by the matched relative pose. Loop closure: every ``loop_every``-th node is matched
 against submaps around older nodes within ``loop_radius`` m of its current estimate, in a wide
-window; a match with a high score adds an edge and the graph is re-optimised (Cauchy kernel,
-so a wrong closure that slips through costs little). At the end every scan — not only the
+window; a match with a high score adds an edge and the graph is re-optimised (plain least
+squares: a verified closure starts far from the drifted estimate, and a robust kernel would
+discard exactly the closures that matter; loop edges whose chi-square at the optimum exceeds
+``loop_chi2`` are dropped and the graph re-solved). At the end every scan — not only the
 nodes — gets its pose by refining the odometry prediction from its node against that node's
 local map: the relation metric is scored on all scans.
 ``method="scan-matching"`` stops after the front end (no loop closure), the baseline the
