@@ -15,7 +15,7 @@ from robopercept.geometry import SE3, SO3
 from robopercept.pose.planar import rectangle_corners, rectangle_pose
 from robopercept.pose.tower import slot_pose
 from robopercept.pose.tower_faces import FACES, BlockFace, block_T_face, tower_pose_from_faces
-from robopercept.sim.datasets.jenga import render_jenga
+from robopercept.sim.datasets.jenga import look_at, render_jenga
 from robopercept.vision.polygon import quad_from_mask
 
 CAM = PinholeCamera([[560, 0, 319.5], [0, 560, 239.5], [0, 0, 1]], [-0.08, 0, 0, 0, 0], (640, 480))
@@ -39,12 +39,7 @@ def _view(az_deg: float, el_deg: float, dist: float) -> SE3:
     az, el = np.deg2rad(az_deg), np.deg2rad(el_deg)
     target = np.array([0.0, 0.0, 0.1])
     eye = target + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    wTc = SE3(SO3.from_matrix(np.column_stack([x, np.cross(z, x), z])), eye)
-    return wTc.inverse()
+    return look_at(eye, target).inverse()
 
 
 # the -x side of a tower seen from azimuth 200 deg: end faces of even levels, long sides of odd
