@@ -1,7 +1,8 @@
 """Simulator speed, per item: laser scans of 360 beams against 500 wall segments (target
->= 2,000 scans/s), 360 x 160 panoramas of the office (target >= 100 frames/s) and 640 x 480
-pinhole renders of the facade with the numpy rasteriser (the >= 20 frames/s target is for the
-optional moderngl backend).
+>= 2,000 scans/s), 360 x 160 panoramas of the office (target >= 100 frames/s), 640 x 480
+pinhole renders of the facade and the office with the numpy renderer (the oracle) and the
+moderngl backend side by side (target >= 20 frames/s at supersample 2), and Jenga dataset
+images per minute (target >= 300).
 
 Peer for the laser: the straightforward per-beam loop over a segment array (what course scripts
 do), timed on fewer scans.
@@ -58,7 +59,7 @@ def main() -> None:
     print(f"scans/s: {1 / ours:.0f} (target 2000)")
 
     from robopercept.calib import default_camera
-    from robopercept.geometry import SE3
+    from robopercept.geometry import SE3, SO3
     from robopercept.sim.panorama import PanoramicCamera
     from robopercept.sim.render import render, scene_from_world
     from robopercept.sim.run import ROBOT_T_OPTICAL
@@ -70,6 +71,7 @@ def main() -> None:
     table = ObstacleTable.from_world(office)
     pose = np.array([9.5, 9.8, 0.5])
     cam.render(office, pose, table=table)
+    pin = default_camera()
     n = 30
     t = time.perf_counter()
     for _ in range(n):
@@ -79,32 +81,50 @@ def main() -> None:
         f"panorama 360x160 (office): {pano * 1e3:.1f} ms/frame = {1 / pano:.0f} frames/s (target 100)"
     )
 
-    facade = load_scenario("facade")
-    scene = scene_from_world(facade)
-    pin = default_camera()
-    T = SE3(ROBOT_T_OPTICAL, [2.0, 0.0, 2.5])
-    render(scene, pin, T, backend="numpy")
-    n = 5
-    t = time.perf_counter()
-    for _ in range(n):
-        render(scene, pin, T, backend="numpy")
-    rt = (time.perf_counter() - t) / n
-    print(
-        f"pinhole 640x480 facade, numpy rasteriser (supersample 2): {rt * 1e3:.0f} ms/frame = {1 / rt:.1f} frames/s"
-    )
     from robopercept.sim.render import gl_available
 
-    if gl_available():
-        render(scene, pin, T, backend="moderngl")
-        t = time.perf_counter()
-        for _ in range(n):
-            render(scene, pin, T, backend="moderngl")
-        gl = (time.perf_counter() - t) / n
-        print(
-            f"pinhole 640x480 facade, moderngl rasteriser + numpy shading: {gl * 1e3:.0f} ms/frame = {1 / gl:.1f} frames/s (target 20)"
-        )
-    else:
+    gl = gl_available()
+    print(
+        f"{'pinhole 640x480 render':<34}{'numpy [ms]':>11}{'GL [ms]':>9}{'GL fps':>8}{'numpy/GL':>10}"
+    )
+    for name, pos, yaw in (("facade", [2.5, -1.0, 2.2], 0.2), ("office", [9.5, 9.8, 1.2], 0.4)):
+        scene = scene_from_world(load_scenario(name))
+        T = SE3(SO3.from_rpy(0.03, -0.05, yaw) @ ROBOT_T_OPTICAL, pos)
+        for s in (1, 2):
+            row = {}
+            for backend, n in (("numpy", 3), ("moderngl", 20)):
+                if backend == "moderngl" and not gl:
+                    continue
+                render(scene, pin, T, supersample=s, backend=backend)
+                ts = []
+                for _ in range(n):
+                    t = time.perf_counter()
+                    render(scene, pin, T, supersample=s, backend=backend)
+                    ts.append(time.perf_counter() - t)
+                row[backend] = float(np.median(ts))
+            label = f"{name}, supersample {s}"
+            if gl:
+                g = row["moderngl"]
+                print(
+                    f"{label:<34}{row['numpy'] * 1e3:>11.0f}{g * 1e3:>9.1f}{1 / g:>8.1f}{row['numpy'] / g:>10.1f}"
+                )
+            else:
+                print(f"{label:<34}{row['numpy'] * 1e3:>11.0f}")
+    print("target: >= 20 frames/s with the moderngl backend (supersample 2)")
+    if not gl:
         print("moderngl backend unavailable: pip install 'robopercept[render]' (needs EGL)")
+        return
+    from robopercept.sim.datasets.jenga import render_jenga
+
+    render_jenga(0, 0)
+    n = 20
+    t = time.perf_counter()
+    for i in range(n):
+        render_jenga(0, i)
+    dt = (time.perf_counter() - t) / n
+    print(
+        f"Jenga dataset images (640x480, supersample 2, one process): {60 / dt:.0f} images/min (target 300)"
+    )
 
 
 if __name__ == "__main__":

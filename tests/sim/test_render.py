@@ -94,7 +94,7 @@ def test_cuboid_stack_and_facade():
     )
 
 
-def test_moderngl_and_numpy_masks_agree():
+def _require_gl():
     from robopercept.sim.render import gl_available
     from robopercept.sim.render_gl import _STATE
 
@@ -102,25 +102,90 @@ def test_moderngl_and_numpy_masks_agree():
         pytest.skip(
             f"moderngl/EGL unavailable ({_STATE.get('error', 'moderngl not installed')}); pip install 'robopercept[render]'"
         )
-    facade = load_scenario("facade")
-    scene = scene_from_world(facade)
-    for cam, T in [
-        (default_camera(), SE3(SO3.from_rpy(0.03, -0.05, 0.2) @ LOOK_X, [2.5, -1.0, 2.2])),
-        (
-            PinholeCamera(
-                [[700.0, 0, 319.5], [0, 700.0, 239.5], [0, 0, 1]], np.zeros(5), (640, 480)
-            ),
-            SE3(LOOK_X, [4.0, 2.0, 1.5]),
-        ),
-    ]:
-        a = render(scene, cam, T, backend="numpy")
-        b = render(scene, cam, T, backend="moderngl")
-        for i in np.unique(a.instance[a.instance > 0]):
-            ma, mb = a.instance == i, b.instance == i
-            iou = (ma & mb).sum() / (ma | mb).sum()
-            assert iou > 0.99, (a.labels[int(i)], iou)
-        both = np.isfinite(a.depth) & np.isfinite(b.depth) & (a.instance == b.instance)
-        assert np.abs(a.depth[both] - b.depth[both]).max() < 1e-3
-        assert np.abs(a.image.astype(int) - b.image.astype(int)).mean() < 2.0
+
+
+def _agreement(a, b):
+    """min IoU over instances >= 100 px, fraction of pixels with another instance, relative
+    depth error (99.9th percentile, same instance), fraction of pixels > 1 grey level apart and
+    the mean colour difference."""
+    ious = []
+    for i in np.unique(np.r_[a.instance.ravel(), b.instance.ravel()]):
+        ma, mb = a.instance == i, b.instance == i
+        if i and ma.sum() >= 100:
+            ious.append((ma & mb).sum() / (ma | mb).sum())
+    same = (a.instance == b.instance) & np.isfinite(a.depth)
+    assert np.array_equal(np.isfinite(a.depth[same]), np.isfinite(b.depth[same]))
+    rel = np.abs(a.depth[same] - b.depth[same]) / a.depth[same]
+    d = np.abs(a.image.astype(int) - b.image.astype(int)).max(2)
+    return (
+        min(ious),
+        (a.instance != b.instance).mean(),
+        np.quantile(rel, 0.999),
+        (d > 1).mean(),
+        d.mean(),
+    )
+
+
+def _world_views():
+    rng = np.random.default_rng(11)
+    wide = PinholeCamera(
+        [[450.0, 0, 319.5], [0, 450.0, 239.5], [0, 0, 1]], [-0.05, 0.01, 0, 0, 0], (640, 480)
+    )
+    for name, lo, hi in (
+        ("office", (1, 1), (19, 14)),
+        ("store", (1, 1), (11, 9)),
+        ("facade", (-1, -4), (5, 4)),
+    ):
+        world = load_scenario(name)
+        for k in range(3):
+            xy = rng.uniform(lo, hi)
+            yaw = rng.uniform(-0.6, 0.6) if name == "facade" else rng.uniform(-np.pi, np.pi)
+            R = SO3.from_rpy(0, 0, yaw) @ SO3.from_rpy(*rng.normal(0, 0.05, 2), 0) @ LOOK_X
+            yield (
+                world,
+                (default_camera(), wide)[k % 2],
+                SE3(R, [*xy, rng.uniform(0.5, 2.0)]),
+                2 - k // 2,
+            )
+
+
+def test_moderngl_backend_matches_the_numpy_oracle():
+    """The GLSL shading, lens warp and area average reproduce the numpy renderer (the oracle)."""
+    _require_gl()
+    from robopercept.sim.datasets.jenga import render_jenga
+
+    rows = []
+    for world, cam, T, s in _world_views():
+        scene = scene_from_world(world)
+        a = render(scene, cam, T, supersample=s, backend="numpy")
+        b = render(scene, cam, T, supersample=s, backend="moderngl")
+        rows.append((world.name, *_agreement(a, b)))
+    for i in range(3):
+        a = render_jenga(3, i, backend="numpy")
+        b = render_jenga(3, i, backend="moderngl")
+        rows.append(("jenga", *_agreement(a, b)))
+    for name, iou, moved, rel, over1, mean in rows:
+        print(
+            f"{name}: IoU {iou:.5f}, other instance {moved:.1e}, depth {rel:.1e}, > 1 grey {over1:.1e}, mean {mean:.4f}"
+        )
+        assert rel < 5e-6, (name, rel)  # float32 pixel ray x plane; grazing floors lose digits
+        assert moved < 1e-4 and over1 < 5e-4 and mean < 0.01, (name, moved, over1, mean)
+        # blocks touching within float32 round-off trade a few pixels along their seam
+        assert iou > (0.97 if name == "jenga" else 0.995), (name, iou)
+    # noise is added to the float image before quantisation, as in the numpy path
+    world = load_scenario("office")
+    T = SE3(LOOK_X, [9.5, 9.8, 1.2])
+    a = render(scene_from_world(world), default_camera(), T, noise_std=2.0, backend="numpy")
+    b = render(scene_from_world(world), default_camera(), T, noise_std=2.0, backend="moderngl")
+    assert np.abs(a.image.astype(int) - b.image.astype(int)).mean() < 0.01
+    # nothing in front of the camera
+    away = SE3(SO3.from_rpy(0, 0, np.pi) @ LOOK_X, [-5.0, 0.0, 1.0])
+    facade = scene_from_world(load_scenario("facade"))
+    a = render(facade, default_camera(), away, backend="numpy")
+    b = render(facade, default_camera(), away, backend="moderngl")
+    assert (
+        np.array_equal(a.instance, b.instance) and np.abs(a.image.astype(int) - b.image).max() <= 1
+    )
+    scene = scene_from_world(load_scenario("facade"))
     with pytest.raises(InvalidInputError, match="backend"):
         render(scene, default_camera(), SE3(LOOK_X, [2.0, 0.0, 2.0]), backend="vulkan")

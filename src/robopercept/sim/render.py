@@ -16,11 +16,12 @@ import numpy as np
 from robopercept.camera.pinhole import PinholeCamera
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import SE3
-from robopercept.sim.textures import checker, shade, texture
+from robopercept.sim.textures import TEXTURE_CODES, checker, shade, texture
 from robopercept.sim.world import World
 
 __all__ = ["Material", "RenderResult", "Scene", "render", "scene_from_world"]
 
+_LIGHT_NUDGE = 0.01  # m towards the camera where the light level is looked up
 _LIGHT_DIR = np.array([0.35, -0.5, 0.8]) / np.linalg.norm([0.35, -0.5, 0.8])
 
 
@@ -49,6 +50,7 @@ class Scene:
     labels: dict[int, str] = field(default_factory=dict)
     world: World | None = None
     _nv: int = 0
+    _arrays: tuple | None = field(default=None, repr=False)
 
     def material(self, m: Material) -> int:
         self.materials.append(m)
@@ -103,15 +105,30 @@ class Scene:
             )
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Vertices, faces, uv, face material and face instance, concatenated (cached until
+        the next :meth:`add`)."""
         if not self.faces:
             raise InvalidInputError("Scene: nothing to render (no triangles)")
-        return (
-            np.concatenate(self.vertices),
-            np.concatenate(self.faces),
-            np.concatenate(self.uv),
-            np.concatenate(self.face_material),
-            np.concatenate(self.face_instance),
-        )
+        if self._arrays is None or self._arrays[0] != len(self.faces):
+            arrays = (
+                np.concatenate(self.vertices),
+                np.concatenate(self.faces),
+                np.concatenate(self.uv),
+                np.concatenate(self.face_material),
+                np.concatenate(self.face_instance),
+            )
+            V, F = arrays[0], arrays[1]
+            normal = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+            normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+            self._arrays = (len(self.faces), arrays, 0.65 + 0.35 * np.abs(normal @ _LIGHT_DIR))
+        return self._arrays[1]
+
+    def lambert(self) -> np.ndarray:
+        """Per-face Lambert factor ``(F,)`` of the fixed light direction (cached with
+        :meth:`arrays`)."""
+        self.arrays()
+        assert self._arrays is not None
+        return self._arrays[2]
 
 
 def scene_from_world(world: World, floor_extent: float | None = None) -> Scene:
@@ -315,6 +332,63 @@ def rasterise_numpy(
     return zbuf, fbuf, ubuf, vbuf
 
 
+def _material_table(materials: list[Material]) -> np.ndarray:
+    """``(n_mat, 2, 4)``: (r, g, b, texture code), (scale, board cols, rows, square)."""
+    out = np.zeros((max(len(materials), 1), 2, 4))
+    for i, m in enumerate(materials):
+        if not m.board and m.texture not in TEXTURE_CODES:
+            raise ValueError(f"unknown texture {m.texture!r}")
+        out[i, 0] = (*m.color, TEXTURE_CODES.get(m.texture, 0))
+        cols, rows = m.board if m.board else (0, 0)
+        out[i, 1] = (m.scale, cols, rows, m.square)
+    return out
+
+
+def _shade_numpy(
+    scene: Scene,
+    zbuf: np.ndarray,
+    fbuf: np.ndarray,
+    ubuf: np.ndarray,
+    vbuf: np.ndarray,
+    FM: np.ndarray,
+    lambert_face: np.ndarray,
+    canvas: tuple,
+    world_T_camera: SE3,
+) -> np.ndarray:
+    """Colour ``(ch, cw, 3)`` float32 of the rasterised canvas: material x texture x Lambert x
+    light level x distance shading (the oracle of the GLSL scene pass)."""
+    fx, fy, cx, cy, u0, v0, s, cw, ch = canvas
+    col = np.zeros((ch, cw, 3), dtype=np.float32)
+    hit = fbuf >= 0
+    fid = fbuf[hit]
+    mat = FM[fid]
+    u, v = ubuf[hit], vbuf[hit]
+    bright = np.ones(len(fid))
+    for mi in np.flatnonzero(np.bincount(mat, minlength=len(scene.materials))):
+        m = scene.materials[int(mi)]
+        sel = mat == mi
+        bright[sel] = (
+            checker(u[sel], v[sel], m.board, m.square)
+            if m.board
+            else texture(m.texture, u[sel], v[sel], m.scale)
+        )
+    zz = zbuf[hit]
+    level = np.full(len(fid), scene.world.ambient if scene.world is not None else 1.0)
+    if scene.world is not None and scene.world.lights:  # ambient-only worlds need no positions
+        rr, cc = np.nonzero(hit)
+        ui = (cc + 0.5) / s - 0.5 + u0
+        vi = (rr + 0.5) / s - 0.5 + v0
+        pcam = np.stack([(ui - cx) / fx * zz, (vi - cy) / fy * zz, zz], 1)
+        # lit from the camera's side: a wall on a region boundary takes the light of the room
+        # the camera is in, not a coin flip of round-off
+        pcam *= (1.0 - _LIGHT_NUDGE / np.linalg.norm(pcam, axis=1))[:, None]
+        pw = world_T_camera.act(pcam)
+        level = scene.world.light_level(pw[:, :2])
+    colors = np.array([m.color for m in scene.materials])
+    col[hit] = colors[mat] * (bright * lambert_face[fid] * level * shade(zz))[:, None]
+    return col
+
+
 def gl_available() -> bool:
     """True when the moderngl backend can create a headless (EGL) context."""
     from robopercept.core.extras import available
@@ -329,12 +403,16 @@ def gl_available() -> bool:
 _WARP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
+def _warp_key(camera: PinholeCamera, s: int, u0: float, v0: float) -> tuple:
+    return (tuple(camera.K.ravel()), tuple(camera.dist), camera.size, s, u0, v0)
+
+
 def _warp_tables(
     camera: PinholeCamera, s: int, u0: float, v0: float, cw: int, ch: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Remap tables from the distorted (supersampled) output to the ideal canvas, and the
     nearest canvas pixel of each output pixel centre; cached per camera and canvas."""
-    key = (tuple(camera.K.ravel()), tuple(camera.dist), camera.size, s, u0, v0)
+    key = _warp_key(camera, s, u0, v0)
     if key in _WARP_CACHE:
         return _WARP_CACHE[key]
     W, H = camera.size
@@ -399,56 +477,49 @@ def render(
     cw, ch = int((u1 - u0 + 1) * s), int((v1 - v0 + 1) * s)
     # vertex positions on the canvas: canvas x = (u_ideal - u0 + 0.5) s - 0.5
     canvas = (fx, fy, cx, cy, float(u0), float(v0), s, cw, ch)
-    use_gl = backend == "moderngl" or (backend == "auto" and gl_available())
     if backend not in ("auto", "numpy", "moderngl"):
         raise InvalidInputError(f"backend: expected 'auto', 'numpy' or 'moderngl', got {backend!r}")
+    use_gl = backend == "moderngl" or (backend == "auto" and gl_available())
+    lambert_face = scene.lambert()
+    world = scene.world
+    ambient = world.ambient if world is not None else 1.0
+    mx, my, ix, iy = _warp_tables(camera, s, float(u0), float(v0), cw, ch)
     if use_gl:
-        from robopercept.sim.render_gl import rasterise_gl
+        from robopercept.sim.render_gl import render_gl
 
-        zbuf, fbuf, ubuf, vbuf = rasterise_gl(tri, tuv, src, canvas, near)
+        lights = world.lights if world is not None else []
+        img, depth, instance = render_gl(
+            tri,
+            tuv,
+            world_T_camera.act(tri.reshape(-1, 3))[:, :2].reshape(-1, 3, 2),
+            np.stack([FI[src], FM[src], lambert_face[src]], 1),
+            _material_table(scene.materials),
+            np.array([[list(lt.region), [lt.level, 0, 0, 0]] for lt in lights]).reshape(-1, 2, 4),
+            ambient,
+            world_T_camera.translation[:2],
+            _LIGHT_NUDGE,
+            canvas,
+            (mx, my, ix, iy, W, H),
+            _warp_key(camera, s, float(u0), float(v0)),
+            near,
+            quantise=noise_std <= 0,
+        )
+        depth = depth.astype(np.float64)
     else:
         zbuf, fbuf, ubuf, vbuf = rasterise_numpy(tri, tuv, src, canvas)
-
-    # shading on the canvas
-    col = np.zeros((ch, cw, 3), dtype=np.float32)
-    hit = fbuf >= 0
-    fid = fbuf[hit]
-    mat = FM[fid]
-    u, v = ubuf[hit], vbuf[hit]
-    bright = np.ones(len(fid))
-    for mi in np.flatnonzero(np.bincount(mat, minlength=len(scene.materials))):
-        m = scene.materials[int(mi)]
-        sel = mat == mi
-        bright[sel] = (
-            checker(u[sel], v[sel], m.board, m.square)
-            if m.board
-            else texture(m.texture, u[sel], v[sel], m.scale)
+        img = _shade_numpy(scene, zbuf, fbuf, ubuf, vbuf, FM, lambert_face, canvas, world_T_camera)
+        # warp to the distorted image and area-average the supersamples
+        img = cv2.remap(
+            img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
         )
-    tri_w = V[F]
-    normal = np.cross(tri_w[:, 1] - tri_w[:, 0], tri_w[:, 2] - tri_w[:, 0])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    lambert = (0.65 + 0.35 * np.abs(normal @ _LIGHT_DIR))[fid]
-    zz = zbuf[hit]
-    level = np.full(len(fid), scene.world.ambient if scene.world is not None else 1.0)
-    if scene.world is not None and scene.world.lights:  # ambient-only worlds need no positions
-        rr, cc = np.nonzero(hit)
-        ui = (cc + 0.5) / s - 0.5 + u0
-        vi = (rr + 0.5) / s - 0.5 + v0
-        pcam = np.stack([(ui - cx) / fx * zz, (vi - cy) / fy * zz, zz], 1)
-        pw = world_T_camera.act(pcam)
-        level = scene.world.light_level(pw[:, :2])
-    colors = np.array([m.color for m in scene.materials])
-    col[hit] = colors[mat] * (bright * lambert * level * shade(zz))[:, None]
-
-    # warp to the distorted image and area-average the supersamples
-    mx, my, ix, iy = _warp_tables(camera, s, float(u0), float(v0), cw, ch)
-    img = cv2.remap(col, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    if s > 1:
-        img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA)
-    # ids and depth: nearest canvas sample at each output pixel centre
-    f1 = fbuf[iy, ix]
-    instance = np.where(f1 >= 0, FI[np.maximum(f1, 0)], 0).reshape(H, W).astype(np.int32)
-    depth = zbuf[iy, ix].reshape(H, W)
+        if s > 1:
+            img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA)
+        # ids and depth: nearest canvas sample at each output pixel centre
+        f1 = fbuf[iy, ix]
+        depth = zbuf[iy, ix].reshape(H, W)
+        instance = np.where(f1 >= 0, FI[np.maximum(f1, 0)], 0).reshape(H, W).astype(np.int32)
+    if img.dtype == np.uint8:  # quantised on the GPU
+        return RenderResult(img, depth, instance, dict(scene.labels))
     if noise_std > 0:
         img = img + (rng if rng is not None else np.random.default_rng(0)).normal(
             0.0, noise_std, img.shape

@@ -8,15 +8,40 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["checker", "shade", "texture"]
+__all__ = ["TEXTURE_CODES", "checker", "shade", "texture"]
+
+#: Texture names and the integer codes the GLSL shading uses for them.
+TEXTURE_CODES = {
+    "plain": 0,
+    "plaster": 1,
+    "concrete": 2,
+    "carpet": 3,
+    "wood": 4,
+    "tiles": 5,
+    "brick": 6,
+    "poster": 7,
+}
 
 
 def _hash(ix: np.ndarray, iy: np.ndarray, salt: int = 0) -> np.ndarray:
-    """Uniform [0, 1) per integer lattice point."""
-    h = ix.astype(np.int64) * 374761393 + iy.astype(np.int64) * 668265263 + salt * 2147483647
-    h = (h ^ (h >> 13)) * 1274126177
-    h = h ^ (h >> 16)
-    return (h & 0xFFFFFF).astype(np.float64) / float(0x1000000)
+    """Uniform [0, 1) per integer lattice point.
+
+    32-bit unsigned arithmetic (wrapping), so the GLSL shaders of
+    :mod:`robopercept.sim.render_gl` reproduce it bit for bit.
+    """
+    with np.errstate(over="ignore"):
+        return _hash32(ix, iy, salt)
+
+
+def _hash32(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
+    h = (
+        np.asarray(ix).astype(np.int64).astype(np.uint32) * np.uint32(374761393)
+        + np.asarray(iy).astype(np.int64).astype(np.uint32) * np.uint32(668265263)
+        + np.uint32((salt * 2147483647) & 0xFFFFFFFF)
+    )
+    h = (h ^ (h >> np.uint32(13))) * np.uint32(1274126177)
+    h = h ^ (h >> np.uint32(16))
+    return (h & np.uint32(0xFFFFFF)).astype(np.float64) / float(0x1000000)
 
 
 def _value_noise(u: np.ndarray, v: np.ndarray, salt: int = 0) -> np.ndarray:

@@ -76,11 +76,13 @@ def sensor_effects(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """
     import cv2
 
-    img = img * (float(rng.uniform(0.55, 1.35)) * rng.uniform(0.85, 1.15, 3).astype(np.float32))
-    img = 255.0 * np.power(np.clip(img / 255.0, 0, 1), float(rng.uniform(0.7, 1.4)))
+    gain = float(rng.uniform(0.55, 1.35)) * rng.uniform(0.85, 1.15, 3).astype(np.float32) / 255.0
+    img = np.clip(np.asarray(img, dtype=np.float32) * gain, 0, 1)
+    img = 255.0 * cv2.pow(img, float(rng.uniform(0.7, 1.4)))
     if rng.random() < 0.4:
         img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.4, 1.6)))
-    img += rng.normal(0, float(rng.uniform(0, 6)), img.shape).astype(np.float32)
+    sd = np.float32(rng.uniform(0, 6))
+    img += sd * rng.standard_normal(img.shape, dtype=np.float32)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
