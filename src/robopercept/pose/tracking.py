@@ -774,7 +774,13 @@ class ModelTracker:
         if not ok or inl is None or len(inl) < cfg.reinit_min_inliers:
             return fail
         inl = inl.ravel()
-        rvec, tvec = cv2.solvePnPRefineLM(X[inl], q[inl], self.camera.K, None, rvec, tvec)
+        if not (np.isfinite(rvec).all() and np.isfinite(tvec).all()):
+            return fail  # EPnP on a near-degenerate inlier set (seen: NaN with ok = True)
+        r2, t2 = cv2.solvePnPRefineLM(X[inl], q[inl], self.camera.K, None, rvec.copy(), tvec.copy())
+        if np.isfinite(r2).all() and np.isfinite(t2).all():
+            rvec, tvec = r2, t2
+        if tvec.ravel()[2] <= 0:
+            return fail  # the model behind the camera
         saved = (self._pose, self._prev, self._kpts, self._kX, self._polarity.copy())
         self._pose = SE3.from_rt(rvec.ravel(), tvec.ravel()).as_matrix()
         self._polarity[:] = 0
