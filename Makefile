@@ -12,6 +12,7 @@ export MPLBACKEND := Agg
 # modules held to numpydoc (ruff D rules, numpy convention; descriptive summaries allowed, so
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
+	src/robopercept/sim/render_gl.py \
 	src/robopercept/core/threads.py \
 	src/robopercept/io/cao.py \
 	src/robopercept/pose/planar.py \
@@ -68,7 +69,8 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/vision/locate.py \
 	src/robopercept/pipelines/recognition.py \
 	src/robopercept/plan/__init__.py \
-	src/robopercept/plan/_compiled.py \
+	src/robopercept/core/jit.py \
+	src/robopercept/slam/_fastslam_kernels.py \
 	src/robopercept/plan/checkers.py \
 	src/robopercept/plan/grid.py \
 	src/robopercept/plan/smoothing.py \

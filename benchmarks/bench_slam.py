@@ -196,6 +196,27 @@ def bench_gaussian_filters(n: int = 2000) -> None:
     print(
         f"  EKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
     )
+    # the filters' own algebra: the same step with h() and H() returning precomputed arrays
+    # (above, both sides call the same model functions, ~15-20 us of each step)
+    zh0, H0 = h(np.zeros(3)), Hj(np.zeros(3))
+    x, P = np.zeros(3), np.eye(3) * 0.1
+    t = time.perf_counter()
+    for z in z_rb:
+        x, P = ekf_predict(x, P, x, I3, Qp)
+        r = ekf_update(x, P, z, zh0, H0, Rz, residual=res)
+        x, P = r.x, r.P
+    ours = time.perf_counter() - t
+    ek = FpEKF(3, 2)
+    ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
+    t = time.perf_counter()
+    for z in z_rb:
+        ek.predict()
+        ek.update(z, lambda _x: H0, lambda _x: zh0, residual=res)
+    peer = time.perf_counter() - t
+    print(
+        f"  EKF algebra only (constant h, H): ours {ours / n * 1e6:7.1f} us  FilterPy"
+        f" {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
+    )
 
     def hs(s: np.ndarray) -> np.ndarray:
         return sensor.predict(s, np.tile(lm, (len(s), 1)))

@@ -22,10 +22,10 @@ import numpy as np
 from scipy import ndimage
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.jit import compiled as _compiled
+from robopercept.core.jit import use_numba
 from robopercept.core.validate import as_array, as_points, check_positive
 from robopercept.geometry import SE2
-from robopercept.plan._compiled import compiled as _compiled
-from robopercept.plan._compiled import use_numba
 from robopercept.types import GridMap
 
 __all__ = [

@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.jit import compiled as _compiled
+from robopercept.core.jit import use_numba
 from robopercept.core.status import Status
 from robopercept.core.validate import as_array, check_positive
-from robopercept.plan._compiled import compiled as _compiled
-from robopercept.plan._compiled import use_numba
 from robopercept.plan.checkers import PlanningGrid
 
 __all__ = ["GridPath", "astar", "clearance_cost", "dijkstra"]

@@ -20,6 +20,8 @@ maximum-likelihood landmark and starts a new one when that likelihood is below
 from __future__ import annotations
 
 from collections import Counter
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 from scipy.stats import chi2
@@ -57,6 +59,17 @@ def _inv2(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _quad(y: np.ndarray, Ai: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...ij,...j->...", y, Ai, y)
+
+
+def _range_bearing_kernels() -> Any | None:
+    """The compiled kernels of :mod:`robopercept.slam._fastslam_kernels`, or None without numba."""
+    from robopercept.core.jit import compiled, use_numba
+
+    if not use_numba():
+        return None
+    from robopercept.slam import _fastslam_kernels as k
+
+    return SimpleNamespace(**{name: compiled(getattr(k, name)) for name in k.__all__})
 
 
 class FastSlam:
@@ -99,6 +112,8 @@ class FastSlam:
         self._Pm: np.ndarray | None = None
         self.gate = float(chi2.ppf(0.999, 2))
         self.landmark_var = 0.0
+        #: compiled range-bearing kernels (``[fast]`` extra), None: the numpy path
+        self._kernels = _range_bearing_kernels() if type(sensor) is RangeBearingModel else None
 
     # -- storage ---------------------------------------------------------------------------
     def reserve(self, c: int) -> None:
@@ -146,20 +161,25 @@ class FastSlam:
         """Fold sightings ``(M, K)`` (where ``mask``) into the FastSLAM 2.0 proposal; returns the
         marginal log-likelihood per particle ``(M,)``."""
         assert self._Xhat is not None and self._Pm is not None
-        w = mask[..., None, None]
-        HtQi = np.swapaxes(Hx, -1, -2) @ Qi  # (M, K, 3, 2)
-        A = np.sum(np.where(w, HtQi @ Hx, 0.0), axis=1)  # (M, 3, 3)
-        b = np.sum(np.where(mask[..., None], np.einsum("mkij,mkj->mki", HtQi, y), 0.0), axis=1)
+        if self._kernels is not None:
+            A, b, sums = np.empty((self.M, 3, 3)), np.empty((self.M, 3)), np.empty((self.M, 3))
+            self._kernels.accumulate_proposal(y, Hx, Qi, logdetQ, mask, A, b, sums)
+            yQy, sum_logdet, count = sums[:, 0], sums[:, 1], sums[:, 2]
+        else:
+            w = mask[..., None, None]
+            HtQi = np.swapaxes(Hx, -1, -2) @ Qi  # (M, K, 3, 2)
+            A = np.sum(np.where(w, HtQi @ Hx, 0.0), axis=1)  # (M, 3, 3)
+            b = np.sum(np.where(mask[..., None], np.einsum("mkij,mkj->mki", HtQi, y), 0.0), axis=1)
+            yQy = np.sum(np.where(mask, _quad(y, Qi), 0.0), axis=1)
+            sum_logdet = np.sum(np.where(mask, logdetQ, 0.0), axis=1)
+            count = mask.sum(axis=1)
         P = self._Pm
         IPA = np.eye(3) + P @ A
         Sx = np.linalg.solve(IPA, P)
         Sx = 0.5 * (Sx + np.swapaxes(Sx, 1, 2))
         _, logdet_ipa = np.linalg.slogdet(IPA)
-        yQy = np.sum(np.where(mask, _quad(y, Qi), 0.0), axis=1)
-        ll = -0.5 * (yQy - _quad(b, Sx)) - 0.5 * (
-            np.sum(np.where(mask, logdetQ, 0.0), axis=1) + logdet_ipa
-        )
-        ll -= mask.sum(axis=1) * _LOG2PI
+        ll = -0.5 * (yQy - _quad(b, Sx)) - 0.5 * (sum_logdet + logdet_ipa)
+        ll -= count * _LOG2PI
         mean = self._Xhat + np.einsum("mij,mj->mi", Sx, b)
         mean[:, 2] = wrap_angle(mean[:, 2])
         self._Xhat, self._Pm = mean, Sx
@@ -212,20 +232,48 @@ class FastSlam:
             sh = (M, k)
             fs2 = self.version == 2 and self._Xhat is not None
             X = np.repeat(self._Xhat if fs2 else self.X, k, axis=0)  # type: ignore[arg-type]
-            y, Hx, Hm, Q, Qi, logdet = self._innov(
-                X,
-                self.mu[:, oc].reshape(-1, self.ld),
-                self.Sg[:, oc].reshape(-1, self.ld, self.ld),
-                np.tile(oz, (M, 1)),
-            )
             # outliers are judged against the whole belief (particle spread + own noise), not
             # one particle's: a particle that is merely far off must still be pulled back
             Xs = self._Xhat if fs2 else self.X
             Pc = circular_mean_pose(Xs, np.exp(self.lw))[1]  # type: ignore[arg-type]
-            Pown = np.repeat(self._Pm, k, axis=0) if fs2 else np.zeros((M * k, 3, 3))  # type: ignore[arg-type]
-            HxT = np.swapaxes(Hx, 1, 2)
-            ldt = _inv2(Hx @ Pown @ HxT + Q)[1]
-            d2 = _quad(y, _inv2(Hx @ (Pown + Pc) @ HxT + Q)[0]).reshape(sh)
+            if self._kernels is not None:
+                y, Hx, Qi, logdet, d2, ldt = (
+                    np.empty((*sh, 2)),
+                    np.empty((*sh, 2, 3)),
+                    np.empty((*sh, 2, 2)),
+                    np.empty(sh),
+                    np.empty(sh),
+                    np.empty(sh),
+                )
+                self._kernels.gated_innovations(
+                    Xs,
+                    self._Pm if fs2 else Pc[None],
+                    fs2,
+                    Pc,
+                    self.mu,
+                    self.Sg,
+                    oc,
+                    oz,
+                    self.sensor.R,
+                    self.gate,
+                    y,
+                    Hx,
+                    Qi,
+                    logdet,
+                    d2,
+                    ldt,
+                )
+            else:
+                y, Hx, Hm, Q, Qi, logdet = self._innov(
+                    X,
+                    self.mu[:, oc].reshape(-1, self.ld),
+                    self.Sg[:, oc].reshape(-1, self.ld, self.ld),
+                    np.tile(oz, (M, 1)),
+                )
+                Pown = np.repeat(self._Pm, k, axis=0) if fs2 else np.zeros((M * k, 3, 3))  # type: ignore[arg-type]
+                HxT = np.swapaxes(Hx, 1, 2)
+                ldt = _inv2(Hx @ Pown @ HxT + Q)[1]
+                d2 = _quad(y, _inv2(Hx @ (Pown + Pc) @ HxT + Q)[0]).reshape(sh)
             inl = d2 <= self.gate
             # a landmark whose sightings the belief keeps rejecting means the belief is wrong,
             # not the sensor: after `gate_patience` rejected steps in a row, accept the sighting
@@ -253,9 +301,16 @@ class FastSlam:
                 ll = np.zeros(M)
             flat = np.flatnonzero(inl.ravel())
             rows, cc = flat // k, oc[flat % k]
-            # FastSLAM 1.0 keeps the poses the innovations were computed at: reuse them
-            pre = None if fs2 else (y[flat], Hm[flat], Qi[flat], logdet[flat])
-            l1 = self._update_landmarks(rows, cc, oz[flat % k], pre)
+            if self._kernels is not None:
+                l1 = np.empty(len(flat))
+                lv = float(self.landmark_var)
+                self._kernels.update_landmarks(
+                    self.X, rows, cc, oz[flat % k], self.mu, self.Sg, self.sensor.R, lv, l1
+                )
+            else:
+                # FastSLAM 1.0 keeps the poses the innovations were computed at: reuse them
+                pre = None if fs2 else (y[flat], Hm[flat], Qi[flat], logdet[flat])
+                l1 = self._update_landmarks(rows, cc, oz[flat % k], pre)
             if self.version == 1:
                 ll = ll + np.bincount(rows, weights=l1, minlength=M)
             self._reweight(ll + pen)

@@ -1,4 +1,4 @@
-"""numba for the planners' inner loops when ``robopercept[fast]`` is installed.
+"""numba for inner loops (planners, FastSLAM) when ``robopercept[fast]`` is installed.
 
 Set ``ROBOPERCEPT_NO_NUMBA=1`` to force the plain-Python/numpy path; the same source runs
 either way.
