@@ -178,41 +178,33 @@ def bench_gaussian_filters(n: int = 2000) -> None:
     def res(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return sensor.residual(a, b)
 
-    x, P = np.zeros(3), np.eye(3) * 0.1
     I3 = np.eye(3)
-    t = time.perf_counter()
-    for z in z_rb:
-        x, P = ekf_predict(x, P, x, I3, Qp)
-        r = ekf_update(x, P, z, h(x), Hj(x), Rz, residual=res)
-        x, P = r.x, r.P
-    ours = time.perf_counter() - t
-    ek = FpEKF(3, 2)
-    ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
-    t = time.perf_counter()
-    for z in z_rb:
-        ek.predict()
-        ek.update(z, Hj, h, residual=res)
-    peer = time.perf_counter() - t
+
+    def time_both(h, Hj) -> tuple[float, float]:
+        """Seconds for ``n`` EKF steps: ours, then FilterPy's, with models ``h`` and ``Hj``."""
+        x, P = np.zeros(3), np.eye(3) * 0.1
+        t = time.perf_counter()
+        for z in z_rb:
+            x, P = ekf_predict(x, P, x, I3, Qp)
+            r = ekf_update(x, P, z, h(x), Hj(x), Rz, residual=res)
+            x, P = r.x, r.P
+        ours = time.perf_counter() - t
+        ek = FpEKF(3, 2)
+        ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
+        t = time.perf_counter()
+        for z in z_rb:
+            ek.predict()
+            ek.update(z, Hj, h, residual=res)
+        return ours, time.perf_counter() - t
+
+    ours, peer = time_both(h, Hj)
     print(
         f"  EKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
     )
-    # the filters' own algebra: the same step with h() and H() returning precomputed arrays
-    # (above, both sides call the same model functions, ~15-20 us of each step)
+    # the filters' own algebra: h() and H() return precomputed arrays (above, both sides call
+    # the same model functions, ~15-20 us of each step)
     zh0, H0 = h(np.zeros(3)), Hj(np.zeros(3))
-    x, P = np.zeros(3), np.eye(3) * 0.1
-    t = time.perf_counter()
-    for z in z_rb:
-        x, P = ekf_predict(x, P, x, I3, Qp)
-        r = ekf_update(x, P, z, zh0, H0, Rz, residual=res)
-        x, P = r.x, r.P
-    ours = time.perf_counter() - t
-    ek = FpEKF(3, 2)
-    ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
-    t = time.perf_counter()
-    for z in z_rb:
-        ek.predict()
-        ek.update(z, lambda _x: H0, lambda _x: zh0, residual=res)
-    peer = time.perf_counter() - t
+    ours, peer = time_both(lambda _x: zh0, lambda _x: H0)
     print(
         f"  EKF algebra only (constant h, H): ours {ours / n * 1e6:7.1f} us  FilterPy"
         f" {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"

@@ -48,7 +48,8 @@ def test_ekf_slam_on_rendered_detections_with_true_identities(rendered, seed) ->
     NEES 4.7, 1.2, 7.2, 2.6, 66, 1.2, 3.0)."""
     log, _ = rendered[seed]
     ok = log.true_id >= 0
-    true = dataclasses.replace(log, track=np.where(ok, log.true_id, log.track))
+    # false positives keep their tracker id, offset so that it cannot equal an object id
+    true = dataclasses.replace(log, track=np.where(ok, log.true_id, 10**6 + log.track))
     m = score_visual(true, visual_slam(true, sigma_px=SIGMA))
     assert m["ate_ratio_to_dead_reckoning"] <= 0.5 and m["ate_m"] <= 0.1, m
     assert m["nees_mean"] <= 4.0, m

@@ -189,3 +189,29 @@ def test_moderngl_backend_matches_the_numpy_oracle():
     scene = scene_from_world(load_scenario("facade"))
     with pytest.raises(InvalidInputError, match="backend"):
         render(scene, default_camera(), SE3(LOOK_X, [2.0, 0.0, 2.0]), backend="vulkan")
+
+
+def test_moderngl_caches_survive_many_image_sizes():
+    """More image sizes than the framebuffer cache holds, in turn: evicting never releases a
+    buffer the current render still uses (regression: the lens pass's buffer evicted the scene's)."""
+    _require_gl()
+    scene = scene_from_world(load_scenario("facade"))
+    T = SE3(LOOK_X, [2.0, 0.0, 2.5])
+    ref = None
+    for k in range(12):
+        w, h = 160 + 16 * (k % 9), 120 + 12 * (k % 9)
+        cam = PinholeCamera(
+            [[200.0, 0, (w - 1) / 2], [0, 200.0, (h - 1) / 2], [0, 0, 1]], np.zeros(5), (w, h)
+        )
+        res = render(scene, cam, T, backend="moderngl", supersample=1 + k % 2)
+        assert res.image.shape == (h, w, 3) and (res.instance > 0).any()
+        if k == 0:
+            ref = res
+    again = render(
+        scene,
+        PinholeCamera([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]], np.zeros(5), (160, 120)),
+        T,
+        backend="moderngl",
+        supersample=1,
+    )
+    assert np.array_equal(again.image, ref.image) and np.array_equal(again.instance, ref.instance)

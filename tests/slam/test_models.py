@@ -287,3 +287,25 @@ def test_inverse_depth_model_jacobians_and_point() -> None:
     # a point at infinity (rho = 0) still projects, along its first ray's direction
     y[:, 5] = 0.0
     assert np.all(np.isfinite(idp.predict(st2, y))) and np.all(np.isnan(idp.to_xyz(y)[0]))
+
+
+def test_range_bearing_one_pose_fast_path_equals_the_batched_path() -> None:
+    """One pose and one landmark take a scalar path; it equals the array path (which a batch
+    of two takes) to round-off, wrap-around included."""
+    rng = np.random.default_rng(8)
+    model = RangeBearingModel(0.1, 0.02)
+    for _ in range(500):
+        x = rng.normal(0, 4, 3)
+        x[2] = rng.uniform(-4, 4)
+        m = rng.normal(0, 6, 2)
+        batch = model.predict(np.stack([x, x]), np.stack([m, m]))[:1]
+        one = model.predict(x, m)
+        assert one.shape == (1, 2)
+        d = one - batch
+        d[:, 1] = wrap_angle(d[:, 1])
+        assert np.abs(d).max() < 1e-12
+        Hx1, Hm1 = model.jacobians(x, m)
+        Hx2, Hm2 = model.jacobians(np.stack([x, x]), np.stack([m, m]))
+        assert Hx1.shape == (1, 2, 3) and Hm1.shape == (1, 2, 2)
+        assert np.allclose(Hx1, Hx2[:1], rtol=0, atol=1e-15)
+        assert np.allclose(Hm1, Hm2[:1], rtol=0, atol=1e-15)

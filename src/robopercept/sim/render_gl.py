@@ -16,6 +16,8 @@ one to (masks, depth, colour).
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -238,7 +240,7 @@ def context() -> Any | None:
                 repeat_y=False,
                 border_color=(0.0, 0.0, 0.0, 0.0),
             )
-            _STATE.update(fbo={}, warp={}, bilinear=bilinear)
+            _STATE.update(fbo=OrderedDict(), warp=OrderedDict(), bilinear=bilinear)
         except Exception as exc:  # no EGL display, old GL, missing driver: fall back to numpy
             _STATE.update(ctx=None, error=f"{type(exc).__name__}: {exc}")
     return _STATE["ctx"]
@@ -290,12 +292,21 @@ def _draw(
     vao.release()
 
 
-def _evict(cache: dict, keep: int) -> None:
-    if len(cache) > keep:
-        for item in cache.values():
-            for obj in item:
-                obj.release()
-        cache.clear()
+def _cached(cache: OrderedDict, key: tuple, keep: int, make: Callable[[], tuple]) -> tuple:
+    """``cache[key]``, made on a miss.
+
+    Least recently used entries beyond ``keep`` are released: never the one returned, nor
+    one handed out moments before in the same render (``keep`` >= 2).
+    """
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    cache[key] = make()
+    while len(cache) > keep:
+        _, old = cache.popitem(last=False)
+        for obj in old:
+            obj.release()
+    return cache[key]
 
 
 def _framebuffer(ctx: Any, w: int, h: int, kind: str) -> tuple:
@@ -304,23 +315,21 @@ def _framebuffer(ctx: Any, w: int, h: int, kind: str) -> tuple:
     ``"scene"``: RGBA32F colour + z and R32F instance, with depth; ``"float"`` / ``"quant"``
     (the lens pass): RG32F z + instance and RGBA32F / RGBA8 colour.
     """
-    key = (w, h, kind)
-    fbos = _STATE["fbo"]
-    if key not in fbos:
-        _evict(fbos, 6)
+
+    def make() -> tuple:
         if kind == "scene":
             att = [ctx.texture((w, h), 4, dtype="f4"), ctx.texture((w, h), 1, dtype="f4")]
             depth = ctx.depth_renderbuffer((w, h))
             fbo = ctx.framebuffer(color_attachments=att, depth_attachment=depth)
             only_depth = ctx.framebuffer(depth_attachment=depth)
-            fbos[key] = (fbo, *att, only_depth, depth)
-        else:
-            att = [
-                ctx.texture((w, h), 2, dtype="f4"),
-                ctx.texture((w, h), 4, dtype="f4" if kind == "float" else "f1"),
-            ]
-            fbos[key] = (ctx.framebuffer(color_attachments=att), *att)
-    return fbos[key]
+            return (fbo, *att, only_depth, depth)
+        att = [
+            ctx.texture((w, h), 2, dtype="f4"),
+            ctx.texture((w, h), 4, dtype="f4" if kind == "float" else "f1"),
+        ]
+        return (ctx.framebuffer(color_attachments=att), *att)
+
+    return _cached(_STATE["fbo"], (w, h, kind), 6, make)
 
 
 def _table(ctx: Any, a: np.ndarray) -> Any:
@@ -332,9 +341,8 @@ def _table(ctx: Any, a: np.ndarray) -> Any:
 
 def _warp_texture(ctx: Any, key: tuple, warp: tuple) -> Any:
     """The lens pass's coordinate texture (see ``_LENS_FS``), cached per camera and canvas."""
-    cache = _STATE["warp"]
-    if key not in cache:
-        _evict(cache, 8)
+
+    def make() -> tuple:
         mx, my, ix, iy, W, H = warp
         s = mx.shape[1] // W
         # (H, s, W, s) -> (H, W, s, s): output pixel, then its supersamples row by row
@@ -345,8 +353,9 @@ def _warp_texture(ctx: Any, key: tuple, warp: tuple) -> Any:
         n_tex = (2 * s * s + 2 + 3) // 4
         per = np.pad(per, ((0, 0), (0, 0), (0, 4 * n_tex - per.shape[2])))
         data = per.reshape(H, W * n_tex, 4).astype("f4")
-        cache[key] = (ctx.texture((W * n_tex, H), 4, data.tobytes(), dtype="f4"),)
-    return cache[key][0]
+        return (ctx.texture((W * n_tex, H), 4, data.tobytes(), dtype="f4"),)
+
+    return _cached(_STATE["warp"], key, 8, make)[0]
 
 
 def render_gl(

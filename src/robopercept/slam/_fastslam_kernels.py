@@ -28,6 +28,39 @@ def _wrap(a: float) -> float:
 
 
 @register_jitable
+def _innovation(
+    X: np.ndarray,
+    m: int,
+    mu: np.ndarray,
+    Sg: np.ndarray,
+    c: int,
+    z: np.ndarray,
+    k: int,
+    R: np.ndarray,
+) -> tuple[float, ...]:
+    """Range-bearing innovation of landmark ``c`` in particle ``m`` against ``z[k]``.
+
+    Returns ``H_m``'s entries ``a, b, e, f`` (``H_x = [[-a, -b, 0], [-e, -f, -1]]``), the
+    entries of ``T = H_m Sg`` (``Sg H_m^T`` is its transpose: ``Sg`` is stored symmetric),
+    ``Q = T H_m^T + R`` and the innovation ``y``.
+    """
+    dx, dy = mu[m, c, 0] - X[m, 0], mu[m, c, 1] - X[m, 1]
+    q = max(dx * dx + dy * dy, 1e-18)
+    r = math.sqrt(q)
+    a, b, e, f = dx / r, dy / r, -dy / q, dx / q
+    s00, s01, s10, s11 = Sg[m, c, 0, 0], Sg[m, c, 0, 1], Sg[m, c, 1, 0], Sg[m, c, 1, 1]
+    t00, t01 = a * s00 + b * s10, a * s01 + b * s11
+    t10, t11 = e * s00 + f * s10, e * s01 + f * s11
+    q00 = t00 * a + t01 * b + R[0, 0]
+    q01 = t00 * e + t01 * f + R[0, 1]
+    q10 = t10 * a + t11 * b + R[1, 0]
+    q11 = t10 * e + t11 * f + R[1, 1]
+    y0 = z[k, 0] - math.hypot(dx, dy)
+    y1 = _wrap(z[k, 1] - _wrap(math.atan2(dy, dx) - X[m, 2]))
+    return a, b, e, f, t00, t01, t10, t11, q00, q01, q10, q11, y0, y1
+
+
+@register_jitable
 def _hch(
     C: np.ndarray, a: float, b: float, e: float, f: float
 ) -> tuple[float, float, float, float]:
@@ -68,32 +101,20 @@ def gated_innovations(
     """Innovations and gate statistics for every particle and sighting, in place.
 
     For particle ``m`` and sighting ``k`` of landmark column ``cols[k]`` with measurement
-    ``z[k]``: the innovation, pose Jacobian, ``Q^-1`` and ``log det Q``, where ``Q = H_m Sg H_m^T + R``; the NIS ``d2`` is taken against ``H_x (P_m + Pc) H_x^T + Q`` (the
+    ``z[k]``: the innovation, pose Jacobian, ``Q^-1`` and ``log det Q``, where
+    ``Q = H_m Sg H_m^T + R``; the NIS ``d2`` is taken against ``H_x (P_m + Pc) H_x^T + Q`` (the
     particle's own pose covariance when ``use_p``, plus the belief spread ``Pc``) and ``ldt``
     is ``log det (H_x P_m H_x^T + Q)`` where ``d2 > gate`` (the only pairs that use it), else 0.
     Outputs are ``(M, K, ...)`` arrays filled in place.
     """
     M, K = X.shape[0], cols.shape[0]
     for m in range(M):
-        x0, x1, th = X[m, 0], X[m, 1], X[m, 2]
         for k in range(K):
-            c = cols[k]
-            dx, dy = mu[m, c, 0] - x0, mu[m, c, 1] - x1
-            q = max(dx * dx + dy * dy, 1e-18)
-            r = math.sqrt(q)
-            # H_m = [[a, b], [e, f]]; H_x = [[-a, -b, 0], [-e, -f, -1]]
-            a, b, e, f = dx / r, dy / r, -dy / q, dx / q
-            s00, s01, s10, s11 = Sg[m, c, 0, 0], Sg[m, c, 0, 1], Sg[m, c, 1, 0], Sg[m, c, 1, 1]
-            t00, t01 = a * s00 + b * s10, a * s01 + b * s11
-            t10, t11 = e * s00 + f * s10, e * s01 + f * s11
-            q00 = t00 * a + t01 * b + R[0, 0]
-            q01 = t00 * e + t01 * f + R[0, 1]
-            q10 = t10 * a + t11 * b + R[1, 0]
-            q11 = t10 * e + t11 * f + R[1, 1]
+            a, b, e, f, _, _, _, _, q00, q01, q10, q11, y0, y1 = _innovation(
+                X, m, mu, Sg, cols[k], z, k, R
+            )
             det = q00 * q11 - q01 * q10
             i00, i01, i10, i11 = q11 / det, -q01 / det, -q10 / det, q00 / det
-            y0 = z[k, 0] - math.hypot(dx, dy)
-            y1 = _wrap(z[k, 1] - _wrap(math.atan2(dy, dx) - th))
             y[m, k, 0], y[m, k, 1] = y0, y1
             Hx[m, k, 0, 0], Hx[m, k, 0, 1], Hx[m, k, 0, 2] = -a, -b, 0.0
             Hx[m, k, 1, 0], Hx[m, k, 1, 1], Hx[m, k, 1, 2] = -e, -f, -1.0
@@ -171,22 +192,12 @@ def update_landmarks(
     """
     for n in range(rows.shape[0]):
         m, c = rows[n], cols[n]
-        dx, dy = mu[m, c, 0] - X[m, 0], mu[m, c, 1] - X[m, 1]
-        q = max(dx * dx + dy * dy, 1e-18)
-        r = math.sqrt(q)
-        a, b, e, f = dx / r, dy / r, -dy / q, dx / q
         s00, s01, s10, s11 = Sg[m, c, 0, 0], Sg[m, c, 0, 1], Sg[m, c, 1, 0], Sg[m, c, 1, 1]
-        # Sg H^T
-        p00, p01 = s00 * a + s01 * b, s00 * e + s01 * f
-        p10, p11 = s10 * a + s11 * b, s10 * e + s11 * f
-        q00 = a * p00 + b * p10 + R[0, 0]
-        q01 = a * p01 + b * p11 + R[0, 1]
-        q10 = e * p00 + f * p10 + R[1, 0]
-        q11 = e * p01 + f * p11 + R[1, 1]
+        a, b, e, f, p00, p10, p01, p11, q00, q01, q10, q11, y0, y1 = _innovation(
+            X, m, mu, Sg, c, z, n, R
+        )  # p = Sg H_m^T = T^T
         det = q00 * q11 - q01 * q10
         i00, i01, i10, i11 = q11 / det, -q01 / det, -q10 / det, q00 / det
-        y0 = z[n, 0] - math.hypot(dx, dy)
-        y1 = _wrap(z[n, 1] - _wrap(math.atan2(dy, dx) - X[m, 2]))
         k00, k01 = p00 * i00 + p01 * i10, p00 * i01 + p01 * i11
         k10, k11 = p10 * i00 + p11 * i10, p10 * i01 + p11 * i11
         mu[m, c, 0] += k00 * y0 + k01 * y1

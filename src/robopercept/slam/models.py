@@ -7,6 +7,7 @@ batches; Jacobians are ``(M, dim, 3)`` and ``(M, dim, L)``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -185,7 +186,12 @@ class RangeBearingModel:
 
     def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
         s = _b(states)
-        d = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2) - s[:, :2]
+        m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
+        if len(s) == 1 and len(m) == 1:  # one filter's step: scalars beat 8 array calls (5x)
+            dx, dy = float(m[0, 0] - s[0, 0]), float(m[0, 1] - s[0, 1])
+            a = math.atan2(dy, dx) - float(s[0, 2])
+            return np.array([[math.hypot(dx, dy), math.pi - (math.pi - a) % (2.0 * math.pi)]])
+        d = m - s[:, :2]
         return np.column_stack(
             [np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - s[:, 2])]
         )
@@ -193,7 +199,14 @@ class RangeBearingModel:
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 2)``."""
         s = _b(state)
-        d = np.asarray(landmark, dtype=np.float64).reshape(-1, 2) - s[:, :2]
+        m = np.asarray(landmark, dtype=np.float64).reshape(-1, 2)
+        if len(s) == 1 and len(m) == 1:
+            dx, dy = float(m[0, 0] - s[0, 0]), float(m[0, 1] - s[0, 1])
+            q = max(dx * dx + dy * dy, 1e-18)
+            r = math.sqrt(q)
+            a, b, e, f = dx / r, dy / r, -dy / q, dx / q
+            return np.array([[[-a, -b, 0.0], [-e, -f, -1.0]]]), np.array([[[a, b], [e, f]]])
+        d = m - s[:, :2]
         q = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, 1e-18)
         r = np.sqrt(q)
         Hm = np.empty((len(s), 2, 2))
