@@ -231,7 +231,6 @@ class FastSlam:
             k = len(oc)
             sh = (M, k)
             fs2 = self.version == 2 and self._Xhat is not None
-            X = np.repeat(self._Xhat if fs2 else self.X, k, axis=0)  # type: ignore[arg-type]
             # outliers are judged against the whole belief (particle spread + own noise), not
             # one particle's: a particle that is merely far off must still be pulled back
             Xs = self._Xhat if fs2 else self.X
@@ -265,7 +264,7 @@ class FastSlam:
                 )
             else:
                 y, Hx, Hm, Q, Qi, logdet = self._innov(
-                    X,
+                    np.repeat(Xs, k, axis=0),
                     self.mu[:, oc].reshape(-1, self.ld),
                     self.Sg[:, oc].reshape(-1, self.ld, self.ld),
                     np.tile(oz, (M, 1)),
