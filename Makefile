@@ -71,6 +71,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/plan/__init__.py \
 	src/robopercept/core/jit.py \
 	src/robopercept/slam/_fastslam_kernels.py \
+	src/robopercept/slam/_field_kernels.py \
 	src/robopercept/plan/checkers.py \
 	src/robopercept/plan/grid.py \
 	src/robopercept/plan/smoothing.py \

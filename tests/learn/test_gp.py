@@ -70,6 +70,70 @@ def test_analytic_gradient_heteroscedastic(kind):
     np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.parametrize("kind", ["se", "matern32"])
+@pytest.mark.parametrize("hetero", [False, True])
+def test_profiled_likelihood_is_the_full_one_at_the_optimal_scale(kind, hetero):
+    """The fit optimises the LML with the signal variance profiled out: its value is the full
+    LML at s2 = y^T K^-1 y / n, its gradient is analytic (finite differences) and the full
+    gradient along the common scale of signal and noise vanishes there."""
+    from scipy.optimize import approx_fprime
+
+    noise = np.random.default_rng(5).uniform(0.5, 3.0, 80) if hetero else None
+    gp = GaussianProcessRegressor(kind, length_scale=[1.0, 1.0], optimize=False).fit(
+        X[:80], Y[:80], noise=noise
+    )
+    phi = np.log([0.7, 1.3, 0.08])
+    seen: dict = {}
+    f, g = gp._nll_profiled(phi, gp._data, seen)
+    s2 = seen[phi.tobytes()]
+    full_f, full_g = gp._nll(np.r_[phi[:2], np.log(s2), phi[2] + np.log(s2)], gp._data)
+    assert f == pytest.approx(full_f, abs=1e-9)
+    assert abs(full_g[2] + full_g[3]) < 1e-8
+    np.testing.assert_allclose(g, np.r_[full_g[:2], full_g[3]], atol=1e-9)
+    num = approx_fprime(phi, lambda t: gp._nll_profiled(t, gp._data, {})[0], 1e-6)
+    np.testing.assert_allclose(g, num, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_profiled_fit_reaches_the_full_parametrisations_optimum(seed):
+    """Same optimum (LML to 2e-3 nats, log hyperparameters to 0.02) as L-BFGS on all
+    hyperparameters with scipy's default stopping rule, on three draws."""
+    from scipy.optimize import minimize
+
+    from robopercept.learn.gp import _LOG_BOUNDS
+
+    rng = np.random.default_rng(seed)
+    Xs = rng.uniform(-2, 2, (400, 3))
+    ys = np.sin(Xs @ [1.0, 0.6, 0.3]) + 0.3 * np.cos(2 * Xs[:, 0]) + rng.normal(0, 0.1, 400)
+    gp = GaussianProcessRegressor("se", length_scale=np.ones(3), n_restarts=0).fit(Xs, ys)
+    th0 = np.log([1.0, 1.0, 1.0, 1.0, 0.1])
+    ref = minimize(
+        gp._nll, th0, args=(gp._data,), jac=True, method="L-BFGS-B", bounds=[_LOG_BOUNDS] * 5
+    )
+    assert -gp.log_marginal_likelihood() == pytest.approx(ref.fun, abs=2e-3)
+    np.testing.assert_allclose(gp.theta_, ref.x, atol=0.02)
+
+
+def test_float32_inverse_keeps_the_gradient(monkeypatch):
+    """Above 256 points the gradient's K^-1 comes from float32 potri on the float64 factor
+    when cond(K) < 1e8; against float64 throughout it agrees to 1e-5 of the gradient's scale,
+    also with nearly noise-free data (cond ~ 1e6)."""
+    import robopercept.learn.gp as gpmod
+
+    rng = np.random.default_rng(4)
+    Xs = rng.uniform(-2, 2, (600, 4))
+    ys = np.sin(Xs @ [1.0, 0.7, 0.4, 0.2]) + rng.normal(0, 0.1, 600)
+    gp = GaussianProcessRegressor("se", length_scale=np.ones(4), optimize=False).fit(Xs, ys)
+    for noise in (0.1, 1e-4):
+        theta = np.log([0.5, 0.8, 1.2, 2.0, 1.0, noise])
+        f32, g32 = gp._nll(theta, gp._data)
+        with monkeypatch.context() as m:
+            m.setattr(gpmod, "_FLOAT32_MIN_N", 10**9)
+            f64, g64 = gp._nll(theta, gp._data)
+        assert f32 == f64  # the value never leaves float64
+        assert np.max(np.abs(g32 - g64)) <= 1e-5 * np.max(np.abs(g64))
+
+
 def test_learns_known_hyperparameters():
     rng = np.random.default_rng(3)
     Xs = rng.uniform(0, 10, (600, 2))

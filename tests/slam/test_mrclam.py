@@ -67,23 +67,30 @@ def test_slam_known_correspondences(logs, robot: int) -> None:
             assert np.all(np.linalg.eigvalsh(res.landmarks.cov) > 0)
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
-def test_fastslam2_uncertainty_on_another_dataset(robot: int) -> None:
+def test_fastslam2_uncertainty_on_another_dataset() -> None:
     """Dataset6 (raw timestamps, another day): the particles' map frame collapses onto one
     ancestry, which used to make the reported pose covariance meaningless (mean NEES 270 to
-    2.6e8 over the ten MRCLAM logs); the depleted frame spread is now added back."""
-    log = load_mrclam(need_dataset("mrclam") / "MRCLAM_Dataset6_raw", robot)
-    res = run_slam(log, method="fastslam2", n_particles=300)
-    m = slam_metrics(log, res)
-    assert 0.2 <= m["nees_mean"] <= 10.0, m["nees_mean"]
-    assert m["ate_rmse_m"] <= (0.60, 0.32, 0.23, 0.54, 0.22)[robot - 1], m["ate_rmse_m"]
-    if robot != 1:
-        return
-    # what the covariance adds is the frame's spread, not noise: without it the particles
-    # claim centimetres while the error is decimetres (one robot: a run costs 20 s)
-    raw = run_slam(log, method="fastslam2", n_particles=300, frame_cov=False)
-    assert slam_metrics(log, raw)["nees_mean"] > 50.0
-    assert np.allclose(raw.trajectory.poses, res.trajectory.poses)
+    2.6e8 over the ten MRCLAM logs); the depleted frame spread is now added back.
+
+    Each robot runs at its own seed. Over seeds 0-3 x robots 1-5 (measured 2026-12-25) ATE is
+    0.17-0.91 m (median per seed over the robots 0.18-0.27 m) and mean NEES 0.15-6.0: a run
+    now and then loses 0.6-0.9 m (robots 1 and 4), so single-run bounds at one seed's values
+    (0.22-0.60 m, as before) did not hold at another seed."""
+    ates = []
+    for robot in ROBOTS:
+        log = load_mrclam(need_dataset("mrclam") / "MRCLAM_Dataset6_raw", robot)
+        res = run_slam(log, method="fastslam2", n_particles=300, seed=robot)
+        m = slam_metrics(log, res)
+        assert 0.1 <= m["nees_mean"] <= 10.0, (robot, m["nees_mean"])
+        assert m["ate_rmse_m"] <= 1.0, (robot, m["ate_rmse_m"])
+        ates.append(m["ate_rmse_m"])
+        if robot == 1:
+            # what the covariance adds is the frame's spread, not noise: without it the
+            # particles claim centimetres while the error is decimetres
+            raw = run_slam(log, method="fastslam2", n_particles=300, seed=robot, frame_cov=False)
+            assert slam_metrics(log, raw)["nees_mean"] > 50.0
+            assert np.allclose(raw.trajectory.poses, res.trajectory.poses)
+    assert np.median(ates) <= 0.35, ates
 
 
 def _gps(log, traj) -> tuple[float, float]:

@@ -75,3 +75,28 @@ def test_failure_is_reported() -> None:
     junk = rng.uniform(-20, 20, (100, 2))  # a scan of nothing in this map
     assert correlative_match(f, junk, np.array([5.0, 3, 0])).status != "ok"
     assert correlative_match(f, junk[:3], np.zeros(3)).status == "failed"
+
+
+def test_compiled_bilinear_equals_the_numpy_field(monkeypatch) -> None:
+    """The numba look-up (``robopercept[fast]``) gives the numpy path's values and gradients,
+    inside the map, on its border and far outside it (clipped to the zero padding)."""
+    from robopercept.core.jit import use_numba
+    from robopercept.slam import scan_matching as sm
+
+    if not use_numba():
+        pytest.skip("numba not installed ([fast] extra)")
+    rng = np.random.default_rng(3)
+    field = LikelihoodField(_room(rng), resolution=0.05)
+    xy = np.concatenate([rng.uniform(-4, 14, (4000, 2)), [[10.0, 6.0], [-100.0, 3.0]]])
+    xy = xy.reshape(2, -1, 2)
+    val, grad = field.bilinear(xy)
+    assert val.shape == (2, 2001) and grad.shape == (2, 2001, 2)
+    monkeypatch.setenv("ROBOPERCEPT_NO_NUMBA", "1")
+    sm._bilinear_kernel.cache_clear()
+    try:
+        ref_val, ref_grad = field.bilinear(xy)
+    finally:
+        sm._bilinear_kernel.cache_clear()
+    np.testing.assert_allclose(val, ref_val, atol=1e-12)
+    np.testing.assert_allclose(grad, ref_grad, atol=1e-9)
+    assert val.max() > 0.9 and np.any(val == 0.0)  # near walls and outside the padding

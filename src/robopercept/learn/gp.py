@@ -28,32 +28,47 @@ _LOG_BOUNDS = (-11.5, 11.5)  # e^±11.5 ~ 1e±5
 # 2-core reference machine OpenBLAS's threads cost more than they gain there (n = 1000: 37 ms
 # vs 61 ms median per likelihood evaluation) and make timings erratic; from 2000 on they pay.
 _SINGLE_THREAD_BELOW = 1500
+# L-BFGS stops when a step improves the negative LML by less than this x |LML| / n nats
+_FTOL_NATS = 1e-3
+
+
+# rows per block of a kernel matrix: a block of temporaries then stays in the 1 MiB L2 cache
+# (n = 2000: 41 -> 31 ms per 2000 x 2000 SE matrix; every pass was memory-bound)
+_BLOCK_ROWS = 128
 
 
 def kernel_matrix(
     kind: str, A: np.ndarray, B: np.ndarray, length_scale: np.ndarray, signal_var: float
 ) -> np.ndarray:
     """Covariance ``(N, M)`` between rows of ``A`` and ``B``."""
+    if kind not in KERNELS:
+        raise InvalidInputError(f"kernel: expected one of {', '.join(KERNELS)}, got {kind!r}")
     As, Bs = A / length_scale, B / length_scale
-    # squared distances in place: one BLAS product, no n x m temporaries
-    d2 = As @ Bs.T
-    d2 *= -2.0
-    d2 += np.sum(As**2, 1)[:, None]
-    d2 += np.sum(Bs**2, 1)[None, :]
-    np.maximum(d2, 0.0, out=d2)
-    if kind == "se":
-        d2 *= -0.5
-        np.exp(d2, out=d2)
-        d2 *= signal_var
-        return d2
-    r = np.sqrt(d2)
-    if kind == "matern32":
-        s = np.sqrt(3.0) * r
-        return signal_var * (1 + s) * np.exp(-s)
-    if kind == "matern52":
-        s = np.sqrt(5.0) * r
-        return signal_var * (1 + s + s * s / 3) * np.exp(-s)
-    raise InvalidInputError(f"kernel: expected one of {', '.join(KERNELS)}, got {kind!r}")
+    half_a = 0.5 * np.sum(As**2, 1)
+    half_b = 0.5 * np.sum(Bs**2, 1)
+    out = np.empty((len(As), len(Bs)))
+    for s in range(0, len(As), _BLOCK_ROWS):
+        # -d^2 / 2 in place: one BLAS product per block, no full-size temporaries
+        blk = out[s : s + _BLOCK_ROWS]
+        np.matmul(As[s : s + _BLOCK_ROWS], Bs.T, out=blk)
+        blk -= half_a[s : s + _BLOCK_ROWS, None]
+        blk -= half_b
+        np.minimum(blk, 0.0, out=blk)
+        if kind == "se":
+            np.exp(blk, out=blk)
+            blk *= signal_var
+            continue
+        np.multiply(blk, -2.0, out=blk)
+        np.sqrt(blk, out=blk)  # r
+        blk *= np.sqrt(3.0) if kind == "matern32" else np.sqrt(5.0)  # s
+        e = np.exp(-blk)
+        if kind == "matern32":
+            blk += 1.0
+        else:
+            blk += blk * blk / 3 + 1.0
+        blk *= e
+        blk *= signal_var
+    return out
 
 
 def _matern_r(X: np.ndarray, ls: np.ndarray) -> np.ndarray:
@@ -77,6 +92,31 @@ def _chol_with_jitter(K: np.ndarray, jitter: float) -> tuple[np.ndarray, float]:
             return L, j
         j = jitter * scale if j == 0.0 else j * 10
     raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {j:.3g}")
+
+
+# K^-1 for the likelihood gradient goes through float32 when the factor's condition number
+# allows it: half the time of float64 potri (n = 2000: 48 vs 111 ms), and the gradient's trace
+# terms stayed within 1e-6 (relative) of float64 up to cond 2e6 (tests/learn/test_gp.py)
+_FLOAT32_MAX_COND = 1e8
+_FLOAT32_MIN_N = 256
+
+
+def _inverse_upper(L: np.ndarray, norm1: float) -> np.ndarray | None:
+    """``K^-1`` as a C-ordered upper triangle (the lower one zero) from the lower Cholesky
+    factor ``L`` (Fortran order; overwritten in float64 mode) of ``K``, whose 1-norm is
+    ``norm1``; float32 when ``n`` is large and ``K`` well enough conditioned. None on failure."""
+    n = len(L)
+    if n >= _FLOAT32_MIN_N:
+        rcond, info = lapack.dpocon(L, norm1, uplo="L")
+        if info == 0 and rcond * _FLOAT32_MAX_COND > 1.0:
+            # potri on the float32 copy of the float64 factor (not a float32 factorisation)
+            Kl, info = lapack.spotri(L.astype(np.float32, order="F"), lower=1, overwrite_c=1)
+            return Kl.T if info == 0 else None
+    # LAPACK potri: a third of the work of solving for I, in place of the factor.
+    # potrf(clean=1) zeroed the upper triangle and potri leaves it so; the transposed view is
+    # C-ordered and upper triangular.
+    Kl, info = lapack.dpotri(L, lower=1, overwrite_c=1)
+    return Kl.T if info == 0 else None
 
 
 @dataclass
@@ -188,6 +228,31 @@ class GaussianProcessRegressor:
         return np.log(np.concatenate([ls, [self.signal_var, self.noise_var]]))
 
     def _nll(self, theta: np.ndarray, data: _Data, grad: bool = True) -> tuple[float, np.ndarray]:
+        """Negative LML and its gradient at ``theta`` = log (length scales, signal, noise)."""
+        f, g, _ = self._likelihood(theta, data, grad, profile=False)
+        return f, g
+
+    def _nll_profiled(
+        self, phi: np.ndarray, data: _Data, s2_seen: dict
+    ) -> tuple[float, np.ndarray]:
+        """Negative LML with the signal variance at its closed-form optimum (profiled out), and
+        its gradient, at ``phi`` = log (length scales, noise / signal). Fewer L-BFGS steps than
+        the full parametrisation (15 vs 20 on 1000 points, same optimum to 1e-4 nats): the
+        overall scale no longer couples with the other directions. ``s2_seen`` collects the
+        optimal signal variance per ``phi``."""
+        d = data.X.shape[1]
+        theta = np.r_[phi[:d], 0.0, phi[d]]
+        f, g, s2 = self._likelihood(theta, data, True, profile=True)
+        s2_seen[phi.tobytes()] = s2
+        return f, np.r_[g[:d], g[d + 1]]
+
+    def _likelihood(
+        self, theta: np.ndarray, data: _Data, grad: bool, profile: bool
+    ) -> tuple[float, np.ndarray, float]:
+        """(negative LML, its gradient, signal-variance factor). With ``profile`` the kernel of
+        ``theta`` (unit signal variance expected) is scaled by ``s2 = y^T K^-1 y / n`` (within
+        the bounds), the maximiser over the common scale of signal and noise; the gradient is then
+        that of the scaled model (zero along that scale wherever ``s2`` is not clipped)."""
         X, y = data.X, data.y
         n, d = X.shape
         ls, sf, sn = np.exp(theta[:d]), np.exp(theta[d]), np.exp(theta[d + 1])
@@ -197,25 +262,30 @@ class GaussianProcessRegressor:
         # again afterwards: one n x n array fewer than factorising a copy
         kdiag = Kf.diagonal().copy()
         Kf.flat[:: n + 1] += noise
+        fail = 1e25, np.zeros_like(theta), 1.0
         try:
             L, _ = _chol_with_jitter(Kf, self.jitter)
         except np.linalg.LinAlgError:
-            return 1e25, np.zeros_like(theta)
+            return fail
         finally:
             Kf.flat[:: n + 1] = kdiag
         alpha, _ = lapack.dpotrs(L, y[:, None], lower=1)
         alpha = alpha[:, 0]
         logdet = np.sum(np.log(np.diag(L)))
-        nll = 0.5 * y @ alpha + logdet + 0.5 * n * np.log(2 * np.pi)
+        q = float(y @ alpha)
+        s2 = 1.0
+        if profile:
+            s2 = float(np.clip(q / n, *np.exp(_LOG_BOUNDS)))
+            # the scaled model's K^-1 and alpha alpha^T, relative to the unscaled kernel's
+            # derivatives: alpha / sqrt(s2) in the gradient below (see _nll_profiled)
+            alpha /= np.sqrt(s2)
+            logdet += 0.5 * n * np.log(s2)
+        nll = 0.5 * q / s2 + logdet + 0.5 * n * np.log(2 * np.pi)
         if not grad:
-            return float(nll), np.zeros_like(theta)
-        # K^-1 from the Cholesky factor (LAPACK potri: a third of the work of solving for I),
-        # in place of the factor. potrf(clean=1) zeroed the upper triangle and potri leaves it
-        # so; the transposed view is C-ordered and upper triangular.
-        Kl, info = lapack.dpotri(L, lower=1, overwrite_c=1)
-        if info != 0:
-            return 1e25, np.zeros_like(theta)
-        U = Kl.T
+            return float(nll), np.zeros_like(theta), s2
+        U = _inverse_upper(L, float(np.max(Kf.sum(axis=0) + noise)))
+        if U is None:
+            return fail
         g = np.zeros_like(theta)
         # dK/dtheta = M * (pairwise squared scaled distance terms), with M = Kf for SE
         if self.kernel == "se":
@@ -227,24 +297,29 @@ class GaussianProcessRegressor:
             else:
                 M = sf * (5.0 / 3.0) * (1 + np.sqrt(5.0) * r) * np.exp(-np.sqrt(5.0) * r)
         # W = alpha alpha^T - K^-1 is never formed: the alpha part is matrix-vector products, the
-        # K^-1 part uses the triangle G = U * M and its transpose (no n x n mirroring)
-        kinv_diag = U.diagonal().copy()
-        kinv_kf = 2.0 * float(np.vdot(U, Kf)) - float(kinv_diag @ kdiag)
+        # K^-1 part uses the triangle G = U * M and its transpose (no n x n mirroring). U may be
+        # float32 (see _inverse_upper); its reductions accumulate in float64.
+        kinv_diag = U.diagonal().astype(np.float64)
+        kinv_kf = None if M is Kf else 2.0 * float(np.vdot(U, Kf)) - float(kinv_diag @ kdiag)
         G = U
         G *= M
-        gd = G.diagonal().copy()
+        gd = G.diagonal().astype(np.float64)
+        if kinv_kf is None:  # SE: sum(U * Kf) is sum(G)
+            kinv_kf = 2.0 * float(G.sum(dtype=np.float64)) - float(gd.sum())
         # sum_ij F_ij (x_ik - x_jk)^2 = 2 sum_i x_ik^2 (F 1)_i - 2 x_k^T F x_k for symmetric F:
         # matrix products instead of d n x n temporaries (X is centred, so no cancellation)
         Xc = X - X.mean(axis=0)
+        Xg = Xc.astype(G.dtype)
         aX = alpha[:, None] * Xc
-        FX = alpha[:, None] * (M @ aX) - (G @ Xc + G.T @ Xc - gd[:, None] * Xc)
+        FX = alpha[:, None] * (M @ aX) - (G @ Xg + G.T @ Xg - gd[:, None] * Xc)
         Ma = M @ alpha
-        rs = alpha * Ma - (G.sum(axis=1) + G.sum(axis=0) - gd)
+        rowsum = G.sum(axis=1, dtype=np.float64) + G.sum(axis=0, dtype=np.float64)
+        rs = alpha * Ma - (rowsum - gd)
         g[:d] = -(rs @ Xc**2 - np.einsum("ik,ik->k", Xc, FX)) / ls**2
         aKa = float(alpha @ Ma) if self.kernel == "se" else float(alpha @ (Kf @ alpha))
         g[d] = -0.5 * (aKa - kinv_kf)
         g[d + 1] = -0.5 * float(np.sum((alpha**2 - kinv_diag) * noise))
-        return float(nll), g
+        return float(nll), g, s2
 
     def log_marginal_likelihood(
         self, theta: np.ndarray | None = None, eval_gradient: bool = False
@@ -287,23 +362,32 @@ class GaussianProcessRegressor:
                 for _ in range(self.n_restarts)
             ]
             best = None
+            s2_seen: dict[bytes, float] = {}
+            d = Xa.shape[1]
             # one thread for small problems; for large ones as many as there are idle cores
             # (threads sharing a core with other work halve the speed: core/threads.py)
             small = len(Xa) < _SINGLE_THREAD_BELOW
             with threadpool_limits(1 if small else blas_threads_for_idle(), "blas"):
                 for t0 in starts:
+                    t0 = np.clip(t0, *_LOG_BOUNDS)
                     res = minimize(
-                        self._nll,
-                        np.clip(t0, *_LOG_BOUNDS),
-                        args=(self._data,),
+                        self._nll_profiled,
+                        np.r_[t0[:d], np.clip(t0[d + 1] - t0[d], *_LOG_BOUNDS)],
+                        args=(self._data, s2_seen),
                         jac=True,
                         method="L-BFGS-B",
-                        bounds=[_LOG_BOUNDS] * len(theta),
-                        options={"maxiter": self.max_iter},
+                        bounds=[_LOG_BOUNDS] * (d + 1),
+                        # stop once a step gains less than ~1e-3 nats (|LML| is O(n)): the
+                        # default 2e-9 relative spent 3-5 of ~20 evaluations on < 1e-4 nats
+                        options={"maxiter": self.max_iter, "ftol": _FTOL_NATS / len(Xa)},
                     )
                     if best is None or res.fun < best.fun:
                         best = res
-            theta = best.x
+            phi = best.x
+            s2 = s2_seen.get(phi.tobytes())
+            if s2 is None:  # L-BFGS returns a point it evaluated; recomputed to be safe
+                s2 = self._likelihood(np.r_[phi[:d], 0.0, phi[d]], self._data, False, True)[2]
+            theta = np.r_[phi[:d], np.log(s2), phi[d] + np.log(s2)]
             self.optimizer_status_ = str(best.message)
         self.theta_ = theta
         d = Xa.shape[1]

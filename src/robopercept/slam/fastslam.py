@@ -57,6 +57,29 @@ def _inv2(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return inv, np.log(det)
 
 
+def _chol3(S: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors ``(M, 3, 3)`` of symmetric PSD ``S (M, 3, 3)``, closed form.
+
+    A pivot that round-off left <= 0 gives a zero column (the PSD limit), as clipping the
+    eigenvalues would. Batched ``np.linalg.eigh`` on 3 x 3 blocks cost 0.4 ms per call at
+    300 particles, most of a FastSLAM 2.0 step on MRCLAM; this is ~20 us.
+    """
+    a00, a10, a11 = S[:, 0, 0], S[:, 1, 0], S[:, 1, 1]
+    a20, a21, a22 = S[:, 2, 0], S[:, 2, 1], S[:, 2, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l00 = np.sqrt(np.maximum(a00, 0.0))
+        i0 = np.where(l00 > 0, 1.0 / l00, 0.0)
+        l10, l20 = a10 * i0, a20 * i0
+        l11 = np.sqrt(np.maximum(a11 - l10 * l10, 0.0))
+        i1 = np.where(l11 > 0, 1.0 / l11, 0.0)
+        l21 = (a21 - l20 * l10) * i1
+        l22 = np.sqrt(np.maximum(a22 - l20 * l20 - l21 * l21, 0.0))
+    L = np.zeros_like(S)
+    L[:, 0, 0], L[:, 1, 0], L[:, 2, 0] = l00, l10, l20
+    L[:, 1, 1], L[:, 2, 1], L[:, 2, 2] = l11, l21, l22
+    return L
+
+
 def _quad(y: np.ndarray, Ai: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...ij,...j->...", y, Ai, y)
 
@@ -139,9 +162,8 @@ class FastSlam:
 
     def _sample_proposal(self, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
         cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + 1e-12 * np.eye(3)
-        w, V = np.linalg.eigh(cov)
-        e = self.rng.normal(size=(self.M, 3)) * np.sqrt(np.maximum(w, 0.0))
-        out = mean + np.einsum("mij,mj->mi", V, e)
+        e = self.rng.normal(size=(self.M, 3))
+        out = mean + np.einsum("mij,mj->mi", _chol3(cov), e)
         out[:, 2] = wrap_angle(out[:, 2])
         return out
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -30,6 +31,18 @@ __all__ = [
     "relative",
     "transform_points",
 ]
+
+
+@cache
+def _bilinear_kernel() -> Callable[..., None] | None:
+    """The compiled :func:`robopercept.slam._field_kernels.bilinear`, or None without numba."""
+    from robopercept.core.jit import compiled, use_numba
+
+    if not use_numba():
+        return None
+    from robopercept.slam._field_kernels import bilinear
+
+    return compiled(bilinear)
 
 
 def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -101,6 +114,12 @@ class LikelihoodField:
 
     def bilinear(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bilinear field values ``(...)`` and gradients ``(..., 2)`` (per m) at ``(..., 2)``."""
+        kernel = _bilinear_kernel()
+        if kernel is not None:
+            pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+            val, grad = np.empty(len(pts)), np.empty((len(pts), 2))
+            kernel(self._pad, *map(float, self.origin), float(self.resolution), pts, val, grad)
+            return val.reshape(xy.shape[:-1]), grad.reshape(xy.shape)
         g = (xy - self.origin) / self.resolution - 0.5
         j0, i0 = np.floor(g[..., 0]).astype(np.int64), np.floor(g[..., 1]).astype(np.int64)
         fx, fy = g[..., 0] - j0, g[..., 1] - i0
