@@ -12,7 +12,11 @@ sequences). ``occlusion=(first, count)`` puts a plate between the camera and the
 ``count`` frames from ``first`` (its frames are flagged in ``occluded``).
 
 Frames render lazily (:meth:`ApproachSequence.image`), so a sequence is cheap to describe and
-any frame renders the same in any order or process.
+any frame renders the same in any order or process. ``backend="auto"`` (the default) renders
+on the GL path where an EGL context exists (numpy: 174 ms a frame; five tracked 30-frame
+sequences took 12-14 s instead of ~37 s), else with numpy;
+the two agree to a grey level (``tests/sim/test_render.py``), and the tracker's scores over the
+20 test sequences agree to ~0.05 mm / 0.05 deg (median) between them.
 """
 
 from __future__ import annotations
@@ -109,7 +113,7 @@ class ApproachSequence:
             BLOCK,
         )
 
-    def image(self, k: int, backend: str = "numpy") -> np.ndarray:
+    def image(self, k: int, backend: str = "auto") -> np.ndarray:
         """Frame ``k`` as a BGR ``(H, W, 3)`` uint8 image."""
         if not 0 <= k < len(self):
             raise InvalidInputError(f"frame {k}: the sequence has {len(self)} frames")
@@ -129,7 +133,7 @@ class ApproachSequence:
         gain: float = 1.0,
         blur: float = 0.0,
         occluded: bool = False,
-        backend: str = "numpy",
+        backend: str = "auto",
     ) -> np.ndarray:
         """The scene from any camera pose (a closed loop's camera), BGR uint8.
 
@@ -160,7 +164,7 @@ class ApproachSequence:
         img += rng.normal(0, self._noise, img.shape).astype(np.float32)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
-    def labels(self, k: int, backend: str = "numpy") -> np.ndarray:
+    def labels(self, k: int, backend: str = "auto") -> np.ndarray:
         """Frame ``k``'s instance image ``(H, W)`` int32: block ``i`` of ``blocks`` is ``i + 1``."""
         if not 0 <= k < len(self):
             raise InvalidInputError(f"frame {k}: the sequence has {len(self)} frames")
@@ -169,7 +173,7 @@ class ApproachSequence:
         )
         return res.instance
 
-    def images(self, backend: str = "numpy") -> Iterator[np.ndarray]:
+    def images(self, backend: str = "auto") -> Iterator[np.ndarray]:
         """Every frame in order."""
         for k in range(len(self)):
             yield self.image(k, backend)
