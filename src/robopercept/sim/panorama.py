@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+import cv2
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
@@ -181,9 +182,9 @@ class PanoramicCamera:
 
         if rng is not None and self.noise_std > 0:
             img += rng.normal(0.0, self.noise_std, img.shape)
-        image = (
-            np.clip(np.rint(img), 0, 255).astype(np.uint8).reshape(H, W, 3)[..., ::-1].copy()
-        )  # RGB -> BGR
+        np.rint(img, out=img)
+        np.clip(img, 0, 255, out=img)
+        image = cv2.cvtColor(img.astype(np.uint8).reshape(H, W, 3), cv2.COLOR_RGB2BGR)
         bseg, bcirc, _ = tab.blocking(self.range_height)
         rng_true, _ = cast_rays(p[:2], ang, bseg, circles=bcirc)
         scan = RangeScan(self.bearings, rng_true, np.zeros(W), stamp=stamp, frame_id="panorama")
