@@ -114,7 +114,8 @@ def test_profiled_fit_reaches_the_full_parametrisations_optimum(seed):
     np.testing.assert_allclose(gp.theta_, ref.x, atol=0.02)
 
 
-def test_float32_inverse_keeps_the_gradient(monkeypatch):
+@pytest.mark.parametrize("kind", ["se", "matern52"])
+def test_float32_inverse_keeps_the_gradient(monkeypatch, kind):
     """Above 256 points the gradient's K^-1 comes from float32 potri on the float64 factor
     when cond(K) < 1e8; against float64 throughout it agrees to 1e-5 of the gradient's scale,
     also with nearly noise-free data (cond ~ 1e6)."""
@@ -123,7 +124,7 @@ def test_float32_inverse_keeps_the_gradient(monkeypatch):
     rng = np.random.default_rng(4)
     Xs = rng.uniform(-2, 2, (600, 4))
     ys = np.sin(Xs @ [1.0, 0.7, 0.4, 0.2]) + rng.normal(0, 0.1, 600)
-    gp = GaussianProcessRegressor("se", length_scale=np.ones(4), optimize=False).fit(Xs, ys)
+    gp = GaussianProcessRegressor(kind, length_scale=np.ones(4), optimize=False).fit(Xs, ys)
     for noise in (0.1, 1e-4):
         theta = np.log([0.5, 0.8, 1.2, 2.0, 1.0, noise])
         f32, g32 = gp._nll(theta, gp._data)

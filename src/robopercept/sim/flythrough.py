@@ -164,7 +164,7 @@ class Flythrough:
         )
         for k, res in self.frames():
             d = det(res.image)
-            col.add(k, res.image, extra=object_ids(res, d.xyxy))
+            col.add(k, res.image, extra=object_ids(res, d.xyxy), detections=d)
             if progress:
                 progress(k + 1, self.steps)
         a = col.arrays()

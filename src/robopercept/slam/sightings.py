@@ -106,13 +106,21 @@ class SightingCollector:
         self.detections = 0
         self.kept = 0
 
-    def add(self, k: int, image: np.ndarray, extra: np.ndarray | None = None) -> Tracks:
+    def add(
+        self,
+        k: int,
+        image: np.ndarray,
+        extra: np.ndarray | None = None,
+        detections: Detections | None = None,
+    ) -> Tracks:
         """Add one frame.
 
         Detect, filter, track frame ``k``; ``extra (N,)`` is a per-detection value carried
-        to the sightings (e.g. the simulator's true object id). Returns the frame's tracks.
+        to the sightings (e.g. the simulator's true object id); ``detections`` are the
+        collector's detector's output on ``image`` when the caller has it already (else it
+        runs here). Returns the frame's tracks.
         """
-        det = self.detector(image)
+        det = self.detector(image) if detections is None else detections
         self.detections += len(det)
         keep = point_like(det, self.size, self.aspect)
         if self.miss_rate and self.rng is not None:
