@@ -62,7 +62,8 @@ def _chol3(S: np.ndarray) -> np.ndarray:
 
     A pivot that round-off left <= 0 gives a zero column (the PSD limit), as clipping the
     eigenvalues would. Batched ``np.linalg.eigh`` on 3 x 3 blocks cost 0.4 ms per call at
-    300 particles, most of a FastSLAM 2.0 step on MRCLAM; this is ~20 us.
+    300 particles, a third of a FastSLAM 2.0 step on MRCLAM; this is ~40 us (measured 36 vs
+    717 us, same run).
     """
     a00, a10, a11 = S[:, 0, 0], S[:, 1, 0], S[:, 1, 1]
     a20, a21, a22 = S[:, 2, 0], S[:, 2, 1], S[:, 2, 2]
