@@ -237,9 +237,9 @@ class GaussianProcessRegressor:
     ) -> tuple[float, np.ndarray]:
         """Negative LML with the signal variance at its closed-form optimum (profiled out), and
         its gradient, at ``phi`` = log (length scales, noise / signal). Fewer L-BFGS steps than
-        the full parametrisation (15 vs 20 on 1000 points, same optimum to 1e-4 nats): the
-        overall scale no longer couples with the other directions. ``s2_seen`` collects the
-        optimal signal variance per ``phi``."""
+        the full parametrisation (15 vs 20 on 1000 points, 13 with the stopping rule; same
+        optimum to 1e-4 nats): the overall scale no longer couples with the other directions.
+        ``s2_seen`` collects the optimal signal variance per ``phi``."""
         d = data.X.shape[1]
         theta = np.r_[phi[:d], 0.0, phi[d]]
         f, g, s2 = self._likelihood(theta, data, True, profile=True)
