@@ -101,12 +101,14 @@ _FLOAT32_MAX_COND = 1e8
 _FLOAT32_MIN_N = 256
 
 
-def _inverse_upper(L: np.ndarray, norm1: float) -> np.ndarray | None:
+def _inverse_upper(L: np.ndarray, Kf: np.ndarray, noise: np.ndarray) -> np.ndarray | None:
     """``K^-1`` as a C-ordered upper triangle (the lower one zero) from the lower Cholesky
-    factor ``L`` (Fortran order; overwritten in float64 mode) of ``K``, whose 1-norm is
-    ``norm1``; float32 when ``n`` is large and ``K`` well enough conditioned. None on failure."""
+    factor ``L`` (Fortran order; overwritten in float64 mode) of ``K = Kf + diag(noise)``
+    (``Kf`` has no negative entries); float32 when ``n`` is large and ``K`` well enough
+    conditioned. None on failure."""
     n = len(L)
     if n >= _FLOAT32_MIN_N:
+        norm1 = float(np.max(Kf.sum(axis=0) + noise))  # only here: a full pass over K
         rcond, info = lapack.dpocon(L, norm1, uplo="L")
         if info == 0 and rcond * _FLOAT32_MAX_COND > 1.0:
             # potri on the float32 copy of the float64 factor (not a float32 factorisation)
@@ -283,7 +285,7 @@ class GaussianProcessRegressor:
         nll = 0.5 * q / s2 + logdet + 0.5 * n * np.log(2 * np.pi)
         if not grad:
             return float(nll), np.zeros_like(theta), s2
-        U = _inverse_upper(L, float(np.max(Kf.sum(axis=0) + noise)))
+        U = _inverse_upper(L, Kf, noise)
         if U is None:
             return fail
         g = np.zeros_like(theta)
