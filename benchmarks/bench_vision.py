@@ -77,11 +77,22 @@ def main() -> None:
                 row.append(ms(lambda f=fn, i=im: f(i), repeat=3))
         print(f"{name:<34}{row[0]:>14.2f}{row[1]:>15.2f}")
     mask = hsv_mask(imgs[0], rng)
-    t_ours = ms(lambda: find_blobs(mask))
-    t_cc = ms(lambda: cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8))
+    t_ours = ms(lambda: find_blobs(mask), repeat=50)
+    t_cc = ms(lambda: cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8), 50)
     t_ff = ms(lambda: flood_fill_blobs(mask), repeat=1)
     print(
-        f"\nblobs on a 640x480 mask ({int(mask.sum())} foreground px): ours {t_ours:.2f} ms, cv2 {t_cc:.2f} ms (wrapper overhead {t_ours / t_cc:.1f}x), pure-Python flood fill {t_ff:.0f} ms ({t_ff / t_ours:.0f}x slower than ours)"
+        f"\nblobs on a 640x480 mask ({int(mask.sum())} foreground px): ours {t_ours:.2f} ms, bare "
+        f"cv2.connectedComponentsWithStats {t_cc:.2f} ms (ratio {t_ours / t_cc:.2f}x), pure-Python "
+        f"flood fill {t_ff:.0f} ms ({t_ff / t_ours:.0f}x slower than ours)"
+    )
+    # many small blobs: one contour per blob is the floor of the perimeters
+    noise = np.random.default_rng(3).random((480, 640)) < 0.004
+    noise = cv2.dilate(noise.view(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    t_ours = ms(lambda: find_blobs(noise), repeat=20)
+    t_cc = ms(lambda: cv2.connectedComponentsWithStats(noise.view(np.uint8), connectivity=8), 20)
+    print(
+        f"blobs on a 640x480 mask of {len(find_blobs(noise))} small blobs: ours {t_ours:.2f} ms, "
+        f"bare call {t_cc:.2f} ms (ratio {t_ours / t_cc:.2f}x)"
     )
 
 

@@ -137,28 +137,54 @@ def _blobs_one_by_one(mask, prior):
             (labels == i).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
         )
         circ = 4 * np.pi * a / max(sum(cv2.arcLength(c, True) for c in cs), 1.0) ** 2
-        if a >= prior.min_area and a / (w * h) >= prior.min_fill and circ >= prior.min_circularity:
+        if (
+            prior.min_area <= a <= prior.max_area
+            and prior.min_aspect <= w / h <= prior.max_aspect
+            and a / (w * h) >= prior.min_fill
+            and circ >= prior.min_circularity
+        ):
             rows.append([x, y, x + w, y + h, a, *cents[i], min(circ, 1.0)])
     return np.array(rows).reshape(-1, 8)
 
 
-def test_blob_statistics_equal_tracing_each_blob_alone():
-    """find_blobs traces the whole mask once (and blobs inside another's hole alone); its boxes,
-    areas, centroids and circularities equal the one-blob-at-a-time reference exactly."""
+def test_blob_statistics_equal_tracing_each_blob_alone(monkeypatch):
+    """find_blobs labels without OpenCV's statistics and traces the whole mask once (blobs inside
+    another's hole in a further pass); its boxes, areas, centroids and circularities equal the
+    one-blob-at-a-time reference, on both of its paths for areas (moments inside the boxes of a
+    few blobs, OpenCV's statistics pass for many), with blobs nested two deep and on the border."""
     from robopercept.vision.blobs import BlobFilter, find_blobs
 
     rng = np.random.default_rng(3)
     noise = cv2.dilate((rng.random((240, 320)) < 0.004).astype(np.uint8), np.ones((5, 5), np.uint8))
     ring = np.zeros((120, 160), np.uint8)
     cv2.circle(ring, (80, 60), 50, 1, 6)
-    cv2.circle(ring, (80, 60), 12, 1, -1)  # a blob inside the ring's hole
+    cv2.circle(ring, (80, 60), 25, 1, 4)  # a ring inside the ring's hole
+    cv2.circle(ring, (80, 60), 8, 1, -1)  # and a disc inside that one's
     cv2.rectangle(ring, (2, 2), (30, 20), 1, -1)
-    for mask in (noise.astype(bool), ring.astype(bool), rng.random((100, 100)) < 0.4):
-        for prior in (BlobFilter(), BlobFilter(min_area=5, min_circularity=0.3, min_fill=0.2)):
-            got = find_blobs(mask, prior)
-            ref = _blobs_one_by_one(mask, prior)
-            assert len(got) == len(ref)
+    few = np.zeros((480, 640), np.uint8)
+    few[180:300, 240:400] = ring
+    cv2.rectangle(few, (0, 0), (40, 25), 1, -1)  # on the top-left border
+    cv2.ellipse(few, (639, 300), (30, 60), 0, 0, 360, 1, -1)  # cut by the right border
+    cv2.line(few, (100, 479), (300, 400), 1, 3)  # thin, diagonal, on the bottom border
+    calls = []
+    stats = cv2.connectedComponentsWithStats
+    monkeypatch.setattr(
+        cv2, "connectedComponentsWithStats", lambda *a, **k: calls.append(1) or stats(*a, **k)
+    )
+    paths = set()
+    for mask in (noise, ring, few, rng.random((100, 100)) < 0.4):
+        for prior in (
+            BlobFilter(),
+            BlobFilter(min_area=5, min_circularity=0.3, min_fill=0.2),
+            BlobFilter(min_area=1, min_aspect=0.5, max_aspect=1.5, max_area=2000),
+        ):
+            calls.clear()
+            got = find_blobs(mask.astype(bool), prior)
+            paths.add(len(calls))
+            ref = _blobs_one_by_one(mask.astype(bool), prior)
+            assert len(got) == len(ref) > 0
             np.testing.assert_array_equal(got.xyxy, ref[:, :4])
             np.testing.assert_array_equal(got.data["area"], ref[:, 4])
             np.testing.assert_allclose(got.data["centroid"], ref[:, 5:7], rtol=0, atol=1e-12)
             np.testing.assert_allclose(got.data["circularity"], ref[:, 7], rtol=1e-12)
+    assert paths == {0, 1}  # both ways to the areas ran

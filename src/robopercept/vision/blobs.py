@@ -12,6 +12,8 @@ from robopercept.types import Detections
 
 __all__ = ["BlobFilter", "find_blobs", "split_touching"]
 
+_DIAGONAL_STEP = float(np.float32(np.sqrt(2.0)))
+
 
 @dataclass(frozen=True)
 class BlobFilter:
@@ -59,6 +61,85 @@ def split_touching(mask: np.ndarray, min_distance: float = 0.5) -> np.ndarray:
     return out
 
 
+def _outer_boundaries(fg: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    """Per label ``0..n-1``: box ``(n, 4)`` int64 (x, y, w, h), outer perimeter ``(n,)`` px and
+    one pixel ``(n, 2)`` (u, v) of it, from external contours of the whole mask (each belongs to
+    the label under its first point); labels inside another's hole come from further passes over
+    only the labels still missing. A contour's box is its blob's box, its length (straight runs
+    compressed) equals ``cv2.arcLength`` of the full chain."""
+    import cv2
+
+    box = np.zeros((n, 4), np.int64)
+    perim = np.zeros(n)
+    seed = np.zeros((n, 2), np.int64)
+    seen = np.zeros(n, bool)
+    seen[0] = True
+    src = fg
+    while True:
+        cs, _ = cv2.findContours(src, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not cs:  # unreachable for a labelling of fg; a guard against looping
+            break
+        lens = np.fromiter(map(len, cs), np.int64, len(cs))
+        pts = np.concatenate(cs).reshape(-1, 2)
+        starts = np.cumsum(lens) - lens
+        lab = labels[pts[starts, 1], pts[starts, 0]]
+        nxt = np.arange(1, len(pts) + 1)
+        nxt[starts + lens - 1] = starts
+        # a compressed run is axis-aligned (k px) or diagonal (k steps of sqrt 2, which
+        # cv2.arcLength rounds to float32 per step)
+        px, py = pts[:, 0], pts[:, 1]
+        dx, dy = np.abs(px[nxt] - px), np.abs(py[nxt] - py)
+        run = np.where((dx == 0) | (dy == 0), dx + dy, dx * _DIAGONAL_STEP)
+        perim[lab] = np.add.reduceat(run, starts)
+        lo = np.minimum.reduceat(pts, starts)
+        box[lab, :2] = lo
+        box[lab, 2:] = np.maximum.reduceat(pts, starts) - lo + 1
+        seed[lab] = pts[starts]
+        seen[lab] = True
+        if seen.all():
+            return box, perim, seed
+        src = (~seen)[labels].view(np.uint8)
+    return box, perim, seed
+
+
+def _pixel_moments(
+    fg: np.ndarray, labels: np.ndarray, box: np.ndarray, seed: np.ndarray, which: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel count ``(n,)`` and centroid ``(n, 2)`` (u, v) of the labels ``which``: from row and
+    column sums inside their boxes when those are small against the image, else from OpenCV's
+    statistics pass."""
+    import cv2
+
+    n = len(box)
+    area, cents = np.zeros(n), np.zeros((n, 2))
+    x, y, w, h = (box[which, k] for k in range(4))
+    # a box costs ~10 us + ~1 ns/px, the statistics pass ~4 ns per image pixel
+    if len(which) * 2500 + int((w * h).sum()) >= labels.size:
+        # its own labelling: the same blobs, numbered independently (mapped by one pixel each)
+        _, lab2, st, ce = cv2.connectedComponentsWithStats(fg, connectivity=8)
+        to2 = lab2[seed[which, 1], seed[which, 0]]
+        area[which] = st[to2, 4]
+        cents[which] = ce[to2]
+        return area, cents
+    # a box that meets no other blob's box holds only its blob: the mask itself is its blob
+    bx0, by0, bx1, by1 = box[1:, 0], box[1:, 1], box[1:, 0] + box[1:, 2], box[1:, 1] + box[1:, 3]
+    meets = (
+        (x[:, None] < bx1)
+        & (bx0 < (x + w)[:, None])
+        & (y[:, None] < by1)
+        & (by0 < (y + h)[:, None])
+    ).sum(axis=1) > 1
+    for j, x0, y0, w0, h0, alone in zip(which, x, y, w, h, ~meets, strict=True):
+        sub = fg[y0 : y0 + h0, x0 : x0 + w0]
+        if not alone:
+            sub = (labels[y0 : y0 + h0, x0 : x0 + w0] == j).view(np.uint8)
+        cs = cv2.reduce(sub, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[0]
+        rs = cv2.reduce(sub, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0]
+        a = area[j] = cs.sum()
+        cents[j] = (cs @ np.arange(w0) / a + x0, rs @ np.arange(h0) / a + y0)
+    return area, cents
+
+
 def find_blobs(
     mask: np.ndarray, prior: BlobFilter | None = None, split: bool = False
 ) -> Detections:
@@ -75,9 +156,9 @@ def find_blobs(
 
         labels = split_touching(m)
         n = int(labels.max()) + 1
-        stats = np.zeros((n, 5), np.int64)
+        box = np.zeros((n, 4), np.int64)
         cents = np.zeros((n, 2))
-        area = np.bincount(labels.ravel(), minlength=n)
+        area = np.bincount(labels.ravel(), minlength=n).astype(np.float64)
         ys, xs = np.indices(labels.shape, sparse=True)
         with np.errstate(invalid="ignore", divide="ignore"):
             cents[:, 0] = (
@@ -88,41 +169,38 @@ def find_blobs(
             )
         for i, sl in enumerate(ndimage.find_objects(labels), 1):
             if sl is not None:
-                stats[i] = [
+                box[i] = [
                     sl[1].start,
                     sl[0].start,
                     sl[1].stop - sl[1].start,
                     sl[0].stop - sl[0].start,
-                    area[i],
                 ]
+        perim = np.zeros(n)  # split blobs touch: each is traced alone below
     else:
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(
-            np.ascontiguousarray(m).view(np.uint8), connectivity=8
-        )
-    # the box priors on all blobs at once (a full-image comparison per blob dominated before)
-    x, y, w, h, a = (stats[1:, k].astype(np.int64) for k in range(5))
+        # labels without OpenCV's statistics (a quarter of the cost of the call with them): the
+        # boxes and perimeters come from one contour pass, areas and centroids per candidate
+        fg = np.ascontiguousarray(m).view(np.uint8)
+        n, labels = cv2.connectedComponents(fg, connectivity=8)
+        box, perim, seed = _outer_boundaries(fg, labels, n)
+    x, y, w, h = (box[1:, k] for k in range(4))
     with np.errstate(invalid="ignore", divide="ignore"):
         aspect = w / h
-        fill = a / (w * h)
-    cand = np.flatnonzero(
-        (a > 0)
-        & (a >= pr.min_area)
-        & (a <= pr.max_area)
-        & (aspect >= pr.min_aspect)
-        & (aspect <= pr.max_aspect)
-        & (fill >= pr.min_fill)
+    # the box priors on all blobs at once; a blob has at most w * h pixels
+    pre = np.flatnonzero(
+        (w > 0) & (w * h >= pr.min_area) & (aspect >= pr.min_aspect) & (aspect <= pr.max_aspect)
     )
-    # the perimeters: outer boundaries of the whole mask in one contour pass (each belongs to
-    # the label under its first point); blobs that pass misses (inside another's hole, or all
-    # of them for split blobs, which touch) are traced alone inside their box
-    perim = np.zeros(n)
-    if len(cand) and not split:
-        fg = np.ascontiguousarray(m).view(np.uint8)
-        cs, _ = cv2.findContours(fg, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        for c in cs:
-            x0, y0 = c[0, 0]
-            perim[labels[y0, x0]] += cv2.arcLength(c, True)
-    for j in cand[perim[cand + 1] == 0]:
+    if not split:
+        area, cents = _pixel_moments(fg, labels, box, seed, pre + 1)
+    a = area[1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fill = a / (w * h)
+    cand = pre[
+        (a[pre] > 0)
+        & (a[pre] >= pr.min_area)
+        & (a[pre] <= pr.max_area)
+        & (fill[pre] >= pr.min_fill)
+    ]
+    for j in cand[perim[cand + 1] == 0] if split else ():
         x0, y0, w0, h0 = int(x[j]), int(y[j]), int(w[j]), int(h[j])
         comp = (labels[y0 : y0 + h0, x0 : x0 + w0] == j + 1).view(np.uint8)
         cs, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -130,12 +208,7 @@ def find_blobs(
     circ = 4 * np.pi * a[cand] / np.maximum(perim[cand + 1], 1.0) ** 2
     keep = cand[circ >= pr.min_circularity]
     circ = circ[circ >= pr.min_circularity]
-    boxes = [[int(x[j]), int(y[j]), int(x[j] + w[j]), int(y[j] + h[j])] for j in keep]
-    keep_rows = [
-        (a[j], cents[j + 1][0], cents[j + 1][1], fill[j], min(c, 1.0))
-        for j, c in zip(keep, circ, strict=True)
-    ]
-    if not boxes:
+    if not len(keep):
         return Detections(
             np.zeros((0, 4)),
             data={
@@ -145,8 +218,13 @@ def find_blobs(
                 "circularity": np.zeros(0),
             },
         )
-    r = np.array(keep_rows)
+    xyxy = np.column_stack([x[keep], y[keep], x[keep] + w[keep], y[keep] + h[keep]])
     return Detections(
-        np.array(boxes, dtype=np.float64),
-        data={"area": r[:, 0], "centroid": r[:, 1:3], "fill": r[:, 3], "circularity": r[:, 4]},
+        xyxy.astype(np.float64),
+        data={
+            "area": a[keep],
+            "centroid": cents[keep + 1],
+            "fill": fill[keep],
+            "circularity": np.minimum(circ, 1.0),
+        },
     )
