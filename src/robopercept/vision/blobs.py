@@ -10,7 +10,7 @@ import numpy as np
 from robopercept.core.errors import InvalidInputError
 from robopercept.types import Detections
 
-__all__ = ["BlobFilter", "find_blobs", "split_touching"]
+__all__ = ["BlobFilter", "find_blobs", "label_boxes", "label_moments", "split_touching"]
 
 _DIAGONAL_STEP = float(np.float32(np.sqrt(2.0)))
 
@@ -61,12 +61,15 @@ def split_touching(mask: np.ndarray, min_distance: float = 0.5) -> np.ndarray:
     return out
 
 
-def _outer_boundaries(fg: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
-    """Per label ``0..n-1``: box ``(n, 4)`` int64 (x, y, w, h), outer perimeter ``(n,)`` px and
-    one pixel ``(n, 2)`` (u, v) of it, from external contours of the whole mask (each belongs to
-    the label under its first point); labels inside another's hole come from further passes over
-    only the labels still missing. A contour's box is its blob's box, its length (straight runs
-    compressed) equals ``cv2.arcLength`` of the full chain."""
+def label_boxes(fg: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    """Per label ``0..n-1`` of ``labels`` (``n, labels = cv2.connectedComponents(fg, connectivity=8)``
+    of a ``(H, W)`` uint8 0/1 mask ``fg``): box ``(n, 4)`` int64 (x, y, w, h), outer perimeter
+    ``(n,)`` px (equal to ``cv2.arcLength`` of the blob's outer contour) and one pixel ``(n, 2)``
+    int (u, v) of each blob.
+
+    One external-contour pass over the whole mask (each contour belongs to the label under its
+    first point); labels inside another's hole come from further passes over only those labels.
+    """
     import cv2
 
     box = np.zeros((n, 4), np.int64)
@@ -102,12 +105,15 @@ def _outer_boundaries(fg: np.ndarray, labels: np.ndarray, n: int) -> tuple[np.nd
     return box, perim, seed
 
 
-def _pixel_moments(
+def label_moments(
     fg: np.ndarray, labels: np.ndarray, box: np.ndarray, seed: np.ndarray, which: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel count ``(n,)`` and centroid ``(n, 2)`` (u, v) of the labels ``which``: from row and
-    column sums inside their boxes when those are small against the image, else from OpenCV's
-    statistics pass."""
+    """Pixel count ``(n,)`` and centroid ``(n, 2)`` (u, v, px) of the labels ``which`` (others 0).
+
+    ``fg``, ``labels`` as for :func:`label_boxes`, ``box`` and ``seed`` its results. From row and
+    column sums inside the boxes when those are small against the image, else from OpenCV's
+    statistics pass.
+    """
     import cv2
 
     n = len(box)
@@ -181,7 +187,7 @@ def find_blobs(
         # boxes and perimeters come from one contour pass, areas and centroids per candidate
         fg = np.ascontiguousarray(m).view(np.uint8)
         n, labels = cv2.connectedComponents(fg, connectivity=8)
-        box, perim, seed = _outer_boundaries(fg, labels, n)
+        box, perim, seed = label_boxes(fg, labels, n)
     x, y, w, h = (box[1:, k] for k in range(4))
     with np.errstate(invalid="ignore", divide="ignore"):
         aspect = w / h
@@ -190,7 +196,7 @@ def find_blobs(
         (w > 0) & (w * h >= pr.min_area) & (aspect >= pr.min_aspect) & (aspect <= pr.max_aspect)
     )
     if not split:
-        area, cents = _pixel_moments(fg, labels, box, seed, pre + 1)
+        area, cents = label_moments(fg, labels, box, seed, pre + 1)
     a = area[1:]
     with np.errstate(invalid="ignore", divide="ignore"):
         fill = a / (w * h)
