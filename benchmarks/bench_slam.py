@@ -86,6 +86,20 @@ def bench_fastslam() -> None:
             print(f"{m:>10}{n:>10}{out[0]:>10.1f}{out[1]:>10.1f}{1000 / out[1]:>12.0f}")
 
 
+def best_of(ours, peer, rounds: int = 5) -> tuple[float, float]:
+    """Each side's fastest of ``rounds`` runs, the two alternating (this machine's load comes and
+    goes: one run each, back to back, moved the EKF ratio between 2.9x and 4.6x)."""
+    t_ours, t_peer = np.inf, np.inf
+    for _ in range(rounds):
+        t = time.perf_counter()
+        ours()
+        t_ours = min(t_ours, time.perf_counter() - t)
+        t = time.perf_counter()
+        peer()
+        t_peer = min(t_peer, time.perf_counter() - t)
+    return t_ours, t_peer
+
+
 def bench_gaussian_filters(n: int = 2000) -> None:
     from filterpy.kalman import ExtendedKalmanFilter as FpEKF
     from filterpy.kalman import KalmanFilter as FpKF
@@ -180,31 +194,31 @@ def bench_gaussian_filters(n: int = 2000) -> None:
 
     I3 = np.eye(3)
 
-    def time_both(h, Hj) -> tuple[float, float]:
-        """Seconds for ``n`` EKF steps: ours, then FilterPy's, with models ``h`` and ``Hj``."""
+    def ours_ekf(h, Hj) -> None:
         x, P = np.zeros(3), np.eye(3) * 0.1
-        t = time.perf_counter()
         for z in z_rb:
             x, P = ekf_predict(x, P, x, I3, Qp)
             r = ekf_update(x, P, z, h(x), Hj(x), Rz, residual=res)
             x, P = r.x, r.P
-        ours = time.perf_counter() - t
+
+    def peer_ekf(h, Hj) -> None:
         ek = FpEKF(3, 2)
         ek.x, ek.P, ek.Q, ek.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
-        t = time.perf_counter()
         for z in z_rb:
             ek.predict()
             ek.update(z, Hj, h, residual=res)
-        return ours, time.perf_counter() - t
 
-    ours, peer = time_both(h, Hj)
+    ours, peer = best_of(lambda: ours_ekf(h, Hj), lambda: peer_ekf(h, Hj))
     print(
         f"  EKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
     )
     # the filters' own algebra: h() and H() return precomputed arrays (above, both sides call
-    # the same model functions, ~15-20 us of each step)
+    # the same model functions, ~5 us of each step)
     zh0, H0 = h(np.zeros(3)), Hj(np.zeros(3))
-    ours, peer = time_both(lambda _x: zh0, lambda _x: H0)
+    ours, peer = best_of(
+        lambda: ours_ekf(lambda _x: zh0, lambda _x: H0),
+        lambda: peer_ekf(lambda _x: zh0, lambda _x: H0),
+    )
     print(
         f"  EKF algebra only (constant h, H): ours {ours / n * 1e6:7.1f} us  FilterPy"
         f" {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
@@ -214,28 +228,30 @@ def bench_gaussian_filters(n: int = 2000) -> None:
         return sensor.predict(s, np.tile(lm, (len(s), 1)))
 
     pts = MerweSigmaPoints(3, alpha=1.0, beta=2.0, kappa=0.0)
-    x, P = np.zeros(3), np.eye(3) * 0.1
-    t = time.perf_counter()
-    for z in z_rb:
-        x, P = ukf_predict(x, P, lambda s: s, Qp, pts)
-        r = ukf_update(x, P, z, hs, Rz, pts, residual=res)
-        x, P = r.x, r.P
-    ours = time.perf_counter() - t
-    uk = FpUKF(
-        3,
-        2,
-        0.1,
-        hx=lambda s: h(s),
-        fx=lambda s, dt: s,
-        points=MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0),
-        residual_z=res,
-    )
-    uk.x, uk.P, uk.Q, uk.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
-    t = time.perf_counter()
-    for z in z_rb:
-        uk.predict()
-        uk.update(z)
-    peer = time.perf_counter() - t
+
+    def ours_ukf() -> None:
+        x, P = np.zeros(3), np.eye(3) * 0.1
+        for z in z_rb:
+            x, P = ukf_predict(x, P, lambda s: s, Qp, pts)
+            r = ukf_update(x, P, z, hs, Rz, pts, residual=res)
+            x, P = r.x, r.P
+
+    def peer_ukf() -> None:
+        uk = FpUKF(
+            3,
+            2,
+            0.1,
+            hx=lambda s: h(s),
+            fx=lambda s, dt: s,
+            points=MerweScaledSigmaPoints(3, 1.0, 2.0, 0.0),
+            residual_z=res,
+        )
+        uk.x, uk.P, uk.Q, uk.R = np.zeros(3), np.eye(3) * 0.1, Qp, Rz
+        for z in z_rb:
+            uk.predict()
+            uk.update(z)
+
+    ours, peer = best_of(ours_ukf, peer_ukf)
     print(
         f"  UKF  ours {ours / n * 1e6:7.1f} us  FilterPy {peer / n * 1e6:7.1f} us  ratio {peer / ours:5.2f}x"
     )

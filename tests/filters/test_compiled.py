@@ -60,7 +60,8 @@ def test_statuses_equal_the_numpy_path(numpy_path) -> None:
     x, P, H = np.zeros(3), _spd(rng, 3), rng.normal(size=(2, 3))
     R = np.eye(2) * 0.01
     cases = [
-        (np.array([np.nan, 0.0]), H @ x, H, R, None),  # skipped_nonfinite
+        (np.array([np.nan, 0.0]), H @ x, H, R, None),  # skipped_nonfinite (z)
+        (np.zeros(2), np.array([0.0, np.inf]), H, R, None),  # skipped_nonfinite (h(x))
         (np.array([50.0, -50.0]), H @ x, H, R, 13.8),  # gated
         (np.zeros(2), H @ x, np.zeros((2, 3)), -R, None),  # singular_innovation
         (np.zeros(2), H @ x, H, R, 1e9),  # ok under a wide gate
@@ -71,6 +72,11 @@ def test_statuses_equal_the_numpy_path(numpy_path) -> None:
         assert a.status == b.status
         if a.applied:
             _same(a, b)
+        else:  # state unchanged, and the same innovation / S / NIS reported
+            assert a.x is x and a.P is P and b.x is x
+            np.testing.assert_array_equal(a.innovation, b.innovation)
+            np.testing.assert_array_equal(a.S, b.S)
+            assert np.array_equal(a.nis, b.nis, equal_nan=True)
     # a huge prior hit by near-exact measurements: round-off leaves the posterior indefinite
     # and both paths repair it the same way
     P = np.diag([1e12, 1e12, 1.0])

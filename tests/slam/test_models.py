@@ -309,3 +309,32 @@ def test_range_bearing_one_pose_fast_path_equals_the_batched_path() -> None:
         assert Hx1.shape == (1, 2, 3) and Hm1.shape == (1, 2, 2)
         assert np.allclose(Hx1, Hx2[:1], rtol=0, atol=1e-15)
         assert np.allclose(Hm1, Hm2[:1], rtol=0, atol=1e-15)
+        z = model.predict(x, m)[0] + rng.normal(0, [0.1, 3.0])
+        r1 = model.residual(z, batch[0])
+        r2 = model.residual(np.stack([z, z]), np.stack([batch[0], batch[0]]))[0]
+        assert np.array_equal(r1, r2) and -np.pi < r1[1] <= np.pi
+    R = model.R
+    assert not R.flags.writeable and R is model.R  # built once, shared read-only
+    assert np.array_equal(R, np.diag([0.1**2, 0.02**2]))
+
+
+def test_odometry_one_pose_fast_path_equals_the_batched_path() -> None:
+    """One pose and a (3,) control take scalar paths for predict, Jacobians and the control
+    covariance; they equal the array paths (standing still and heading wrap-around included)."""
+    rng = np.random.default_rng(9)
+    model = OdometryMotionModel(alpha=(0.1, 0.02, 0.03, 0.04), time_var=(0.01, 0.02, 0.03))
+    for k in range(500):
+        x = rng.normal(0, 4, 3)
+        x[2] = rng.uniform(-np.pi, np.pi)
+        u = np.zeros(3) if k % 10 == 0 else rng.normal(0, [1.0, 0.5, 2.0])
+        dt = float(rng.uniform(0, 2))
+        one = model.predict(x, u)
+        assert one.shape == (1, 3) and -np.pi < one[0, 2] <= np.pi
+        np.testing.assert_allclose(one, model.predict(np.stack([x, x]), u)[:1], rtol=0, atol=1e-12)
+        G1, V1 = model.jacobians(x, u, dt)
+        G2, V2 = model.jacobians(np.stack([x, x]), u, dt)
+        np.testing.assert_allclose(G1, G2[:1], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(V1, V2[:1], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(
+            model.noise_cov(u, dt), np.diag(model.noise_var(u, np.asarray(dt)))
+        )

@@ -88,6 +88,9 @@ def predict_cov(P, F, Q):
 @_jit
 def update(x, P, y, H, R, gate, floor):
     n, m = x.shape[0], y.shape[0]
+    for i in range(m):
+        if not np.isfinite(y[i]):  # h(x) or z gave NaN/Inf
+            return x, P, x, np.full((m, m), np.nan), np.nan, 4
     PHt = _abt(P, H)
     S = _ab(H, PHt) + R
     _symmetrize(S)
@@ -137,6 +140,13 @@ def update(x, P, y, H, R, gate, floor):
         if not dmin * dmin > floor * dmax:
             status = 3
     return xn, Pn, dx, S, nis, status
+
+
+@_jit
+def predict_cov_checked(x, P, F, Q):
+    """``predict_cov`` and ``prediction_ok`` in one call (one dispatch per filter step)."""
+    Pn = predict_cov(P, F, Q)
+    return Pn, prediction_ok(x, Pn, Q)
 
 
 @_jit

@@ -18,7 +18,7 @@ from typing import Any
 from robopercept.core.extras import available, require
 from robopercept.core.status import Status
 
-# and, built on first use when numba is installed: predict_cov, update_step, kf_predict_step,
+# and, built on first use when numba is installed: predict_cov(_checked), update_step, kf_predict_step,
 # kf_update_step, KernelTypeError (numba's typing error: an argument type the kernels reject)
 __all__ = ["AVAILABLE", "MAX_DIM", "STATUS"]
 
@@ -37,6 +37,7 @@ STATUS = (
 
 _KERNELS = (
     "predict_cov",
+    "predict_cov_checked",
     "update_step",
     "kf_predict_step",
     "kf_update_step",
@@ -62,6 +63,7 @@ def _build() -> None:
 
     globals().update(
         predict_cov=k.predict_cov,
+        predict_cov_checked=k.predict_cov_checked,
         update_step=k.update,
         kf_predict_step=k.kf_predict,
         kf_update_step=k.kf_update,

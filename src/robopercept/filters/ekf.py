@@ -7,7 +7,6 @@ the posterior covariance if round-off makes it indefinite.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -53,9 +52,12 @@ def ekf_predict(
     Pn = None
     if compiled.AVAILABLE and n <= compiled.MAX_DIM:
         # an array type the kernel was not compiled for falls through to numpy below
-        with contextlib.suppress(compiled.KernelTypeError):
-            Pn = compiled.predict_cov(P, Fx, Q)
-            if compiled.prediction_ok(xn, Pn, Q):
+        try:  # not contextlib.suppress: its object costs 2 of the step's ~15 us
+            Pn, ok = compiled.predict_cov_checked(xn, P, Fx, Q)
+        except compiled.KernelTypeError:
+            pass
+        else:
+            if ok:
                 return xn, Pn
     if Pn is None:
         Pn = Fx.dot(P).dot(Fx.T)
@@ -105,8 +107,7 @@ def ekf_update(
             f"R and P: expected shapes ({m}, {m}) and ({n}, {n}), got {R.shape} and {P.shape}"
         )
     y = residual(z, zh) if residual else z - zh
-    if not math.isfinite(sum(y.tolist())):  # h(x) gave NaN/Inf: no update, said so (D3)
-        return UpdateResult(x, P, y, np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE)
+    # (h(x) giving NaN/Inf is no update, said so (D3): the compiled step checks y itself)
     if compiled.AVAILABLE and n <= compiled.MAX_DIM and y.shape == (m,):
         try:
             xn, Pn, dx, S, nis, code = compiled.update_step(
@@ -123,6 +124,8 @@ def ekf_update(
                     add(x, dx) if add else xn, Pn, y, S, nis, REPAIRED if repaired else OK
                 )
             return UpdateResult(x, P, y, S, nis, compiled.STATUS[code])
+    if not math.isfinite(sum(y.tolist())):
+        return UpdateResult(x, P, y, np.full((m, m), np.nan), np.nan, SKIPPED_NONFINITE)
     PHt = P.dot(Hx.T)
     S = Hx.dot(PHt)
     S += R

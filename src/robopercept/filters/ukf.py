@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from robopercept.core.errors import InvalidInputError, ShapeError
 from robopercept.core.validate import as_array
@@ -45,10 +46,17 @@ ResFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 def robust_cholesky(A: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor of a symmetric PSD matrix, adding growing jitter when needed."""
-    try:
-        return np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:
-        pass
+    if A.ndim == 2 and A.dtype == np.float64:
+        # LAPACK directly (as ensure_pd): np.linalg.cholesky's call overhead was 22 of a UKF
+        # step's 150 us for 3 x 3, and it raises where dpotrf returns a code
+        L, info = lapack.dpotrf(A, lower=1, clean=1)
+        if info == 0:
+            return L
+    else:
+        try:
+            return np.linalg.cholesky(A)
+        except np.linalg.LinAlgError:
+            pass
     A = symmetrize(A)
     scale = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
     for k in range(10):

@@ -36,6 +36,21 @@ def _b(states: np.ndarray) -> np.ndarray:
     return np.asarray(states, dtype=np.float64).reshape(-1, 3)
 
 
+def _one_pose_one_point(states: object, points: object) -> tuple[float, ...] | None:
+    """``(x, y, theta, mx, my)`` as Python floats when ``states`` is one pose and ``points`` one
+    2-D point (float arrays of 3 and 2 values, any shape), else None (the batch path)."""
+    if (
+        type(states) is np.ndarray
+        and type(points) is np.ndarray
+        and states.size == 3
+        and points.size == 2
+        and states.dtype == np.float64
+        and points.dtype == np.float64
+    ):
+        return (*states.ravel().tolist(), *points.ravel().tolist())
+    return None
+
+
 @dataclass(frozen=True)
 class OdometryMotionModel:
     """Odometry ``u = (rot1, trans, rot2)`` with the alpha1..4 noise (Thrun et al., 5.4).
@@ -60,6 +75,20 @@ class OdometryMotionModel:
     def predict(self, states: np.ndarray, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
         s = _b(states)
         u = np.asarray(control, dtype=np.float64)
+        if s.shape == (1, 3) and u.shape == (3,):  # one filter's step: scalars (as below)
+            x, y, th = s[0].tolist()
+            r1, t, r2 = u.tolist()
+            h = th + r1
+            w = h + r2
+            return np.array(
+                [
+                    [
+                        x + t * math.cos(h),
+                        y + t * math.sin(h),
+                        math.pi - (math.pi - w) % (2 * math.pi),
+                    ]
+                ]
+            )
         r1, t, r2 = (u[..., 0], u[..., 1], u[..., 2])
         h = s[:, 2] + r1
         return np.column_stack(
@@ -76,7 +105,16 @@ class OdometryMotionModel:
 
     def noise_cov(self, control: np.ndarray, dt: float = 0.0) -> np.ndarray:
         """Diagonal control-space covariance ``(3, 3)`` of ``(rot1, trans, rot2)``."""
-        return np.diag(self.noise_var(np.asarray(control, dtype=np.float64).reshape(3), dt))
+        u = np.asarray(control, dtype=np.float64).reshape(3)
+        if isinstance(dt, (int, float)):  # one step: the same arithmetic on Python floats
+            r1, t, r2 = (abs(v) for v in u.tolist())
+            a1, a2, a3, a4 = (float(a) for a in self.alpha)
+            var = (a1 * r1**2 + a2 * t**2, a3 * t**2 + a4 * (r1**2 + r2**2), a1 * r2**2 + a2 * t**2)
+            scale = (self.still_scale if r1 + t + r2 < 1e-9 else 1.0) * float(dt)
+            return np.diag(
+                [v + scale * float(tv) for v, tv in zip(var, self.time_var, strict=True)]
+            )
+        return np.diag(self.noise_var(u, dt))
 
     def sample(
         self, states: np.ndarray, control: np.ndarray, dt: float, rng: np.random.Generator
@@ -91,7 +129,13 @@ class OdometryMotionModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``G (M, 3, 3)`` w.r.t. the state and ``V (M, 3, 3)`` w.r.t. ``(rot1, trans, rot2)``."""
         s = _b(state)
-        r1, t, _ = np.asarray(control, dtype=np.float64)
+        r1, t, _ = np.asarray(control, dtype=np.float64).tolist()
+        if len(s) == 1:  # one filter's step: two arrays from Python floats
+            h = float(s[0, 2]) + r1
+            c, sn = math.cos(h), math.sin(h)
+            G = np.array([1.0, 0.0, -t * sn, 0.0, 1.0, t * c, 0.0, 0.0, 1.0]).reshape(1, 3, 3)
+            V = np.array([-t * sn, c, 0.0, t * c, sn, 0.0, 1.0, 0.0, 1.0]).reshape(1, 3, 3)
+            return G, V
         h = s[:, 2] + r1
         c, sn = np.cos(h), np.sin(h)
         m = len(s)
@@ -182,15 +226,23 @@ class RangeBearingModel:
 
     @property
     def R(self) -> np.ndarray:
-        return np.diag([self.sigma_range**2, self.sigma_bearing**2])
+        """``diag(sr², sb²)``, built once per model (read-only: a filter reads it per update)."""
+        R = self.__dict__.get("_R")
+        if R is None:
+            R = np.diag([self.sigma_range**2, self.sigma_bearing**2])
+            R.flags.writeable = False
+            self.__dict__["_R"] = R
+        return R
 
     def predict(self, states: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+        one = _one_pose_one_point(states, landmarks)
+        if one is not None:  # one filter's step: scalars beat 8 array calls (5x)
+            sx, sy, st, mx, my = one
+            dx, dy = mx - sx, my - sy
+            a = math.atan2(dy, dx) - st
+            return np.array([[math.hypot(dx, dy), math.pi - (math.pi - a) % (2.0 * math.pi)]])
         s = _b(states)
         m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
-        if len(s) == 1 and len(m) == 1:  # one filter's step: scalars beat 8 array calls (5x)
-            dx, dy = float(m[0, 0] - s[0, 0]), float(m[0, 1] - s[0, 1])
-            a = math.atan2(dy, dx) - float(s[0, 2])
-            return np.array([[math.hypot(dx, dy), math.pi - (math.pi - a) % (2.0 * math.pi)]])
         d = m - s[:, :2]
         return np.column_stack(
             [np.hypot(d[:, 0], d[:, 1]), wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - s[:, 2])]
@@ -198,14 +250,19 @@ class RangeBearingModel:
 
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 2)``."""
-        s = _b(state)
-        m = np.asarray(landmark, dtype=np.float64).reshape(-1, 2)
-        if len(s) == 1 and len(m) == 1:
-            dx, dy = float(m[0, 0] - s[0, 0]), float(m[0, 1] - s[0, 1])
+        one = _one_pose_one_point(state, landmark)
+        if one is not None:
+            sx, sy, _, mx, my = one
+            dx, dy = mx - sx, my - sy
             q = max(dx * dx + dy * dy, 1e-18)
             r = math.sqrt(q)
             a, b, e, f = dx / r, dy / r, -dy / q, dx / q
-            return np.array([[[-a, -b, 0.0], [-e, -f, -1.0]]]), np.array([[[a, b], [e, f]]])
+            return (
+                np.array([-a, -b, 0.0, -e, -f, -1.0]).reshape(1, 2, 3),
+                np.array([a, b, e, f]).reshape(1, 2, 2),
+            )
+        s = _b(state)
+        m = np.asarray(landmark, dtype=np.float64).reshape(-1, 2)
         d = m - s[:, :2]
         q = np.maximum(d[:, 0] ** 2 + d[:, 1] ** 2, 1e-18)
         r = np.sqrt(q)
@@ -219,7 +276,10 @@ class RangeBearingModel:
 
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         d = np.asarray(z, dtype=np.float64) - z_hat
-        d[..., 1] = wrap_angle(d[..., 1])
+        if d.shape == (2,):  # one filter's update: the scalar wrap (as in predict) costs 1/5
+            d[1] = math.pi - (math.pi - float(d[1])) % (2.0 * math.pi)
+        else:
+            d[..., 1] = wrap_angle(d[..., 1])
         return d
 
     def inverse(self, states: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
