@@ -164,3 +164,32 @@ def test_truth_occupancy_marks_shelves_and_products_and_nothing_else():
         True,
         False,
     ]
+
+
+def test_clearance_inside_stacked_boxes_and_after_the_world_changes(tmp_path):
+    """Negative inside a footprint however many boxes share it (a box stacked on another flipped
+    the sign back before), equal to the per-box reference on random points of every scenario,
+    and the cached geometry follows boxes added to the world."""
+    from robopercept.sim.world import Box, Surface, _in_footprint
+
+    w = load_world(_write(tmp_path, ROOM))
+    wood = Surface(np.array([120.0, 90.0, 60.0]))
+    low = Box(np.array([2.0, 2.0]), np.array([0.6, 0.4]), 0.5, 0.3, wood)
+    top = Box(np.array([2.0, 2.0]), np.array([0.6, 0.4]), 0.4, 0.3, wood, z0=0.5)
+    before = w.clearance([[2.0, 2.0]])[0]
+    w.boxes.append(low)
+    one = w.clearance([[2.0, 2.0]])[0]
+    w.boxes.append(top)
+    two = w.clearance([[2.0, 2.0]])[0]
+    assert before > 1.0 and -0.2 - 1e-9 < one < 0 and two == one
+    assert len(w.obstacles()[0]) == 4 + 4 + 4 and w.inside_solid([[2.0, 2.0]])[0]
+    for name in SCENARIOS:
+        world = load_scenario(name)
+        ext = world.extent()
+        xy = np.random.default_rng(1).uniform(ext[:, 0], ext[:, 1], (3000, 2))
+        inside = np.zeros(len(xy), bool)
+        for b in world.boxes:
+            inside |= _in_footprint(b.footprint(), xy)
+        for pts, ins in ((xy, inside), (xy[:50], inside[:50])):  # both of _in_boxes' paths
+            assert np.array_equal(world._in_boxes(pts), ins)
+            assert np.all(world.clearance(pts)[ins] < 0) and ins.any()

@@ -156,7 +156,28 @@ class World:
     # geometry for range sensors ---------------------------------------------------------------
     def obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Segments ``(S, 4)``, their heights ``(S,)`` and owner labels ``(S,)`` (wall/box/target
-        index encoded as ``kind * 10000 + index``)."""
+        index encoded as ``kind * 10000 + index``); read-only arrays."""
+        return self._geometry()[:3]
+
+    def _geometry(self) -> tuple[np.ndarray, ...]:
+        """:meth:`obstacles` and the box footprints ``(B, 4, 2)``, computed once while the wall,
+        box and target lists hold the same objects (they are frozen; a simulation step asks
+        several times)."""
+        key = (*self.walls, None, *self.boxes, None, *self.targets)
+        cached = self.__dict__.get("_geometry_cache")
+        if (
+            cached is not None
+            and len(cached[0]) == len(key)
+            and all(a is b for a, b in zip(cached[0], key, strict=True))
+        ):
+            return cached[1]
+        out = (*self._obstacles(), np.array([b.footprint() for b in self.boxes]).reshape(-1, 4, 2))
+        for a in out:
+            a.flags.writeable = False
+        self.__dict__["_geometry_cache"] = (key, out)
+        return out
+
+    def _obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         segs, heights, owner = [], [], []
         for i, w in enumerate(self.walls):
             p = w.points
@@ -189,9 +210,7 @@ class World:
     def inside_solid(self, xy: np.ndarray) -> np.ndarray:
         """True ``(N,)`` for points ``(N, 2)`` inside a box footprint or a landmark cylinder."""
         xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
-        out = np.zeros(len(xy), dtype=bool)
-        for b in self.boxes:
-            out |= _in_footprint(b.footprint(), xy)
+        out = self._in_boxes(xy)
         if len(self.landmarks):
             d = np.linalg.norm(xy[:, None, :] - self.landmarks.xy[None], axis=2)
             out |= np.any(d <= self.landmark_radius[None], axis=1)
@@ -248,8 +267,7 @@ class World:
             )
             proj = a + t[..., None] * ab
             d = np.linalg.norm(xy[:, None, :] - proj, axis=2).min(axis=1)
-        for b in self.boxes:
-            d = np.where(_in_footprint(b.footprint(), xy), -d, d)
+        d = np.where(self._in_boxes(xy), -d, d)
         if len(self.landmarks):
             dl = (
                 np.linalg.norm(xy[:, None, :] - self.landmarks.xy[None], axis=2)
@@ -257,6 +275,19 @@ class World:
             )
             d = np.minimum(d, dl.min(axis=1))
         return d
+
+    def _in_boxes(self, xy: np.ndarray) -> np.ndarray:
+        """True ``(N,)`` for points ``(N, 2)`` inside any box footprint."""
+        fp = self._geometry()[3]
+        if len(xy) * len(fp) > 1 << 16:  # many points: one box at a time bounds the memory
+            out = np.zeros(len(xy), dtype=bool)
+            for f in fp:
+                out |= _in_footprint(f, xy)
+            return out
+        e = np.roll(fp, -1, axis=1) - fp  # (B, 4, 2) edges
+        rel = xy[:, None, None, :] - fp[None]  # (N, B, 4, 2)
+        cross = e[None, ..., 0] * rel[..., 1] - e[None, ..., 1] * rel[..., 0]
+        return (cross >= 0).all(axis=2).any(axis=1)
 
 
 def _in_footprint(f: np.ndarray, xy: np.ndarray) -> np.ndarray:
