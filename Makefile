@@ -46,6 +46,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/models/__init__.py \
 	src/robopercept/models/recipes/convert_blazepose.py \
 	src/robopercept/pipelines/export.py \
+	src/robopercept/pipelines/export_rerun.py \
 	src/robopercept/io/rosbag.py \
 	src/robopercept/pipelines/labels.py \
 	src/robopercept/io/labels/__init__.py \
@@ -130,7 +131,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	# torch first, pinned: the CPU build on this disk (a bare range would fetch a multi-GB CUDA build)
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev,docs,render,fast,distributed,ble,h5,eval,ros,train]'
+	$(PY) -m pip install --quiet -e '.[dev,docs,render,fast,distributed,ble,h5,eval,ros,train,viz]'
 	$(PY) -m pip install --quiet --no-deps trackeval==1.3.0 norfair==2.3.0 trackers==2.6.1 supervision==0.31.3 evo==1.38.1
 	@touch $(STAMP)
 

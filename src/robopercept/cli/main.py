@@ -68,7 +68,14 @@ def run_options(default_out: str) -> Callable[[F], F]:
 
 
 def mcap_option(f: F) -> F:
-    """--mcap FILE: the run's results (poses, path, landmarks, map, tracks) as an MCAP file."""
+    """--mcap FILE / --rerun FILE: the run's results (poses, path, landmarks, map, tracks) as an
+    MCAP file and / or a Rerun recording."""
+    f = click.option(
+        "--rerun",
+        type=click.Path(path_type=Path),
+        default=None,
+        help="Also write the results as a Rerun recording (.rrd; 'robopercept[viz]').",
+    )(f)
     return click.option(
         "--mcap",
         type=click.Path(path_type=Path),
@@ -77,21 +84,31 @@ def mcap_option(f: F) -> F:
     )(f)
 
 
-def _check_mcap(mcap: Path | None) -> None:
+def _check_exports(mcap: Path | None, rerun: Path | None) -> None:
+    """Before the run, not after its work: the targets are free and the extras installed."""
+    from robopercept.core.extras import require
     from robopercept.errors import InvalidInputError
 
-    if mcap is not None and mcap.exists():  # before the run, not after its work
-        raise InvalidInputError(f"--mcap {mcap}: exists; choose another file")
+    for flag, target in (("--mcap", mcap), ("--rerun", rerun)):
+        if target is not None and target.exists():
+            raise InvalidInputError(f"{flag} {target}: exists; choose another file")
+    if rerun is not None:
+        require("rerun", "viz", "Rerun recordings (--rerun)")
 
 
-def _export_mcap(out: Path, mcap: Path | None, quiet: bool) -> None:
-    if mcap is None:
-        return
-    from robopercept.pipelines.export import export_mcap
+def _export_results(out: Path, mcap: Path | None, rerun: Path | None, quiet: bool) -> None:
+    import importlib
 
-    counts = export_mcap(out, mcap)
-    if not quiet:
-        click.echo(f"wrote {mcap} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
+    for target, module, name in (
+        (mcap, "export", "export_mcap"),
+        (rerun, "export_rerun", "export_rerun"),
+    ):
+        if target is None:
+            continue
+        export = getattr(importlib.import_module(f"robopercept.pipelines.{module}"), name)
+        counts = export(out, target)
+        if not quiet:
+            click.echo(f"wrote {target} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
 
 
 def laser_topic_options(f: F) -> F:
@@ -347,6 +364,7 @@ def track(
     score_scale: str,
     topic: str | None,
     mcap: Path | None,
+    rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -356,7 +374,7 @@ def track(
     coloured objects that cross and occlude each other, with ground truth. Writes tracks.txt
     (MOTChallenge), landmarks.csv, frames/, metrics.json (mota, idf1, hota, ...) and report.html.
     """
-    _check_mcap(mcap)
+    _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.tracking import run_tracking
     from robopercept.track.mot import TrackerConfig
@@ -376,7 +394,7 @@ def track(
             topic=topic,
         )
     _echo_metrics(run.metrics, ("mota", "idf1", "hota", "id_switches", "tracks"), quiet)
-    _export_mcap(out, mcap, quiet)
+    _export_results(out, mcap, rerun, quiet)
     _echo_done(out, run.report_path, quiet)
 
 
@@ -596,6 +614,7 @@ def slam(
     unknown_association: bool,
     calibrate_noise: bool,
     mcap: Path | None,
+    rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -604,7 +623,7 @@ def slam(
     robopercept sim run (default: a freshly simulated office run). Writes trajectory.tum,
     landmarks.csv, metrics.json, plots and report.html.
     """
-    _check_mcap(mcap)
+    _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.slam import run_slam_pipeline
 
@@ -633,7 +652,7 @@ def slam(
         ),
         quiet,
     )
-    _export_mcap(out, mcap, quiet)
+    _export_results(out, mcap, rerun, quiet)
     _echo_done(out, res.report_path, quiet)
 
 
@@ -789,6 +808,7 @@ def map_cmd(
     scan_topic: str,
     odom_topic: str,
     mcap: Path | None,
+    rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -797,7 +817,7 @@ def map_cmd(
     graph from a CARMEN log (FLASER/ROBOTLASER1 + ODOM, plain or gzip) or a ROS bag (LaserScan +
     Odometry topics). LOG: default a simulated office laser run.
     """
-    _check_mcap(mcap)
+    _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.mapping import run_mapping
 
@@ -827,7 +847,7 @@ def map_cmd(
                 )
             ):
                 click.echo(f"  {k}: {v:.4g}")
-    _export_mcap(out, mcap, quiet)
+    _export_results(out, mcap, rerun, quiet)
     _echo_done(out, res.report_path, quiet)
 
 
@@ -991,6 +1011,7 @@ def localize_cmd(
     scan_topic: str,
     odom_topic: str,
     mcap: Path | None,
+    rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
@@ -1001,7 +1022,7 @@ def localize_cmd(
     landmark observations, EKF-SLAM or FastSLAM 2.0). LOG: default the simulated visual
     fly-through of the office (--laser: a simulated laser run on the map of its true poses).
     """
-    _check_mcap(mcap)
+    _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
 
     visual = camera is not None or odometry is not None or (log is None and not laser)
@@ -1029,7 +1050,7 @@ def localize_cmd(
             ("ate_m", "ate_dead_reckoning_m", "nees_mean", "landmarks", "merged", "split"),
             quiet,
         )
-        _export_mcap(out, mcap, quiet)
+        _export_results(out, mcap, rerun, quiet)
         _echo_done(out, vres.report_path, quiet)
         return
     from robopercept.pipelines.localization import run_localization
@@ -1058,7 +1079,7 @@ def localize_cmd(
                 ("position_rmse", "heading_rmse", "converged", "nees_median", "particles_mean")
             ):
                 click.echo(f"  {k}: {v:.4g}")
-    _export_mcap(out, mcap, quiet)
+    _export_results(out, mcap, rerun, quiet)
     _echo_done(out, res.report_path, quiet)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 
-__all__ = ["export_mcap"]
+__all__ = ["export_mcap", "landmark_ellipse", "read_landmark_map", "run_frame_rate"]
 
 
 def _colour(k: int) -> tuple[float, float, float]:
@@ -54,22 +54,48 @@ def _poses(w, topic: str, traj, frame: str) -> float:
     return end
 
 
-def _landmarks(w, path: Path, t: float) -> int:
+def read_landmark_map(path: Path) -> np.ndarray | None:
+    """A run's ``landmarks.csv`` map as rows ``(L, 3 or 6)``.
+
+    Columns id, x, y[, var_x, cov_xy, var_y]; None for another table under that name (the
+    tracker's landmark sightings).
+    """
     lines = path.read_text(encoding="utf-8").splitlines()
     if not lines or not lines[0].startswith("id,x,y"):
+        return None
+    return np.loadtxt(lines[1:], delimiter=",", ndmin=2) if len(lines) > 1 else np.zeros((0, 3))
+
+
+def landmark_ellipse(row: np.ndarray) -> tuple[np.ndarray, float]:
+    """2-sigma half axes ``(2,)`` m (major first) and the major axis's angle rad.
+
+    Of one :func:`read_landmark_map` row (1 cm where it has no covariance).
+    """
+    cov = np.array([[row[3], row[4]], [row[4], row[5]]]) if len(row) >= 6 else np.eye(2) * 1e-4
+    ev, evec = np.linalg.eigh(np.nan_to_num(cov, nan=1e-4))
+    return 2 * np.sqrt(np.maximum(ev[::-1], 1e-8)), float(np.arctan2(evec[1, 1], evec[0, 1]))
+
+
+def run_frame_rate(d: Path) -> float:
+    """Frames per second a run recorded in ``metrics.json`` (meta.frame_rate), else 25."""
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError, AttributeError):
+        return float(json.loads((d / "metrics.json").read_text())["meta"].get("frame_rate") or 25.0)
+    return 25.0
+
+
+def _landmarks(w, path: Path, t: float) -> int:
+    a = read_landmark_map(path)
+    if a is None:
         return 0  # another table (e.g. the tracker's landmark sightings): not a map
-    a = np.loadtxt(lines[1:], delimiter=",", ndmin=2) if len(lines) > 1 else np.zeros((0, 3))
     T = w.T
     markers = []
     for row in a:
         i, x, y = int(row[0]), float(row[1]), float(row[2])
-        cov = np.array([[row[3], row[4]], [row[4], row[5]]]) if len(row) >= 6 else np.eye(2) * 1e-4
-        ev, evec = np.linalg.eigh(np.nan_to_num(cov, nan=1e-4))
-        ang = float(np.arctan2(evec[1, 1], evec[0, 1]))
+        half, ang = landmark_ellipse(row)
         r, g, b = _colour(i)
         for ns, shape, scale, alpha in (
             ("landmark", 3, (0.15, 0.15, 0.5), 1.0),  # CYLINDER
-            ("2-sigma", 2, (*(4 * np.sqrt(np.maximum(ev[::-1], 1e-8))), 0.02), 0.35),  # SPHERE
+            ("2-sigma", 2, (*(2 * half), 0.02), 0.35),  # SPHERE (scale: full axes)
         ):
             markers.append(
                 T["visualization_msgs/msg/Marker"](
@@ -202,12 +228,7 @@ def export_mcap(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> di
     if (d / "map.yaml").is_file():
         counts["map_cells"] = int(np.prod(_grid(w, d / "map.yaml", end)))
     if (d / "tracks.txt").is_file():
-        rate = 25.0
-        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
-            rate = float(
-                json.loads((d / "metrics.json").read_text())["meta"].get("frame_rate") or 25.0
-            )
-        counts["track_boxes"] = _tracks(w, d / "tracks.txt", rate)
+        counts["track_boxes"] = _tracks(w, d / "tracks.txt", run_frame_rate(d))
     if not counts:
         raise InvalidInputError(
             f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"

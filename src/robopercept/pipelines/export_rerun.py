@@ -1,0 +1,163 @@
+"""A run directory's results as one Rerun recording (``.rrd``) that ``rerun FILE.rrd`` opens.
+
+Reads the same files as the MCAP export (DESIGN section 6, :mod:`robopercept.pipelines.export`):
+
+- ``trajectory.tum`` -> ``world/estimate``: the pose over time (``Transform3D`` on the
+  ``stamp`` timeline) with a point at the robot, and the whole path as one static line strip;
+  ``groundtruth.tum`` / ``reference.tum`` -> ``world/truth`` alike;
+- ``landmarks.csv`` (a SLAM map) -> ``world/landmarks`` points labelled with their ids and
+  ``world/landmarks/sigma2``: 2-sigma covariance ellipses (flat ``Ellipsoids3D``);
+- ``map.yaml`` -> ``map/occupancy``: the occupancy grid as an image (occupied black, free white,
+  unknown grey; north up);
+- MOTChallenge ``tracks.txt`` -> ``camera/tracks``: one box per track and frame (class id = track
+  id, labelled), on the ``frame`` and ``stamp`` timelines.
+
+Stamps above 1e8 s are logged as wall-clock timestamps, others as durations from zero.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from robopercept.core.errors import InvalidInputError
+from robopercept.core.extras import require
+from robopercept.pipelines.export import landmark_ellipse, read_landmark_map, run_frame_rate
+
+__all__ = ["export_rerun"]
+
+APPLICATION_ID = "robopercept"
+
+
+def _time_column(rr, stamps: np.ndarray):
+    if len(stamps) and float(np.min(stamps)) > 1e8:
+        return rr.TimeColumn("stamp", timestamp=stamps)
+    return rr.TimeColumn("stamp", duration=stamps)
+
+
+def _trajectory(rr, rec, entity: str, path: Path) -> int:
+    from robopercept.io.tum import read_tum
+
+    traj = read_tum(path)
+    p = traj.poses
+    if p.shape[1] == 3:  # planar x y yaw
+        xyz = np.column_stack([p[:, :2], np.zeros(len(p))])
+        quat = np.column_stack([np.zeros((len(p), 2)), np.sin(p[:, 2] / 2), np.cos(p[:, 2] / 2)])
+    else:
+        xyz, quat = p[:, :3], p[:, 3:7]
+    index = [_time_column(rr, np.asarray(traj.stamp, dtype=np.float64))]
+    rec.send_columns(
+        f"{entity}/robot",
+        indexes=index,
+        columns=rr.Transform3D.columns(translation=xyz, quaternion=quat),
+    )
+    rec.send_columns(
+        f"{entity}/robot/position",
+        indexes=index,
+        columns=rr.Points3D.columns(positions=np.zeros_like(xyz)),
+    )
+    rec.log(f"{entity}/path", rr.LineStrips3D([xyz]), static=True)
+    return len(p)
+
+
+def _landmarks(rr, rec, path: Path) -> int:
+    a = read_landmark_map(path)
+    if a is None or not len(a):
+        return 0  # another table (the tracker's landmark sightings) or an empty map
+    ids = a[:, 0].astype(np.int64)
+    xyz = np.column_stack([a[:, 1:3], np.zeros(len(a))])
+    rec.log(
+        "world/landmarks",
+        rr.Points3D(xyz, class_ids=ids, labels=[str(i) for i in ids], radii=0.05),
+        static=True,
+    )
+    half, ang = zip(*(landmark_ellipse(row) for row in a), strict=True)
+    ang = np.asarray(ang)
+    quat = np.column_stack([np.zeros((len(a), 2)), np.sin(ang / 2), np.cos(ang / 2)])
+    rec.log(
+        "world/landmarks/sigma2",
+        rr.Ellipsoids3D(
+            centers=xyz,
+            half_sizes=np.column_stack([np.asarray(half), np.full(len(a), 0.01)]),
+            quaternions=quat,
+            class_ids=ids,
+        ),
+        static=True,
+    )
+    return len(a)
+
+
+def _grid(rr, rec, yaml_path: Path) -> int:
+    from robopercept.mapping.occupancy import load_map_server
+
+    lo = load_map_server(yaml_path).log_odds
+    img = np.where(lo > 0, 0, np.where(lo < 0, 255, 128)).astype(np.uint8)[::-1]  # row 0: north
+    rec.log("map/occupancy", rr.Image(np.ascontiguousarray(img)), static=True)
+    return int(lo.size)
+
+
+def _tracks(rr, rec, path: Path, rate: float) -> int:
+    from robopercept.io.motchallenge import read_mot
+
+    m = read_mot(path)
+    frames = np.asarray(m.frame, dtype=np.int64)
+    order = np.argsort(frames, kind="stable")
+    frames, ids, xyxy = frames[order], np.asarray(m.id, dtype=np.int64)[order], m.xyxy[order]
+    steps, counts = np.unique(frames, return_counts=True)
+    rec.send_columns(
+        "camera/tracks",
+        indexes=[
+            rr.TimeColumn("frame", sequence=steps),
+            rr.TimeColumn("stamp", duration=(steps - 1) / rate),
+        ],
+        columns=rr.Boxes2D.columns(
+            centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
+            half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
+            class_ids=ids,
+            labels=[str(i) for i in ids],
+        ).partition(counts),
+    )
+    return len(ids)
+
+
+def export_rerun(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> dict[str, int]:
+    """Write the results in run directory ``run`` to the Rerun recording ``path`` (``.rrd``).
+
+    Returns what was written (rows per kind). Raises when the run holds nothing to export or
+    ``path`` exists (a recording is never overwritten); written to a temporary file beside it
+    and moved into place only when complete. Needs ``robopercept[viz]`` (``rerun-sdk``).
+    """
+    rr = require("rerun", "viz", "Rerun recordings")
+    d, target = Path(run), Path(path)
+    if target.exists():
+        raise InvalidInputError(f"--rerun {target}: exists; choose another file")
+    files = [d / n for n in ("trajectory.tum", "landmarks.csv", "map.yaml", "tracks.txt")]
+    truth = next((d / n for n in ("groundtruth.tum", "reference.tum") if (d / n).is_file()), None)
+    if not any(f.is_file() for f in files):
+        raise InvalidInputError(
+            f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"
+        )
+    stage = target.with_name(f".{target.name}.part")
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{APPLICATION_ID}:{d.resolve()}")
+    rec.save(stage)
+    counts: dict[str, int] = {}
+    try:
+        if files[0].is_file():
+            counts["poses"] = _trajectory(rr, rec, "world/estimate", files[0])
+        if truth is not None:
+            counts["truth_poses"] = _trajectory(rr, rec, "world/truth", truth)
+        if files[1].is_file() and (n := _landmarks(rr, rec, files[1])):
+            counts["landmarks"] = n
+        if files[2].is_file():
+            counts["map_cells"] = _grid(rr, rec, files[2])
+        if files[3].is_file():
+            counts["track_boxes"] = _tracks(rr, rec, files[3], run_frame_rate(d))
+    finally:
+        rec.disconnect()  # flushes and writes the file's footer
+    if not counts:
+        stage.unlink(missing_ok=True)
+        raise InvalidInputError(f"{d}: nothing to export (landmarks.csv is not a map)")
+    os.replace(stage, target)
+    return counts

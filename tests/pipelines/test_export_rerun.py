@@ -1,0 +1,114 @@
+"""`--rerun` on the pipelines: the recording re-opened with Rerun's reader and checked against the
+run's own files (entity paths, row counts, timestamps, values)."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from datetime import timedelta
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun")
+
+from rerun.chunk import RrdReader
+
+from robopercept.cli.main import main
+from robopercept.core.errors import InvalidInputError
+from robopercept.io.motchallenge import read_mot
+from robopercept.io.tum import read_tum
+from robopercept.pipelines.export import read_landmark_map
+from robopercept.pipelines.export_rerun import export_rerun
+
+
+def _columns(rrd: Path) -> dict[str, dict[str, list]]:
+    """Per entity path: every column's values over all chunks, in row order."""
+    out: dict[str, dict[str, list]] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        cols = out.setdefault(str(chunk.entity_path), {})
+        for name in batch.schema.names:
+            cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+    return out
+
+
+def _seconds(values: list) -> np.ndarray:
+    return np.array([v / timedelta(seconds=1) for v in values])
+
+
+def test_slam_recording_holds_the_trajectory_truth_and_the_map(tmp_path: Path) -> None:
+    out, rrd = tmp_path / "s", tmp_path / "slam.rrd"
+    argv = ["slam", "--steps", "60", "--method", "ekf-slam", "--quiet", "--out", str(out)]
+    assert main([*argv, "--rerun", str(rrd)]) == 0
+    est = read_tum(out / "trajectory.tum")
+    cols = _columns(rrd)
+    robot = cols["/world/estimate/robot"]
+    assert len(robot["stamp"]) == len(est) == 60
+    np.testing.assert_allclose(_seconds(robot["stamp"]), est.stamp, atol=1e-9)
+    np.testing.assert_allclose(
+        np.array(robot["Transform3D:translation"]).reshape(-1, 3), est.poses[:, :3], atol=1e-6
+    )
+    quat = np.array(robot["Transform3D:quaternion"]).reshape(-1, 4)
+    np.testing.assert_allclose(np.abs(np.sum(quat * est.poses[:, 3:7], 1)), 1.0, atol=1e-6)
+    assert len(cols["/world/estimate/path"]["LineStrips3D:strips"][0][0]) == 60
+    table = read_landmark_map(out / "landmarks.csv")
+    lm = cols["/world/landmarks"]
+    assert sorted(lm["Points3D:class_ids"][0]) == sorted(table[:, 0].astype(int).tolist())
+    half = np.array(cols["/world/landmarks/sigma2"]["Ellipsoids3D:half_sizes"][0])
+    # 2-sigma half axes: the larger is twice the root of the covariance's larger eigenvalue
+    cov = table[:, [3, 4, 4, 5]].reshape(-1, 2, 2)
+    np.testing.assert_allclose(half[:, 0], 2 * np.sqrt(np.linalg.eigvalsh(cov)[:, 1]), rtol=1e-5)
+
+    # the same run with its truth beside it (a user's own run directory)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    shutil.copy(out / "trajectory.tum", mine)
+    shutil.copy(out / "sim" / "groundtruth.tum", mine)
+    counts = export_rerun(mine, tmp_path / "mine.rrd")
+    truth = read_tum(mine / "groundtruth.tum")
+    assert counts == {"poses": 60, "truth_poses": len(truth)}
+    got = _columns(tmp_path / "mine.rrd")["/world/truth/robot"]
+    np.testing.assert_allclose(_seconds(got["stamp"]), truth.stamp, atol=1e-9)
+
+
+def test_map_and_track_recordings(tmp_path: Path) -> None:
+    rrd = tmp_path / "map.rrd"
+    argv = ["map", "--steps", "60", "--quiet", "--out", str(tmp_path / "m"), "--rerun", str(rrd)]
+    assert main(argv) == 0
+    img = np.array(_columns(rrd)["/map/occupancy"]["Image:buffer"][0], dtype=np.uint8)
+    assert img.size > 1000 and set(np.unique(img)) <= {0, 128, 255} and (img == 0).sum() > 100
+    tr = tmp_path / "track.rrd"
+    out = tmp_path / "t"
+    argv = ["track", "--frame-every", "0", "--quiet", "--out", str(out), "--rerun", str(tr)]
+    assert main(argv) == 0
+    mot = read_mot(out / "tracks.txt")
+    boxes = _columns(tr)["/camera/tracks"]
+    frames = np.unique(mot.frame)
+    assert boxes["frame"] == frames.tolist()
+    np.testing.assert_allclose(_seconds(boxes["stamp"]), (frames - 1) / 25.0, atol=1e-9)
+    ids = [i for row in boxes["Boxes2D:class_ids"] for i in row]
+    assert len(ids) == len(mot) and sorted(ids) == sorted(mot.id.astype(int).tolist())
+    k = int(np.argmax(mot.frame == frames[0]))
+    centre = (mot.xyxy[k, :2] + mot.xyxy[k, 2:]) / 2
+    first = np.array(boxes["Boxes2D:centers"][0]).reshape(-1, 2)
+    assert np.min(np.abs(first - centre).sum(1)) < 1e-3
+
+
+def test_existing_targets_and_a_missing_extra_are_refused_before_the_run(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    rrd = tmp_path / "x.rrd"
+    rrd.write_text("mine")
+    assert main(["slam", "--steps", "20", "--out", str(tmp_path / "s"), "--rerun", str(rrd)]) == 2
+    assert "exists" in capsys.readouterr().err and rrd.read_text() == "mine"
+    assert not (tmp_path / "s").exists()
+    with pytest.raises(InvalidInputError, match=r"nothing|no trajectory"):
+        export_rerun(tmp_path, tmp_path / "empty.rrd")
+    assert not (tmp_path / "empty.rrd").exists()
+    monkeypatch.setitem(sys.modules, "rerun", None)  # as if robopercept[viz] were not installed
+    target = tmp_path / "new.rrd"
+    assert main(["slam", "--steps", "20", "--out", str(tmp_path / "s2"), "--rerun", str(target)])
+    assert "robopercept[viz]" in capsys.readouterr().err
+    assert not (tmp_path / "s2").exists() and not target.exists()
