@@ -375,3 +375,82 @@ def test_image_sizes_from_headers_equal_the_decoded_sizes(
         assert image_size(f) == (img.shape[1], img.shape[0]), f
     with pytest.raises(DatasetFormatError, match=r"cut\.png: cannot read the image"):
         image_size(tmp_path / "cut.png")
+
+
+def _voc_frames(rng: np.random.Generator):
+    """Frames with instance masks: discs, a ring around another object, touching shapes."""
+    import cv2
+
+    from robopercept.io.labels import LabelDataset, LabelFrame
+    from robopercept.types import Detections
+
+    frames = []
+    for k in range(3):
+        masks = []
+        for _ in range(4 + k):
+            m = np.zeros((90, 120), np.uint8)
+            c = (int(rng.integers(10, 110)), int(rng.integers(10, 80)))
+            cv2.ellipse(
+                m, c, (int(rng.integers(4, 20)), int(rng.integers(4, 15))), 0, 0, 360, 1, -1
+            )
+            masks.append(m.astype(bool))
+        ring = np.zeros((90, 120), np.uint8)
+        cv2.circle(ring, (60, 45), 30, 1, 5)
+        masks.append(ring.astype(bool))
+        masks = np.stack(masks)
+        for i in range(len(masks) - 1, 0, -1):  # VOC's objects do not overlap: later ones win
+            masks[:i] &= ~masks[i]
+        boxes = []
+        for m in masks:
+            yy, xx = np.nonzero(m)
+            boxes.append([xx.min(), yy.min(), xx.max() + 1, yy.max() + 1])
+        det = Detections(np.array(boxes, float), class_id=np.arange(len(masks)) % 2, mask=masks)
+        frames.append(LabelFrame(f"{k:06d}.jpg", (120, 90), det))
+    return LabelDataset(frames, ["block", "ring"], "memory")
+
+
+def test_voc_instance_masks_round_trip_and_read_voc_s_own_layout(tmp_path: Path) -> None:
+    """SegmentationObject PNGs: written with VOC's palette and object order, read back as the
+    same masks; on VOC's own layout (void 255 borders, a difficult object) index k is the k-th
+    <object> and void pixels are in no mask."""
+    from PIL import Image
+
+    ds = _voc_frames(np.random.default_rng(4))
+    write_labels(ds, tmp_path / "voc", "voc")
+    png = tmp_path / "voc" / "SegmentationObject" / "000001.png"
+    with Image.open(png) as im:
+        assert im.mode == "P" and im.getpalette()[3:6] == [128, 0, 0]  # VOC's colour 1
+    back = read_labels(tmp_path / "voc", "voc")
+    for a, b in zip(ds.frames, back.frames, strict=True):
+        np.testing.assert_array_equal(a.boxes.xyxy, b.boxes.xyxy)
+        np.testing.assert_array_equal(a.boxes.mask, b.boxes.mask)
+    # VOC's own layout, by hand: object 2 is difficult (an ignore region), borders are void
+    root = tmp_path / "own"
+    (root / "Annotations").mkdir(parents=True)
+    (root / "SegmentationObject").mkdir()
+    objs = "".join(
+        f"<object><name>{n}</name><difficult>{d}</difficult><bndbox><xmin>{x0}</xmin>"
+        f"<ymin>2</ymin><xmax>{x0 + 9}</xmax><ymax>11</ymax></bndbox></object>"
+        for n, d, x0 in (("cat", 0, 1), ("dog", 1, 21), ("cat", 0, 41))
+    )
+    size = "<size><width>60</width><height>20</height><depth>3</depth></size>"
+    xml = f"<annotation><filename>a.jpg</filename>{size}{objs}</annotation>"
+    (root / "Annotations" / "a.xml").write_text(xml)
+    ids = np.zeros((20, 60), np.uint8)
+    for k, x0 in enumerate((0, 20, 40), 1):
+        ids[1:11, x0 : x0 + 10] = 255  # void border
+        ids[2:10, x0 + 1 : x0 + 9] = k
+    im = Image.fromarray(ids, mode="P")
+    im.putpalette([0, 0, 0] * 256)
+    im.save(root / "SegmentationObject" / "a.png")
+    (f,) = read_labels(root, "voc").frames
+    assert len(f.boxes) == 2 and len(f.ignore) == 1
+    np.testing.assert_array_equal(f.boxes.mask, np.stack([ids == 1, ids == 3]))
+    assert not (f.boxes.mask & (ids == 255)).any()
+    # a PNG of another size than the XML's, or an RGB one, is refused naming the file
+    Image.fromarray(ids[:, :50], mode="P").save(root / "SegmentationObject" / "a.png")
+    with pytest.raises(DatasetFormatError, match=r"a\.png.*50x20"):
+        read_labels(root, "voc")
+    Image.fromarray(np.zeros((20, 60, 3), np.uint8)).save(root / "SegmentationObject" / "a.png")
+    with pytest.raises(DatasetFormatError, match="mode RGB"):
+        read_labels(root, "voc")
