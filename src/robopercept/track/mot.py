@@ -166,6 +166,16 @@ class _State:
 _xyxy_to_z = xyxy_to_cxcywh  # the Kalman measurement is the box centre and size
 
 
+def _first_of_equal_rows(key: np.ndarray) -> np.ndarray:
+    """Sorted indices of each distinct row's first occurrence in ``key (N, K)`` (as
+    ``np.unique(key, axis=0, return_index=True)[1]`` up to order; a pairwise comparison for the
+    few boxes of a frame, where ``np.unique(axis=0)`` cost a third of a tracker step)."""
+    if len(key) > 256:
+        return np.sort(np.unique(key, axis=0, return_index=True)[1])
+    same = (key[:, None, :] == key[None, :, :]).all(axis=2)
+    return np.flatnonzero(~np.tril(same, -1).any(axis=1))
+
+
 def _z_to_xyxy(z: np.ndarray) -> np.ndarray:
     """Boxes of states ``(cx, cy, w, h, ...)``, sizes floored at 1e-3 px."""
     return cxcywh_to_xyxy(np.column_stack([z[:, :2], np.maximum(z[:, 2:4], 1e-3)]))
@@ -233,16 +243,17 @@ class MultiObjectTracker:
         return len(self._s.uid)
 
     def _noise(self, h: np.ndarray, q: bool) -> np.ndarray:
+        """Diagonal process (``q``: ``(N, 8, 8)``) or measurement (``(N, 4, 4)``) noise for box
+        heights ``h (N,)`` px: position std ``std_position * h``, velocity ``std_velocity * h``."""
         c = self.config
         h = np.maximum(h, 1.0)
+        d = 8 if q else 4
+        out = np.zeros((len(h), d, d))
+        diag = out.reshape(len(h), d * d)[:, :: d + 1]  # a view of the diagonals
+        diag[:, :4] = ((c.std_position * h) ** 2)[:, None]
         if q:
-            std = np.column_stack(
-                [c.std_position * h] * 2 + [c.std_position * h] * 2 + [c.std_velocity * h] * 4
-            )
-            std[:, 2] *= 1.0
-            return np.einsum("ni,ij->nij", std**2, np.eye(8))
-        std = np.column_stack([c.std_position * h] * 4)
-        return np.einsum("ni,ij->nij", std**2, np.eye(4))
+            diag[:, 4:] = ((c.std_velocity * h) ** 2)[:, None]
+        return out
 
     def _mahalanobis(self, t: np.ndarray, det_box: np.ndarray) -> np.ndarray:
         """Squared Mahalanobis distances ``(len(t), len(det_box))`` of the detections' boxes
@@ -285,7 +296,7 @@ class MultiObjectTracker:
         if len(detections) > 1:  # exact duplicates (one box twice) would start a second track
             key = np.column_stack([detections.xyxy, detections.class_id])
             order = np.argsort(-detections.score, kind="stable")
-            _, first = np.unique(key[order], axis=0, return_index=True)
+            first = _first_of_equal_rows(key[order])
             if len(first) < len(detections):
                 self.duplicate_detections += len(detections) - len(first)
                 kept = np.sort(order[first])
