@@ -13,6 +13,7 @@ its randomness seeded by the task's seed only.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from robopercept.core.errors import InvalidInputError
+from robopercept.core.figures import figures_off
 
 __all__ = ["SweepTable", "SweepTask", "parse_seeds", "sweep", "sweep_tasks"]
 
@@ -218,7 +220,9 @@ def _run_task(
     else:
         run_out = os.path.join(out, task.label)
     try:
-        run = fn(task.source, out=run_out, seed=task.seed, **{**options, **task.options})
+        # a run that is thrown away needs no figures (its metrics are what is kept)
+        with figures_off() if tmp is not None else contextlib.nullcontext():
+            run = fn(task.source, out=run_out, seed=task.seed, **{**options, **task.options})
         metrics = dict(getattr(run, "metrics", run))
         row["status"] = str(getattr(run, "status", "ok"))
         row["error"] = None

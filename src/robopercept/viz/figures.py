@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from robopercept.core.atomic import atomic_write_bytes
+from robopercept.core.figures import figures_enabled
 
 __all__ = ["new_figure", "printable", "save_figure"]
 
@@ -35,8 +36,14 @@ def new_figure(
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str] | None = None) -> bytes:
-    """Render ``fig`` to PNG bytes and, if ``path`` is given, write them atomically."""
+    """Render ``fig`` to PNG bytes and, if ``path`` is given, write them atomically.
+
+    Inside :func:`robopercept.core.figures.figures_off` nothing is rendered or written and ``b""`` is returned.
+    """
     import warnings
+
+    if not figures_enabled():
+        return b""
 
     buf = io.BytesIO()
     with warnings.catch_warnings():
