@@ -10,6 +10,8 @@ first (:func:`undistort_labels`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from robopercept.camera.pinhole import PinholeCamera
@@ -78,6 +80,17 @@ def box_labels(
     return labels, depth
 
 
+def _cast_kernel() -> Callable[..., None] | None:
+    """The compiled :func:`robopercept.pose._box_kernels.cast_boxes`, or None without numba."""
+    from robopercept.core.jit import compiled, use_numba
+
+    if not use_numba():
+        return None
+    from robopercept.pose._box_kernels import cast_boxes
+
+    return compiled(cast_boxes)
+
+
 def box_window(
     camera_T_box: np.ndarray,
     half: np.ndarray,
@@ -106,6 +119,25 @@ def box_window(
     y0s = np.maximum(np.floor(v.min(1)), ry0)
     y1s = np.minimum(np.ceil(v.max(1)) + 1, ry1)
     todo = (z.min(1) > near) & np.all(half > 0, axis=1) & (x1s > x0s) & (y1s > y0s)
+    kernel = _cast_kernel()
+    if kernel is not None and todo.any():
+        idx = np.flatnonzero(todo)
+        R = np.ascontiguousarray(T[idx, :3, :3])
+        o = np.array([-(T[j, :3, :3].T @ T[j, :3, 3]) for j in idx]).reshape(-1, 3)
+        rect = np.column_stack([x0s[idx], x1s[idx], y0s[idx], y1s[idx], idx + 1.0]).astype(np.int64)
+        K4 = np.array([fx, fy, cx, cy], dtype=np.float64)
+        kernel(
+            R,
+            o,
+            np.ascontiguousarray(half[idx], dtype=np.float64),
+            rect,
+            K4,
+            np.array([rx0, ry0], np.int64),
+            float(near),
+            labels,
+            depth,
+        )
+        return labels, depth
     for j in np.flatnonzero(todo):
         x0, x1, y0, y1 = int(x0s[j]), int(x1s[j]), int(y0s[j]), int(y1s[j])
         xs = (np.arange(x0, x1, dtype=np.float64) - cx) / fx
