@@ -158,8 +158,10 @@ def _num(x: float) -> str:
 
 
 def write_voc(ds: LabelDataset, out: str | os.PathLike[str]) -> list[Path]:
-    """Write ``out/Annotations/<stem>.xml`` per frame (ignore regions as ``difficult``), and
-    ``out/SegmentationObject/<stem>.png`` for frames whose boxes carry masks."""
+    """Write ``out/Annotations/<stem>.xml`` per frame (ignore regions as ``difficult``).
+
+    Frames whose boxes carry masks also get ``out/SegmentationObject/<stem>.png``.
+    """
     d = Path(out) / "Annotations"
     written = []
     for f in ds.frames:
