@@ -67,7 +67,7 @@ def run_options(default_out: str) -> Callable[[F], F]:
     return deco
 
 
-def mcap_option(f: F) -> F:
+def export_options(f: F) -> F:
     """--mcap FILE / --rerun FILE: the run's results (poses, path, landmarks, map, tracks) as an
     MCAP file and / or a Rerun recording."""
     f = click.option(
@@ -352,7 +352,7 @@ def sim(
 @click.option(
     "--topic", default=None, help="Image topic when SOURCE is a ROS bag (.bag, .mcap, .db3)."
 )
-@mcap_option
+@export_options
 @run_options("out/track")
 def track(
     source: Path | None,
@@ -603,7 +603,7 @@ def range_cmd(
     is_flag=True,
     help="Calibrate the noise models on this log first (vs its truth, else least squares); writes noise.json.",
 )
-@mcap_option
+@export_options
 @run_options("out/slam")
 def slam(
     dataset: Path | None,
@@ -796,7 +796,7 @@ def force(
     help="Steps of the simulated default run.",
 )
 @laser_topic_options
-@mcap_option
+@export_options
 @run_options("out/map")
 def map_cmd(
     log: Path | None,
@@ -987,7 +987,7 @@ def _parse_aspect(text: str) -> tuple[float, float] | None:
     help="Steps of the simulated default run.",
 )
 @laser_topic_options
-@mcap_option
+@export_options
 @run_options("out/localize")
 def localize_cmd(
     log: Path | None,

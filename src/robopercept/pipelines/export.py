@@ -20,7 +20,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 
-__all__ = ["export_mcap", "landmark_ellipse", "read_landmark_map", "run_frame_rate"]
+__all__ = ["export_mcap", "landmark_ellipse", "read_landmark_map", "recorded_frame_rate"]
 
 
 def _colour(k: int) -> tuple[float, float, float]:
@@ -76,7 +76,7 @@ def landmark_ellipse(row: np.ndarray) -> tuple[np.ndarray, float]:
     return 2 * np.sqrt(np.maximum(ev[::-1], 1e-8)), float(np.arctan2(evec[1, 1], evec[0, 1]))
 
 
-def run_frame_rate(d: Path) -> float:
+def recorded_frame_rate(d: Path) -> float:
     """Frames per second a run recorded in ``metrics.json`` (meta.frame_rate), else 25."""
     with contextlib.suppress(OSError, ValueError, KeyError, TypeError, AttributeError):
         return float(json.loads((d / "metrics.json").read_text())["meta"].get("frame_rate") or 25.0)
@@ -228,7 +228,7 @@ def export_mcap(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> di
     if (d / "map.yaml").is_file():
         counts["map_cells"] = int(np.prod(_grid(w, d / "map.yaml", end)))
     if (d / "tracks.txt").is_file():
-        counts["track_boxes"] = _tracks(w, d / "tracks.txt", run_frame_rate(d))
+        counts["track_boxes"] = _tracks(w, d / "tracks.txt", recorded_frame_rate(d))
     if not counts:
         raise InvalidInputError(
             f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"

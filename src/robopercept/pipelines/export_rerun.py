@@ -24,7 +24,7 @@ import numpy as np
 
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.extras import require
-from robopercept.pipelines.export import landmark_ellipse, read_landmark_map, run_frame_rate
+from robopercept.pipelines.export import landmark_ellipse, read_landmark_map, recorded_frame_rate
 
 __all__ = ["export_rerun"]
 
@@ -140,7 +140,7 @@ def export_rerun(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> d
             f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"
         )
     stage = target.with_name(f".{target.name}.part")
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{APPLICATION_ID}:{d.resolve()}")
+    rec = rr.RecordingStream(APPLICATION_ID)  # a new recording id per export: never merged
     rec.save(stage)
     counts: dict[str, int] = {}
     try:
@@ -153,7 +153,7 @@ def export_rerun(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> d
         if files[2].is_file():
             counts["map_cells"] = _grid(rr, rec, files[2])
         if files[3].is_file():
-            counts["track_boxes"] = _tracks(rr, rec, files[3], run_frame_rate(d))
+            counts["track_boxes"] = _tracks(rr, rec, files[3], recorded_frame_rate(d))
     finally:
         rec.disconnect()  # flushes and writes the file's footer
     if not counts:
