@@ -97,18 +97,17 @@ def _check_exports(mcap: Path | None, rerun: Path | None) -> None:
 
 
 def _export_results(out: Path, mcap: Path | None, rerun: Path | None, quiet: bool) -> None:
-    import importlib
+    written = []
+    if mcap is not None:
+        from robopercept.pipelines.export import export_mcap
 
-    for target, module, name in (
-        (mcap, "export", "export_mcap"),
-        (rerun, "export_rerun", "export_rerun"),
-    ):
-        if target is None:
-            continue
-        export = getattr(importlib.import_module(f"robopercept.pipelines.{module}"), name)
-        counts = export(out, target)
-        if not quiet:
-            click.echo(f"wrote {target} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
+        written.append((mcap, export_mcap(out, mcap)))
+    if rerun is not None:
+        from robopercept.pipelines.export_rerun import export_rerun
+
+        written.append((rerun, export_rerun(out, rerun)))
+    for target, counts in written if not quiet else ():
+        click.echo(f"wrote {target} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
 
 
 def laser_topic_options(f: F) -> F:

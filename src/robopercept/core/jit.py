@@ -6,6 +6,7 @@ either way.
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
 from functools import cache
@@ -13,7 +14,7 @@ from typing import Any
 
 from robopercept.core.extras import available
 
-__all__ = ["compiled", "use_numba"]
+__all__ = ["compiled", "optional_kernel", "use_numba"]
 
 
 def use_numba() -> bool:
@@ -27,3 +28,13 @@ def compiled(fn: Callable[..., Any]) -> Callable[..., Any]:
     import numba
 
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def optional_kernel(module: str, name: str) -> Callable[..., Any] | None:
+    """``module.name`` compiled by :func:`compiled`, or None when numba is off or missing.
+
+    The caller then takes its numpy path, which gives the same results.
+    """
+    if not use_numba():
+        return None
+    return compiled(getattr(importlib.import_module(module), name))

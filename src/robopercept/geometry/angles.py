@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -10,6 +12,8 @@ __all__ = ["angle_diff", "circular_mean", "wrap_angle"]
 
 def wrap_angle(a: ArrayLike) -> np.ndarray | float:
     """Wrap angle(s) in rad to (-pi, pi]; scalars stay Python floats."""
+    if isinstance(a, float):  # also numpy float64: Python's float % is np.mod's floor-mod
+        return math.pi - (math.pi - float(a)) % (2.0 * math.pi)
     w = np.pi - np.mod(np.pi - np.asarray(a, dtype=np.float64), 2.0 * np.pi)
     return float(w) if w.ndim == 0 else w
 

@@ -82,13 +82,9 @@ def box_labels(
 
 def _cast_kernel() -> Callable[..., None] | None:
     """The compiled :func:`robopercept.pose._box_kernels.cast_boxes`, or None without numba."""
-    from robopercept.core.jit import compiled, use_numba
+    from robopercept.core.jit import optional_kernel
 
-    if not use_numba():
-        return None
-    from robopercept.pose._box_kernels import cast_boxes
-
-    return compiled(cast_boxes)
+    return optional_kernel("robopercept.pose._box_kernels", "cast_boxes")
 
 
 def box_window(

@@ -87,13 +87,13 @@ def _quad(y: np.ndarray, Ai: np.ndarray) -> np.ndarray:
 
 def _range_bearing_kernels() -> Any | None:
     """The compiled kernels of :mod:`robopercept.slam._fastslam_kernels`, or None without numba."""
-    from robopercept.core.jit import compiled, use_numba
+    from robopercept.core.jit import optional_kernel, use_numba
 
-    if not use_numba():
+    if not use_numba():  # the module imports numba itself
         return None
     from robopercept.slam import _fastslam_kernels as k
 
-    return SimpleNamespace(**{name: compiled(getattr(k, name)) for name in k.__all__})
+    return SimpleNamespace(**{name: optional_kernel(k.__name__, name) for name in k.__all__})
 
 
 class FastSlam:

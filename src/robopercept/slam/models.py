@@ -85,7 +85,7 @@ class OdometryMotionModel:
                     [
                         x + t * math.cos(h),
                         y + t * math.sin(h),
-                        math.pi - (math.pi - w) % (2 * math.pi),
+                        wrap_angle(w),
                     ]
                 ]
             )
@@ -240,7 +240,7 @@ class RangeBearingModel:
             sx, sy, st, mx, my = one
             dx, dy = mx - sx, my - sy
             a = math.atan2(dy, dx) - st
-            return np.array([[math.hypot(dx, dy), math.pi - (math.pi - a) % (2.0 * math.pi)]])
+            return np.array([[math.hypot(dx, dy), wrap_angle(a)]])
         s = _b(states)
         m = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
         d = m - s[:, :2]
@@ -276,10 +276,7 @@ class RangeBearingModel:
 
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         d = np.asarray(z, dtype=np.float64) - z_hat
-        if d.shape == (2,):  # one filter's update: the scalar wrap (as in predict) costs 1/5
-            d[1] = math.pi - (math.pi - float(d[1])) % (2.0 * math.pi)
-        else:
-            d[..., 1] = wrap_angle(d[..., 1])
+        d[..., 1] = wrap_angle(d[..., 1])
         return d
 
     def inverse(self, states: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

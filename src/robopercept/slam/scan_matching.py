@@ -36,13 +36,9 @@ __all__ = [
 @cache
 def _bilinear_kernel() -> Callable[..., None] | None:
     """The compiled :func:`robopercept.slam._field_kernels.bilinear`, or None without numba."""
-    from robopercept.core.jit import compiled, use_numba
+    from robopercept.core.jit import optional_kernel
 
-    if not use_numba():
-        return None
-    from robopercept.slam._field_kernels import bilinear
-
-    return compiled(bilinear)
+    return optional_kernel("robopercept.slam._field_kernels", "bilinear")
 
 
 def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
