@@ -12,7 +12,9 @@ __all__ = ["angle_diff", "circular_mean", "wrap_angle"]
 
 def wrap_angle(a: ArrayLike) -> np.ndarray | float:
     """Wrap angle(s) in rad to (-pi, pi]; scalars stay Python floats."""
-    if isinstance(a, float):  # also numpy float64: Python's float % is np.mod's floor-mod
+    # one angle (a float, numpy float64 or a 0-d array such as d[..., 1] of one measurement):
+    # Python's float % is np.mod's floor-mod, at a fifth of the array call's cost
+    if isinstance(a, float) or (type(a) is np.ndarray and a.ndim == 0):
         return math.pi - (math.pi - float(a)) % (2.0 * math.pi)
     w = np.pi - np.mod(np.pi - np.asarray(a, dtype=np.float64), 2.0 * np.pi)
     return float(w) if w.ndim == 0 else w
