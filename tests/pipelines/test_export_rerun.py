@@ -16,7 +16,7 @@ pytest.importorskip("rerun")
 from rerun.chunk import RrdReader
 
 from robopercept.cli.main import main
-from robopercept.core.errors import InvalidInputError
+from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.io.motchallenge import read_mot
 from robopercept.io.tum import read_tum
 from robopercept.pipelines.export import read_landmark_map
@@ -112,3 +112,21 @@ def test_existing_targets_and_a_missing_extra_are_refused_before_the_run(
     assert main(["slam", "--steps", "20", "--out", str(tmp_path / "s2"), "--rerun", str(target)])
     assert "robopercept[viz]" in capsys.readouterr().err
     assert not (tmp_path / "s2").exists() and not target.exists()
+
+
+def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path) -> None:
+    """A Trajectory may repeat a stamp (MRCLAM's odometry repeats times, and so does an
+    estimate on it); read strictly, its own trajectory.tum could not be exported after the run."""
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = [(0.0, 0.0), (0.1, 0.1), (0.2, 0.2), (0.2, 0.2), (0.3, 0.25)]
+    (run / "trajectory.tum").write_text("".join(f"{t:.9f} {x:.9f} 0 0 0 0 0 1\n" for t, x in rows))
+    with pytest.raises(DatasetFormatError, match="timestamps must increase"):
+        read_tum(run / "trajectory.tum")  # a user's file is still read strictly by default
+    assert export_rerun(run, tmp_path / "r.rrd") == {"poses": 5}
+    got = _columns(tmp_path / "r.rrd")["/world/estimate/robot"]
+    np.testing.assert_allclose(_seconds(got["stamp"]), [t for t, _ in rows], atol=1e-9)
+    pytest.importorskip("rosbags")
+    from robopercept.pipelines.export import export_mcap
+
+    assert export_mcap(run, tmp_path / "r.mcap")["poses"] == 5

@@ -43,8 +43,14 @@ def write_tum(path: str | os.PathLike[str], traj: Trajectory) -> Path:
     return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def read_tum(path: str | os.PathLike[str], planar: bool = False) -> Trajectory:
-    """Read a TUM file; with ``planar`` return ``x y yaw`` rows. Errors name the file and line."""
+def read_tum(
+    path: str | os.PathLike[str], planar: bool = False, repeated_stamps: bool = False
+) -> Trajectory:
+    """Read a TUM file; with ``planar`` return ``x y yaw`` rows. Errors name the file and line.
+
+    Stamps must increase; with ``repeated_stamps`` equal ones are kept (a :class:`Trajectory`
+    allows them: an estimate on a log whose odometry repeats a time, MRCLAM's, has them).
+    """
     p = Path(path)
     text = read_text(p)
     stamps, rows = [], []
@@ -63,7 +69,8 @@ def read_tum(path: str | os.PathLike[str], planar: bool = False) -> Trajectory:
             raise DatasetFormatError(f"not a number in {s!r}", p, n) from None
         if not np.all(np.isfinite(vals)):
             raise DatasetFormatError(f"non-finite value in {s!r}", p, n)
-        if stamps and vals[0] <= stamps[-1]:  # reliability D29: a duplicated line
+        if stamps and (vals[0] < stamps[-1] or (vals[0] == stamps[-1] and not repeated_stamps)):
+            # reliability D29: a duplicated line
             raise DatasetFormatError(
                 f"timestamps must increase: {vals[0]!r} after {stamps[-1]!r}", p, n
             )

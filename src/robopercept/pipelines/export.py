@@ -211,15 +211,15 @@ def export_mcap(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> di
     w = BagWriter(stage)
     end = 0.0
     if (d / "trajectory.tum").is_file():
-        est = read_tum(d / "trajectory.tum")
+        est = read_tum(d / "trajectory.tum", repeated_stamps=True)
         end = _poses(w, "/robopercept/estimate", est, "map")
         for t, p in zip(est.stamp, est.poses, strict=True):
             _add_tf(w, float(t), "map", "base_link", p[:3], p[3:7])
         counts["poses"] = len(est)
     for name in ("groundtruth.tum", "reference.tum"):
         if (d / name).is_file():
-            counts["truth_poses"] = len(read_tum(d / name))
-            _poses(w, "/robopercept/truth", read_tum(d / name), "map")
+            counts["truth_poses"] = len(read_tum(d / name, repeated_stamps=True))
+            _poses(w, "/robopercept/truth", read_tum(d / name, repeated_stamps=True), "map")
             break
     if (d / "landmarks.csv").is_file():
         n = _landmarks(w, d / "landmarks.csv", end)

@@ -40,7 +40,7 @@ def _time_column(rr, stamps: np.ndarray):
 def _trajectory(rr, rec, entity: str, path: Path) -> int:
     from robopercept.io.tum import read_tum
 
-    traj = read_tum(path)
+    traj = read_tum(path, repeated_stamps=True)
     p = traj.poses
     if p.shape[1] == 3:  # planar x y yaw
         xyz = np.column_stack([p[:, :2], np.zeros(len(p))])
