@@ -48,6 +48,7 @@ NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/pipelines/export.py \
 	src/robopercept/pipelines/export_rerun.py \
 	src/robopercept/io/rosbag.py \
+	src/robopercept/io/datasets/rosbag_slam.py \
 	src/robopercept/pipelines/labels.py \
 	src/robopercept/io/labels/__init__.py \
 	src/robopercept/io/labels/model.py \

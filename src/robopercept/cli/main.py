@@ -602,6 +602,12 @@ def range_cmd(
     is_flag=True,
     help="Calibrate the noise models on this log first (vs its truth, else least squares); writes noise.json.",
 )
+@click.option(
+    "--topics",
+    default=None,
+    help="ROS bag DATASET's topics as KEY=TOPIC,... with KEY odom, sightings, truth, landmarks "
+    "(default odom=/odom,sightings=/landmark_sightings,truth=/ground_truth,landmarks=/landmarks).",
+)
 @export_options
 @run_options("out/slam")
 def slam(
@@ -612,15 +618,17 @@ def slam(
     steps: int,
     unknown_association: bool,
     calibrate_noise: bool,
+    topics: str | None,
     mcap: Path | None,
     rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
-    """Localize or run SLAM on DATASET: an MRCLAM folder, the Victoria Park folder or a
-    robopercept sim run (default: a freshly simulated office run). Writes trajectory.tum,
-    landmarks.csv, metrics.json, plots and report.html.
+    """Localize or run SLAM on DATASET: an MRCLAM folder, the Victoria Park folder, a
+    robopercept sim run or a ROS bag with odometry and landmark sightings (--topics; default: a
+    freshly simulated office run). Writes trajectory.tum, landmarks.csv, metrics.json, plots
+    and report.html.
     """
     _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
@@ -638,6 +646,7 @@ def slam(
             steps=steps,
             known_association=not unknown_association,
             calibrate_noise=calibrate_noise,
+            topics=topics,
         )
     _echo_metrics(
         res.metrics,

@@ -32,8 +32,11 @@ from robopercept.types import Frame, Trajectory
 
 __all__ = [
     "BAG_SUFFIXES",
+    "SIGHTINGS_MSG",
+    "SIGHTINGS_TYPE",
     "BagStreams",
     "BagWriter",
+    "bag_custom_data",
     "bag_image_source",
     "bag_odometry",
     "bag_scans",
@@ -47,6 +50,14 @@ __all__ = [
 ]
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+SIGHTINGS_TYPE = "robopercept_msgs/msg/LandmarkSightings"
+SIGHTINGS_MSG = """\
+# Range-bearing sightings of point landmarks from one sensor reading (robopercept).
+std_msgs/Header header
+int32[] ids        # landmark id of each sighting; -1 when the sensor does not know it
+float64[] ranges   # m, from the robot's origin
+float64[] bearings # rad, counter-clockwise from the robot's x axis
+"""
 _ENCODINGS = {  # ROS image encoding -> (numpy dtype, channels, cv2 conversion to BGR or None)
     "bgr8": (np.uint8, 3, None),
     "rgb8": (np.uint8, 3, "RGB2BGR"),
@@ -68,10 +79,18 @@ def is_bag(path: str | os.PathLike[str]) -> bool:
     )
 
 
+def _typestore() -> Any:
+    """The ROS 2 Humble types plus robopercept's own (:data:`SIGHTINGS_MSG`)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts.register(get_types_from_msg(SIGHTINGS_MSG, SIGHTINGS_TYPE))
+    return ts
+
+
 def _reader(path: Path) -> Any:
     require("rosbags", "ros", "ROS bags")
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
 
     p = Path(path)
     if not p.exists():
@@ -80,7 +99,8 @@ def _reader(path: Path) -> Any:
     if p.is_file() and p.suffix.lower() in (".mcap", ".db3"):
         target = p.parent if (p.parent / "metadata.yaml").is_file() else p
     try:
-        r = AnyReader([target], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        # a bag without type definitions (older ROS 2 sqlite3) is read with these
+        r = AnyReader([target], default_typestore=_typestore())
         r.open()
     except Exception as exc:  # rosbags' errors (ReaderError, ...) have no public common base
         raise DatasetFormatError(
@@ -96,6 +116,28 @@ def bag_topics(path: str | os.PathLike[str]) -> dict[str, tuple[str, int]]:
         return {t: (i.msgtype, i.msgcount) for t, i in r.topics.items()}
     finally:
         r.close()
+
+
+def bag_custom_data(path: str | os.PathLike[str]) -> dict[str, str]:
+    """The ``custom_data`` of a ROS 2 bag folder's ``metadata.yaml``.
+
+    ``{}`` for ROS 1 bags and bare storage files, which have none.
+    """
+    require("rosbags", "ros", "ROS bags")
+    from rosbags.rosbag2 import Reader
+
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    if not (folder / "metadata.yaml").is_file() or (p.is_file() and p.suffix == ".bag"):
+        return {}
+    try:
+        with Reader(folder) as r:  # rosbags 0.11 exposes custom_data only on the storage
+            meta = getattr(getattr(r, "storage", None), "metadata", None)
+            return dict(getattr(meta, "custom", None) or {})
+    except Exception as exc:  # rosbags' ReaderError and friends share no public base
+        raise DatasetFormatError(
+            f"cannot read the bag's metadata ({' '.join(str(exc).split())})", folder
+        ) from None
 
 
 def _connections(r: Any, path: Path, topic: str, types: Sequence[str]) -> list[Any]:
@@ -356,22 +398,22 @@ class BagWriter:
     """Messages collected by topic and written in stamp order to a ROS 2 bag folder.
 
     ``add(topic, msgtype, t, msg)`` with messages built from ``writer.T`` (the ROS 2 Humble
-    types) and ``writer.header(t, frame)``; on leaving the ``with`` block (or ``close()``) the
+    types and :data:`SIGHTINGS_TYPE`) and ``writer.header(t, frame)``; ``custom_data`` (str to
+    str) goes to ``metadata.yaml``; on leaving the ``with`` block (or ``close()``) the
     bag is written into a hidden sibling and moved into place, so no half bag is ever seen.
     """
 
     def __init__(self, path: str | os.PathLike[str], storage: str = "mcap") -> None:
         require("rosbags", "ros", "ROS bags")
-        from rosbags.typesys import Stores, get_typestore
-
         if storage not in ("mcap", "sqlite3"):
             raise InvalidInputError(f"storage: expected mcap or sqlite3, got {storage!r}")
         self.path, self.storage = Path(path), storage
         if self.path.exists():
             raise InvalidInputError(f"{self.path}: exists; a bag is never overwritten")
-        self.ts = get_typestore(Stores.ROS2_HUMBLE)
+        self.ts = _typestore()
         self.T = self.ts.types
         self._msgs: list[tuple[int, int, str, str, Any]] = []
+        self.custom_data: dict[str, str] = {}  # metadata.yaml's custom_data
 
     def header(self, t: float, frame: str) -> Any:
         """A ``std_msgs/Header`` at ``t`` s in ``frame``."""
@@ -405,6 +447,8 @@ class BagWriter:
         tmp = stage / p.name  # the storage file is named after this folder
         conns: dict[str, Any] = {}
         with Writer(tmp, version=8, storage_plugin=plugin) as w:
+            for k, v in self.custom_data.items():
+                w.set_custom_data(k, v)
             for t_ns, _, topic, msgtype, msg in sorted(self._msgs, key=lambda m: m[:2]):
                 if topic not in conns:
                     conns[topic] = w.add_connection(topic, msgtype, typestore=self.ts)

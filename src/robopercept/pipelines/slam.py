@@ -42,11 +42,20 @@ __all__ = ["load_slam_dataset", "run_slam_pipeline", "slam_metrics"]
 LOCALIZATION = ("dead-reckoning", "ekf-loc", "mcl")
 
 
-def load_slam_dataset(path: str | Path, robot: int = 1) -> SlamLog:
-    """Recognise and load an MRCLAM folder, the Victoria Park folder or a simulated run."""
+def load_slam_dataset(path: str | Path, robot: int = 1, topics: str | None = None) -> SlamLog:
+    """Recognise and load an MRCLAM folder, the Victoria Park folder, a simulated run or a ROS
+    bag (:mod:`robopercept.io.datasets.rosbag_slam`; ``topics`` as ``"odom=/odom,sightings=..."``)."""
+    from robopercept.io.rosbag import is_bag
+
     p = Path(path)
     if not p.exists():
         raise InvalidInputError(f"{p}: no such file or directory")
+    if is_bag(p):
+        from robopercept.io.datasets.rosbag_slam import SlamTopics, slamlog_from_bag
+
+        return slamlog_from_bag(p, SlamTopics.parse(topics))
+    if topics:
+        raise InvalidInputError(f"--topics: {p} is not a ROS bag")
     if p.is_dir() and any((p / f).exists() for f in ("Barcodes.dat", "Barcodes.dat.gz")):
         return load_mrclam(p, robot)
     if (p.is_dir() and (p / "victoria_park.txt").exists()) or p.name == "victoria_park.txt":
@@ -54,8 +63,9 @@ def load_slam_dataset(path: str | Path, robot: int = 1) -> SlamLog:
     if p.is_dir() and (p / "meta.json").exists():
         return slamlog_from_simulated(p)
     raise InvalidInputError(
-        f"{p}: not an MRCLAM folder (Barcodes.dat), the Victoria Park folder (victoria_park.txt) "
-        "or a robopercept sim run (meta.json)"
+        f"{p}: not an MRCLAM folder (Barcodes.dat), the Victoria Park folder (victoria_park.txt), "
+        "a robopercept sim run (meta.json) or a ROS bag (.bag, .mcap, .db3 or a folder with "
+        "metadata.yaml)"
     )
 
 
@@ -235,14 +245,15 @@ def run_slam_pipeline(
     steps: int = 1500,
     known_association: bool = True,
     calibrate_noise: bool = False,
+    topics: str | None = None,
 ) -> PipelineRun[SlamResult]:
     """Localize or run SLAM and write ``trajectory.tum``, ``landmarks.csv``, metrics and a report.
 
     Parameters
     ----------
     source : path, optional
-        An MRCLAM folder, the Victoria Park folder or a ``robopercept sim`` run; None simulates
-        the ``office`` for ``steps`` steps. ``run.truth`` is the loaded :class:`SlamLog`.
+        An MRCLAM folder, the Victoria Park folder, a ``robopercept sim`` run or a ROS bag with
+        odometry and landmark sightings; None simulates the ``office`` for ``steps`` steps. ``run.truth`` is the loaded :class:`SlamLog`.
     out : path
         Run directory.
     seed : int
@@ -259,12 +270,17 @@ def run_slam_pipeline(
         against its truth, or a least-squares smoothing where it has none) for ``method``, then
         run with them; writes ``noise.json``. In-sample: to check how the models generalise,
         calibrate on one log and run others with them from Python.
+    topics : str, optional
+        A bag's topics, ``"odom=/odom,sightings=/landmark_sightings,truth=/ground_truth,
+        landmarks=/landmarks"`` (any subset; the rest default).
     """
     dataset = source
     if method not in METHODS:
         raise InvalidInputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if dataset is None and topics:
+        raise InvalidInputError("--topics: name the bag to read them from")
     if dataset is None:
         from robopercept.sim.run import SimConfig, simulate
 
@@ -277,7 +293,7 @@ def run_slam_pipeline(
         )
         log = slamlog_from_simulated(out / "sim")
     else:
-        log = load_slam_dataset(dataset, robot)
+        log = load_slam_dataset(dataset, robot, topics)
     models: dict = {}
     noise_stats: dict = {}
     if calibrate_noise:
