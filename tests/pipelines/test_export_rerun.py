@@ -8,6 +8,7 @@ import sys
 from datetime import timedelta
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -17,10 +18,12 @@ from rerun.chunk import RrdReader
 
 from robopercept.cli.main import main
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
+from robopercept.io.datasets.simulated import laserlog_from_simulated
 from robopercept.io.motchallenge import read_mot
 from robopercept.io.tum import read_tum
 from robopercept.pipelines.export import read_landmark_map
 from robopercept.pipelines.export_rerun import export_rerun
+from robopercept.pipelines.tracking import crossing_source
 
 
 def _columns(rrd: Path) -> dict[str, dict[str, list]]:
@@ -77,8 +80,20 @@ def test_map_and_track_recordings(tmp_path: Path) -> None:
     rrd = tmp_path / "map.rrd"
     argv = ["map", "--steps", "60", "--quiet", "--out", str(tmp_path / "m"), "--rerun", str(rrd)]
     assert main(argv) == 0
-    img = np.array(_columns(rrd)["/map/occupancy"]["Image:buffer"][0], dtype=np.uint8)
+    cols = _columns(rrd)
+    img = np.array(cols["/map/occupancy"]["Image:buffer"][0], dtype=np.uint8)
     assert img.size > 1000 and set(np.unique(img)) <= {0, 128, 255} and (img == 0).sum() > 100
+    # the run's scans under the estimated pose: one row per scan at its stamp, returns only
+    log = laserlog_from_simulated(tmp_path / "m" / "sim")
+    scan = cols["/world/estimate/robot/scan"]
+    np.testing.assert_allclose(_seconds(scan["stamp"]), log.stamps, atol=1e-9)
+    hit = log.ranges < log.max_range
+    assert [len(p) for p in scan["Points3D:positions"]] == hit.sum(axis=1).tolist()
+    first = np.array(scan["Points3D:positions"][0])
+    np.testing.assert_allclose(np.hypot(first[:, 0], first[:, 1]), log.ranges[0][hit[0]], rtol=1e-6)
+    np.testing.assert_allclose(
+        np.arctan2(first[:, 1], first[:, 0]), log.angles[hit[0]], atol=1e-5
+    )  # the angles span less than +-pi here
     tr = tmp_path / "track.rrd"
     out = tmp_path / "t"
     argv = ["track", "--frame-every", "0", "--quiet", "--out", str(out), "--rerun", str(tr)]
@@ -94,6 +109,16 @@ def test_map_and_track_recordings(tmp_path: Path) -> None:
     centre = (mot.xyxy[k, :2] + mot.xyxy[k, 2:]) / 2
     first = np.array(boxes["Boxes2D:centers"][0]).reshape(-1, 2)
     assert np.min(np.abs(first - centre).sum(1)) < 1e-3
+    # the input frames under the boxes, on the same timelines
+    image = _columns(tr)["/camera/image"]
+    src = crossing_source(0)
+    assert image["frame"] == list(range(1, src.n_frames + 1))
+    np.testing.assert_allclose(_seconds(image["stamp"]), np.arange(src.n_frames) / 25.0, atol=1e-9)
+    jpg = np.frombuffer(bytes(image["EncodedImage:blob"][0][0]), np.uint8)
+    got = cv2.imdecode(jpg, cv2.IMREAD_COLOR)
+    frames = list(src)
+    err = [np.abs(got.astype(int) - fr.image).mean() for fr in (frames[0], frames[-1])]
+    assert got.shape == frames[0].image.shape and err[0] < 3.0 and err[0] < err[1]  # JPEG q85
 
 
 def test_existing_targets_and_a_missing_extra_are_refused_before_the_run(

@@ -96,7 +96,14 @@ def _check_exports(mcap: Path | None, rerun: Path | None) -> None:
         require("rerun", "viz", "Rerun recordings (--rerun)")
 
 
-def _export_results(out: Path, mcap: Path | None, rerun: Path | None, quiet: bool) -> None:
+def _export_results(
+    out: Path,
+    mcap: Path | None,
+    rerun: Path | None,
+    quiet: bool,
+    inputs: Callable[[], dict[str, Any]] | None = None,
+) -> None:
+    """``inputs()``: the run's frames / scans for the Rerun recording, re-read only for it."""
     written = []
     if mcap is not None:
         from robopercept.pipelines.export import export_mcap
@@ -105,9 +112,15 @@ def _export_results(out: Path, mcap: Path | None, rerun: Path | None, quiet: boo
     if rerun is not None:
         from robopercept.pipelines.export_rerun import export_rerun
 
-        written.append((rerun, export_rerun(out, rerun)))
+        written.append((rerun, export_rerun(out, rerun, **(inputs() if inputs else {}))))
     for target, counts in written if not quiet else ():
         click.echo(f"wrote {target} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
+
+
+def _laser_inputs(log: Path | None, out: Path, scan_topic: str, odom_topic: str):
+    from robopercept.pipelines._common import laser_input
+
+    return lambda: {"scans": laser_input(log, out, scan_topic, odom_topic)}
 
 
 def laser_topic_options(f: F) -> F:
@@ -393,7 +406,16 @@ def track(
             topic=topic,
         )
     _echo_metrics(run.metrics, ("mota", "idf1", "hota", "id_switches", "tracks"), quiet)
-    _export_results(out, mcap, rerun, quiet)
+
+    def frames() -> dict[str, Any]:
+        from robopercept.io.video import open_source
+        from robopercept.pipelines.tracking import crossing_source
+
+        return {
+            "frames": crossing_source(seed) if source is None else open_source(source, topic=topic)
+        }
+
+    _export_results(out, mcap, rerun, quiet, frames)
     _echo_done(out, run.report_path, quiet)
 
 
@@ -855,7 +877,7 @@ def map_cmd(
                 )
             ):
                 click.echo(f"  {k}: {v:.4g}")
-    _export_results(out, mcap, rerun, quiet)
+    _export_results(out, mcap, rerun, quiet, _laser_inputs(log, out, scan_topic, odom_topic))
     _echo_done(out, res.report_path, quiet)
 
 
@@ -1058,7 +1080,13 @@ def localize_cmd(
             ("ate_m", "ate_dead_reckoning_m", "nees_mean", "landmarks", "merged", "split"),
             quiet,
         )
-        _export_results(out, mcap, rerun, quiet)
+
+        def frames() -> dict[str, Any]:  # the default fly-through is rendered, not on disk
+            from robopercept.io.video import open_source
+
+            return {} if log is None else {"frames": open_source(log)}
+
+        _export_results(out, mcap, rerun, quiet, frames)
         _echo_done(out, vres.report_path, quiet)
         return
     from robopercept.pipelines.localization import run_localization
@@ -1087,7 +1115,7 @@ def localize_cmd(
                 ("position_rmse", "heading_rmse", "converged", "nees_median", "particles_mean")
             ):
                 click.echo(f"  {k}: {v:.4g}")
-    _export_results(out, mcap, rerun, quiet)
+    _export_results(out, mcap, rerun, quiet, _laser_inputs(log, out, scan_topic, odom_topic))
     _echo_done(out, res.report_path, quiet)
 
 

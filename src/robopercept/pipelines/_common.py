@@ -164,6 +164,25 @@ def write_metrics(path: Path, metrics: dict[str, float], meta: dict[str, Any]) -
     return atomic_write_json(path, flat)
 
 
+def laser_input(
+    source: str | os.PathLike[str] | None,
+    out: str | os.PathLike[str],
+    scan_topic: str = "/scan",
+    odom_topic: str = "/odom",
+) -> Any:
+    """The LaserLog a laser pipeline ran on, read again for an export of the run's scans.
+
+    ``source`` is a CARMEN log, a bag or a simulated run folder; None: the run's own ``out/sim``.
+    """
+    from robopercept.io.datasets.simulated import laserlog_from_simulated
+    from robopercept.io.rosbag import is_bag
+
+    src = Path(out) / "sim" if source is None else Path(source)
+    if src.is_dir() and not is_bag(src):
+        return laserlog_from_simulated(src)
+    return read_laser_log(src, "scans", scan_topic, odom_topic)
+
+
 def read_laser_log(
     source: str | os.PathLike[str], what: str, scan_topic: str = "/scan", odom_topic: str = "/odom"
 ) -> Any:

@@ -12,13 +12,21 @@ Reads the same files as the MCAP export (DESIGN section 6, :mod:`robopercept.pip
 - MOTChallenge ``tracks.txt`` -> ``camera/tracks``: one box per track and frame (class id = track
   id, labelled), on the ``frame`` and ``stamp`` timelines.
 
+A run directory holds no input frames or scans, so the caller may pass them (the CLI re-opens
+the run's input): ``frames`` -> ``camera/image``, JPEG-encoded under the boxes on the same
+timelines; ``scans`` (a laser log) -> ``world/estimate/robot/scan``: each scan's returns as
+points in the robot frame at its stamp, so the viewer places them with the estimated pose
+(at most ``max_scans`` scans, evenly strided; no-return beams left out).
+
 Stamps above 1e8 s are logged as wall-clock timestamps, others as durations from zero.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -122,10 +130,66 @@ def _tracks(rr, rec, path: Path, rate: float) -> int:
     return len(ids)
 
 
-def export_rerun(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> dict[str, int]:
+def _frames(rr, rec, frames: Iterable[Any], rate: float, quality: int = 85) -> int:
+    import cv2
+
+    n, idx, blobs = 0, [], []
+
+    def flush() -> None:
+        f = np.asarray(idx, dtype=np.int64)
+        rec.send_columns(  # columns, not log(): no wall-clock log_time timeline
+            "camera/image",
+            indexes=[
+                rr.TimeColumn("frame", sequence=f),
+                rr.TimeColumn("stamp", duration=(f - 1) / rate),  # as the track boxes
+            ],
+            columns=rr.EncodedImage.columns(blob=blobs, media_type=["image/jpeg"] * len(blobs)),
+        )
+        idx.clear()
+        blobs.clear()
+
+    for fr in frames:
+        ok, buf = cv2.imencode(".jpg", fr.image, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        if ok:
+            idx.append(int(fr.index))
+            blobs.append(buf.tobytes())
+            n += 1
+        if len(idx) == 64:  # bounded memory on long videos
+            flush()
+    if idx:
+        flush()
+    return n
+
+
+def _scans(rr, rec, log: Any, max_scans: int) -> int:
+    st = np.asarray(log.stamps, dtype=np.float64)
+    idx = np.argsort(st, kind="stable")
+    idx = idx[np.linspace(0, len(idx) - 1, min(len(idx), max_scans)).astype(np.int64)]
+    r = np.asarray(log.ranges, dtype=np.float32)[idx]
+    hit = np.isfinite(r) & (r > 0) & (r < log.max_range)
+    a = np.broadcast_to(np.asarray(log.angles, dtype=np.float32), r.shape)
+    xyz = np.column_stack([(r * np.cos(a))[hit], (r * np.sin(a))[hit], np.zeros(int(hit.sum()))])
+    rec.send_columns(
+        "world/estimate/robot/scan",
+        indexes=[_time_column(rr, st[idx])],
+        columns=rr.Points3D.columns(positions=xyz.astype(np.float32)).partition(hit.sum(axis=1)),
+    )
+    return len(idx)
+
+
+def export_rerun(
+    run: str | os.PathLike[str],
+    path: str | os.PathLike[str],
+    *,
+    frames: Iterable[Any] | None = None,
+    scans: Any = None,
+    max_scans: int = 2000,
+) -> dict[str, int]:
     """Write the results in run directory ``run`` to the Rerun recording ``path`` (``.rrd``).
 
-    Returns what was written (rows per kind). Raises when the run holds nothing to export or
+    ``frames`` (Frames with their 1-based ``index``, as ``tracks.txt`` numbers them) and
+    ``scans`` (a :class:`~robopercept.io.carmen.LaserLog`) are the run's input, when the caller
+    has it. Returns what was written (rows per kind). Raises when the run holds nothing to export or
     ``path`` exists (a recording is never overwritten); written to a temporary file beside it
     and moved into place only when complete. Needs ``robopercept[viz]`` (``rerun-sdk``).
     """
@@ -154,6 +218,10 @@ def export_rerun(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> d
             counts["map_cells"] = _grid(rr, rec, files[2])
         if files[3].is_file():
             counts["track_boxes"] = _tracks(rr, rec, files[3], recorded_frame_rate(d))
+        if frames is not None:
+            counts["images"] = _frames(rr, rec, frames, recorded_frame_rate(d))
+        if scans is not None and len(scans):
+            counts["scans"] = _scans(rr, rec, scans, max_scans)
     finally:
         rec.disconnect()  # flushes and writes the file's footer
     if not counts:
