@@ -30,22 +30,13 @@ def rendered() -> dict[int, tuple]:
     return out
 
 
-_SEED1_DIVERGES = pytest.mark.xfail(
-    strict=True,
-    reason="issue 23: since the renderer's texture hash changed (2026-12-24, same statistics, "
-    "another pattern) seed 1 diverges near step 495: ATE 0.21 m = 0.89 of dead reckoning's, "
-    "NEES 12.7, landmark median 0.74 m (was 0.17 of dead reckoning's). Over seeds 0-9 five "
-    "meet every bound; 3 (NEES 4.7), 5 (0.111 m, NEES 7.2), 7 (0.97 of DR, NEES 66) and 9 "
-    "(0.57 of DR) miss too: the claim held for one texture realisation",
-)
-
-
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=_SEED1_DIVERGES), 2])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_ekf_slam_on_rendered_detections_with_true_identities(rendered, seed) -> None:
     """The estimator on real detections (box centres from rendered frames, 2 % gross outliers)
-    when the association is right: measured ATE 0.39, 0.89 (diverged), 0.29 of dead
-    reckoning's, NEES 1.9, 12.7, 1.7 (seeds 3-9: 0.39, 0.36, 0.30, 0.45, 0.97, 0.15, 0.57;
-    NEES 4.7, 1.2, 7.2, 2.6, 66, 1.2, 3.0)."""
+    when the association is right: measured ATE 0.31, 0.26, 0.37 of dead reckoning's, NEES
+    2.4, 2.9, 2.8 (seeds 3-9: 0.44, 0.28, 0.19, 0.46, 0.24, 0.14, 0.63; NEES 4.8, 1.3, 3.8,
+    1.4, 3.5, 0.9, 2.0). Before the second-order term in rho seed 1 diverged (0.89, NEES
+    12.7) and seed 7 too (0.97, NEES 66)."""
     log, _ = rendered[seed]
     ok = log.true_id >= 0
     # false positives keep their tracker id, offset so that it cannot equal an object id
@@ -61,7 +52,7 @@ def test_ekf_slam_with_the_tracker_keeps_identities(rendered, seed) -> None:
     """With the tracker's identities (what a user gets): nearly every update goes to the right
     landmark and the map holds most objects (median error measured 0.33 m at worst); the path
     is no worse than 2x dead reckoning's
-    (measured 0.82, 0.65, 1.69: see the acceptance test below)."""
+    (measured 0.73, 0.62, 1.35: see the acceptance test below)."""
     log, _ = rendered[seed]
     m = score_visual(log, visual_slam(log, sigma_px=SIGMA))
     assert m["association_purity"] >= 0.98, m

@@ -289,6 +289,42 @@ def test_inverse_depth_model_jacobians_and_point() -> None:
     assert np.all(np.isfinite(idp.predict(st2, y))) and np.all(np.isnan(idp.to_xyz(y)[0]))
 
 
+def test_inverse_depth_rho_curvature_is_the_second_order_term() -> None:
+    """The added covariance is ``uv'' uv''^T var^2 / 2`` with ``uv''`` the pixel's second
+    derivative in ``rho`` (central differences; exact for a distortion-free camera); it grows
+    as the camera moves along the first ray, and vanishes at the anchor."""
+    from robopercept.slam.models import InverseDepthPixelModel
+
+    optical = SO3(np.column_stack([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).astype(float))
+    T = SE3(optical, [0.1, 0.05, 0.8])
+    for dist in ([0.0] * 5, [0.1, -0.05, 0.001, 0.002, 0.01]):
+        cam = PinholeCamera(
+            np.array([[500.0, 0, 320], [0, 510.0, 240], [0, 0, 1]]), dist, (640, 480)
+        )
+        idp = InverseDepthPixelModel(cam, T)
+        st = np.array([[0.0, 0.0, 0.0], [0.1, -0.2, 0.2]])
+        y, _, _ = idp.initial(st, np.array([[330.0, 250.0], [300.0, 230.0]]), 0.2)
+        moved = st + np.array([[2.0, 0.1, 0.0], [1.5, -0.3, 0.05]])  # along the rays
+        var = np.array([0.04, 0.09])
+        C = idp.rho_curvature_cov(moved, y, var)
+        h = 1e-4
+        for i in range(2):
+            lo, hi = y[i].copy(), y[i].copy()
+            lo[5] -= h
+            hi[5] += h
+            u2 = (
+                idp.predict(moved[i], hi)[0]
+                - 2 * idp.predict(moved[i], y[i])[0]
+                + idp.predict(moved[i], lo)[0]
+            ) / h**2
+            want = 0.5 * np.outer(u2, u2) * var[i] ** 2
+            tol = 1e-4 if dist[0] == 0 else 0.1  # distortion bends the ratio a little (5 %)
+            assert np.allclose(C[i], want, rtol=tol, atol=1e-9), (C[i], want)
+        assert np.all(np.linalg.eigvalsh(C) >= -1e-12) and np.trace(C[0]) > 1.0
+        # at the anchor the pixel is the ray's, whatever rho: no curvature
+        assert np.allclose(idp.rho_curvature_cov(st, y, var), 0.0, atol=1e-12)
+
+
 def test_range_bearing_one_pose_fast_path_equals_the_batched_path() -> None:
     """One pose and one landmark take a scalar path; it equals the array path (which a batch
     of two takes) to round-off, wrap-around included."""

@@ -76,7 +76,7 @@ def clean_logs() -> dict[int, VisualLog]:
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_ekf_slam_beats_dead_reckoning_on_clean_sightings(clean_logs, seed) -> None:
     """About 14 sightings per frame over a 30 m path: EKF-SLAM's ATE is a fraction of dead
-    reckoning's (measured 0.39, 0.73, 0.55 of it at seeds 0, 1, 2), nearly every object gets a
+    reckoning's (measured 0.17, 0.56, 0.49 of it at seeds 0, 1, 2), nearly every object gets a
     landmark and nothing is merged (the identities are true)."""
     log = clean_logs[seed]
     dr = _ate(log, log.dead_reckoning())
@@ -91,7 +91,8 @@ def test_ekf_slam_beats_dead_reckoning_on_clean_sightings(clean_logs, seed) -> N
 @pytest.mark.xfail(
     strict=True,
     reason="issue 23 acceptance not met yet: monocular EKF-SLAM is "
-    "overconfident (pose NEES 8-340), FastSLAM 2.0's particles deplete",
+    "overconfident (pose NEES 11, 9, 268 at seeds 0-2; ATE 0.17, 0.56, 0.49 of dead "
+    "reckoning's), FastSLAM 2.0's particles deplete",
 )
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_acceptance_quarter_of_dead_reckoning_consistent_and_fastslam_close(

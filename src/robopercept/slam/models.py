@@ -573,6 +573,30 @@ class InverseDepthPixelModel:
                 rho > 0, pc[:, 2] / np.maximum(rho, 1e-300), np.where(pc[:, 2] > 0, np.inf, -np.inf)
             )
 
+    def rho_curvature_cov(
+        self, states: np.ndarray, landmarks: np.ndarray, var_rho: np.ndarray
+    ) -> np.ndarray:
+        """Second-order EKF term of the pixel in ``rho``: ``(M, 2, 2)`` px^2.
+
+        The camera-frame vector ``h = rho (c - c_cam) + m`` is affine in ``rho``, so the pixel
+        is a ratio of affine functions with ``d2uv/drho2 = -2 (b1 / b0) duv/drho`` (``b0``,
+        ``b1`` the optical-axis components of ``h`` and of ``c - c_cam``). The innovation
+        covariance gains the variance of the neglected term ``uv'' drho^2 / 2``:
+        ``uv'' uv''^T var_rho^2 / 2``, along the epipolar line. It is small while the camera is
+        near the anchor and grows when the camera moves along a ray whose depth is unknown
+        (Civera et al.'s linearity index ``4 sd |b1 / b0|``), where a first-order update
+        claims depth information the pixel does not hold.
+        """
+        parts = self._parts(states, landmarks)
+        y, ccam, Rcw, pc = parts[1], parts[6], parts[9], parts[10]
+        b1 = np.einsum("mj,mj->m", Rcw[:, 2, :], y[:, :3] - ccam)
+        b0 = pc[:, 2]
+        _, Hm = self.jacobians(states, landmarks)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u2 = -2.0 * (b1 / b0)[:, None] * Hm[:, :, 5]
+        v = np.asarray(var_rho, dtype=np.float64).reshape(-1)
+        return 0.5 * np.einsum("mi,mj->mij", u2, u2) * (v**2)[:, None, None]
+
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 6)``."""
         s, y, _Rz, dRz, Rrc, t, ccam, _m, q, Rcw, pc, (ce, se, ca, sa) = self._parts(

@@ -9,7 +9,9 @@ predict with the odometry, associate the frame's sightings through
 :class:`~robopercept.slam.track_association.TrackAssociation` (tracker ids, with fragments merged
 and switched ids split), update the mapped landmarks with the pixel model
 (:class:`~robopercept.slam.models.PinholePixelModel`), then start the landmarks whose rays now
-intersect well (delayed bearing-only initialisation).
+intersect well (delayed bearing-only initialisation). EKF-SLAM's inverse-depth sightings carry
+the second-order term in the inverse depth in their noise
+(:meth:`~robopercept.slam.models.InverseDepthPixelModel.rho_curvature_cov`).
 """
 
 from __future__ import annotations
@@ -99,6 +101,20 @@ class _EkfMap:
         Hx, Hm = mdl.jacobians(self.x[:3], m)
         return mdl.predict(self.x[:3], m)[0], Hx[0], Hm[0], np.arange(j, j + d)
 
+    def _R(self, lid: int) -> np.ndarray:
+        """The pixel noise of ``lid`` ``(2, 2)`` px^2.
+
+        In inverse-depth form plus the second-order term in ``rho``
+        (:meth:`InverseDepthPixelModel.rho_curvature_cov`): without it, sightings taken while
+        moving along a ray of unknown depth made landmarks confidently wrong and dragged the
+        pose (measured: seed 1 of the office fly-through diverged, NEES 12.7).
+        """
+        j, d = self.slot[lid]
+        if d == 3:
+            return self.model.R
+        extra = self.idp.rho_curvature_cov(self.x[:3], self.x[j : j + 6], self.P[j + 5, j + 5])
+        return self.model.R + extra[0]
+
     def _visible(self, lid: int) -> bool:
         j, d = self.slot[lid]
         m = self.x[j : j + d]
@@ -114,7 +130,7 @@ class _EkfMap:
                 continue
             zh, Hx, Hm, jj = self._h(int(lid))
             A = Hx @ P[:3, jj] @ Hm.T
-            S = Hx @ P[:3, :3] @ Hx.T + A + A.T + Hm @ P[np.ix_(jj, jj)] @ Hm.T + self.model.R
+            S = Hx @ P[:3, :3] @ Hx.T + A + A.T + Hm @ P[np.ix_(jj, jj)] @ Hm.T + self._R(int(lid))
             y = np.asarray(uv, dtype=np.float64) - zh
             if np.all(np.isfinite(y)):
                 out[n] = float(y @ np.linalg.solve(S, y))
@@ -135,16 +151,17 @@ class _EkfMap:
         n, K = len(self.x), len(lids)
         H = np.zeros((2 * K, n))
         zh = np.empty(2 * K)
+        R = np.zeros((2 * K, 2 * K))
         for r, lid in enumerate(lids):
             zh[2 * r : 2 * r + 2], Hx, Hm, jj = self._h(lid)
             H[2 * r : 2 * r + 2, :3] = Hx
             H[2 * r : 2 * r + 2, jj] = Hm
+            R[2 * r : 2 * r + 2, 2 * r : 2 * r + 2] = self._R(lid)
         z = np.concatenate(uv)
         if not np.all(np.isfinite(zh)):
             self.counters["update_skipped_nonfinite"] += 1
             return
         P = self.P
-        R = np.kron(np.eye(K), self.model.R)
         PHt = P @ H.T
         S = H @ PHt + R
         K_ = np.linalg.solve(S, PHt.T).T
