@@ -574,7 +574,11 @@ class InverseDepthPixelModel:
             )
 
     def rho_curvature_cov(
-        self, states: np.ndarray, landmarks: np.ndarray, var_rho: np.ndarray
+        self,
+        states: np.ndarray,
+        landmarks: np.ndarray,
+        var_rho: np.ndarray,
+        Hm: np.ndarray | None = None,
     ) -> np.ndarray:
         """Second-order EKF term of the pixel in ``rho``: ``(M, 2, 2)`` px^2.
 
@@ -585,13 +589,15 @@ class InverseDepthPixelModel:
         ``uv'' uv''^T var_rho^2 / 2``, along the epipolar line. It is small while the camera is
         near the anchor and grows when the camera moves along a ray whose depth is unknown
         (Civera et al.'s linearity index ``4 sd |b1 / b0|``), where a first-order update
-        claims depth information the pixel does not hold.
+        claims depth information the pixel does not hold. ``Hm`` ``(M, 2, 6)``: the landmark
+        Jacobians when the caller has them.
         """
         parts = self._parts(states, landmarks)
         y, ccam, Rcw, pc = parts[1], parts[6], parts[9], parts[10]
         b1 = np.einsum("mj,mj->m", Rcw[:, 2, :], y[:, :3] - ccam)
         b0 = pc[:, 2]
-        _, Hm = self.jacobians(states, landmarks)
+        if Hm is None:
+            _, Hm = self.jacobians(states, landmarks)
         with np.errstate(divide="ignore", invalid="ignore"):
             u2 = -2.0 * (b1 / b0)[:, None] * Hm[:, :, 5]
         v = np.asarray(var_rho, dtype=np.float64).reshape(-1)

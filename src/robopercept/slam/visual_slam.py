@@ -101,7 +101,7 @@ class _EkfMap:
         Hx, Hm = mdl.jacobians(self.x[:3], m)
         return mdl.predict(self.x[:3], m)[0], Hx[0], Hm[0], np.arange(j, j + d)
 
-    def _R(self, lid: int) -> np.ndarray:
+    def _R(self, lid: int, Hm: np.ndarray) -> np.ndarray:
         """The pixel noise of ``lid`` ``(2, 2)`` px^2.
 
         In inverse-depth form plus the second-order term in ``rho``
@@ -112,7 +112,9 @@ class _EkfMap:
         j, d = self.slot[lid]
         if d == 3:
             return self.model.R
-        extra = self.idp.rho_curvature_cov(self.x[:3], self.x[j : j + 6], self.P[j + 5, j + 5])
+        extra = self.idp.rho_curvature_cov(
+            self.x[:3], self.x[j : j + 6], self.P[j + 5, j + 5], Hm[None]
+        )
         return self.model.R + extra[0]
 
     def _visible(self, lid: int) -> bool:
@@ -130,7 +132,13 @@ class _EkfMap:
                 continue
             zh, Hx, Hm, jj = self._h(int(lid))
             A = Hx @ P[:3, jj] @ Hm.T
-            S = Hx @ P[:3, :3] @ Hx.T + A + A.T + Hm @ P[np.ix_(jj, jj)] @ Hm.T + self._R(int(lid))
+            S = (
+                Hx @ P[:3, :3] @ Hx.T
+                + A
+                + A.T
+                + Hm @ P[np.ix_(jj, jj)] @ Hm.T
+                + self._R(int(lid), Hm)
+            )
             y = np.asarray(uv, dtype=np.float64) - zh
             if np.all(np.isfinite(y)):
                 out[n] = float(y @ np.linalg.solve(S, y))
@@ -156,7 +164,7 @@ class _EkfMap:
             zh[2 * r : 2 * r + 2], Hx, Hm, jj = self._h(lid)
             H[2 * r : 2 * r + 2, :3] = Hx
             H[2 * r : 2 * r + 2, jj] = Hm
-            R[2 * r : 2 * r + 2, 2 * r : 2 * r + 2] = self._R(lid)
+            R[2 * r : 2 * r + 2, 2 * r : 2 * r + 2] = self._R(lid, Hm)
         z = np.concatenate(uv)
         if not np.all(np.isfinite(zh)):
             self.counters["update_skipped_nonfinite"] += 1
