@@ -166,3 +166,52 @@ def test_localize_names_what_is_missing_or_wrong(recording, tmp_path, capsys) ->
     bad.write_text("\n".join(lines) + "\n")
     assert main([*base, "--camera", str(recording["camera"]), "--odometry", str(bad)]) == 2
     assert "odo_bad.csv:8" in capsys.readouterr().err
+
+
+def test_localize_a_bag_gives_the_folder_runs_metrics(recording, tmp_path, capsys) -> None:
+    """The same recording as a ROS 2 bag (images, CameraInfo, Odometry poses): `localize BAG`
+    takes the camera and the odometry from it, by stamp, and scores as the folder run does."""
+    pytest.importorskip("rosbags")
+    from robopercept.camera import load_camera
+    from robopercept.geometry.kinematics import compose_odometry
+    from robopercept.io.rosbag import BagStreams, write_bag
+    from robopercept.io.video import open_source
+    from robopercept.pipelines.visual_localization import read_odometry
+    from robopercept.types import Trajectory
+
+    d = recording["dir"]
+    frames = list(open_source(d / "images"))
+    stamps = np.arange(len(frames)) * 0.1 + 1000.0  # a bag's own clock
+    odo = read_odometry(recording["odometry"], len(frames))
+    poses = compose_odometry(np.array([2.0, -1.0, 0.3]), odo)  # odom frame != map frame
+    bag = write_bag(
+        tmp_path / "run_bag",
+        BagStreams(
+            images=[(t, fr.image) for t, fr in zip(stamps, frames, strict=True)],
+            camera=load_camera(recording["camera"]),
+            odometry=Trajectory(stamps, poses),
+        ),
+    )
+    ref = ["--reference", str(recording["groundtruth"]), "--quiet"]
+    folder = [
+        "localize",
+        str(d / "images"),
+        "--camera",
+        str(recording["camera"]),
+        "--odometry",
+        str(recording["odometry"]),
+    ]
+    assert main([*folder, *ref, "--out", str(tmp_path / "folder")]) == 0
+    assert main(["localize", str(bag), *ref, "--out", str(tmp_path / "bag")]) == 0
+    a = json.loads((tmp_path / "folder" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "bag" / "metrics.json").read_text())
+    for k in ("frames", "sightings", "ate_m", "ate_dead_reckoning_m", "nees_mean", "landmarks"):
+        assert b[k] == pytest.approx(a[k], rel=1e-6), k
+    # a bag without the odometry topic names what it has
+    noodo = write_bag(
+        tmp_path / "no_odo",
+        BagStreams(images=[(t, fr.image) for t, fr in zip(stamps[:5], frames, strict=False)]),
+    )
+    assert main(["localize", str(noodo), "--camera", str(recording["camera"]), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "no topic '/odom'" in err and "/camera/image_raw" in err

@@ -1016,6 +1016,13 @@ def _parse_aspect(text: str) -> tuple[float, float] | None:
     type=Number(int, 10, 100_000),
     help="Steps of the simulated default run.",
 )
+@click.option(
+    "--topic",
+    "image_topic",
+    default=None,
+    help="Image topic of a ROS bag LOG (default: its only one); the bag's CameraInfo and "
+    "--odom-topic Odometry stand in for --camera / --odometry.",
+)
 @laser_topic_options
 @export_options
 @run_options("out/localize")
@@ -1038,6 +1045,7 @@ def localize_cmd(
     switch_rate: float,
     aspect: str,
     laser: bool,
+    image_topic: str | None,
     scan_topic: str,
     odom_topic: str,
     mcap: Path | None,
@@ -1048,14 +1056,21 @@ def localize_cmd(
 ) -> None:
     """Localize a robot: a CARMEN laser log or a ROS bag on an occupancy map (--map: Monte Carlo
     localization, likelihood-field or beam model, KLD-sampling, augmented MCL), or camera frames
-    with odometry (--camera, --odometry: objects detected and tracked, their box centres as
-    landmark observations, EKF-SLAM or FastSLAM 2.0). LOG: default the simulated visual
-    fly-through of the office (--laser: a simulated laser run on the map of its true poses).
+    with odometry (--camera, --odometry, or a bag's images, CameraInfo and Odometry: objects
+    detected and tracked, their box centres as landmark observations, EKF-SLAM or FastSLAM
+    2.0). LOG: default the simulated visual fly-through of the office (--laser: a simulated
+    laser run on the map of its true poses).
     """
     _check_exports(mcap, rerun)
     from robopercept.cli._progress import progress_bar
 
     visual = camera is not None or odometry is not None or (log is None and not laser)
+    if not visual and log is not None and map_path is None and not laser:
+        from robopercept.io.rosbag import bag_topics, is_bag
+
+        visual = is_bag(log) and any(
+            m.endswith(("/Image", "/CompressedImage")) for m, _ in bag_topics(log).values()
+        )
     if visual:
         from robopercept.pipelines.visual_localization import run_visual_localization
 
@@ -1074,6 +1089,8 @@ def localize_cmd(
                 miss_rate=miss_rate,
                 switch_rate=switch_rate,
                 aspect=lo_hi,
+                topic=image_topic,
+                odom_topic=odom_topic,
             )
         _echo_metrics(
             vres.metrics,
@@ -1084,7 +1101,7 @@ def localize_cmd(
         def frames() -> dict[str, Any]:  # the default fly-through is rendered, not on disk
             from robopercept.io.video import open_source
 
-            return {} if log is None else {"frames": open_source(log)}
+            return {} if log is None else {"frames": open_source(log, topic=image_topic)}
 
         _export_results(out, mcap, rerun, quiet, frames)
         _echo_done(out, vres.report_path, quiet)

@@ -101,6 +101,23 @@ def read_odometry(path: str | Path, n_frames: int) -> np.ndarray:
     return np.array(rows).reshape(-1, 3)
 
 
+def _bag_odometry(source: Path, topic: str, stamps: np.ndarray) -> np.ndarray:
+    """Odometry increments between the frames from a bag's ``nav_msgs/Odometry`` (poses
+    interpolated at the frame stamps); every frame must lie within the odometry's span."""
+    from robopercept.io.datasets.slamlog import odometry_between
+    from robopercept.io.rosbag import bag_odometry
+
+    odo = bag_odometry(source, topic)
+    out = (stamps < odo.stamp[0] - 1e-9) | (stamps > odo.stamp[-1] + 1e-9)
+    if out.any():
+        raise InvalidInputError(
+            f"{source}: {int(out.sum())} of {len(stamps)} frames lie outside the odometry of "
+            f"{topic!r} ({odo.stamp[0]:.3f}-{odo.stamp[-1]:.3f} s; frames "
+            f"{stamps[0]:.3f}-{stamps[-1]:.3f} s)"
+        )
+    return odometry_between(odo.interpolate(np.clip(stamps, odo.stamp[0], odo.stamp[-1])).poses)
+
+
 def _user_log(
     source: Path,
     camera_path: Path | None,
@@ -108,23 +125,31 @@ def _user_log(
     camera_height: float,
     collector_args: dict[str, object],
     progress: Progress | None,
+    topic: str | None = None,
+    odom_topic: str = "/odom",
 ) -> tuple[VisualLog, SightingCollector]:
     from robopercept.detect.colorblobs import ColorBlobDetector
+    from robopercept.io.rosbag import is_bag
     from robopercept.io.video import open_source
 
-    if camera_path is None:
+    bag = is_bag(source)
+    src = open_source(source, topic=topic)
+    if camera_path is not None:
+        cam = load_camera(camera_path)
+    elif bag and src.camera is not None:
+        cam, camera_path = src.camera, Path(f"{source} (CameraInfo)")
+    else:
         raise InvalidInputError(
-            f"localize {source}: images need the camera's intrinsics (--camera camera.yaml)"
+            f"localize {source}: images need the camera's intrinsics (--camera camera.yaml"
+            + (", or a CameraInfo topic beside the image topic)" if bag else ")")
         )
-    if odometry_path is None:
+    if odometry_path is None and not bag:
         raise InvalidInputError(
             f"localize {source}: visual SLAM needs odometry (--odometry odometry.csv): one "
             "camera alone cannot give the metric scale"
         )
-    cam = load_camera(camera_path)
     if not isinstance(cam, PinholeCamera):
         raise InvalidInputError(f"{camera_path}: visual localization needs a pinhole camera")
-    src = open_source(source)
     size = src.first_size()
     if tuple(cam.size) != tuple(size):
         raise InvalidInputError(
@@ -134,7 +159,13 @@ def _user_log(
     frames = list(src)
     if len(frames) < 2:
         raise InvalidInputError(f"{source}: need at least 2 readable frames, got {len(frames)}")
-    odo = read_odometry(odometry_path, len(frames))
+    stamps = np.array([fr.stamp for fr in frames])
+    if odometry_path is not None:
+        odo = read_odometry(odometry_path, len(frames))
+    else:
+        if np.any(np.diff(stamps) <= 0):
+            raise InvalidInputError(f"{source}: frame stamps are not increasing")
+        odo = _bag_odometry(source, odom_topic, stamps)
     s = cam.size[0] / 640.0
     det = ColorBlobDetector(min_area=max(int(60 * s * s), 8))
     col = SightingCollector(det, cam.size, class_key="hue_bin", **collector_args)  # type: ignore[arg-type]
@@ -143,7 +174,6 @@ def _user_log(
         if progress:
             progress("detect+track", k + 1, len(frames))
     a = col.arrays()
-    stamps = np.array([fr.stamp for fr in frames])
     if np.any(np.diff(stamps) <= 0):
         stamps = np.arange(len(frames)) / (src.frame_rate or 10.0)
     log = VisualLog(
@@ -280,17 +310,24 @@ def run_visual_localization(
     switch_rate: float = 0.0,
     image_scale: float = 1.0,
     aspect: tuple[float, float] | None = (6.0, 9.0),
+    topic: str | None = None,
+    odom_topic: str = "/odom",
 ) -> PipelineRun[SlamResult]:
     """Localize a camera from its frames and odometry with visual SLAM.
 
     Parameters
     ----------
     source : path, optional
-        A folder of images or a video; None runs the simulated fly-through of ``world``
-        (``length`` m at ``rate`` frames/s, the 640x480 camera scaled by ``image_scale``).
+        A folder of images, a video or a ROS bag; None runs the simulated fly-through of
+        ``world`` (``length`` m at ``rate`` frames/s, the 640x480 camera scaled by
+        ``image_scale``).
     camera, odometry : path
         ``camera.yaml`` (its size must match the frames) and ``odometry.csv`` (rot1, trans,
-        rot2 per frame after the first); needed with ``source``.
+        rot2 per frame after the first); needed with a folder or video. A bag supplies them
+        when not given: the image topic's ``CameraInfo`` and ``odom_topic``'s
+        ``nav_msgs/Odometry`` interpolated at the frames' stamps.
+    topic, odom_topic : str
+        A bag's image topic (None: its only one) and odometry topic.
     reference : path, optional
         A TUM file with the true poses of the frames (scored against; planar yaw).
     method : {"ekf-slam", "fastslam2"}
@@ -337,6 +374,8 @@ def run_visual_localization(
             camera_height,
             args,
             progress,
+            topic,
+            odom_topic,
         )
         name = str(source)
         if reference is not None:
