@@ -102,8 +102,10 @@ def read_odometry(path: str | Path, n_frames: int) -> np.ndarray:
 
 
 def _bag_odometry(source: Path, topic: str, stamps: np.ndarray) -> np.ndarray:
-    """Odometry increments between the frames from a bag's ``nav_msgs/Odometry`` (poses
-    interpolated at the frame stamps); every frame must lie within the odometry's span."""
+    """Odometry increments ``(T-1, 3)`` between the frames from a bag's ``nav_msgs/Odometry``.
+
+    Poses are interpolated at the frame stamps; every frame must lie within the odometry's span.
+    """
     from robopercept.io.datasets.slamlog import odometry_between
     from robopercept.io.rosbag import bag_odometry
 
