@@ -271,3 +271,29 @@ def test_a_bag_laser_log_carries_the_native_numbers(laser_run: tuple[Path, Path]
     assert np.abs(a.stamps - b.stamps).max() < 1e-9 and np.array_equal(a.ranges, b.ranges)
     assert np.abs(a.odom_poses - b.odom_poses).max() < 1e-9
     assert np.abs(a.angles - b.angles).max() < 1e-7  # float32 angle_min / angle_increment
+
+
+def test_drone_on_a_bag_topic_equals_drone_on_the_same_frames(tmp_path: Path, capsys) -> None:
+    """`--topic` on the image pipelines (drone here; jenga alike) picks the bag's image topic;
+    the window detections equal those on a folder of the same rendered facade frames."""
+    from robopercept.cli.main import main
+    from robopercept.pipelines.drone import simulated_flyby
+
+    _, sim = simulated_flyby(4, seed=0)
+    images = [(0.1 * k, f.frame.image) for k, f in enumerate(sim)]
+    bag = write_bag(tmp_path / "run", BagStreams(images=images))
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k, (_, img) in enumerate(images, 1):
+        cv2.imwrite(str(folder / f"frame_{k:04d}.png"), img)
+    common = ["--person", "none", "--quiet"]
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["drone", str(bag), "--topic", "/camera/image_raw", *common, "--out", str(a)]) == 0
+    assert main(["drone", str(folder), *common, "--out", str(b)]) == 0
+    rows = [
+        [json.loads(line)["windows"] for line in (d / "detections.jsonl").read_text().splitlines()]
+        for d in (a, b)
+    ]
+    assert len(rows[0]) == 4 and rows[0] == rows[1] and sum(map(len, rows[0])) >= 4
+    assert main(["drone", str(folder), "--topic", "/x", *common, "--out", str(tmp_path / "c")]) == 2
+    assert "must be a ROS bag" in capsys.readouterr().err

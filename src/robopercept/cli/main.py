@@ -30,6 +30,19 @@ def _load_camera(path: Path):
     return load_camera(path)
 
 
+def _bag_images(source: str | None, topic: str | None) -> Any:
+    """SOURCE as is, or with --topic the ImageSource of that image topic of the bag SOURCE."""
+    if topic is None:
+        return source
+    from robopercept.errors import InvalidInputError
+    from robopercept.io.rosbag import is_bag
+    from robopercept.io.video import open_source
+
+    if source is None or not is_bag(source):
+        raise InvalidInputError(f"--topic {topic}: SOURCE must be a ROS bag, got {source!r}")
+    return open_source(source, topic=topic)
+
+
 def _echo_metrics(metrics: dict[str, float], keys: tuple[str, ...], quiet: bool) -> None:
     """Print the headline ``keys`` of a run's metrics that it has (not with ``--quiet``)."""
     if not quiet:
@@ -476,6 +489,11 @@ def track(
     default=None,
     help="Score against labels: a COCO .json, or a folder of CMP .xml / YOLO .txt files.",
 )
+@click.option(
+    "--topic",
+    default=None,
+    help="Image topic when SOURCE is a ROS bag with several (.bag, .mcap, .db3 or bag folder).",
+)
 @run_options("out/drone")
 def drone(
     source: str | None,
@@ -487,20 +505,21 @@ def drone(
     k_consecutive: int,
     references: int,
     labels: Path | None,
+    topic: str | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """Windows (centre, polygon, metric area, distance) and people with a proceed signal, in
-    SOURCE (a video, an image folder or a camera index; default: a rendered facade fly-by with
-    ground truth). Writes detections.jsonl, frames/, metrics.json and report.html.
+    SOURCE (a video, an image folder, a ROS bag or a camera index; default: a rendered facade
+    fly-by with ground truth). Writes detections.jsonl, frames/, metrics.json and report.html.
     """
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.drone import run_drone
 
     with progress_bar(quiet) as update:
         run = run_drone(
-            source,
+            _bag_images(source, topic),
             out=out,
             seed=seed,
             progress=update,
@@ -1339,6 +1358,11 @@ def _target(value: str | None) -> tuple[int, int] | None:
     help="Fit the tower on the first frame, then track the target block through the rest "
     "(default source: a rendered approach to the pre-push pose, with truth).",
 )
+@click.option(
+    "--topic",
+    default=None,
+    help="Image topic when SOURCE is a ROS bag with several (.bag, .mcap, .db3 or bag folder).",
+)
 @run_options("out/jenga")
 def jenga_cmd(
     source: str | None,
@@ -1348,12 +1372,14 @@ def jenga_cmd(
     frames: int | None,
     levels: int | None,
     track: bool,
+    topic: str | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """A Jenga tower's pose, levels and slots, with missing and pushed blocks, in SOURCE (a
-    photo, a folder of photos or a video; default: rendered towers with ground truth). Writes
+    photo, a folder of photos, a video or a ROS bag; default: rendered towers with ground
+    truth). Writes
     tower.json, towers/, tower.cao, trajectory.tum, frames/, metrics.json and report.html.
     With --track: the target block tracked through SOURCE (tracking.csv, trajectory.tum).
     """
@@ -1383,7 +1409,7 @@ def jenga_cmd(
     run_fn, n_default, keys = (run_jenga_track, 40, tracked) if track else (run_jenga, 3, still)
     with progress_bar(quiet) as update:
         run = run_fn(
-            source,
+            _bag_images(source, topic),
             out=out,
             seed=seed,
             progress=update,

@@ -31,6 +31,7 @@ from robopercept.core.errors import InvalidInputError, RoboperceptError
 from robopercept.core.status import Status
 from robopercept.eval.tracking import score_tracking
 from robopercept.geometry import SE3, SO3
+from robopercept.io.video import ImageSource
 from robopercept.pipelines._common import PipelineRun, Progress, run_meta, staged, write_metrics
 from robopercept.pipelines.jenga import labels_from_masks, tower_record
 from robopercept.pose.jenga import context_model, default_target, section_model
@@ -91,7 +92,7 @@ def _draw(image: np.ndarray, tracker: ModelTracker, res: TrackResult) -> bytes:
 
 @staged("camera")
 def run_jenga_track(
-    source: str | Path | None = None,
+    source: str | Path | ImageSource | None = None,
     *,
     out: str | Path,
     seed: int = 0,
