@@ -1,3 +1,4 @@
+import importlib.util
 import json
 
 import numpy as np
@@ -6,14 +7,18 @@ from robopercept.cli.main import main
 
 
 def test_range_cli_writes_outputs(tmp_path, capsys):
-    out = tmp_path / "r"
-    assert main(["range", "--features", "pca", "--no-gbp", "--out", str(out), "--quiet"]) == 0
+    out, rrd = tmp_path / "r", tmp_path / "range.rrd"
+    argv = ["range", "--features", "pca", "--no-gbp", "--out", str(out), "--quiet"]
+    viz = importlib.util.find_spec("rerun") is not None  # the [viz] extra
+    assert main([*argv, *(["--rerun", str(rrd)] if viz else [])]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["pca_gp_rmse_m"] < m["baseline_boundary-row_rmse_m"]
     assert 0.9 <= m["pca_gp_coverage95"] <= 0.98 and m["map_probability_correlation"] > 0.55
     with np.load(out / "predicted_scans.npz") as z:
         assert z["range"].shape == z["true_range"].shape == (16, 360)
     assert "Reflection probability maps" in (out / "report.html").read_text()
+    if viz:
+        _check_range_recording(rrd, out / "predicted_scans.npz")
     assert main(["range", "--features", "hog", "--out", str(tmp_path / "x")]) == 2
     assert "features" in capsys.readouterr().err
 
@@ -52,3 +57,28 @@ def test_bad_range_inputs_name_the_file(tmp_path, capsys) -> None:
     )
     err = capsys.readouterr().err
     assert panos[1].name in err and "empty file" in err
+
+
+def _check_range_recording(rrd, npz) -> None:
+    """One row per test scan on the `scan` timeline; the estimate's points are the pose plus
+    the predicted range along each bearing, the band is range -/+ 2 sd."""
+    from rerun.chunk import RrdReader
+
+    cols: dict[str, dict[str, list]] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        c = cols.setdefault(str(chunk.entity_path), {})
+        for name in batch.schema.names:
+            c.setdefault(name, []).extend(batch.column(name).to_pylist())
+    with np.load(npz) as z:
+        b, poses, r, var = z["bearing"], z["poses"], z["range"], z["range_var"]
+    est, hi = cols["/world/range/estimate"], cols["/world/range/band_hi"]
+    assert est["scan"] == list(range(len(poses)))
+    k = 5
+    pts = np.array(est["LineStrips3D:strips"][k][0])
+    a = poses[k, 2] + b
+    want = np.column_stack([poses[k, 0] + r[k] * np.cos(a), poses[k, 1] + r[k] * np.sin(a)])
+    np.testing.assert_allclose(pts[:, :2], want, atol=1e-4)
+    top = np.array(hi["LineStrips3D:strips"][k][0])[:, :2] - poses[k, :2]
+    np.testing.assert_allclose(np.hypot(*top.T), r[k] + 2 * np.sqrt(var[k]), rtol=1e-5)
+    assert len(cols["/world/range/truth"]["scan"]) == len(poses)

@@ -97,6 +97,16 @@ def export_options(f: F) -> F:
     )(f)
 
 
+def rerun_option(f: F) -> F:
+    """--rerun FILE alone, for runs with nothing MCAP would show."""
+    return click.option(
+        "--rerun",
+        type=click.Path(path_type=Path),
+        default=None,
+        help="Also write the results as a Rerun recording (.rrd; 'robopercept[viz]').",
+    )(f)
+
+
 def _check_exports(mcap: Path | None, rerun: Path | None) -> None:
     """Before the run, not after its work: the targets are free and the extras installed."""
     from robopercept.core.extras import require
@@ -571,20 +581,24 @@ def drone(
     show_default=True,
     help="Also run each model with GP smoothing over bearing.",
 )
+@rerun_option
 @run_options("out/range")
 def range_cmd(
     run: Path | None,
     train_run: Path | None,
     features: str,
     gbp: bool,
+    rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """Predict range scans with uncertainty from single panoramas (GP on visual features) and
     build reflection maps. RUN: a test run from robopercept sim (default: the simulated office
-    with moved furniture and other lighting).
+    with moved furniture and other lighting). --rerun: the best model's scans with their 2-sigma
+    bands and the true ranges as a Rerun recording.
     """
+    _check_exports(None, rerun)
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.ranging import run_ranging
 
@@ -603,6 +617,7 @@ def range_cmd(
         for k, v in res.metrics.items():
             if k.endswith(("rmse_m", "coverage95")) or k.startswith("map_occupied"):
                 click.echo(f"  {k}: {v:.4g}")
+    _export_results(out, None, rerun, quiet)
     _echo_done(out, res.report_path, quiet)
 
 

@@ -10,7 +10,10 @@ Reads the same files as the MCAP export (DESIGN section 6, :mod:`robopercept.pip
 - ``map.yaml`` -> ``map/occupancy``: the occupancy grid as an image (occupied black, free white,
   unknown grey; north up);
 - MOTChallenge ``tracks.txt`` -> ``camera/tracks``: one box per track and frame (class id = track
-  id, labelled), on the ``frame`` and ``stamp`` timelines.
+  id, labelled), on the ``frame`` and ``stamp`` timelines;
+- ``predicted_scans.npz`` (the range pipeline's GP scans) -> ``world/range``: per test pose (the
+  ``scan`` timeline) the predicted scan as a line strip around the pose, its 2-sigma band
+  (``band_lo`` / ``band_hi``: range -/+ 2 sd, clipped at 0) and the true ranges (``truth``).
 
 A run directory holds no input frames or scans, so the caller may pass them (the CLI re-opens
 the run's input): ``frames`` -> ``camera/image``, JPEG-encoded under the boxes on the same
@@ -130,6 +133,40 @@ def _tracks(rr, rec, path: Path, rate: float) -> int:
     return len(ids)
 
 
+def _range_scans(rr, rec, path: Path) -> int:
+    z = np.load(path, allow_pickle=False)
+    b, poses, r = z["bearing"], z["poses"], z["range"]
+    sd = np.sqrt(np.maximum(z["range_var"], 0.0))
+    n = len(poses)
+
+    def strips(ranges: np.ndarray) -> np.ndarray:
+        a = poses[:, 2:3] + b[None, :]
+        x = poses[:, 0:1] + ranges * np.cos(a)
+        y = poses[:, 1:2] + ranges * np.sin(a)
+        return np.stack([x, y, np.zeros_like(x)], axis=-1).astype(np.float32)  # (n, B, 3)
+
+    index = [rr.TimeColumn("scan", sequence=np.arange(n))]
+    for name, ranges in (
+        ("estimate", r),
+        ("band_lo", np.maximum(r - 2 * sd, 0.0)),
+        ("band_hi", r + 2 * sd),
+        ("truth", z["true_range"]),
+    ):
+        pts = strips(np.asarray(ranges, dtype=np.float64))
+        rec.send_columns(
+            f"world/range/{name}",
+            indexes=index,
+            columns=rr.LineStrips3D.columns(strips=list(pts)).partition(np.ones(n, np.int64)),
+        )
+    xyz = np.column_stack([poses[:, :2], np.zeros(n)]).astype(np.float32)
+    rec.send_columns(
+        "world/range/robot",
+        indexes=index,
+        columns=rr.Points3D.columns(positions=xyz),
+    )
+    return n
+
+
 def _frames(rr, rec, frames: Iterable[Any], rate: float, quality: int = 85) -> int:
     import cv2
 
@@ -197,11 +234,21 @@ def export_rerun(
     d, target = Path(run), Path(path)
     if target.exists():
         raise InvalidInputError(f"--rerun {target}: exists; choose another file")
-    files = [d / n for n in ("trajectory.tum", "landmarks.csv", "map.yaml", "tracks.txt")]
+    files = [
+        d / n
+        for n in (
+            "trajectory.tum",
+            "landmarks.csv",
+            "map.yaml",
+            "tracks.txt",
+            "predicted_scans.npz",
+        )
+    ]
     truth = next((d / n for n in ("groundtruth.tum", "reference.tum") if (d / n).is_file()), None)
     if not any(f.is_file() for f in files):
         raise InvalidInputError(
-            f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"
+            f"{d}: no trajectory.tum, landmarks.csv, map.yaml, tracks.txt or "
+            "predicted_scans.npz to export"
         )
     stage = target.with_name(f".{target.name}.part")
     rec = rr.RecordingStream(APPLICATION_ID)  # a new recording id per export: never merged
@@ -218,6 +265,8 @@ def export_rerun(
             counts["map_cells"] = _grid(rr, rec, files[2])
         if files[3].is_file():
             counts["track_boxes"] = _tracks(rr, rec, files[3], recorded_frame_rate(d))
+        if files[4].is_file():
+            counts["range_scans"] = _range_scans(rr, rec, files[4])
         if frames is not None:
             counts["images"] = _frames(rr, rec, frames, recorded_frame_rate(d))
         if scans is not None and len(scans):
