@@ -457,6 +457,54 @@ class BagWriter:
         shutil.rmtree(stage, ignore_errors=True)
         return p
 
+    def marker(
+        self,
+        t: float,
+        frame: str,
+        ns: str,
+        marker_id: int,
+        shape: int,
+        xy: tuple[float, float],
+        yaw: float,
+        scale: Sequence[float],
+        rgba: Sequence[float],
+        text: str = "",
+    ) -> Any:
+        """A ``visualization_msgs/Marker`` (ADD) at ``xy`` (m, z = 0) turned by ``yaw`` (rad).
+
+        ``shape`` is the ROS marker type (2 sphere, 3 cylinder, ...), ``scale`` its full axes (m),
+        ``rgba`` in 0..1.
+        """
+        T = self.T
+        q = (0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2)))
+        return T["visualization_msgs/msg/Marker"](
+            header=self.header(t, frame),
+            ns=ns,
+            id=int(marker_id),
+            type=int(shape),
+            action=0,
+            pose=self.pose(xy[0], xy[1], 0.0, q),
+            scale=T["geometry_msgs/msg/Vector3"](
+                x=float(scale[0]), y=float(scale[1]), z=float(scale[2])
+            ),
+            color=T["std_msgs/msg/ColorRGBA"](
+                r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3])
+            ),
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+            frame_locked=False,
+            points=[],
+            colors=[],
+            texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=self.header(t, ""), format="", data=np.zeros(0, np.uint8)
+            ),
+            uv_coordinates=[],
+            text=text,
+            mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+            mesh_use_embedded_materials=False,
+        )
+
     def pose(self, x: float, y: float, z: float, q: Sequence[float]) -> Any:
         """A ``geometry_msgs/Pose`` from a position and a quaternion ``(qx, qy, qz, qw)``."""
         T = self.T

@@ -98,33 +98,7 @@ def _landmarks(w, path: Path, t: float) -> int:
             ("2-sigma", 2, (*(2 * half), 0.02), 0.35),  # SPHERE (scale: full axes)
         ):
             markers.append(
-                T["visualization_msgs/msg/Marker"](
-                    header=w.header(t, "map"),
-                    ns=ns,
-                    id=i,
-                    type=shape,
-                    action=0,
-                    pose=w.pose(x, y, 0.0, (0.0, 0.0, np.sin(ang / 2), np.cos(ang / 2))),
-                    scale=T["geometry_msgs/msg/Vector3"](
-                        x=float(scale[0]), y=float(scale[1]), z=float(scale[2])
-                    ),
-                    color=T["std_msgs/msg/ColorRGBA"](r=r, g=g, b=b, a=alpha),
-                    lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
-                    frame_locked=False,
-                    points=[],
-                    colors=[],
-                    texture_resource="",
-                    texture=T["sensor_msgs/msg/CompressedImage"](
-                        header=w.header(t, ""), format="", data=np.zeros(0, np.uint8)
-                    ),
-                    uv_coordinates=[],
-                    text=str(i),
-                    mesh_resource="",
-                    mesh_file=T["visualization_msgs/msg/MeshFile"](
-                        filename="", data=np.zeros(0, np.uint8)
-                    ),
-                    mesh_use_embedded_materials=False,
-                )
+                w.marker(t, "map", ns, i, shape, (x, y), ang, scale, (r, g, b, alpha), str(i))
             )
     w.add(
         "/robopercept/landmarks",

@@ -245,31 +245,7 @@ def write_slam_bag(
     if log.landmarks is not None and len(log.landmarks):
         t0 = float(log.stamp[0])
         markers = [
-            T["visualization_msgs/msg/Marker"](
-                header=w.header(t0, "map"),
-                ns="landmarks",
-                id=int(i),
-                type=3,  # CYLINDER
-                action=0,
-                pose=w.pose(x, y, 0.0, (0.0, 0.0, 0.0, 1.0)),
-                scale=T["geometry_msgs/msg/Vector3"](x=0.2, y=0.2, z=0.5),
-                color=T["std_msgs/msg/ColorRGBA"](r=0.9, g=0.3, b=0.1, a=1.0),
-                lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
-                frame_locked=False,
-                points=[],
-                colors=[],
-                texture_resource="",
-                texture=T["sensor_msgs/msg/CompressedImage"](
-                    header=w.header(t0, "map"), format="", data=np.zeros(0, np.uint8)
-                ),
-                uv_coordinates=[],
-                text="",
-                mesh_resource="",
-                mesh_file=T["visualization_msgs/msg/MeshFile"](
-                    filename="", data=np.zeros(0, np.uint8)
-                ),
-                mesh_use_embedded_materials=False,
-            )
+            w.marker(t0, "map", "landmarks", i, 3, (x, y), 0.0, (0.2, 0.2, 0.5), (0.9, 0.3, 0.1, 1))
             for i, (x, y) in zip(log.landmarks.ids, log.landmarks.pos[:, :2], strict=True)
         ]
         w.add(
