@@ -95,12 +95,10 @@ def test_injected_misses_and_switches(injected) -> None:
     assert sum(e.old in splits or e.new in splits for e in swaps) >= 2, (swaps, splits)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 23: not every injected swap is split: 2 of 3 at seed 0, 5 of 6 at seed 1, "
-    "0 of 1 at seed 2 (7 of 10; 3 of 3 at seed 0 before the 2026-12-24 texture change)",
-)
 def test_every_injected_swap_is_split(injected) -> None:
+    """Measured 3 of 3 at seed 0 (2 of 3 before the class check), 6 of 7 at seed 1 (the 7th
+    swapped two tracks at the first frame of both: nothing to split), 1 of 1 at seed 2. Swaps
+    across classes split at once (a track's class cannot change); same-class ones by gating."""
     _, _, col, res = injected
     splits = {t for _, kind, t, _ in res.meta["events"] if kind == "split"}
     swaps = [e for e in col.injected if e.kind == "swap"]

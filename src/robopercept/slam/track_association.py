@@ -9,6 +9,8 @@ keeps the map ``track id -> landmark`` and
   ``merge_after`` times in a row and no other landmark's gate holds them;
 * **splits** a mapped track whose sightings the gate rejects ``split_after`` times in a row (the
   id moved to another object): the track is unmapped and starts over (merge or a new landmark);
+  a track whose sighting shows another class than its landmark (or its pending sightings) is
+  split at once (``split_by_class``; a class-gated tracker never changes a track's class);
 * **initialises** a new landmark from a track that merged with nothing in ``merge_after``
   sightings, in inverse-depth form from its latest sighting (undelayed: the estimator holds
   the depth's uncertainty), with the inverse-depth prior from the box height when the object's
@@ -157,6 +159,14 @@ class TrackAssociation:
         for n in order:
             t, c, z = int(track[n]), int(cls[n]), uv[n]
             lid = self.track_lid.get(t)
+            if lid is not None and self.lid_cls.get(lid) != c:
+                # the id now shows another class: it moved to another object, split at once
+                del self.track_lid[t]
+                self.reject[t] = 0
+                self.counters["split"] += 1
+                self.counters["split_by_class"] += 1
+                self.events.append((k, "split", t, lid))
+                lid = None
             if lid is not None and lid not in taken:
                 d2 = float(est.nis(np.array([lid]), z)[0])
                 if d2 <= self.gate:
@@ -175,6 +185,11 @@ class TrackAssociation:
                 self.counters["split"] += 1
                 self.events.append((k, "split", t, lid))
             p = self.pending.get(t)
+            if p is not None and p.cls != c:  # the same for a track not mapped yet
+                self.counters["split"] += 1
+                self.counters["split_by_class"] += 1
+                self.events.append((k, "split", t, -1))
+                p = None
             if p is None:
                 p = self.pending[t] = _Pending(c, k)
             p.last_frame = k
