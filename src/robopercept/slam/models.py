@@ -573,6 +573,15 @@ class InverseDepthPixelModel:
                 rho > 0, pc[:, 2] / np.maximum(rho, 1e-300), np.where(pc[:, 2] > 0, np.inf, -np.inf)
             )
 
+    def landmark_noise(
+        self, states: np.ndarray, landmarks: np.ndarray, Sg: np.ndarray, Hm: np.ndarray
+    ) -> np.ndarray:
+        """The pixel noise ``(M, 2, 2)`` px^2 of sightings of landmarks with covariances
+        ``Sg (M, 6, 6)``: :attr:`R` plus :meth:`rho_curvature_cov` (the estimators'
+        measurement noise for inverse-depth landmarks)."""
+        Sg = np.asarray(Sg, dtype=np.float64).reshape(-1, 6, 6)
+        return self.R + self.rho_curvature_cov(states, landmarks, Sg[:, 5, 5], Hm)
+
     def rho_curvature_cov(
         self,
         states: np.ndarray,

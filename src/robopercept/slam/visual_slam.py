@@ -112,10 +112,8 @@ class _EkfMap:
         j, d = self.slot[lid]
         if d == 3:
             return self.model.R
-        extra = self.idp.rho_curvature_cov(
-            self.x[:3], self.x[j : j + 6], self.P[j + 5, j + 5], Hm[None]
-        )
-        return self.model.R + extra[0]
+        jj = slice(j, j + 6)
+        return self.idp.landmark_noise(self.x[:3], self.x[jj], self.P[jj, jj], Hm[None])[0]
 
     def _visible(self, lid: int) -> bool:
         j, d = self.slot[lid]
