@@ -155,3 +155,14 @@ def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path) -> None:
     from robopercept.pipelines.export import export_mcap
 
     assert export_mcap(run, tmp_path / "r.mcap")["poses"] == 5
+
+
+def test_long_inputs_are_strided(tmp_path: Path) -> None:
+    """A source that knows its length is logged at most ``max_frames`` times, evenly."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "tracks.txt").write_text("1,1,10,10,20,20,1,-1,-1,-1\n")
+    src = crossing_source(0)  # 150 frames
+    counts = export_rerun(run, tmp_path / "x.rrd", frames=src, max_frames=50)
+    assert counts["images"] == 50
+    assert _columns(tmp_path / "x.rrd")["/camera/image"]["frame"] == list(range(1, 151, 3))

@@ -80,31 +80,25 @@ def run_options(default_out: str) -> Callable[[F], F]:
     return deco
 
 
-def export_options(f: F) -> F:
-    """--mcap FILE / --rerun FILE: the run's results (poses, path, landmarks, map, tracks) as an
-    MCAP file and / or a Rerun recording."""
-    f = click.option(
+def rerun_option(f: F) -> F:
+    """--rerun FILE: the run's results as a Rerun recording."""
+    return click.option(
         "--rerun",
         type=click.Path(path_type=Path),
         default=None,
         help="Also write the results as a Rerun recording (.rrd; 'robopercept[viz]').",
     )(f)
+
+
+def export_options(f: F) -> F:
+    """--mcap FILE / --rerun FILE: the run's results (poses, path, landmarks, map, tracks) as an
+    MCAP file and / or a Rerun recording."""
     return click.option(
         "--mcap",
         type=click.Path(path_type=Path),
         default=None,
         help="Also write the results as an MCAP file (Foxglove, ROS 2 tools; 'robopercept[ros]').",
-    )(f)
-
-
-def rerun_option(f: F) -> F:
-    """--rerun FILE alone, for runs with nothing MCAP would show."""
-    return click.option(
-        "--rerun",
-        type=click.Path(path_type=Path),
-        default=None,
-        help="Also write the results as a Rerun recording (.rrd; 'robopercept[viz]').",
-    )(f)
+    )(rerun_option(f))
 
 
 def _check_exports(mcap: Path | None, rerun: Path | None) -> None:

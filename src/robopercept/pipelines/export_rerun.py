@@ -17,7 +17,7 @@ Reads the same files as the MCAP export (DESIGN section 6, :mod:`robopercept.pip
 
 A run directory holds no input frames or scans, so the caller may pass them (the CLI re-opens
 the run's input): ``frames`` -> ``camera/image``, JPEG-encoded under the boxes on the same
-timelines; ``scans`` (a laser log) -> ``world/estimate/robot/scan``: each scan's returns as
+timelines (at most ``max_frames``, evenly strided when the source knows its length); ``scans`` (a laser log) -> ``world/estimate/robot/scan``: each scan's returns as
 points in the robot frame at its stamp, so the viewer places them with the estimated pose
 (at most ``max_scans`` scans, evenly strided; no-return beams left out).
 
@@ -167,9 +167,11 @@ def _range_scans(rr, rec, path: Path) -> int:
     return n
 
 
-def _frames(rr, rec, frames: Iterable[Any], rate: float, quality: int = 85) -> int:
+def _frames(rr, rec, frames: Iterable[Any], rate: float, max_frames: int, quality: int = 85) -> int:
     import cv2
 
+    total = getattr(frames, "n_frames", None)
+    every = max(1, -(-int(total) // max_frames)) if total else 1
     n, idx, blobs = 0, [], []
 
     def flush() -> None:
@@ -185,7 +187,9 @@ def _frames(rr, rec, frames: Iterable[Any], rate: float, quality: int = 85) -> i
         idx.clear()
         blobs.clear()
 
-    for fr in frames:
+    for k, fr in enumerate(frames):
+        if k % every:
+            continue
         ok, buf = cv2.imencode(".jpg", fr.image, [cv2.IMWRITE_JPEG_QUALITY, quality])
         if ok:
             idx.append(int(fr.index))
@@ -221,6 +225,7 @@ def export_rerun(
     frames: Iterable[Any] | None = None,
     scans: Any = None,
     max_scans: int = 2000,
+    max_frames: int = 2000,
 ) -> dict[str, int]:
     """Write the results in run directory ``run`` to the Rerun recording ``path`` (``.rrd``).
 
@@ -268,7 +273,7 @@ def export_rerun(
         if files[4].is_file():
             counts["range_scans"] = _range_scans(rr, rec, files[4])
         if frames is not None:
-            counts["images"] = _frames(rr, rec, frames, recorded_frame_rate(d))
+            counts["images"] = _frames(rr, rec, frames, recorded_frame_rate(d), max_frames)
         if scans is not None and len(scans):
             counts["scans"] = _scans(rr, rec, scans, max_scans)
     finally:
