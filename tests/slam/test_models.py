@@ -323,13 +323,6 @@ def test_inverse_depth_rho_curvature_is_the_second_order_term() -> None:
         assert np.all(np.linalg.eigvalsh(C) >= -1e-12) and np.trace(C[0]) > 1.0
         # at the anchor the pixel is the ray's, whatever rho: no curvature
         assert np.allclose(idp.rho_curvature_cov(st, y, var), 0.0, atol=1e-12)
-        # a point in the camera's plane: no information, but finite (not NaN)
-        flat = y.copy()
-        flat[:, 4], flat[:, 5] = 0.0, 1.0 / 0.5  # level ray, the point 0.5 m along it
-        step = 0.5 * np.column_stack([np.cos(flat[:, 3]), np.sin(flat[:, 3]), np.zeros(2)])
-        with np.errstate(all="ignore"):
-            C = idp.rho_curvature_cov(st + step, flat, var)  # the camera at the point
-        assert np.isfinite(C).all() and np.all(np.diagonal(C, axis1=1, axis2=2) >= 1e11)
 
 
 def test_range_bearing_one_pose_fast_path_equals_the_batched_path() -> None:

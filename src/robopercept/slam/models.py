@@ -507,9 +507,6 @@ class BearingElevationModel:
         return d
 
 
-_NO_INFORMATION_PX2 = 1e12  # px^2: a sighting with this noise carries no information
-
-
 def _rot_z(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``R_z(theta) (M, 3, 3)`` and its derivative."""
     c, sn = np.cos(theta), np.sin(theta)
@@ -613,13 +610,7 @@ class InverseDepthPixelModel:
         with np.errstate(divide="ignore", invalid="ignore"):
             u2 = -2.0 * (b1 / b0)[:, None] * Hm[:, :, 5]
         v = np.asarray(var_rho, dtype=np.float64).reshape(-1)
-        C = 0.5 * np.einsum("mi,mj->mij", u2, u2) * (v**2)[:, None, None]
-        # a point in (or next to) the camera's plane, b0 ~ 0: the pixel says nothing; finite
-        # and isotropic, not NaN or a 1e60 px^2 axis that would wreck the innovation's inverse
-        tr = np.trace(C, axis1=1, axis2=2)
-        bad = ~np.isfinite(tr) | (tr > _NO_INFORMATION_PX2)
-        C[bad] = _NO_INFORMATION_PX2 * np.eye(2)
-        return C
+        return 0.5 * np.einsum("mi,mj->mij", u2, u2) * (v**2)[:, None, None]
 
     def jacobians(self, state: np.ndarray, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``H_x (M, 2, 3)`` and ``H_m (M, 2, 6)``."""
