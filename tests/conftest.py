@@ -34,3 +34,22 @@ def demo_run(tmp_path_factory):
     from robopercept.pipelines.demo import run_demo
 
     return run_demo(out=tmp_path_factory.mktemp("demo") / "demo", seed=0)
+
+
+@pytest.fixture(scope="session")
+def rrd_columns():
+    """A reader of Rerun recordings: ``read(path)`` -> per entity path, every column's values
+    over all chunks in row order (needs the ``[viz]`` extra)."""
+    pytest.importorskip("rerun")
+    from rerun.chunk import RrdReader
+
+    def read(rrd: Path) -> dict[str, dict[str, list]]:
+        out: dict[str, dict[str, list]] = {}
+        for chunk in RrdReader(rrd).stream().to_chunks():
+            batch = chunk.to_record_batch()
+            cols = out.setdefault(str(chunk.entity_path), {})
+            for name in batch.schema.names:
+                cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+        return out
+
+    return read

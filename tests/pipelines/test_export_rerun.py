@@ -14,8 +14,6 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from rerun.chunk import RrdReader
-
 from robopercept.cli.main import main
 from robopercept.core.errors import DatasetFormatError, InvalidInputError
 from robopercept.io.datasets.simulated import laserlog_from_simulated
@@ -26,27 +24,16 @@ from robopercept.pipelines.export_rerun import export_rerun
 from robopercept.pipelines.tracking import crossing_source
 
 
-def _columns(rrd: Path) -> dict[str, dict[str, list]]:
-    """Per entity path: every column's values over all chunks, in row order."""
-    out: dict[str, dict[str, list]] = {}
-    for chunk in RrdReader(rrd).stream().to_chunks():
-        batch = chunk.to_record_batch()
-        cols = out.setdefault(str(chunk.entity_path), {})
-        for name in batch.schema.names:
-            cols.setdefault(name, []).extend(batch.column(name).to_pylist())
-    return out
-
-
 def _seconds(values: list) -> np.ndarray:
     return np.array([v / timedelta(seconds=1) for v in values])
 
 
-def test_slam_recording_holds_the_trajectory_truth_and_the_map(tmp_path: Path) -> None:
+def test_slam_recording_holds_the_trajectory_truth_and_the_map(tmp_path: Path, rrd_columns) -> None:
     out, rrd = tmp_path / "s", tmp_path / "slam.rrd"
     argv = ["slam", "--steps", "60", "--method", "ekf-slam", "--quiet", "--out", str(out)]
     assert main([*argv, "--rerun", str(rrd)]) == 0
     est = read_tum(out / "trajectory.tum")
-    cols = _columns(rrd)
+    cols = rrd_columns(rrd)
     robot = cols["/world/estimate/robot"]
     assert len(robot["stamp"]) == len(est) == 60
     np.testing.assert_allclose(_seconds(robot["stamp"]), est.stamp, atol=1e-9)
@@ -72,15 +59,15 @@ def test_slam_recording_holds_the_trajectory_truth_and_the_map(tmp_path: Path) -
     counts = export_rerun(mine, tmp_path / "mine.rrd")
     truth = read_tum(mine / "groundtruth.tum")
     assert counts == {"poses": 60, "truth_poses": len(truth)}
-    got = _columns(tmp_path / "mine.rrd")["/world/truth/robot"]
+    got = rrd_columns(tmp_path / "mine.rrd")["/world/truth/robot"]
     np.testing.assert_allclose(_seconds(got["stamp"]), truth.stamp, atol=1e-9)
 
 
-def test_map_and_track_recordings(tmp_path: Path) -> None:
+def test_map_and_track_recordings(tmp_path: Path, rrd_columns) -> None:
     rrd = tmp_path / "map.rrd"
     argv = ["map", "--steps", "60", "--quiet", "--out", str(tmp_path / "m"), "--rerun", str(rrd)]
     assert main(argv) == 0
-    cols = _columns(rrd)
+    cols = rrd_columns(rrd)
     img = np.array(cols["/map/occupancy"]["Image:buffer"][0], dtype=np.uint8)
     assert img.size > 1000 and set(np.unique(img)) <= {0, 128, 255} and (img == 0).sum() > 100
     # the run's scans under the estimated pose: one row per scan at its stamp, returns only
@@ -99,7 +86,7 @@ def test_map_and_track_recordings(tmp_path: Path) -> None:
     argv = ["track", "--frame-every", "0", "--quiet", "--out", str(out), "--rerun", str(tr)]
     assert main(argv) == 0
     mot = read_mot(out / "tracks.txt")
-    boxes = _columns(tr)["/camera/tracks"]
+    boxes = rrd_columns(tr)["/camera/tracks"]
     frames = np.unique(mot.frame)
     assert boxes["frame"] == frames.tolist()
     np.testing.assert_allclose(_seconds(boxes["stamp"]), (frames - 1) / 25.0, atol=1e-9)
@@ -110,7 +97,7 @@ def test_map_and_track_recordings(tmp_path: Path) -> None:
     first = np.array(boxes["Boxes2D:centers"][0]).reshape(-1, 2)
     assert np.min(np.abs(first - centre).sum(1)) < 1e-3
     # the input frames under the boxes, on the same timelines
-    image = _columns(tr)["/camera/image"]
+    image = rrd_columns(tr)["/camera/image"]
     src = crossing_source(0)
     assert image["frame"] == list(range(1, src.n_frames + 1))
     np.testing.assert_allclose(_seconds(image["stamp"]), np.arange(src.n_frames) / 25.0, atol=1e-9)
@@ -139,7 +126,7 @@ def test_existing_targets_and_a_missing_extra_are_refused_before_the_run(
     assert not (tmp_path / "s2").exists() and not target.exists()
 
 
-def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path) -> None:
+def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path, rrd_columns) -> None:
     """A Trajectory may repeat a stamp (MRCLAM's odometry repeats times, and so does an
     estimate on it); read strictly, its own trajectory.tum could not be exported after the run."""
     run = tmp_path / "run"
@@ -149,7 +136,7 @@ def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path) -> None:
     with pytest.raises(DatasetFormatError, match="timestamps must increase"):
         read_tum(run / "trajectory.tum")  # a user's file is still read strictly by default
     assert export_rerun(run, tmp_path / "r.rrd") == {"poses": 5}
-    got = _columns(tmp_path / "r.rrd")["/world/estimate/robot"]
+    got = rrd_columns(tmp_path / "r.rrd")["/world/estimate/robot"]
     np.testing.assert_allclose(_seconds(got["stamp"]), [t for t, _ in rows], atol=1e-9)
     pytest.importorskip("rosbags")
     from robopercept.pipelines.export import export_mcap
@@ -157,7 +144,7 @@ def test_an_estimate_with_repeated_stamps_is_exported(tmp_path: Path) -> None:
     assert export_mcap(run, tmp_path / "r.mcap")["poses"] == 5
 
 
-def test_long_inputs_are_strided(tmp_path: Path) -> None:
+def test_long_inputs_are_strided(tmp_path: Path, rrd_columns) -> None:
     """A source that knows its length is logged at most ``max_frames`` times, evenly."""
     run = tmp_path / "run"
     run.mkdir()
@@ -165,4 +152,4 @@ def test_long_inputs_are_strided(tmp_path: Path) -> None:
     src = crossing_source(0)  # 150 frames
     counts = export_rerun(run, tmp_path / "x.rrd", frames=src, max_frames=50)
     assert counts["images"] == 50
-    assert _columns(tmp_path / "x.rrd")["/camera/image"]["frame"] == list(range(1, 151, 3))
+    assert rrd_columns(tmp_path / "x.rrd")["/camera/image"]["frame"] == list(range(1, 151, 3))

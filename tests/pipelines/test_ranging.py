@@ -6,7 +6,7 @@ import numpy as np
 from robopercept.cli.main import main
 
 
-def test_range_cli_writes_outputs(tmp_path, capsys):
+def test_range_cli_writes_outputs(tmp_path, capsys, request):
     out, rrd = tmp_path / "r", tmp_path / "range.rrd"
     argv = ["range", "--features", "pca", "--no-gbp", "--out", str(out), "--quiet"]
     viz = importlib.util.find_spec("rerun") is not None  # the [viz] extra
@@ -18,7 +18,9 @@ def test_range_cli_writes_outputs(tmp_path, capsys):
         assert z["range"].shape == z["true_range"].shape == (16, 360)
     assert "Reflection probability maps" in (out / "report.html").read_text()
     if viz:
-        _check_range_recording(rrd, out / "predicted_scans.npz")
+        _check_range_recording(
+            request.getfixturevalue("rrd_columns")(rrd), out / "predicted_scans.npz"
+        )
     assert main(["range", "--features", "hog", "--out", str(tmp_path / "x")]) == 2
     assert "features" in capsys.readouterr().err
 
@@ -59,17 +61,9 @@ def test_bad_range_inputs_name_the_file(tmp_path, capsys) -> None:
     assert panos[1].name in err and "empty file" in err
 
 
-def _check_range_recording(rrd, npz) -> None:
+def _check_range_recording(cols, npz) -> None:
     """One row per test scan on the `scan` timeline; the estimate's points are the pose plus
     the predicted range along each bearing, the band is range -/+ 2 sd."""
-    from rerun.chunk import RrdReader
-
-    cols: dict[str, dict[str, list]] = {}
-    for chunk in RrdReader(rrd).stream().to_chunks():
-        batch = chunk.to_record_batch()
-        c = cols.setdefault(str(chunk.entity_path), {})
-        for name in batch.schema.names:
-            c.setdefault(name, []).extend(batch.column(name).to_pylist())
     with np.load(npz) as z:
         b, poses, r, var = z["bearing"], z["poses"], z["range"], z["range_var"]
     est, hi = cols["/world/range/estimate"], cols["/world/range/band_hi"]

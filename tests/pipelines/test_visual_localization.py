@@ -113,16 +113,23 @@ def recording(tmp_path_factory) -> dict:
     return {"dir": d, **files}
 
 
-def test_localize_a_users_recording(recording, tmp_path) -> None:
-    """A folder of PNGs, camera.yaml, odometry.csv and a TUM reference, as a user has them."""
-    d = recording["dir"]
-    args = [
+def _folder_args(recording: dict) -> list[str]:
+    """`localize` on the recording as a user's folder: images, camera.yaml, odometry.csv."""
+    return [
         "localize",
-        str(d / "images"),
+        str(recording["dir"] / "images"),
         "--camera",
         str(recording["camera"]),
         "--odometry",
         str(recording["odometry"]),
+    ]
+
+
+def test_localize_a_users_recording(recording, tmp_path) -> None:
+    """A folder of PNGs, camera.yaml, odometry.csv and a TUM reference, as a user has them."""
+    d = recording["dir"]
+    args = [
+        *_folder_args(recording),
         "--reference",
         str(recording["groundtruth"]),
         "--out",
@@ -191,14 +198,7 @@ def test_localize_a_bag_gives_the_folder_runs_metrics(recording, tmp_path, capsy
         ),
     )
     ref = ["--reference", str(recording["groundtruth"]), "--quiet"]
-    folder = [
-        "localize",
-        str(d / "images"),
-        "--camera",
-        str(recording["camera"]),
-        "--odometry",
-        str(recording["odometry"]),
-    ]
+    folder = _folder_args(recording)
     assert main([*folder, *ref, "--out", str(tmp_path / "folder")]) == 0
     assert main(["localize", str(bag), *ref, "--out", str(tmp_path / "bag")]) == 0
     a = json.loads((tmp_path / "folder" / "metrics.json").read_text())
