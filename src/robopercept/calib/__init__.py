@@ -16,18 +16,22 @@ from robopercept.calib.synthetic import (
     render_board,
     render_board_views,
 )
+from robopercept.calib.video import board_view_params, calibrate_video, select_views
 
 __all__ = [
     "BoardDetection",
     "CalibrationResult",
     "SyntheticBoardViews",
     "board_object_points",
+    "board_view_params",
     "calibrate_chessboard",
     "calibrate_from_points",
+    "calibrate_video",
     "default_camera",
     "detect_board",
     "parse_board",
     "render_board",
     "render_board_views",
     "resolve_images",
+    "select_views",
 ]

@@ -21,6 +21,8 @@ from robopercept.core.errors import RoboperceptError
 __all__ = ["cli", "main"]
 
 _DEBUG_ENV = "ROBOPERCEPT_DEBUG"
+#: rejected inputs printed one per line (a recording can reject hundreds of frames)
+MAX_LISTED = 10
 F = TypeVar("F", bound=Callable[..., Any])
 
 
@@ -238,6 +240,23 @@ def _parse_board(_ctx: click.Context, _param: click.Parameter, value: str) -> tu
     show_default=True,
     help="Camera model: pinhole (Brown-Conrady) or fisheye (Kannala-Brandt equidistant).",
 )
+@click.option(
+    "--topic", default=None, help="Image topic when IMAGES is a ROS bag (.bag, .mcap, .db3)."
+)
+@click.option(
+    "--max-frames",
+    default=600,
+    show_default=True,
+    type=Number(int, 1),
+    help="Frames of a video or bag scanned for the board (evenly strided).",
+)
+@click.option(
+    "--max-views",
+    default=40,
+    show_default=True,
+    type=Number(int, 3),
+    help="Most different board views of a video or bag used.",
+)
 @run_options("out/calibrate")
 def calibrate(
     images: tuple[Path, ...],
@@ -245,21 +264,29 @@ def calibrate(
     square: float,
     views: int,
     model: str,
+    topic: str | None,
+    max_frames: int,
+    max_views: int,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
-    """Calibrate a camera from chessboard IMAGES (files or directories).
+    """Calibrate a camera from chessboard IMAGES (files or directories), a video or a ROS bag.
 
-    Without IMAGES, renders VIEWS synthetic boards with known truth and reports the errors.
-    Writes camera.yaml (ROS camera_info), metrics.json, plots and report.html to --out.
+    Of a video or bag, --max-frames frames are scanned and the --max-views most different board
+    views used. Without IMAGES, renders VIEWS synthetic boards with known truth and reports the
+    errors. Writes camera.yaml (ROS camera_info), metrics.json, plots and report.html to --out.
     """
     from robopercept.cli._progress import progress_bar
+    from robopercept.errors import InvalidInputError
     from robopercept.pipelines.calibration import run_calibration
 
+    if topic is not None and len(images) != 1:
+        raise InvalidInputError(f"--topic {topic}: give one ROS bag, got {len(images)} inputs")
+    source = _bag_images(str(images[0]), topic) if topic is not None else list(images) or None
     with progress_bar(quiet) as update:
         run = run_calibration(
-            list(images) or None,
+            source,
             out=out,
             seed=seed,
             progress=update,
@@ -267,6 +294,8 @@ def calibrate(
             square=square,
             n_views=views,
             model=model,
+            max_frames=max_frames,
+            max_views=max_views,
         )
     r = run.result
     if not quiet:
@@ -274,8 +303,10 @@ def calibrate(
             f"RMS {r.rms_px:.3f} px, fx {r.camera.fx:.2f}, fy {r.camera.fy:.2f}, cx {r.camera.cx:.2f}, cy {r.camera.cy:.2f}; "
             f"{len(r.used)} views used, {len(r.rejected)} rejected"
         )
-        for name, reason in r.rejected:
+        for name, reason in r.rejected[:MAX_LISTED]:
             click.echo(f"  rejected {name}: {reason}")
+        if len(r.rejected) > MAX_LISTED:
+            click.echo(f"  ... and {len(r.rejected) - MAX_LISTED} more (metrics.json lists all)")
         if not r.ok:
             click.echo(f"warning: {r.reason}", err=True)
     _echo_done(out, run.report_path, quiet)

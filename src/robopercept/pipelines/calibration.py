@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -14,9 +15,12 @@ from robopercept.calib import (
     render_board_views,
     resolve_images,
 )
+from robopercept.calib.chessboard import IMAGE_EXTENSIONS
 from robopercept.calib.synthetic import SyntheticBoardViews
+from robopercept.calib.video import calibrate_video
 from robopercept.camera import save_camera
-from robopercept.io.video import read_image
+from robopercept.io.rosbag import is_bag
+from robopercept.io.video import ImageSource, open_source, read_image
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
@@ -28,6 +32,10 @@ from robopercept.pipelines._common import (
 from robopercept.viz import Report, new_figure, printable, save_figure
 
 __all__ = ["run_calibration"]
+
+#: rejected views listed in the report (a recording can reject hundreds of frames; all of them
+#: are in metrics.json)
+MAX_REJECTED_ROWS = 50
 
 
 def _truth_metrics(res: CalibrationResult, truth: SyntheticBoardViews) -> dict[str, float]:
@@ -120,9 +128,19 @@ def _default_camera(model: str):
     return default_camera()
 
 
+def _stream(source: object) -> bool:
+    """True when ``source`` is an image stream (an ImageSource, a video file, a ROS bag)."""
+    if isinstance(source, ImageSource):
+        return True
+    if not isinstance(source, (str, os.PathLike)):
+        return False
+    p = Path(source)
+    return is_bag(p) or (p.is_file() and p.suffix.lower() not in IMAGE_EXTENSIONS)
+
+
 @staged()
 def run_calibration(
-    source: Sequence[str | Path] | str | Path | None = None,
+    source: Sequence[str | Path] | str | Path | ImageSource | None = None,
     *,
     out: str | Path,
     seed: int = 0,
@@ -131,13 +149,18 @@ def run_calibration(
     square: float = 0.025,
     n_views: int = 20,
     model: str = "pinhole",
+    max_frames: int = 600,
+    max_views: int = 40,
 ) -> PipelineRun[CalibrationResult]:
     """Calibrate a camera and write ``camera.yaml``, ``metrics.json``, plots and ``report.html``.
 
     Parameters
     ----------
-    source : image files / folders, or None
-        Chessboard photos; None renders ``n_views`` boards with known truth (``run.truth``).
+    source : image files / folders, a video, a ROS bag or an ImageSource, or None
+        Chessboard photos (each is a view); or a recording, of which at most ``max_frames``
+        frames are scanned and the ``max_views`` most different board views used
+        (:func:`~robopercept.calib.video.calibrate_video`); None renders ``n_views`` boards
+        with known truth (``run.truth``).
     out : path
         Run directory.
     seed : int
@@ -153,19 +176,39 @@ def run_calibration(
     model : str
         ``pinhole`` (Brown–Conrady) or ``fisheye`` (Kannala–Brandt); the rendered default for
         ``fisheye`` is a 640x480 fisheye lens with known truth.
+    max_frames, max_views : int
+        Frames scanned and views used when ``source`` is a recording.
     """
 
     out = Path(out)
+    if isinstance(source, (list, tuple)) and len(source) == 1 and _stream(source[0]):
+        source = source[0]
     inputs = [source] if isinstance(source, (str, Path)) else source
     on_board = stage_progress(progress, "detecting boards")
     board = parse_board(board)
     truth = None
-    if inputs:
+    scanned: int | None = None
+    if _stream(source):
+        src = open_source(source)  # type: ignore[arg-type]
+        res, first = calibrate_video(
+            src,
+            board,
+            square,
+            max_frames=max_frames,
+            max_views=max_views,
+            model=model,
+            progress=on_board,
+        )
+        scanned = len(res.detections)
+        source = f"{src.name}: {scanned} frame(s) scanned"
+        first_name = next(d.name for d in res.detections if d.found)
+    elif inputs:
         paths = resolve_images(inputs)
         res = calibrate_chessboard(
             [str(p) for p in paths], board, square, progress=on_board, model=model
         )
-        first = read_image(res.used[0])[0]
+        first_name = res.used[0]
+        first = read_image(first_name)[0]
         source = [str(p) for p in paths]
     else:
         truth = render_board_views(
@@ -174,7 +217,8 @@ def run_calibration(
         res = calibrate_chessboard(
             truth.images, board, square, names=truth.names, progress=on_board, model=model
         )
-        first = truth.images[truth.names.index(res.used[0])]
+        first_name = res.used[0]
+        first = truth.images[truth.names.index(first_name)]
         source = f"rendered: {n_views} synthetic views, seed {seed}"
 
     metrics = res.metrics()
@@ -191,6 +235,7 @@ def run_calibration(
         reason=res.reason,
         views_used=res.used,
         views_rejected=[{"image": n, "reason": r} for n, r in res.rejected],
+        frames_scanned=scanned,
     )
     files = {
         "camera": save_camera(res.camera, out / "camera.yaml"),
@@ -201,7 +246,7 @@ def run_calibration(
         "coverage.png": (_coverage_figure(res), "Where the used corners fall in the image"),
         "undistorted.png": (
             _undistort_figure(res, first),
-            f"{printable(Path(res.used[0]).name)} before and after undistortion",
+            f"{printable(Path(first_name).name)} before and after undistortion",
         ),
     }
     from robopercept.core.atomic import atomic_write_bytes
@@ -232,7 +277,10 @@ def run_calibration(
         s.table(intr, ["parameter", "estimate", "std (OpenCV)"])
     s.table({k: v for k, v in metrics.items() if not k.startswith("std_") and k not in names})
     if res.rejected:
-        s.table([[Path(n).name, r] for n, r in res.rejected], ["rejected image", "reason"])
+        rows = [[Path(n).name, r] for n, r in res.rejected[:MAX_REJECTED_ROWS]]
+        if len(res.rejected) > MAX_REJECTED_ROWS:
+            rows.append([f"... {len(res.rejected) - MAX_REJECTED_ROWS} more", "see metrics.json"])
+        s.table(rows, ["rejected image", "reason"])
     for png, cap in figs.values():
         s.figure(png, cap)
     files["report"] = report.write(out / "report.html")
