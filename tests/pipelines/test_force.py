@@ -149,3 +149,107 @@ def test_mit_folder_with_a_bad_file_among_good_ones(tmp_path) -> None:
     assert len(bad) == 1 and bad[0]["excluded"].startswith("unreadable")
     assert "broken.h5" in (out / "report.html").read_text()
     assert main(["force", str(folder / "broken.h5"), "--out", str(tmp_path / "o2")]) == 2
+
+
+def _assert_same_events(a: Path, b: Path) -> None:
+    """The same events in both runs, their numbers equal to 1e-6 (stamps via integer ns)."""
+    ea, eb = _events(a), _events(b)
+    assert [e["event"] for e in ea] == [e["event"] for e in eb]
+    for e, r in zip(ea, eb, strict=True):
+        assert e.keys() == r.keys()
+        for k in e:
+            assert e[k] == pytest.approx(r[k], abs=1e-6), k
+
+
+def _wrench_rows(stamps: np.ndarray, fx: np.ndarray, fy: np.ndarray, fz: np.ndarray) -> np.ndarray:
+    z = np.zeros_like(stamps)
+    return np.column_stack([stamps, fx, fy, fz, z, z, z])
+
+
+@pytest.fixture(scope="module")
+def real_push():
+    """A real MIT push (force at the pusher, 250 Hz) as stamps and in-plane force components."""
+    pytest.importorskip("h5py")
+    from robopercept.io.datasets.mit_push import read_mit_push
+
+    d = need_dataset("mit_push") / "abs_train"
+    rec = read_mit_push(sorted(d.glob("*hex*.h5"))[0])  # (rect1 files have a dead stream)
+    w = rec.ft_wrench
+    f = np.hypot(w[:, 1], w[:, 2])
+    assert f.max() > 1.0 and len(np.unique(f)) > 100  # a live stream that loads the sensor
+    return w[:, 0], w[:, 1], w[:, 2]
+
+
+def test_bag_wrench_replays_like_the_recording(real_push, tmp_path) -> None:
+    pytest.importorskip("rosbags")
+    from robopercept.io.rosbag import BagStreams, bag_wrench, write_bag
+
+    t, fx, fy = real_push
+    n = np.hypot(fx, fy)
+    csv = tmp_path / "push.csv"
+    csv.write_text(
+        "stamp,newtons\n"
+        + "".join(f"{a!r},{b!r}\n" for a, b in zip(t.tolist(), n.tolist(), strict=True))
+    )
+    rows = _wrench_rows(t, fx, fy, np.zeros_like(t))
+    bag = write_bag(tmp_path / "push_bag", BagStreams(wrench=rows))
+    back = bag_wrench(bag)  # stamps as integer ns: Unix seconds to 1e-6 s
+    np.testing.assert_allclose(back[:, 0], t, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(back[:, 1:], rows[:, 1:])
+    thr = 0.5 * float(n.max())
+    ref = run_force(csv, out=tmp_path / "csv", threshold=thr)
+    run = run_force(bag, out=tmp_path / "bag", threshold=thr, tare=False)
+    assert run.result.mode == "bag"
+    np.testing.assert_allclose(run.result.stamps, ref.result.stamps, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(run.result.newtons, ref.result.newtons, rtol=0, atol=1e-12)
+    strip = ("stream_", "meta")
+    assert {k: v for k, v in run.metrics.items() if not k.startswith(strip)} == {
+        k: v for k, v in ref.metrics.items() if not k.startswith(strip)
+    }
+    assert run.metrics["aborted"] == 1
+    _assert_same_events(run.out, ref.out)
+    assert [e["event"] for e in _events(run.out)] == ["contact", "abort", "end"]
+    # a sensor offset on every axis is tared away: the same decisions at the same stamps
+    off = _wrench_rows(t, fx + 0.4, fy - 0.25, np.full_like(t, 0.3))
+    tared = run_force(
+        write_bag(tmp_path / "offset_bag", BagStreams(wrench=off)),
+        out=tmp_path / "o",
+        threshold=thr,
+    )
+    plain = run_force(bag, out=tmp_path / "p", threshold=thr)
+    np.testing.assert_allclose(tared.result.newtons, plain.result.newtons, atol=1e-9)
+    _assert_same_events(tared.out, plain.out)
+    untared = run_force(
+        tmp_path / "offset_bag", out=tmp_path / "u", threshold=thr, tare=False, axis="z"
+    )
+    assert np.allclose(untared.result.newtons, 0.3)  # one component, as recorded
+
+
+def test_bag_cli_and_bad_bags(tmp_path, capsys) -> None:
+    pytest.importorskip("rosbags")
+    from robopercept.io.rosbag import BagStreams, write_bag
+
+    t = np.arange(300) / 100.0
+    f = np.clip((t - 1.0) * 2.0, 0.0, None)  # contact at 1 s, 2 N/s: over 1 N after 1.5 s
+    two = BagStreams(wrench=_wrench_rows(t, np.zeros_like(t), np.zeros_like(t), f))
+    bag = write_bag(tmp_path / "b", two)
+    out = tmp_path / "o"
+    assert main(["force", str(bag), "--threshold", "1", "--axis", "z", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["meta"]["mode"] == "bag" and m["aborted"] == 1 and m["stream_readings"] == 300
+    abort = next(e for e in _events(out) if e["event"] == "abort")
+    assert 1.5 <= abort["stamp"] <= 1.6  # 3 readings over 1 N, behind a 20 Hz filter
+    # a bag without a wrench topic, or an image bag named with --topic: the topics are listed
+    img = write_bag(tmp_path / "img", BagStreams(images=[(0.0, np.zeros((8, 8), np.uint8))]))
+    assert main(["force", str(img), "--threshold", "1", "--out", str(tmp_path / "x")]) == 2
+    assert "0 WrenchStamped topics" in capsys.readouterr().err
+    assert (
+        main(["force", str(img), "--topic", "/camera/image_raw", "--out", str(tmp_path / "y")]) == 2
+    )
+    assert "sensor_msgs/msg/Image" in capsys.readouterr().err
+    assert main(["force", str(bag), str(img), "--out", str(tmp_path / "z")]) == 2
+    assert "one ROS bag" in capsys.readouterr().err
+    with pytest.raises(InvalidInputError, match="axis"):
+        run_force(bag, out=tmp_path / "w", axis="torque")
+    with pytest.raises(InvalidInputError, match="--topic"):
+        run_force(out=tmp_path / "v", topic="/wrench")

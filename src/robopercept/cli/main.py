@@ -796,6 +796,23 @@ def slam(
     show_default=True,
     help="How the simulated default reaches the monitor (virtual BLE sensor or replay).",
 )
+@click.option(
+    "--topic",
+    default=None,
+    help="WrenchStamped topic when SOURCE is a ROS bag (needed when it has several).",
+)
+@click.option(
+    "--axis",
+    type=click.Choice(["norm", "x", "y", "z"]),
+    default="norm",
+    show_default=True,
+    help="Push force of a bag's wrench: the force vector's length or one component.",
+)
+@click.option(
+    "--no-tare",
+    is_flag=True,
+    help="Use counts / a bag's forces as they are (default: tare on the first 10 readings).",
+)
 @run_options("out/force")
 def force(
     source: tuple[Path, ...],
@@ -809,15 +826,18 @@ def force(
     speed: float | None,
     duration: float | None,
     transport: str,
+    topic: str | None,
+    axis: str,
+    no_tare: bool,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """Force sensing: FMA readings -> contacts, abort decisions, free vs stuck pushes.
 
-    SOURCE: a force.csv recording, MIT push .h5 files or a folder of them; or --ble ADDRESS /
-    --serial PORT for a live sensor. Default: simulated Jenga pushes streamed through the
-    virtual BLE sensor.
+    SOURCE: a force.csv recording, a ROS bag with a WrenchStamped topic, MIT push .h5 files or
+    a folder of them; or --ble ADDRESS / --serial PORT for a live sensor. Default: simulated
+    Jenga pushes streamed through the virtual BLE sensor.
     """
     from robopercept.cli._progress import progress_bar
     from robopercept.pipelines.force import run_force
@@ -838,6 +858,9 @@ def force(
             speed=speed,
             duration=duration,
             transport=transport,
+            topic=topic,
+            axis=axis,
+            tare=not no_tare,
         )
     if not quiet:
         for k, v in res.metrics.items():

@@ -355,12 +355,25 @@ def bag_scans(path: str | os.PathLike[str], topic: str) -> BagScans:
     return BagScans(np.array(st), np.array(rg), angles, rmax)
 
 
-def bag_wrench(path: str | os.PathLike[str], topic: str) -> np.ndarray:
-    """``geometry_msgs/WrenchStamped`` as ``(T, 7)``: stamp s, force N (3), torque N m (3)."""
+WRENCH_TYPES = ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/WrenchStamped")
+
+
+def bag_wrench(path: str | os.PathLike[str], topic: str | None = None) -> np.ndarray:
+    """``geometry_msgs/WrenchStamped`` as ``(T, 7)``: stamp s, force N (3), torque N m (3).
+
+    ``topic`` may be left out when the bag has exactly one ``WrenchStamped`` topic.
+    """
+    if topic is None:
+        have = bag_topics(path)
+        found = sorted(t for t, (m, _) in have.items() if m in WRENCH_TYPES)
+        if len(found) != 1:
+            listing = ", ".join(f"{t} ({m})" for t, (m, _) in sorted(have.items())) or "none"
+            raise InvalidInputError(
+                f"{path}: {len(found)} WrenchStamped topics, give --topic (the bag has: {listing})"
+            )
+        topic = found[0]
     rows = []
-    for t, m in _messages(
-        Path(path), topic, ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/WrenchStamped")
-    ):
+    for t, m in _messages(Path(path), topic, WRENCH_TYPES):
         f, q = m.wrench.force, m.wrench.torque
         rows.append((t, f.x, f.y, f.z, q.x, q.y, q.z))
     if not rows:
@@ -373,17 +386,19 @@ class BagStreams:
     """What :func:`write_bag` writes, each optional.
 
     ``images`` (list of (stamp s, BGR or grey uint8 image)), ``camera`` (a PinholeCamera for
-    ``CameraInfo``), ``odometry`` (a planar Trajectory), ``scans`` (BagScans), topic and frame
-    names.
+    ``CameraInfo``), ``odometry`` (a planar Trajectory), ``scans`` (BagScans), ``wrench``
+    (``(T, 7)`` as :func:`bag_wrench` returns), topic and frame names.
     """
 
     images: list[tuple[float, np.ndarray]] = field(default_factory=list)
     camera: Any = None
     odometry: Trajectory | None = None
     scans: BagScans | None = None
+    wrench: np.ndarray | None = None
     image_topic: str = "/camera/image_raw"
     odom_topic: str = "/odom"
     scan_topic: str = "/scan"
+    wrench_topic: str = "/wrench"
     base_frame: str = "base_link"
     odom_frame: str = "odom"
     camera_frame: str = "camera"
@@ -603,6 +618,19 @@ def write_bag(path: str | os.PathLike[str], streams: BagStreams, storage: str = 
                 intensities=np.zeros(0, np.float32),
             )
             w.add(s.scan_topic, "sensor_msgs/msg/LaserScan", float(t), msg)
+    if s.wrench is not None:
+        wr = np.asarray(s.wrench, dtype=np.float64)
+        if wr.ndim != 2 or wr.shape[1] != 7:
+            raise InvalidInputError(f"wrench: expected (T, 7) rows, got shape {wr.shape}")
+        V = T["geometry_msgs/msg/Vector3"]
+        for t, fx, fy, fz, tx, ty, tz in wr.tolist():
+            msg = T["geometry_msgs/msg/WrenchStamped"](
+                header=w.header(t, s.base_frame),
+                wrench=T["geometry_msgs/msg/Wrench"](
+                    force=V(x=fx, y=fy, z=fz), torque=V(x=tx, y=ty, z=tz)
+                ),
+            )
+            w.add(s.wrench_topic, "geometry_msgs/msg/WrenchStamped", t, msg)
     return w.close()
 
 

@@ -23,6 +23,7 @@ from robopercept.core.atomic import atomic_open, atomic_write_bytes, json_safe
 from robopercept.core.errors import InvalidInputError
 from robopercept.core.extras import available
 from robopercept.core.status import Status
+from robopercept.io.rosbag import is_bag
 from robopercept.learn.push_threshold import (
     PushThreshold,
     SlipDetector,
@@ -53,7 +54,7 @@ class ForceResult:
     Attributes
     ----------
     mode : str
-        ``simulated``, ``recording``, ``mit_push``, ``ble`` or ``serial``.
+        ``simulated``, ``recording``, ``bag``, ``mit_push``, ``ble`` or ``serial``.
     stamps, newtons : (N,) float
         s / N of every reading written to ``force.csv``.
     count, status : (N,) int
@@ -487,6 +488,30 @@ def _run_stream(
     )
 
 
+#: which force of a ``WrenchStamped`` is the push force
+WRENCH_AXES = ("norm", "x", "y", "z")
+
+
+def _wrench_stream(
+    path: Path, topic: str | None, axis: str, tare: bool, speed: float | None, tf: FmaTransfer
+) -> Any:
+    """A bag's ``WrenchStamped`` forces as a replayed newton stream."""
+    from robopercept.io.rosbag import bag_wrench
+    from robopercept.sensors.stream import ReplayStream
+
+    w = bag_wrench(path, topic)
+    w = w[np.argsort(w[:, 0], kind="stable")]  # by header stamp, not by recording order
+    f = w[:, 1:4]
+    bad = ~np.isfinite(f).all(axis=1)
+    if tare:
+        first = np.flatnonzero(~bad)[:TARE_READINGS]
+        if len(first):
+            f = f - f[first].mean(axis=0)
+    val = np.linalg.norm(f, axis=1) if axis == "norm" else f[:, "xyz".index(axis)]
+    val[bad] = np.nan  # a non-finite message is kept as a reading without a force
+    return ReplayStream.from_arrays(w[:, 0], force=val, speed=speed, transfer=tf)
+
+
 def _default_threshold(seed: int, rate: float) -> float:
     from robopercept.sim.jenga_push import simulate_jenga_pushes
 
@@ -514,6 +539,8 @@ def run_force(
     n_stream: int = 8,
     transport: str = "ble",
     tare: bool = True,
+    topic: str | None = None,
+    axis: str = "norm",
 ) -> PipelineRun[ForceResult]:
     """Run the force pipeline and write ``force.csv``, ``events.jsonl``, plots and a report.
 
@@ -523,7 +550,8 @@ def run_force(
         None: simulated Jenga pushes (train and held-out sets; ``n_stream`` held-out pushes
         streamed through the virtual BLE sensor at ``rate`` Hz). A ``.csv`` recording
         (replayed at ``speed``, None = at once). ``.h5`` MIT push files or folders of them
-        (a single file learns from the other files in its folder).
+        (a single file learns from the other files in its folder). A ROS bag's
+        ``geometry_msgs/WrenchStamped`` topic (``[ros]`` extra), replayed like a recording.
     ble, serial : str, optional
         Read a live sensor at this BLE address / serial port instead (until ``duration`` s,
         an idle stream or Ctrl-C).
@@ -538,7 +566,13 @@ def run_force(
     transport : {"ble", "replay"}
         How the simulated default reaches the monitor.
     tare : bool
-        Tare counts on each record's first readings.
+        Tare counts on each record's first readings (a bag's forces: subtract the mean force
+        vector of its first ``TARE_READINGS`` messages).
+    topic : str, optional
+        The bag's ``WrenchStamped`` topic (needed when it has more than one).
+    axis : {"norm", "x", "y", "z"}
+        Which force of a wrench is the push force: the vector's length (default) or one
+        component in the message's frame.
     """
     out = Path(out)
     if not (np.isfinite(rate) and 1 <= rate <= 10_000):
@@ -558,7 +592,19 @@ def run_force(
     for s in srcs:
         if not s.exists():
             raise InvalidInputError(f"force: no such file or folder: {s}")
-    if ble is not None or serial is not None or any(s.suffix.lower() == ".csv" for s in srcs):
+    if axis not in WRENCH_AXES:
+        raise InvalidInputError(f"axis must be one of {', '.join(WRENCH_AXES)}, got {axis!r}")
+    bags = [s for s in srcs if is_bag(s)]
+    if bags and len(srcs) != 1:
+        raise InvalidInputError(f"give one ROS bag at a time, got {len(srcs)} inputs")
+    if topic is not None and not bags:
+        raise InvalidInputError(f"--topic {topic}: SOURCE must be a ROS bag")
+    if (
+        ble is not None
+        or serial is not None
+        or bags
+        or any(s.suffix.lower() == ".csv" for s in srcs)
+    ):
         thr = threshold if threshold is not None else _default_threshold(seed, rate)
         if ble is not None:
             from robopercept.sensors.stream import BleStream
@@ -570,6 +616,9 @@ def run_force(
 
             stream = SerialStream(serial, baudrate=baudrate, fields=fields, transfer=tf)
             mode = "serial"
+        elif bags:
+            stream = _wrench_stream(bags[0], topic, axis, tare, speed, tf)
+            mode = "bag"
         else:
             if len(srcs) != 1:
                 raise InvalidInputError("give one .csv recording at a time")
