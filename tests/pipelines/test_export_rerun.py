@@ -65,11 +65,24 @@ def test_slam_recording_holds_the_trajectory_truth_and_the_map(tmp_path: Path, r
 
 def test_map_and_track_recordings(tmp_path: Path, rrd_columns) -> None:
     rrd = tmp_path / "map.rrd"
-    argv = ["map", "--steps", "60", "--quiet", "--out", str(tmp_path / "m"), "--rerun", str(rrd)]
+    argv = ["map", "--steps", "130", "--quiet", "--out", str(tmp_path / "m"), "--rerun", str(rrd)]
     assert main(argv) == 0
     cols = rrd_columns(rrd)
     img = np.array(cols["/map/occupancy"]["Image:buffer"][0], dtype=np.uint8)
     assert img.size > 1000 and set(np.unique(img)) <= {0, 128, 255} and (img == 0).sum() > 100
+    # the map as it grew: after scans 64, 128 and 130 (the integration's batches of 64)
+    built = cols["/map/building"]
+    traj = read_tum(tmp_path / "m" / "trajectory.tum")
+    np.testing.assert_allclose(_seconds(built["stamp"]), traj.stamp[[63, 127, 129]], atol=1e-9)
+    maps = [
+        cv2.imdecode(np.frombuffer(bytes(b[0]), np.uint8), cv2.IMREAD_UNCHANGED).ravel()
+        for b in built["EncodedImage:blob"]
+    ]
+    known = [int((m != 128).sum()) for m in maps]
+    assert known[0] < known[1] <= known[2]
+    # the last is map.yaml's grid but where trajectory.tum's 9 decimals move a beam sample
+    # across a cell edge (measured: 1 of 151,550 cells on a 200-scan run)
+    assert np.mean(maps[-1] != img.ravel()) < 1e-4
     # the run's scans under the estimated pose: one row per scan at its stamp, returns only
     log = laserlog_from_simulated(tmp_path / "m" / "sim")
     scan = cols["/world/estimate/robot/scan"]

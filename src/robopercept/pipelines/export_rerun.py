@@ -8,7 +8,9 @@ Reads the same files as the MCAP export (DESIGN section 6, :mod:`robopercept.pip
 - ``landmarks.csv`` (a SLAM map) -> ``world/landmarks`` points labelled with their ids and
   ``world/landmarks/sigma2``: 2-sigma covariance ellipses (flat ``Ellipsoids3D``);
 - ``map.yaml`` -> ``map/occupancy``: the occupancy grid as an image (occupied black, free white,
-  unknown grey; north up);
+  unknown grey; north up); with the run's scans, a ``map`` run's grid as it grew ->
+  ``map/building`` (the scans up to each stamp on the final poses; the last image is
+  ``map.yaml`` to ``trajectory.tum``'s precision);
 - MOTChallenge ``tracks.txt`` -> ``camera/tracks``: one box per track and frame (class id = track
   id, labelled), on the ``frame`` and ``stamp`` timelines;
 - ``predicted_scans.npz`` (the range pipeline's GP scans) -> ``world/range``: per test pose (the
@@ -107,6 +109,75 @@ def _grid(rr, rec, yaml_path: Path) -> int:
     img = np.where(lo > 0, 0, np.where(lo < 0, 255, 128)).astype(np.uint8)[::-1]  # row 0: north
     rec.log("map/occupancy", rr.Image(np.ascontiguousarray(img)), static=True)
     return int(lo.size)
+
+
+def _occupancy_image(grid: Any, occupied: float, free: float) -> np.ndarray:
+    """The grid as map.yaml shows it: occupied black, free white, unknown grey; row 0 north."""
+    from robopercept.mapping.occupancy import ternary
+
+    t = ternary(grid, occupied, free)
+    return np.where(t == 100, 0, np.where(t == 0, 255, 128)).astype(np.uint8)[::-1]
+
+
+def _map_over_time(rr, rec, d: Path, log: Any, max_maps: int) -> int:
+    """A ``map`` run's grid from the scans up to each of at most ``max_maps`` stamps.
+
+    Built on the run's final poses (``trajectory.tum``) on ``map.yaml``'s grid with the run's
+    beam range, in the integration's own batches of 64 scans, so the last one is ``map.yaml``
+    (but where ``trajectory.tum``'s 9 decimals move a beam sample across a cell edge).
+    Returns 0 (nothing logged) for other runs or when ``log`` is not the run's input.
+    """
+    import json
+
+    import cv2
+    import yaml
+
+    from robopercept.io.tum import read_tum
+    from robopercept.mapping.occupancy import integrate_scans, load_map_server
+
+    try:
+        meta = json.loads((d / "metrics.json").read_text(encoding="utf-8")).get("meta", {})
+    except (OSError, ValueError):
+        return 0
+    traj_path = d / "trajectory.tum"
+    if meta.get("command") != "map" or not traj_path.is_file():
+        return 0
+    traj = read_tum(traj_path, planar=True, repeated_stamps=True)
+    st = np.asarray(log.stamps, dtype=np.float64)
+    order = np.argsort(st, kind="stable")
+    if len(order) != len(traj) or not np.allclose(st[order], traj.stamp, rtol=0, atol=1e-6):
+        return 0
+    yml = d / "map.yaml"
+    info = yaml.safe_load(yml.read_text(encoding="utf-8"))
+    occupied, free = float(info.get("occupied_thresh", 0.65)), float(info.get("free_thresh", 0.196))
+    grid = load_map_server(yml)
+    grid.log_odds = np.zeros_like(grid.log_odds)
+    ranges = np.asarray(log.ranges, dtype=np.float64)[order]
+    batch = 64  # integrate_scans' default: its clamp runs once per batch
+    step = batch * max(1, -(-len(order) // (batch * max_maps)))
+    ends, blobs = [], []
+    for a in range(0, len(order), step):
+        b = min(a + step, len(order))
+        integrate_scans(
+            grid,
+            traj.poses[a:b],
+            ranges[a:b],
+            log.angles,
+            max_range=log.max_range,
+            clear_range=float(meta.get("beam_range_m", 20.0)),
+            batch=batch,
+        )
+        ok, buf = cv2.imencode(".png", _occupancy_image(grid, occupied, free))
+        if not ok:
+            raise InvalidInputError(f"{yml}: cannot encode the map as PNG")
+        ends.append(b - 1)
+        blobs.append(buf.tobytes())
+    rec.send_columns(
+        "map/building",
+        indexes=[_time_column(rr, traj.stamp[np.asarray(ends)])],
+        columns=rr.EncodedImage.columns(blob=blobs, media_type=["image/png"] * len(blobs)),
+    )
+    return len(blobs)
 
 
 def _tracks(rr, rec, path: Path, rate: float) -> int:
@@ -226,12 +297,14 @@ def export_rerun(
     scans: Any = None,
     max_scans: int = 2000,
     max_frames: int = 2000,
+    max_maps: int = 50,
 ) -> dict[str, int]:
     """Write the results in run directory ``run`` to the Rerun recording ``path`` (``.rrd``).
 
     ``frames`` (Frames with their 1-based ``index``, as ``tracks.txt`` numbers them) and
     ``scans`` (a :class:`~robopercept.io.carmen.LaserLog`) are the run's input, when the caller
-    has it. Returns what was written (rows per kind). Raises when the run holds nothing to export or
+    has it; with the scans, a ``map`` run's grid is also logged as it grew (``map/building``, at
+    most ``max_maps`` PNG images on the ``stamp`` timeline). Returns what was written (rows per kind). Raises when the run holds nothing to export or
     ``path`` exists (a recording is never overwritten); written to a temporary file beside it
     and moved into place only when complete. Needs ``robopercept[viz]`` (``rerun-sdk``).
     """
@@ -276,6 +349,8 @@ def export_rerun(
             counts["images"] = _frames(rr, rec, frames, recorded_frame_rate(d), max_frames)
         if scans is not None and len(scans):
             counts["scans"] = _scans(rr, rec, scans, max_scans)
+            if files[2].is_file() and (n := _map_over_time(rr, rec, d, scans, max_maps)):
+                counts["maps_over_time"] = n
     finally:
         rec.disconnect()  # flushes and writes the file's footer
     if not counts:
