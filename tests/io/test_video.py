@@ -90,6 +90,11 @@ def test_errors_name_the_source(tmp_path) -> None:
         open_source(tmp_path / "x.mp4")
     with pytest.raises(InvalidInputError, match="expected a path"):
         open_source(3.5)  # type: ignore[arg-type]
+    # a topic names a bag's image stream: for anything else it is refused, not ignored
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((8, 8), np.uint8))
+    for src in (tmp_path, tmp_path / "a.png", str(tmp_path / "*.png"), 0, "0"):
+        with pytest.raises(InvalidInputError, match=r"'/camera/image_raw'.*not a ROS bag"):
+            open_source(src, topic="/camera/image_raw")
 
 
 def test_in_memory_frames_and_natural_order() -> None:

@@ -213,3 +213,6 @@ def test_localize_a_bag_gives_the_folder_runs_metrics(recording, tmp_path, capsy
     assert main(["localize", str(noodo), "--camera", str(recording["camera"]), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "no topic '/odom'" in err and "/camera/image_raw" in err
+    # --topic on a folder is refused (it was ignored)
+    assert main([*folder, "--topic", "/cam", "--out", str(tmp_path / "t")]) == 2
+    assert "'/cam'" in capsys.readouterr().err

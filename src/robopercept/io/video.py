@@ -318,7 +318,8 @@ def open_source(
     """Open ``source`` as an :class:`ImageSource` (see the module docstring for the kinds).
 
     A ROS bag (``.bag``, ``.mcap``, ``.db3`` or a ROS 2 bag folder; ``[ros]`` extra) gives the
-    images of ``topic`` (needed when the bag has more than one image topic).
+    images of ``topic`` (needed when the bag has more than one image topic); a ``topic`` for
+    any other source is refused.
 
     Raises :class:`~robopercept.errors.InvalidInputError` naming the source when it does not
     exist, is of an unknown kind or holds no images.
@@ -326,17 +327,21 @@ def open_source(
     if isinstance(source, ImageSource):
         return source
     if isinstance(source, (int, np.integer)) and not isinstance(source, bool):
+        if topic is not None:
+            raise InvalidInputError(f"topic {topic!r}: camera {int(source)} is not a ROS bag")
         return _video_source(int(source), f"camera {int(source)}")
     if not isinstance(source, (str, os.PathLike)):
         raise InvalidInputError(
             f"source: expected a path, glob, camera index or ImageSource, got {type(source).__name__}"
         )
     s = os.fspath(source)
+    from robopercept.io.rosbag import is_bag
+
+    if topic is not None and not is_bag(s):
+        raise InvalidInputError(f"topic {topic!r}: {s} is not a ROS bag (.bag, .mcap, .db3)")
     if s.isdigit() and not os.path.exists(s):
         return _video_source(int(s), f"camera {s}")
     p = Path(s)
-    from robopercept.io.rosbag import is_bag
-
     if is_bag(p):
         return _bag_source(p, topic)
     if p.is_dir():
