@@ -13,6 +13,7 @@ export MPLBACKEND := Agg
 # D401 is off): every new module joins this list, the rest of the package moves onto it over time
 NUMPYDOC := src/robopercept/pipelines/_common.py \
 	src/robopercept/calib/video.py \
+	src/robopercept/io/datasets/rosbag_range.py \
 	src/robopercept/sim/render_gl.py \
 	src/robopercept/core/threads.py \
 	src/robopercept/io/cao.py \

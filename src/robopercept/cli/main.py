@@ -606,6 +606,13 @@ def drone(
     show_default=True,
     help="Also run each model with GP smoothing over bearing.",
 )
+@click.option(
+    "--topic",
+    "image_topic",
+    default=None,
+    help="Panorama topic of ROS bag RUN / --train (default: the bag's only image topic).",
+)
+@laser_topic_options
 @rerun_option
 @run_options("out/range")
 def range_cmd(
@@ -613,14 +620,18 @@ def range_cmd(
     train_run: Path | None,
     features: str,
     gbp: bool,
+    image_topic: str | None,
+    scan_topic: str,
+    odom_topic: str,
     rerun: Path | None,
     out: Path,
     seed: int,
     quiet: bool,
 ) -> None:
     """Predict range scans with uncertainty from single panoramas (GP on visual features) and
-    build reflection maps. RUN: a test run from robopercept sim (default: the simulated office
-    with moved furniture and other lighting). --rerun: the best model's scans with their 2-sigma
+    build reflection maps. RUN: a test run from robopercept sim or a ROS bag of 360-degree
+    panoramas, laser scans (the true ranges) and odometry (default: the simulated office with
+    moved furniture and other lighting). --rerun: the best model's scans with their 2-sigma
     bands and the true ranges as a Rerun recording.
     """
     _check_exports(None, rerun)
@@ -637,6 +648,9 @@ def range_cmd(
             train_run=train_run,
             features=feats,
             gbp=gbp,
+            image_topic=image_topic,
+            scan_topic=scan_topic,
+            odom_topic=odom_topic,
         )
     if not quiet:
         for k, v in res.metrics.items():

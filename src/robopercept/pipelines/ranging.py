@@ -36,11 +36,30 @@ class RangingResult:
     map_true: GridMap
 
 
-def load_range_dataset(run_dir: str | Path) -> RangeDataset:
-    """Panoramas, true ranges and poses of a run written by ``robopercept sim``."""
+def load_range_dataset(
+    run_dir: str | Path,
+    image_topic: str | None = None,
+    scan_topic: str = "/scan",
+    odom_topic: str = "/odom",
+) -> RangeDataset:
+    """Panoramas, true ranges and poses of a run written by ``robopercept sim``, or of a ROS
+    bag's panoramas, laser scans and odometry (the topics;
+    :func:`~robopercept.io.datasets.rosbag_range.range_data_from_bag`)."""
     import cv2
 
     from robopercept.io.datasets.simulated import load_simulated
+    from robopercept.io.rosbag import is_bag
+    from robopercept.sim.world import World
+
+    if is_bag(run_dir):
+        from robopercept.io.datasets.rosbag_range import range_data_from_bag
+
+        b = range_data_from_bag(
+            run_dir, image_topic=image_topic, scan_topic=scan_topic, odom_topic=odom_topic
+        )
+        return RangeDataset(World(Path(run_dir).name), b.poses, b.panoramas, b.ranges, b.bearing)
+    if image_topic is not None:
+        raise InvalidInputError(f"topic {image_topic!r}: {run_dir} is not a ROS bag")
 
     run = load_simulated(run_dir)
     paths = run.images("panorama")
@@ -49,8 +68,6 @@ def load_range_dataset(run_dir: str | Path) -> RangeDataset:
             f"{run_dir}: expected panorama images matching panoramas.npz (run robopercept sim with --image-every > 0)"
         )
     poses = run.truth.interpolate(run.panorama_stamps).poses
-    from robopercept.sim.world import World
-
     panoramas = []
     for p in paths:  # every panorama readable and of one size (reliability D27, D29)
         img, why = read_image(p)
@@ -106,14 +123,18 @@ def run_ranging(
     train_variants: int = 3,
     max_train: int | None = None,
     max_range: float = 10.0,
+    image_topic: str | None = None,
+    scan_topic: str = "/scan",
+    odom_topic: str = "/odom",
 ) -> PipelineRun[RangingResult]:
     """Train GP range models on panoramas with true ranges and predict scans on other ones.
 
     Parameters
     ----------
     source : path, optional
-        The test run (a ``robopercept sim`` output); None means the simulated office with
-        moved furniture and other lighting (``n_test`` images).
+        The test run (a ``robopercept sim`` output or a ROS bag with panoramas, laser scans and
+        odometry); None means the simulated office with moved furniture and other lighting
+        (``n_test`` images).
     out : path
         Run directory (``predicted_scans.npz``, ``metrics.json``, plots, ``report.html``).
     seed : int
@@ -129,6 +150,8 @@ def run_ranging(
         Configurations (``feature``, ``pca``, ``lda``; each also with GP smoothing over bearing
         when ``gbp``), columns training each first GP (default 1500 for the 4-D Feature-GP,
         600 for PCA/LDA) and the range cap in m.
+    image_topic, scan_topic, odom_topic : str
+        Topics of a bag ``source`` / ``train_run`` (image topic None: the bag's only one).
     """
     out = Path(out)
     test_run = source
@@ -139,9 +162,10 @@ def run_ranging(
         )
     from robopercept.sim.world import load_scenario
 
+    topics = (image_topic, scan_topic, odom_topic)
     office = load_scenario("office")
     if train_run:
-        train, groups = load_range_dataset(train_run), None
+        train, groups = load_range_dataset(train_run, *topics), None
     else:
         parts = [make_range_dataset(office, n_train, seed=seed)]
         parts += [
@@ -162,7 +186,7 @@ def run_ranging(
             parts[0].bearing,
         )
     test = (
-        load_range_dataset(test_run)
+        load_range_dataset(test_run, *topics)
         if test_run
         else make_range_dataset(vary_world(office, seed=seed + 1), n_test, seed=seed + 5)
     )
