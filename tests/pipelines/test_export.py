@@ -11,6 +11,7 @@ import pytest
 pytest.importorskip("rosbags")
 
 from robopercept.cli.main import main
+from robopercept.io.datasets.simulated import laserlog_from_simulated
 from robopercept.io.rosbag import _messages, bag_topics
 from robopercept.io.tum import read_tum
 
@@ -65,6 +66,18 @@ def test_map_and_track_mcap(tmp_path: Path) -> None:
     ((_, grid),) = list(_messages(mcap, "/robopercept/map", ("nav_msgs/msg/OccupancyGrid",)))
     assert grid.info.width * grid.info.height == len(grid.data) > 1000
     assert set(np.unique(grid.data)) <= {-1, 0, 100} and (grid.data == 100).sum() > 100
+    # the run's scans in base_link (the estimate's TF places them), no return as +inf
+    log = laserlog_from_simulated(tmp_path / "m" / "sim")
+    scans = list(_messages(mcap, "/robopercept/scan", ("sensor_msgs/msg/LaserScan",)))
+    assert len(scans) == len(log)
+    np.testing.assert_allclose([t for t, _ in scans], log.stamps, atol=1e-9)
+    _, m0 = scans[0]
+    assert m0.header.frame_id == "base_link" and m0.range_max == pytest.approx(log.max_range)
+    beams = m0.angle_min + m0.angle_increment * np.arange(len(m0.ranges))
+    np.testing.assert_allclose(beams, log.angles, atol=1e-6)
+    hit = log.ranges[0] < log.max_range
+    np.testing.assert_allclose(m0.ranges[hit], log.ranges[0][hit], rtol=1e-6)  # float32
+    assert np.isposinf(m0.ranges[~hit]).all()
     tm = tmp_path / "track.mcap"
     assert (
         main(

@@ -122,16 +122,18 @@ def _export_results(
     quiet: bool,
     inputs: Callable[[], dict[str, Any]] | None = None,
 ) -> None:
-    """``inputs()``: the run's frames / scans for the Rerun recording, re-read only for it."""
+    """``inputs()``: the run's frames / scans for the exports (scans: both; frames: Rerun),
+    re-read only when an export is asked for."""
     written = []
+    given = inputs() if inputs and (mcap or rerun) else {}
     if mcap is not None:
         from robopercept.pipelines.export import export_mcap
 
-        written.append((mcap, export_mcap(out, mcap)))
+        written.append((mcap, export_mcap(out, mcap, scans=given.get("scans"))))
     if rerun is not None:
         from robopercept.pipelines.export_rerun import export_rerun
 
-        written.append((rerun, export_rerun(out, rerun, **(inputs() if inputs else {}))))
+        written.append((rerun, export_rerun(out, rerun, **given)))
     for target, counts in written if not quiet else ():
         click.echo(f"wrote {target} ({', '.join(f'{v} {k}' for k, v in counts.items())})")
 

@@ -440,6 +440,33 @@ class BagWriter:
         """Queue ``msg`` (of ROS 2 type ``msgtype``) on ``topic`` at record time ``t`` s."""
         self._msgs.append((_ns(t), len(self._msgs), topic, msgtype, msg))
 
+    def laser_scan(
+        self,
+        topic: str,
+        t: float,
+        ranges: np.ndarray,
+        angles: np.ndarray,
+        range_max: float,
+        frame: str = "laser",
+    ) -> None:
+        """Queue a ``sensor_msgs/LaserScan`` of ``ranges`` (m; NaN: no return, written +inf) at
+        evenly spaced ``angles`` (rad, increasing)."""
+        a = np.asarray(angles, dtype=np.float64)
+        r = np.asarray(ranges, dtype=np.float64)
+        msg = self.T["sensor_msgs/msg/LaserScan"](
+            header=self.header(float(t), frame),
+            angle_min=float(a[0]),
+            angle_max=float(a[-1]),
+            angle_increment=float(np.median(np.diff(a))) if len(a) > 1 else 0.0,
+            time_increment=0.0,
+            scan_time=0.0,
+            range_min=0.0,
+            range_max=float(range_max),
+            ranges=np.where(np.isfinite(r), r, np.inf).astype(np.float32),
+            intensities=np.zeros(0, np.float32),
+        )
+        self.add(topic, "sensor_msgs/msg/LaserScan", float(t), msg)
+
     def __enter__(self) -> BagWriter:
         return self
 
@@ -602,22 +629,8 @@ def write_bag(path: str | os.PathLike[str], streams: BagStreams, storage: str = 
             w.add(s.odom_topic, "nav_msgs/msg/Odometry", float(t), msg)
             _add_tf(w, float(t), s.odom_frame, s.base_frame, (x, y, 0.0), q)
     if s.scans is not None:
-        a = s.scans.angles
-        inc = float(np.median(np.diff(a))) if len(a) > 1 else 0.0
         for t, r in zip(s.scans.stamp, s.scans.ranges, strict=True):
-            msg = T["sensor_msgs/msg/LaserScan"](
-                header=w.header(float(t), "laser"),
-                angle_min=float(a[0]),
-                angle_max=float(a[-1]),
-                angle_increment=inc,
-                time_increment=0.0,
-                scan_time=0.0,
-                range_min=0.0,
-                range_max=float(s.scans.range_max),
-                ranges=np.where(np.isfinite(r), r, np.inf).astype(np.float32),
-                intensities=np.zeros(0, np.float32),
-            )
-            w.add(s.scan_topic, "sensor_msgs/msg/LaserScan", float(t), msg)
+            w.laser_scan(s.scan_topic, float(t), r, s.scans.angles, s.scans.range_max)
     if s.wrench is not None:
         wr = np.asarray(s.wrench, dtype=np.float64)
         if wr.ndim != 2 or wr.shape[1] != 7:

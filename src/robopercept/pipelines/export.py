@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -166,11 +167,15 @@ def _tracks(w, path: Path, rate: float) -> int:
     return len(m)
 
 
-def export_mcap(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> dict[str, int]:
+def export_mcap(
+    run: str | os.PathLike[str], path: str | os.PathLike[str], *, scans: Any = None
+) -> dict[str, int]:
     """Write the results in run directory ``run`` to the MCAP file ``path``.
 
-    Returns what was written (messages per kind). Raises when the run holds nothing to export
-    or ``path`` exists (an MCAP is never overwritten).
+    ``scans`` (a :class:`~robopercept.io.carmen.LaserLog`, the run's input when the caller has
+    it) become ``sensor_msgs/LaserScan`` on ``/robopercept/scan`` in ``base_link``, which the
+    estimate's TF places. Returns what was written (messages per kind). Raises when the run
+    holds nothing to export or ``path`` exists (an MCAP is never overwritten).
     """
     from robopercept.io.rosbag import BagWriter, _add_tf
     from robopercept.io.tum import read_tum
@@ -203,6 +208,12 @@ def export_mcap(run: str | os.PathLike[str], path: str | os.PathLike[str]) -> di
         counts["map_cells"] = int(np.prod(_grid(w, d / "map.yaml", end)))
     if (d / "tracks.txt").is_file():
         counts["track_boxes"] = _tracks(w, d / "tracks.txt", recorded_frame_rate(d))
+    if counts and scans is not None and len(scans):
+        rmax = float(scans.max_range)
+        for t, r in zip(scans.stamps, np.asarray(scans.ranges, dtype=np.float64), strict=True):
+            r = np.where(np.isfinite(r) & (r > 0) & (r < rmax), r, np.nan)  # no return: +inf
+            w.laser_scan("/robopercept/scan", float(t), r, scans.angles, rmax, "base_link")
+        counts["scans"] = len(scans)
     if not counts:
         raise InvalidInputError(
             f"{d}: no trajectory.tum, landmarks.csv, map.yaml or tracks.txt to export"
