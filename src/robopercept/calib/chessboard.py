@@ -458,6 +458,17 @@ def calibrate_from_points(
     return result
 
 
+def common_size(dets: Sequence[BoardDetection], reason: str) -> tuple[int, int] | None:
+    """The most common size among views with a board; the others are marked rejected with
+    ``reason.format("WxH", "WxH of the rest")``."""
+    sizes = [d.size for d in dets if d.found]
+    ref = max(set(sizes), key=sizes.count) if sizes else None
+    for d in dets:
+        if d.found and d.size != ref:
+            d.reason = reason.format(f"{d.size[0]}x{d.size[1]}", f"{ref[0]}x{ref[1]}")  # type: ignore[index]
+    return ref
+
+
 def calibrate_chessboard(
     images: Sequence[Any] | str | os.PathLike[str],
     board: tuple[int, int] | str = (9, 6),
@@ -506,11 +517,7 @@ def calibrate_chessboard(
             if progress is not None:
                 progress(i + 1, len(items))
 
-    sizes = [d.size for d in dets if d.found]
-    ref_size = max(set(sizes), key=sizes.count) if sizes else None
-    for d in dets:
-        if d.found and d.size != ref_size:
-            d.reason = f"image size {d.size[0]}x{d.size[1]} differs from the other views' {ref_size[0]}x{ref_size[1]}"  # type: ignore[index]
+    ref_size = common_size(dets, "image size {} differs from the other views' {}")
     good = [d for d in dets if d.found]
     rejected = [(d.name, d.reason) for d in dets if not d.found]
     if len(good) < min_views:

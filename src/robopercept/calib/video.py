@@ -24,6 +24,7 @@ from robopercept.calib.chessboard import (
     BoardDetection,
     CalibrationResult,
     calibrate_from_points,
+    common_size,
     detect_board,
     parse_board,
 )
@@ -221,11 +222,7 @@ def calibrate_video(
     bad = [(n, f"unreadable frame ({r})") for n, r in src.bad]
     if not dets and not bad:
         raise InvalidInputError(f"{src.name}: no frames")
-    sizes = [d.size for d in dets if d.found]
-    ref_size = max(set(sizes), key=sizes.count) if sizes else None
-    for d in dets:
-        if d.found and d.size != ref_size:
-            d.reason = f"frame size {d.size[0]}x{d.size[1]} differs from the stream's {ref_size[0]}x{ref_size[1]}"  # type: ignore[index]
+    ref_size = common_size(dets, "frame size {} differs from the stream's {}")
     good = [d for d in dets if d.found]
     rejected = bad + [(d.name, d.reason) for d in dets if not d.found]
     if len(good) < min_views:
