@@ -449,8 +449,11 @@ class BagWriter:
         range_max: float,
         frame: str = "laser",
     ) -> None:
-        """Queue a ``sensor_msgs/LaserScan`` of ``ranges`` (m; NaN: no return, written +inf) at
-        evenly spaced ``angles`` (rad, increasing)."""
+        """Queue a ``sensor_msgs/LaserScan`` on ``topic`` at ``t`` s.
+
+        ``ranges`` in m (NaN: no return, written +inf) at evenly spaced ``angles`` (rad,
+        increasing).
+        """
         a = np.asarray(angles, dtype=np.float64)
         r = np.asarray(ranges, dtype=np.float64)
         msg = self.T["sensor_msgs/msg/LaserScan"](
