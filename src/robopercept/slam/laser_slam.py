@@ -100,7 +100,7 @@ def laser_slam(
     loop_separation: int = 40,
     loop_window: float = 1.0,
     loop_window_theta: float = 0.35,
-    loop_min_score: float = 0.65,
+    loop_min_score: float = 0.7,
     loop_chi2: float = 50.0,
     beam_step: int | None = None,
     progress: Callable[[int, int], None] | None = None,
