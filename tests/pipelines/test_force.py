@@ -200,6 +200,9 @@ def test_bag_wrench_replays_like_the_recording(real_push, tmp_path) -> None:
     ref = run_force(csv, out=tmp_path / "csv", threshold=thr)
     run = run_force(bag, out=tmp_path / "bag", threshold=thr, tare=False)
     assert run.result.mode == "bag"
+    # the abort filter runs at the stream's own rate (this push: 250 Hz), not a default
+    assert run.meta["rate_source"] == ref.meta["rate_source"] == "stamps"
+    assert run.meta["rate_hz"] == pytest.approx(250.0, rel=0.01)
     np.testing.assert_allclose(run.result.stamps, ref.result.stamps, rtol=0, atol=1e-6)
     np.testing.assert_allclose(run.result.newtons, ref.result.newtons, rtol=0, atol=1e-12)
     strip = ("stream_", "meta")

@@ -769,10 +769,9 @@ def slam(
 )
 @click.option(
     "--rate",
-    default=100.0,
-    show_default=True,
+    default=None,
     type=Number(float, 1, 10000),
-    help="Sensor rate in Hz.",
+    help="Sensor rate in Hz (default: a recording's or bag's stamps, else 100).",
 )
 @click.option(
     "--threshold",
@@ -834,7 +833,7 @@ def force(
     source: tuple[Path, ...],
     ble_address: str | None,
     serial_port: str | None,
-    rate: float,
+    rate: float | None,
     threshold: float | None,
     part: str,
     fields: str,

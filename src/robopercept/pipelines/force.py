@@ -488,6 +488,9 @@ def _run_stream(
     )
 
 
+#: Hz of a stream whose rate is neither given nor in its stamps (live sensors, simulated pushes)
+DEFAULT_RATE = 100.0
+
 #: which force of a ``WrenchStamped`` is the push force
 WRENCH_AXES = ("norm", "x", "y", "z")
 
@@ -529,7 +532,7 @@ def run_force(
     progress: Progress | None = None,
     ble: str | None = None,
     serial: str | None = None,
-    rate: float = 100.0,
+    rate: float | None = None,
     threshold: float | None = None,
     part: str = "FMAMSDXX005WC2C3",
     fields: Sequence[str] = ("stamp_ms", "count"),
@@ -555,8 +558,9 @@ def run_force(
     ble, serial : str, optional
         Read a live sensor at this BLE address / serial port instead (until ``duration`` s,
         an idle stream or Ctrl-C).
-    rate : float
-        Hz of the sensor stream.
+    rate : float, optional
+        Hz of the sensor stream (the abort filter's rate). Default: a recording's or bag's
+        median stamp step, else ``DEFAULT_RATE``.
     threshold : float, optional
         Abort threshold in N for recordings and live sensors; default: learnt from simulated
         pushes (``seed``).
@@ -575,8 +579,9 @@ def run_force(
         component in the message's frame.
     """
     out = Path(out)
-    if not (np.isfinite(rate) and 1 <= rate <= 10_000):
+    if rate is not None and not (np.isfinite(rate) and 1 <= rate <= 10_000):
         raise InvalidInputError(f"rate must be in [1, 10000] Hz, got {rate!r}")
+    given_rate, rate_source = rate is not None, "given"
     if threshold is not None and not (np.isfinite(threshold) and threshold > 0):
         raise InvalidInputError(f"threshold must be > 0 N, got {threshold!r}")
     if transport not in ("ble", "replay"):
@@ -605,7 +610,10 @@ def run_force(
         or bags
         or any(s.suffix.lower() == ".csv" for s in srcs)
     ):
-        thr = threshold if threshold is not None else _default_threshold(seed, rate)
+        if ble is not None or serial is not None:
+            rate = rate or DEFAULT_RATE
+            # learnt before the sensor is opened: a live stream must not wait for it
+            thr = threshold if threshold is not None else _default_threshold(seed, rate)
         if ble is not None:
             from robopercept.sensors.stream import BleStream
 
@@ -616,16 +624,20 @@ def run_force(
 
             stream = SerialStream(serial, baudrate=baudrate, fields=fields, transfer=tf)
             mode = "serial"
-        elif bags:
-            stream = _wrench_stream(bags[0], topic, axis, tare, speed, tf)
-            mode = "bag"
         else:
-            if len(srcs) != 1:
-                raise InvalidInputError("give one .csv recording at a time")
-            from robopercept.sensors.stream import ReplayStream
+            if bags:
+                stream = _wrench_stream(bags[0], topic, axis, tare, speed, tf)
+                mode = "bag"
+            else:
+                if len(srcs) != 1:
+                    raise InvalidInputError("give one .csv recording at a time")
+                from robopercept.sensors.stream import ReplayStream
 
-            stream = ReplayStream(srcs[0], speed=speed, transfer=tf)
-            mode = "recording"
+                stream = ReplayStream(srcs[0], speed=speed, transfer=tf)
+                mode = "recording"
+            if rate is None:
+                rate, rate_source = stream.stamp_rate() or DEFAULT_RATE, "stamps"
+            thr = threshold if threshold is not None else _default_threshold(seed, rate)
         res, metrics, meta_x, figs = _run_stream(stream, mode, thr, rate, tare, duration)
         meta_x["threshold_source"] = (
             "given" if threshold is not None else f"learnt (simulated pushes, seed {seed})"
@@ -638,7 +650,11 @@ def run_force(
             )
         res, metrics, meta_x, figs = _run_mit(srcs, progress)
     else:
+        rate = rate or DEFAULT_RATE
         res, metrics, meta_x, figs = _run_simulated(seed, rate, n_stream, transport, progress)
+    meta_x["rate_source"] = (
+        rate_source if res.mode in ("bag", "recording") else ("given" if given_rate else "default")
+    )
     meta = run_meta(
         "force",
         mode=res.mode,

@@ -206,6 +206,12 @@ class ReplayStream(ForceStream):
         f = None if force is None else np.asarray(force, dtype=float)
         return cls(speed=speed, transfer=transfer, _rows=(t, c, s, f))
 
+    def stamp_rate(self) -> float | None:
+        """Hz from the recording's median stamp step, within [1, 10000] (None: no step > 0)."""
+        d = np.diff(self._stamps)
+        d = d[np.isfinite(d) & (d > 0)]
+        return float(np.clip(1.0 / np.median(d), 1.0, 10_000.0)) if d.size else None
+
     def __iter__(self) -> Iterator[ForceReading]:
         t = self._stamps
         dec = None
