@@ -169,10 +169,12 @@ def laser_input(
     out: str | os.PathLike[str],
     scan_topic: str = "/scan",
     odom_topic: str = "/odom",
+    what: str = "scans",
 ) -> Any:
-    """The LaserLog a laser pipeline ran on, read again for an export of the run's scans.
+    """The LaserLog of a laser pipeline's input (also read again for an export of its scans).
 
     ``source`` is a CARMEN log, a bag or a simulated run folder; None: the run's own ``out/sim``.
+    ``what`` names the reader in errors.
     """
     from robopercept.io.datasets.simulated import laserlog_from_simulated
     from robopercept.io.rosbag import is_bag
@@ -180,7 +182,7 @@ def laser_input(
     src = Path(out) / "sim" if source is None else Path(source)
     if src.is_dir() and not is_bag(src):
         return laserlog_from_simulated(src)
-    return read_laser_log(src, "scans", scan_topic, odom_topic)
+    return read_laser_log(src, what, scan_topic, odom_topic)
 
 
 def read_laser_log(

@@ -26,7 +26,7 @@ from robopercept.mapping.occupancy import load_map_server, occupancy_grid
 from robopercept.pipelines._common import (
     PipelineRun,
     Progress,
-    read_laser_log,
+    laser_input,
     run_meta,
     stage_progress,
     staged,
@@ -165,20 +165,17 @@ def run_localization(
     from robopercept.io.rosbag import is_bag
 
     if src is None or (src.is_dir() and not is_bag(src)):
-        from robopercept.io.datasets.simulated import laserlog_from_simulated
-
         if src is None:
             from robopercept.sim.run import SimConfig, simulate
 
-            src = out / "sim"
             simulate(
                 "office",
-                src,
+                out / "sim",
                 steps=steps,
                 seed=seed,
                 config=SimConfig(image_every=0, pinhole=False),
             )
-        log = laserlog_from_simulated(src)
+        log = laser_input(src, out)
         truth = log.laser_poses.copy()
         ref_name = "simulator truth"
         log.laser_poses = log.odom_poses.copy()  # the filter sees odometry only
@@ -188,7 +185,7 @@ def run_localization(
     else:
         if map_path is None:
             raise InvalidInputError("localize: a log needs its map (--map map.yaml)")
-        log = read_laser_log(src, "localize", scan_topic, odom_topic)
+        log = laser_input(src, out, scan_topic, odom_topic, what="localize")
         first = log.laser_poses[0]
         if reference is not None:
             ref = read_carmen(Path(reference))
