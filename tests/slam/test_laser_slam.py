@@ -40,17 +40,17 @@ def test_intel_graph_slam() -> None:
     assert s["trans_mean_m"] <= 0.03 and s["rot_mean_deg"] <= 0.5
     assert res.loop_closures >= 1
     # map vs the corrected log's map, 5 cm cells, one-cell tolerance: 0.794 on this part (fewer
-    # scans per cell), 0.933 on the whole log first measured, 0.715 on 2026-12-25 (docs/accuracy.md)
+    # scans per cell), 0.915 on the whole log (docs/accuracy.md)
     assert agree["occupied_f1"] >= 0.72
 
 
 @pytest.mark.realdata
 def test_fr079_graph_slam() -> None:
     res, s, agree = _run("freiburg-079", 1200)
-    # measured 0.0313 m, 0.55 deg on these 287 relations; the whole log 0.0494 +- 0.0555 m (at
-    # loop_min_score 0.65 one machine gave 0.67 m on the whole log: docs/accuracy.md)
+    # measured 0.032 m, 0.56 deg on these 287 relations; the whole log 0.0435 +- 0.0356 m (with
+    # one candidate per loop search one machine gave 0.67 m there: docs/accuracy.md)
     assert s["relations_scored"] >= 280
     assert s["trans_mean_m"] <= 0.06 and s["rot_mean_deg"] <= 1.0
     assert res.loop_closures >= 5
-    # 0.866 on this part, 0.853 on the whole log
+    # 0.891 on this part, 0.869 on the whole log
     assert agree["occupied_f1"] >= 0.78

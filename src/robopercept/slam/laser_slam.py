@@ -4,8 +4,8 @@ Front end: a node every ``node_distance`` m or ``node_angle`` rad of odometric m
 node's scan is matched (correlative search + Gauss-Newton on a likelihood field) against a
 local map of the last ``local_nodes`` nodes, from the odometry prediction. Consecutive nodes
 are joined by the matched relative pose. Loop closure: every ``loop_every``-th node is matched
-against submaps around older nodes within ``loop_radius`` m of its current estimate, in a wide
-window; a match with a high score adds an edge and the graph is re-optimised (plain least
+against submaps around older nodes within ``loop_radius`` m of its current estimate (the nearest
+node of each of up to ``loop_candidates`` earlier visits of the place), in a wide window; a match with a high score adds an edge and the graph is re-optimised (plain least
 squares: a verified closure starts far from the drifted estimate, and a robust kernel would
 discard exactly the closures that matter; loop edges whose chi-square at the optimum exceeds
 ``loop_chi2`` are dropped and the graph re-solved). At the end every scan — not only the
@@ -102,6 +102,7 @@ def laser_slam(
     loop_window_theta: float = 0.35,
     loop_min_score: float = 0.7,
     loop_chi2: float = 50.0,
+    loop_candidates: int = 3,
     beam_step: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> LaserSlamResult:
@@ -119,6 +120,8 @@ def laser_slam(
         Loop search at every k-th node, against nodes at least this many nodes older.
     loop_radius, loop_window, loop_window_theta : float
         Candidates within this many m of the current estimate; search window (m, rad).
+    loop_candidates : int
+        Earlier visits of the place tried per loop search (nearest first).
     loop_min_score, loop_chi2 : float
         A closure needs this match score; loop edges whose chi-square at the optimum exceeds
         ``loop_chi2`` are dropped and the graph re-solved.
@@ -222,6 +225,7 @@ def laser_slam(
                 edges,
                 meas,
                 infos,
+                loop_candidates,
             )
             cands += added[1]
             if added[0]:
@@ -275,32 +279,50 @@ def _close_loops(
     edges,
     meas,
     infos,
+    max_candidates=1,
 ) -> tuple[int, int]:
     pos = np.asarray(est)[:, :2]
     old = np.arange(k - separation)
     if old.size == 0:
         return 0, 0
     dist = np.hypot(*(pos[old] - pos[k]).T)
-    near = old[dist < radius]
+    inside = dist < radius
+    near, dnear = old[inside], dist[inside]
     if near.size == 0:
         return 0, 0
-    c = int(near[np.argmin(dist[dist < radius])])
-    lo, hi = max(0, c - 6), min(k - separation, c + 6)
-    world = [transform_points(est[j], pts(nodes[j])) for j in range(lo, hi + 1)]
-    world = [w for w in world if len(w)]
     p = pts(nodes[k])
-    if not world or len(p) < 30:
+    if len(p) < 30:
         return 0, 1
-    f = LikelihoodField(np.vstack(world), resolution=resolution, sigma=0.05, margin=window + 0.5)
-    m = correlative_match(
-        f, p, est[k], window_xy=window, window_theta=window_th, min_score=min_score
-    )
-    if m.status != Status.OK or np.sqrt(np.linalg.eigvalsh(m.covariance[:2, :2])[-1]) > 0.05:
-        return 0, 1
-    edges.append((c, k))
-    meas.append(relative(est[c], m.pose))
-    infos.append(_info(0.03, np.radians(1.0)))
-    return 1, 1
+    # one candidate per earlier visit of the place (runs of nearby nodes split where the node
+    # index jumps), nearest visits first: the nearest node alone is usually the last visit, and a
+    # map whose long loop is never tried stays bent however consistent its edges are
+    visits = np.split(np.arange(near.size), np.flatnonzero(np.diff(near) > _VISIT_GAP) + 1)
+    best = sorted((int(v[np.argmin(dnear[v])]) for v in visits), key=lambda i: dnear[i])
+    added = 0
+    for i in best[:max_candidates]:
+        c = int(near[i])
+        lo, hi = max(0, c - 6), min(k - separation, c + 6)
+        world = [transform_points(est[j], pts(nodes[j])) for j in range(lo, hi + 1)]
+        world = [w for w in world if len(w)]
+        if not world:
+            continue
+        f = LikelihoodField(
+            np.vstack(world), resolution=resolution, sigma=0.05, margin=window + 0.5
+        )
+        m = correlative_match(
+            f, p, est[k], window_xy=window, window_theta=window_th, min_score=min_score
+        )
+        if m.status != Status.OK or np.sqrt(np.linalg.eigvalsh(m.covariance[:2, :2])[-1]) > 0.05:
+            continue
+        edges.append((c, k))
+        meas.append(relative(est[c], m.pose))
+        infos.append(_info(0.03, np.radians(1.0)))
+        added += 1
+    return added, min(len(best), max_candidates)
+
+
+#: node-index jump that separates two visits of a place
+_VISIT_GAP = 3
 
 
 def _all_scans(log, nodes, est, pts, resolution, sigma, local_nodes) -> np.ndarray:
