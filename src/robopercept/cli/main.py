@@ -614,6 +614,12 @@ def drone(
     default=None,
     help="Panorama topic of ROS bag RUN / --train (default: the bag's only image topic).",
 )
+@click.option(
+    "--omni",
+    is_flag=True,
+    help="The bag's images are raw omnidirectional (donut) images: unwarp them (ring found "
+    "in the first frame, forward up).",
+)
 @laser_topic_options
 @rerun_option
 @run_options("out/range")
@@ -623,6 +629,7 @@ def range_cmd(
     features: str,
     gbp: bool,
     image_topic: str | None,
+    omni: bool,
     scan_topic: str,
     odom_topic: str,
     rerun: Path | None,
@@ -653,6 +660,7 @@ def range_cmd(
             image_topic=image_topic,
             scan_topic=scan_topic,
             odom_topic=odom_topic,
+            omni=omni,
         )
     if not quiet:
         for k, v in res.metrics.items():

@@ -41,10 +41,11 @@ def load_range_dataset(
     image_topic: str | None = None,
     scan_topic: str = "/scan",
     odom_topic: str = "/odom",
+    omni: bool = False,
 ) -> RangeDataset:
     """Panoramas, true ranges and poses of a run written by ``robopercept sim``, or of a ROS
-    bag's panoramas, laser scans and odometry (the topics;
-    :func:`~robopercept.io.datasets.rosbag_range.range_data_from_bag`)."""
+    bag's panoramas (``omni``: raw donut images, unwarped), laser scans and odometry (the
+    topics; :func:`~robopercept.io.datasets.rosbag_range.range_data_from_bag`)."""
     import cv2
 
     from robopercept.io.datasets.simulated import load_simulated
@@ -55,7 +56,11 @@ def load_range_dataset(
         from robopercept.io.datasets.rosbag_range import range_data_from_bag
 
         b = range_data_from_bag(
-            run_dir, image_topic=image_topic, scan_topic=scan_topic, odom_topic=odom_topic
+            run_dir,
+            image_topic=image_topic,
+            scan_topic=scan_topic,
+            odom_topic=odom_topic,
+            omni=omni,
         )
         return RangeDataset(World(Path(run_dir).name), b.poses, b.panoramas, b.ranges, b.bearing)
     if image_topic is not None:
@@ -126,6 +131,7 @@ def run_ranging(
     image_topic: str | None = None,
     scan_topic: str = "/scan",
     odom_topic: str = "/odom",
+    omni: bool = False,
 ) -> PipelineRun[RangingResult]:
     """Train GP range models on panoramas with true ranges and predict scans on other ones.
 
@@ -152,6 +158,8 @@ def run_ranging(
         600 for PCA/LDA) and the range cap in m.
     image_topic, scan_topic, odom_topic : str
         Topics of a bag ``source`` / ``train_run`` (image topic None: the bag's only one).
+    omni : bool
+        A bag's images are raw omnidirectional (donut) images, unwarped to panoramas.
     """
     out = Path(out)
     test_run = source
@@ -162,7 +170,7 @@ def run_ranging(
         )
     from robopercept.sim.world import load_scenario
 
-    topics = (image_topic, scan_topic, odom_topic)
+    topics = (image_topic, scan_topic, odom_topic, omni)
     office = load_scenario("office")
     if train_run:
         train, groups = load_range_dataset(train_run, *topics), None

@@ -25,11 +25,19 @@ def _sim(path: Path, seed: int) -> Path:
     return path
 
 
-def _run_to_bag(run: Path, path: Path, fov: float = 2 * np.pi, drop_scan: int | None = None):
-    """A sim run as a robot would record it: panoramas, a laser whose beams look along the
-    panorama columns (within ``fov`` centred ahead), odometry = the true poses."""
+def _run_to_bag(
+    run: Path,
+    path: Path,
+    fov: float = 2 * np.pi,
+    drop_scan: int | None = None,
+    donut: bool = False,
+):
+    """A sim run as a robot would record it: panoramas (or the raw donut images), a laser whose
+    beams look along the panorama columns (within ``fov`` centred ahead), odometry = the true
+    poses."""
     r = load_simulated(run)
     panos = [read_image(p)[0] for p in r.images("panorama")]
+    frames = [read_image(p)[0] for p in r.images("donut")] if donut else panos
     bearing = column_bearings(panos[0].shape[1])
     keep = np.abs(bearing) <= fov / 2
     order = np.argsort(bearing[keep])  # a LaserScan's angles increase
@@ -38,7 +46,7 @@ def _run_to_bag(run: Path, path: Path, fov: float = 2 * np.pi, drop_scan: int | 
     rows = np.arange(len(stamps)) != drop_scan
     scans = BagScans(stamps[rows], ranges[rows], bearing[keep][order], 100.0)
     streams = BagStreams(
-        images=list(zip(r.panorama_stamps.tolist(), panos, strict=True)),
+        images=list(zip(r.panorama_stamps.tolist(), frames, strict=True)),
         odometry=r.truth,
         scans=scans,
         image_topic="/omni/panorama",
@@ -103,3 +111,27 @@ def test_range_on_bags_equals_range_on_the_runs(runs, tmp_path) -> None:
     for k in keys:
         tol = 5e-3 if k.startswith(("pca_gp", "map_probability")) else 1e-6
         assert b[k] == pytest.approx(a[k], rel=tol, abs=1e-9), k
+
+
+def test_raw_donut_images_are_unwarped(runs, tmp_path) -> None:
+    train, test, _, _ = runs
+    ref = load_range_dataset(test)
+    bag = _run_to_bag(test, tmp_path / "donut", donut=True)
+    got = load_range_dataset(bag, omni=True)
+    np.testing.assert_allclose(got.ranges, ref.ranges, rtol=1e-6)
+    # the donut's inner rings hold fewer pixels than the panorama's columns: measured 9.8-12.0
+    # grey levels mean difference (9.3-11.3 with the mirror's exact ring instead of the found one)
+    for a, b in zip(got.panoramas, ref.panoramas, strict=True):
+        assert a.shape == b.shape and np.abs(a.astype(int) - b.astype(int)).mean() < 14
+    # range on the raw images: the GP trained and tested on unwarped donuts
+    tb = _run_to_bag(train, tmp_path / "donut_train", donut=True)
+    common = ["--features", "pca", "--no-gbp", "--quiet"]
+    args = ["range", str(test), "--train", str(train), *common, "--out", str(tmp_path / "a")]
+    assert main(args) == 0
+    args = ["range", str(bag), "--train", str(tb), "--omni", *common, "--out", str(tmp_path / "b")]
+    assert main(args) == 0
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    # measured: RMSE 0.268 vs 0.241 m on the panoramas (1.11x), 95 % coverage 0.928 vs 0.921
+    assert b["pca_gp_rmse_m"] < 1.3 * a["pca_gp_rmse_m"]
+    assert abs(b["pca_gp_coverage95"] - a["pca_gp_coverage95"]) < 0.05

@@ -2,7 +2,8 @@
 
 A range bag has
 
-* panoramas: ``sensor_msgs/Image`` or ``CompressedImage`` already unwarped, 360 degrees wide,
+* panoramas: ``sensor_msgs/Image`` or ``CompressedImage`` already unwarped (or, with
+  ``omni=True``, raw donut images unwarped here), 360 degrees wide,
   column ``c`` of a ``W``-column image looking along bearing ``pi - (c + 0.5) 2 pi / W`` in the
   robot frame (:class:`~robopercept.camera.omni.OmniUnwarper`'s and the simulator's layout; the
   first column looks backwards over the left side, bearings decrease to the right);
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robopercept.camera.omni import OmniUnwarper, estimate_ring
 from robopercept.core.errors import InvalidInputError
 from robopercept.geometry import wrap_angle
 from robopercept.io.rosbag import bag_odometry, bag_scans
@@ -68,6 +70,8 @@ def range_data_from_bag(
     scan_topic: str = "/scan",
     odom_topic: str = "/odom",
     max_dt: float = 0.05,
+    omni: bool = False,
+    panorama_size: tuple[int, int] = (360, 160),
 ) -> BagRangeData:
     """Panoramas of ``image_topic`` with the ranges of ``scan_topic`` at their columns.
 
@@ -81,6 +85,10 @@ def range_data_from_bag(
         ``LaserScan`` and ``Odometry`` topics.
     max_dt : float
         s; a panorama without a scan this close in stamp is skipped.
+    omni : bool
+        The topic holds raw omnidirectional (donut) images, forward up: each is unwarped to a
+        ``panorama_size`` (width, height) panorama around the ring found in the first frame
+        (:func:`~robopercept.camera.omni.estimate_ring`).
 
     Returns
     -------
@@ -104,8 +112,20 @@ def range_data_from_bag(
     st_scan = scans.stamp[order]
     stamps, images, rows, skipped = [], [], [], []
     cols = None
+    unwarper = None
     for fr in src:
         img = fr.image if fr.image.ndim == 3 else cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR)
+        if omni:
+            if unwarper is None:
+                centre, inner, outer = estimate_ring(img)
+                unwarper = OmniUnwarper(centre, inner, outer, *panorama_size)
+                shape_in = img.shape[:2]
+            elif img.shape[:2] != shape_in:
+                raise InvalidInputError(
+                    f"{p}: image {fr.frame_id} is {img.shape[1]}x{img.shape[0]} px, the first "
+                    f"{shape_in[1]}x{shape_in[0]}"
+                )
+            img = unwarper.unwarp(img)
         if cols is None:
             size = img.shape[:2]
             bearing = column_bearings(img.shape[1])
