@@ -105,10 +105,10 @@ def _landmarks(rr, rec, path: Path) -> int:
 def _grid(rr, rec, yaml_path: Path) -> int:
     from robopercept.mapping.occupancy import load_map_server
 
-    lo = load_map_server(yaml_path).log_odds
-    img = np.where(lo > 0, 0, np.where(lo < 0, 255, 128)).astype(np.uint8)[::-1]  # row 0: north
+    grid = load_map_server(yaml_path)  # cells at p = 0.9 / 0.5 / 0.1: any thresholds between
+    img = _occupancy_image(grid, 0.65, 0.196)
     rec.log("map/occupancy", rr.Image(np.ascontiguousarray(img)), static=True)
-    return int(lo.size)
+    return int(img.size)
 
 
 def _occupancy_image(grid: Any, occupied: float, free: float) -> np.ndarray:
